@@ -1,0 +1,538 @@
+//! Dense (faer) numerics of `K = Y2 pinv_r(Y1)` and its backward pass, independent of candle.
+//!
+//! Notation (see the crate docs): `W = Y1 Y1^T = U diag(lam) U^T` (`lam` non-increasing),
+//! `C = Y2 Y1^T`, `Q = U_r diag(1/lam_r) U_r^T` (the rank-r pseudo-inverse of `W`), so that
+//! `pinv_r(Y1) = Y1^T Q` and `K = C Q`.
+
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::evd::{self_adjoint_evd, self_adjoint_evd_scratch, ComputeEigenvectors};
+use faer::linalg::matmul::matmul;
+use faer::linalg::svd::{svd, svd_scratch, ComputeSvdVectors};
+use faer::{Accum, Mat, MatMut, MatRef, Par};
+
+use crate::error::{Error, Result};
+use crate::params::{kept_rank, FitMethod, KoopmanFitConfig, Solver, TruncatedGradient};
+use crate::{clear_upper_avx_state, Truncation};
+
+/// `dst (+)= alpha * lhs * rhs`, sequential.
+#[inline]
+pub(crate) fn mm(
+    dst: MatMut<'_, f64>,
+    accum: Accum,
+    lhs: MatRef<'_, f64>,
+    rhs: MatRef<'_, f64>,
+    alpha: f64,
+) {
+    matmul(dst, accum, lhs, rhs, alpha, Par::Seq);
+    // faer's kernels leave the upper AVX state dirty; our own scalar/SSE loops that follow (and
+    // candle's libm calls) would otherwise pay the AVX-SSE transition penalty (measured: the
+    // 20x20 hand-written Cholesky after the Gram product went from ~3 us to ~100 us).
+    clear_upper_avx_state();
+}
+
+/// `lhs * rhs` into a new matrix, sequential.
+#[inline]
+pub(crate) fn mul(lhs: MatRef<'_, f64>, rhs: MatRef<'_, f64>) -> Mat<f64> {
+    let mut out = Mat::zeros(lhs.nrows(), rhs.ncols());
+    mm(out.as_mut(), Accum::Replace, lhs, rhs, 1.0);
+    out
+}
+
+/// The factorisation kept from the forward pass for the backward pass.
+#[derive(Debug, Clone)]
+pub(crate) enum Factor {
+    /// Full rank, `q = W^{-1}` from a Cholesky factorisation.
+    Cholesky {
+        /// `W^{-1}` (m x m).
+        q: Mat<f64>,
+    },
+    /// Spectral factorisation (Gram eigen-decomposition or SVD of Y1).
+    Spectral(Spectral),
+}
+
+/// Spectral data of `W = Y1 Y1^T`.
+#[derive(Debug, Clone)]
+pub(crate) struct Spectral {
+    /// Eigenvectors of `W` / left singular vectors of Y1 (m x m, orthogonal), columns ordered by
+    /// non-increasing `lam`.
+    pub u: Mat<f64>,
+    /// Eigenvalues of `W` (= sigma^2), length m, non-increasing, clamped at 0.
+    pub lam: Vec<f64>,
+    /// `U^T C U` (m x m).
+    pub chat: Mat<f64>,
+    /// SVD only: singular values (length p = min(m, N)) and right singular vectors (N x p).
+    pub svd: Option<(Vec<f64>, Mat<f64>)>,
+}
+
+/// Result of the forward pass.
+#[derive(Debug, Clone)]
+pub(crate) struct FitCache {
+    pub k: Mat<f64>,
+    pub rank: usize,
+    pub method: FitMethod,
+    pub factor: Factor,
+    pub gradient: TruncatedGradient,
+}
+
+pub(crate) fn all_finite(a: MatRef<'_, f64>) -> bool {
+    (0..a.ncols()).all(|j| a.col(j).iter().all(|x| x.is_finite()))
+}
+
+/// Cholesky `W = L L^T` and `W^{-1} = L^{-T} L^{-1}` by hand (m is ~20, faer's blocked code has
+/// more overhead than work here). Returns `None` if a pivot is not positive.
+pub(crate) fn cholesky_inverse(w: MatRef<'_, f64>) -> Option<Mat<f64>> {
+    let n = w.nrows();
+    // Column-major scratch, plain slices (faer's checked indexing dominates at this size).
+    let mut l = vec![0.0; n * n];
+    for j in 0..n {
+        for i in j..n {
+            l[j * n + i] = w[(i, j)];
+        }
+    }
+    for j in 0..n {
+        let mut d = l[j * n + j];
+        for k in 0..j {
+            d -= l[k * n + j] * l[k * n + j];
+        }
+        if !(d > 0.0 && d.is_finite()) {
+            return None;
+        }
+        let ljj = d.sqrt();
+        l[j * n + j] = ljj;
+        for i in j + 1..n {
+            let mut s = l[j * n + i];
+            for k in 0..j {
+                s -= l[k * n + i] * l[k * n + j];
+            }
+            l[j * n + i] = s / ljj;
+        }
+    }
+    // L^{-1}, lower triangular, column by column.
+    let mut li = vec![0.0; n * n];
+    for j in 0..n {
+        li[j * n + j] = 1.0 / l[j * n + j];
+        for i in j + 1..n {
+            let mut s = 0.0;
+            for k in j..i {
+                s -= l[k * n + i] * li[j * n + k];
+            }
+            li[j * n + i] = s / l[i * n + i];
+        }
+    }
+    let li = MatRef::from_column_major_slice(&li, n, n);
+    Some(mul(li.transpose(), li))
+}
+
+/// Symmetric eigen-decomposition, eigenvalues non-increasing.
+fn sym_eig_desc(w: MatRef<'_, f64>) -> Result<(Mat<f64>, Vec<f64>)> {
+    let n = w.nrows();
+    let par = Par::Seq;
+    let mut buf = MemBuffer::new(self_adjoint_evd_scratch::<f64>(
+        n,
+        ComputeEigenvectors::Yes,
+        par,
+        Default::default(),
+    ));
+    let mut s = faer::diag::Diag::<f64>::zeros(n);
+    let mut u = Mat::<f64>::zeros(n, n);
+    let res = self_adjoint_evd(
+        w,
+        s.as_mut(),
+        Some(u.as_mut()),
+        par,
+        MemStack::new(&mut buf),
+        Default::default(),
+    )
+    .map_err(|_| Error::NoConvergence {
+        what: "symmetric eigen-decomposition of Y1 Y1^T",
+    });
+    clear_upper_avx_state();
+    res?;
+    // faer returns non-decreasing order: reverse.
+    let sv = s.column_vector();
+    let lam: Vec<f64> = (0..n).rev().map(|i| sv[i]).collect();
+    let u = Mat::from_fn(n, n, |i, j| u[(i, n - 1 - j)]);
+    Ok((u, lam))
+}
+
+/// SVD of Y1 (m x N): U (m x m), s (p = min(m, N)), V (N x p).
+fn svd_y1(y1: MatRef<'_, f64>) -> Result<(Mat<f64>, Vec<f64>, Mat<f64>)> {
+    let (m, n) = y1.shape();
+    let p = m.min(n);
+    let par = Par::Seq;
+    let cu = if m > n {
+        ComputeSvdVectors::Full
+    } else {
+        ComputeSvdVectors::Thin
+    };
+    let mut buf = MemBuffer::new(svd_scratch::<f64>(
+        m,
+        n,
+        cu,
+        ComputeSvdVectors::Thin,
+        par,
+        Default::default(),
+    ));
+    let mut s = faer::diag::Diag::<f64>::zeros(p);
+    let mut u = Mat::<f64>::zeros(m, m);
+    let mut v = Mat::<f64>::zeros(n, p);
+    let res = svd(
+        y1,
+        s.as_mut(),
+        Some(u.as_mut()),
+        Some(v.as_mut()),
+        par,
+        MemStack::new(&mut buf),
+        Default::default(),
+    )
+    .map_err(|_| Error::NoConvergence { what: "SVD of Y1" });
+    clear_upper_avx_state();
+    res?;
+    let sv = s.column_vector();
+    Ok((u, (0..p).map(|i| sv[i]).collect(), v))
+}
+
+fn rank_zero(t: Truncation, sigma_max: f64) -> Error {
+    Error::RankZero {
+        truncation: format!("{t:?}"),
+        sigma_max,
+    }
+}
+
+/// Forward pass: `K = Y2 pinv_r(Y1)` with the factorisation chosen by `cfg`.
+pub(crate) fn forward(
+    y1: MatRef<'_, f64>,
+    y2: MatRef<'_, f64>,
+    cfg: &KoopmanFitConfig,
+) -> Result<FitCache> {
+    let prm = *cfg.params();
+    let (m, n) = y1.shape();
+    if y2.shape() != (m, n) || m == 0 || n == 0 {
+        return Err(Error::Shape {
+            what: format!(
+                "Y1 is {m}x{n}, Y2 is {}x{}; both must be the same non-empty m x N",
+                y2.nrows(),
+                y2.ncols()
+            ),
+        });
+    }
+    // Non-finite inputs: checked in O(m^2) on W = Y1 Y1^T (diagonal = squared row norms) and
+    // C = Y2 Y1^T (a NaN/Inf in Y2 row i makes all of C's row i NaN/Inf, since Inf * 0 = NaN)
+    // on the Gram paths; directly on the data for the SVD-only solver.
+    let t = prm.truncation;
+    let c2 = prm.gram_max_cond * prm.gram_max_cond;
+    let want_gram = matches!(
+        prm.solver,
+        Solver::Auto | Solver::Cholesky | Solver::GramEigen
+    );
+    let (w, c) = if want_gram {
+        let w = mul(y1, y1.transpose());
+        let c = mul(y2, y1.transpose());
+        if !(0..m).all(|i| w[(i, i)].is_finite()) {
+            return Err(Error::NonFinite { what: "Y1" });
+        }
+        if !all_finite(c.as_ref()) {
+            return Err(Error::NonFinite { what: "Y2" });
+        }
+        (w, c)
+    } else {
+        if !all_finite(y1) {
+            return Err(Error::NonFinite { what: "Y1" });
+        }
+        if !all_finite(y2) {
+            return Err(Error::NonFinite { what: "Y2" });
+        }
+        (Mat::zeros(0, 0), Mat::zeros(0, 0))
+    };
+
+    // Tier 1: Cholesky, when the truncation provably keeps all m singular values.
+    let may_keep_all = m <= n && !matches!(t, Truncation::Rank(r) if r < m);
+    if matches!(prm.solver, Solver::Auto | Solver::Cholesky) && may_keep_all {
+        if let Some(q) = cholesky_inverse(w.as_ref()) {
+            // Certified bounds: lam_max <= (sum lam^4)^(1/4) = ||W^2||_F^(1/2) and
+            // 1/lam_min <= ||Q^2||_F^(1/2) (each over-estimates by at most m^(1/4)).
+            let lam_max_ub = mul(w.as_ref(), w.as_ref()).norm_l2().sqrt();
+            let lam_min_lb = 1.0 / mul(q.as_ref(), q.as_ref()).norm_l2().sqrt();
+            let keeps_all = match t {
+                Truncation::RelTol(r) => lam_min_lb > r * r * lam_max_ub,
+                Truncation::AbsTol(a) => lam_min_lb > a * a,
+                Truncation::Rank(_) => true,
+            };
+            let conditioned = lam_max_ub <= c2 * lam_min_lb;
+            if keeps_all && (conditioned || prm.solver == Solver::Cholesky) {
+                let k = mul(c.as_ref(), q.as_ref());
+                return Ok(FitCache {
+                    k,
+                    rank: m,
+                    method: FitMethod::Cholesky,
+                    factor: Factor::Cholesky { q },
+                    gradient: prm.gradient,
+                });
+            }
+            if prm.solver == Solver::Cholesky {
+                return Err(Error::SolverUnavailable {
+                    solver: "Cholesky",
+                    why: format!("cannot certify that {t:?} keeps all {m} singular values"),
+                });
+            }
+        } else if prm.solver == Solver::Cholesky {
+            return Err(Error::SolverUnavailable {
+                solver: "Cholesky",
+                why: "Y1 Y1^T is not numerically positive definite".into(),
+            });
+        }
+    } else if prm.solver == Solver::Cholesky {
+        return Err(Error::SolverUnavailable {
+            solver: "Cholesky",
+            why: format!("{t:?} on a {m}x{n} Y1 may discard singular values"),
+        });
+    }
+
+    // Tier 2: eigen-decomposition of the Gram matrix.
+    if matches!(prm.solver, Solver::Auto | Solver::GramEigen) {
+        let (u, mut lam) = sym_eig_desc(w.as_ref())?;
+        for l in &mut lam {
+            *l = l.max(0.0);
+        }
+        let sigma: Vec<f64> = lam.iter().map(|l| l.sqrt()).collect();
+        let r = kept_rank(&sigma[..m.min(n)], t);
+        if r == 0 {
+            return Err(rank_zero(t, sigma[0]));
+        }
+        let lam1 = lam[0];
+        // The kept part must be well conditioned, and a tolerance threshold must lie well above
+        // the eigenvalue noise floor eps * lam1 (so that the kept/discarded decision is reliable).
+        let kept_ok = lam[r - 1] * c2 >= lam1;
+        let thr_ok = r == m
+            || match t {
+                Truncation::RelTol(tol) => tol * tol * c2 >= 1.0,
+                Truncation::AbsTol(a) => a * a * c2 >= lam1,
+                Truncation::Rank(_) => true,
+            };
+        if prm.solver == Solver::GramEigen || (kept_ok && thr_ok) {
+            if lam[r - 1] <= 0.0 {
+                return Err(rank_zero(t, sigma[0]));
+            }
+            let cu = mul(c.as_ref(), u.as_ref());
+            // K = (C U_r) diag(1/lam_r) U_r^T
+            let mut cu_scaled = cu.subcols(0, r).to_owned();
+            for j in 0..r {
+                let inv = 1.0 / lam[j];
+                for i in 0..m {
+                    cu_scaled[(i, j)] *= inv;
+                }
+            }
+            let k = mul(cu_scaled.as_ref(), u.subcols(0, r).transpose());
+            let chat = mul(u.transpose(), cu.as_ref());
+            return Ok(FitCache {
+                k,
+                rank: r,
+                method: FitMethod::GramEigen,
+                factor: Factor::Spectral(Spectral {
+                    u,
+                    lam,
+                    chat,
+                    svd: None,
+                }),
+                gradient: prm.gradient,
+            });
+        }
+    }
+
+    // Tier 3: SVD of Y1.
+    let (u, s, v) = svd_y1(y1)?;
+    let p = s.len();
+    let r = kept_rank(&s, t);
+    if r == 0 || s[r - 1] <= 0.0 {
+        return Err(rank_zero(t, s[0]));
+    }
+    // Y2 V (m x p)
+    let y2v = mul(y2, v.as_ref());
+    // K = (Y2 V_r) diag(1/s_r) U_r^T
+    let mut y2v_r = y2v.subcols(0, r).to_owned();
+    for j in 0..r {
+        let inv = 1.0 / s[j];
+        for i in 0..m {
+            y2v_r[(i, j)] *= inv;
+        }
+    }
+    let k = mul(y2v_r.as_ref(), u.subcols(0, r).transpose());
+    // chat = U^T C U = U^T (Y2 V) S, zero columns beyond p.
+    let mut cu = Mat::<f64>::zeros(m, m);
+    for j in 0..p {
+        for i in 0..m {
+            cu[(i, j)] = y2v[(i, j)] * s[j];
+        }
+    }
+    let chat = mul(u.transpose(), cu.as_ref());
+    let mut lam = vec![0.0; m];
+    for (l, sj) in lam.iter_mut().zip(&s) {
+        *l = sj * sj;
+    }
+    Ok(FitCache {
+        k,
+        rank: r,
+        method: FitMethod::Svd,
+        factor: Factor::Spectral(Spectral {
+            u,
+            lam,
+            chat,
+            svd: Some((s, v)),
+        }),
+        gradient: prm.gradient,
+    })
+}
+
+/// A zeroed m x n buffer in candle's row-major layout and a faer view of it.
+pub(crate) struct RowMajor {
+    pub data: Vec<f64>,
+    pub nrows: usize,
+    pub ncols: usize,
+}
+
+impl RowMajor {
+    pub(crate) fn zeros(nrows: usize, ncols: usize) -> Self {
+        Self {
+            data: vec![0.0; nrows * ncols],
+            nrows,
+            ncols,
+        }
+    }
+    pub(crate) fn as_mut(&mut self) -> MatMut<'_, f64> {
+        MatMut::from_row_major_slice_mut(&mut self.data, self.nrows, self.ncols)
+    }
+    #[cfg(test)]
+    pub(crate) fn to_mat(&self) -> Mat<f64> {
+        MatRef::from_row_major_slice(&self.data, self.nrows, self.ncols).to_owned()
+    }
+}
+
+/// Backward pass: given `G = dL/dK`, return `(dL/dY1, dL/dY2)` (row-major buffers).
+pub(crate) fn backward(
+    cache: &FitCache,
+    y1: MatRef<'_, f64>,
+    y2: MatRef<'_, f64>,
+    g: MatRef<'_, f64>,
+) -> (RowMajor, RowMajor) {
+    let (m, n) = y1.shape();
+    let k = cache.k.as_ref();
+    match &cache.factor {
+        Factor::Cholesky { q } => {
+            // dY2 = G Q Y1 ; dY1 = T Y2 + (-K^T G Q - T K) Y1 with T = Q G^T.
+            let gq = mul(g, q.as_ref());
+            let mut dy2 = RowMajor::zeros(m, n);
+            mm(dy2.as_mut(), Accum::Replace, gq.as_ref(), y1, 1.0);
+            let t = mul(q.as_ref(), g.transpose());
+            let mut s = mul(t.as_ref(), k);
+            mm(s.as_mut(), Accum::Add, k.transpose(), gq.as_ref(), 1.0);
+            let mut dy1 = RowMajor::zeros(m, n);
+            mm(dy1.as_mut(), Accum::Replace, t.as_ref(), y2, 1.0);
+            mm(dy1.as_mut(), Accum::Add, s.as_ref(), y1, -1.0);
+            (dy1, dy2)
+        }
+        Factor::Spectral(sp) => backward_spectral(sp, cache.rank, cache.gradient, k, y1, y2, g),
+    }
+}
+
+fn backward_spectral(
+    sp: &Spectral,
+    r: usize,
+    mode: TruncatedGradient,
+    k: MatRef<'_, f64>,
+    y1: MatRef<'_, f64>,
+    y2: MatRef<'_, f64>,
+    g: MatRef<'_, f64>,
+) -> (RowMajor, RowMajor) {
+    let (m, n) = y1.shape();
+    let u = sp.u.as_ref();
+    let lam = &sp.lam;
+    // Gamma = U^T G U, M = chat^T Gamma.
+    let gu = mul(g, u);
+    let gamma = mul(u.transpose(), gu.as_ref());
+    let mmat = mul(sp.chat.transpose(), gamma.as_ref());
+    // X: the Daleckii-Krein weights (see crate docs).
+    let mut x = Mat::<f64>::zeros(m, m);
+    for j in 0..m {
+        for i in 0..m {
+            let (ki, kj) = (i < r, j < r);
+            x[(i, j)] = match (ki, kj, mode) {
+                (true, true, _) => -mmat[(i, j)] / (lam[i] * lam[j]),
+                (true, false, TruncatedGradient::Exact) => {
+                    (mmat[(i, j)] + mmat[(j, i)]) / (lam[i] * (lam[i] - lam[j]))
+                }
+                (false, true, TruncatedGradient::Exact) => {
+                    (mmat[(i, j)] + mmat[(j, i)]) / (lam[j] * (lam[j] - lam[i]))
+                }
+                (true, false, TruncatedGradient::GolubPereyra) => 0.0,
+                (false, true, TruncatedGradient::GolubPereyra) => mmat[(j, i)] / (lam[j] * lam[j]),
+                (false, false, _) => 0.0,
+            };
+        }
+    }
+    // T = U_r diag(1/lam_r) Gamma_r:^T U^T  (= Q G^T), m x m.
+    let mut phi_gt = Mat::<f64>::zeros(r, m); // diag(1/lam_r) (Gamma^T)_{r,:}
+    for j in 0..m {
+        for i in 0..r {
+            phi_gt[(i, j)] = gamma[(j, i)] / lam[i];
+        }
+    }
+    let tmp = mul(u.subcols(0, r), phi_gt.as_ref());
+    let t = mul(tmp.as_ref(), u.transpose());
+    let ux = mul(u, x.as_ref());
+    match &sp.svd {
+        None => {
+            // dY1 = T Y2 + (U X U^T - T K) Y1 ; dY2 = G Q Y1 = (G U_r diag(1/lam_r) U_r^T) Y1.
+            let mut s = mul(ux.as_ref(), u.transpose());
+            mm(s.as_mut(), Accum::Add, t.as_ref(), k, -1.0);
+            let mut dy1 = RowMajor::zeros(m, n);
+            mm(dy1.as_mut(), Accum::Replace, t.as_ref(), y2, 1.0);
+            mm(dy1.as_mut(), Accum::Add, s.as_ref(), y1, 1.0);
+            let mut gur = gu.subcols(0, r).to_owned();
+            for j in 0..r {
+                let inv = 1.0 / lam[j];
+                for i in 0..m {
+                    gur[(i, j)] *= inv;
+                }
+            }
+            let gq = mul(gur.as_ref(), u.subcols(0, r).transpose());
+            let mut dy2 = RowMajor::zeros(m, n);
+            mm(dy2.as_mut(), Accum::Replace, gq.as_ref(), y1, 1.0);
+            (dy1, dy2)
+        }
+        Some((s, v)) => {
+            let p = s.len();
+            let vr = v.subcols(0, r);
+            // E = Y2 - (Y2 V_r) V_r^T
+            let y2vr = mul(y2, vr);
+            let mut e = y2.to_owned();
+            mm(e.as_mut(), Accum::Add, y2vr.as_ref(), vr.transpose(), -1.0);
+            // dY1 = T E + (U X S_p) V_p^T
+            let mut uxs = ux.subcols(0, p).to_owned();
+            for j in 0..p {
+                for i in 0..m {
+                    uxs[(i, j)] *= s[j];
+                }
+            }
+            let mut dy1 = RowMajor::zeros(m, n);
+            mm(dy1.as_mut(), Accum::Replace, t.as_ref(), e.as_ref(), 1.0);
+            mm(dy1.as_mut(), Accum::Add, uxs.as_ref(), v.transpose(), 1.0);
+            // dY2 = (G U_r diag(1/s_r)) V_r^T
+            let mut gus = gu.subcols(0, r).to_owned();
+            for j in 0..r {
+                let inv = 1.0 / s[j];
+                for i in 0..m {
+                    gus[(i, j)] *= inv;
+                }
+            }
+            let mut dy2 = RowMajor::zeros(m, n);
+            mm(
+                dy2.as_mut(),
+                Accum::Replace,
+                gus.as_ref(),
+                vr.transpose(),
+                1.0,
+            );
+            (dy1, dy2)
+        }
+    }
+}

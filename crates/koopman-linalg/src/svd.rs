@@ -1,0 +1,194 @@
+//! Thin SVD and the truncated Moore-Penrose pseudo-inverse.
+
+use faer::diag::Diag;
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::svd::ComputeSvdVectors;
+use faer::{Accum, Mat, MatRef, Par};
+
+use crate::avx::clear_upper_avx_state;
+use crate::error::{check_matrix, Error, Result};
+
+/// Which singular values a truncated pseudo-inverse keeps. Singular values are sorted descending,
+/// `sigma_1 = sigma_max`; exactly-zero singular values are never kept.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Truncation {
+    /// Keep `sigma_j > rel * sigma_max` (`rel` finite, `>= 0`).
+    RelTol(f64),
+    /// Keep `sigma_j > abs` (`abs` finite, `>= 0`).
+    AbsTol(f64),
+    /// Keep the first `r` (fewer if the matrix has fewer nonzero singular values).
+    Rank(usize),
+}
+
+impl Truncation {
+    /// The default relative tolerance, `1e-10`.
+    pub const DEFAULT_REL_TOL: f64 = 1e-10;
+
+    /// The documented default: `RelTol(1e-10)`.
+    ///
+    /// Why not faer's `eps * max(m, n)` (about `2.2e-13` for a 20 x 980 snapshot matrix)? The
+    /// pseudo-inverse amplifies a perturbation of relative size `delta` in the direction of `sigma_j` by
+    /// `sigma_max / sigma_j`. Snapshot data carry at least rounding-level noise (`delta ~ 1e-16`, far more
+    /// after an encoder in f32/f64 training), so a direction with `sigma_j / sigma_max = 2e-13` is pure
+    /// noise amplified ~`5e12`x and dominates `K`. With `1e-10` the worst kept direction has relative
+    /// error `<= ~1e-6` at rounding-level noise, while the signal's singular values of scaled LASA
+    /// data (max |x| = 1) lie many orders of magnitude above `1e-10 sigma_max`, so nothing useful is
+    /// cut. Callers wanting the classical choice can pass `RelTol(f64::EPSILON * max(m, n) as f64)`.
+    pub fn default_rel() -> Self {
+        Truncation::RelTol(Self::DEFAULT_REL_TOL)
+    }
+
+    /// Validates the tolerance.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] if a tolerance is negative or not finite.
+    pub fn check(self) -> Result<Self> {
+        match self {
+            Truncation::RelTol(t) | Truncation::AbsTol(t) if !(t.is_finite() && t >= 0.0) => {
+                Err(Error::InvalidParameter {
+                    what: "truncation tolerance",
+                    value: t,
+                    why: "must be finite and >= 0",
+                })
+            }
+            t => Ok(t),
+        }
+    }
+
+    /// Number of the descending singular values `s` this truncation keeps.
+    pub fn kept_rank(self, s: &[f64]) -> usize {
+        let nonzero = s.iter().take_while(|&&x| x > 0.0).count();
+        let smax = s.first().copied().unwrap_or(0.0);
+        match self {
+            Truncation::RelTol(t) => s.iter().take_while(|&&x| x > t * smax && x > 0.0).count(),
+            Truncation::AbsTol(t) => s.iter().take_while(|&&x| x > t && x > 0.0).count(),
+            Truncation::Rank(r) => r.min(nonzero),
+        }
+    }
+}
+
+impl Default for Truncation {
+    /// Same as [`Truncation::default_rel`].
+    fn default() -> Self {
+        Self::default_rel()
+    }
+}
+
+/// A thin SVD `A = U diag(s) V^T` with `A` of size `m x n`, `p = min(m, n)`, `U` `m x p`, `V` `n x p`,
+/// `s` descending and non-negative.
+#[derive(Debug, Clone)]
+pub struct ThinSvd {
+    /// Left singular vectors, `m x p`, orthonormal columns.
+    pub u: Mat<f64>,
+    /// Singular values, descending.
+    pub s: Vec<f64>,
+    /// Right singular vectors, `n x p`, orthonormal columns.
+    pub v: Mat<f64>,
+}
+
+impl ThinSvd {
+    /// Rank kept by truncation `t` (see [`Truncation`]); may be 0.
+    pub fn kept_rank(&self, t: Truncation) -> usize {
+        t.kept_rank(&self.s)
+    }
+
+    /// The truncated pseudo-inverse `V_r diag(1/s_r) U_r^T` (`n x m`) for rank `r <= p`.
+    ///
+    /// # Panics
+    /// If `r > p` (caller misuse).
+    #[track_caller]
+    pub fn pinv_rank(&self, r: usize) -> Mat<f64> {
+        assert!(
+            r <= self.s.len(),
+            "pinv_rank: rank {r} exceeds the {} singular values",
+            self.s.len()
+        );
+        let vs = self.v_scaled(r);
+        let mut out = Mat::<f64>::zeros(self.v.nrows(), self.u.nrows());
+        faer::linalg::matmul::matmul(
+            out.as_mut(),
+            Accum::Replace,
+            vs.as_ref(),
+            self.u.subcols(0, r).transpose(),
+            1.0,
+            Par::Seq,
+        );
+        out
+    }
+
+    /// `V_r diag(1 / s_r)`, `n x r`.
+    pub(crate) fn v_scaled(&self, r: usize) -> Mat<f64> {
+        Mat::from_fn(self.v.nrows(), r, |i, j| self.v[(i, j)] / self.s[j])
+    }
+}
+
+/// Thin SVD of `a` (faer, `Par::Seq`).
+///
+/// # Errors
+/// [`Error::EmptyInput`], [`Error::NonFinite`], [`Error::NoConvergence`].
+pub fn thin_svd(a: MatRef<'_, f64>) -> Result<ThinSvd> {
+    check_matrix(a, "matrix to decompose")?;
+    let (m, n) = a.shape();
+    let p = m.min(n);
+    let mut u = Mat::<f64>::zeros(m, p);
+    let mut v = Mat::<f64>::zeros(n, p);
+    let mut s = Diag::<f64>::zeros(p);
+    let par = Par::Seq;
+    let mut buf = MemBuffer::new(faer::linalg::svd::svd_scratch::<f64>(
+        m,
+        n,
+        ComputeSvdVectors::Thin,
+        ComputeSvdVectors::Thin,
+        par,
+        Default::default(),
+    ));
+    let res = faer::linalg::svd::svd(
+        a,
+        s.as_mut(),
+        Some(u.as_mut()),
+        Some(v.as_mut()),
+        par,
+        MemStack::new(&mut buf),
+        Default::default(),
+    );
+    clear_upper_avx_state();
+    res.map_err(|_| Error::NoConvergence { what: "thin SVD" })?;
+    let s: Vec<f64> = (0..p).map(|j| s.as_ref()[j]).collect();
+    Ok(ThinSvd { u, s, v })
+}
+
+/// A truncated pseudo-inverse with the rank it kept.
+#[derive(Debug, Clone)]
+pub struct Pinv {
+    /// The `n x m` pseudo-inverse `V_r diag(1/s_r) U_r^T` of the `m x n` input.
+    pub pinv: Mat<f64>,
+    /// Number of singular values kept.
+    pub rank: usize,
+    /// All `min(m, n)` singular values of the input, descending (kept and dropped).
+    pub singular_values: Vec<f64>,
+}
+
+/// Truncated Moore-Penrose pseudo-inverse of `a` via [`thin_svd`], keeping the singular values selected
+/// by `t`.
+///
+/// # Errors
+/// As [`thin_svd`]; [`Error::InvalidParameter`] for a bad tolerance; [`Error::RankZero`] if `t` keeps
+/// nothing (the pseudo-inverse would be the zero matrix, which is never what a DMD fit wants).
+pub fn pinv(a: MatRef<'_, f64>, t: Truncation) -> Result<Pinv> {
+    let t = t.check()?;
+    let svd = thin_svd(a)?;
+    let rank = svd.kept_rank(t);
+    if rank == 0 {
+        return Err(Error::RankZero {
+            truncation: t,
+            sigma_max: svd.s.first().copied().unwrap_or(0.0),
+        });
+    }
+    let pinv = svd.pinv_rank(rank);
+    clear_upper_avx_state();
+    Ok(Pinv {
+        pinv,
+        rank,
+        singular_values: svd.s,
+    })
+}

@@ -1,0 +1,310 @@
+//! Trajectory-similarity metrics used in the LASA literature.
+//!
+//! All take trajectories as `n x T` matrices (rows = dimensions, columns = samples) in whatever
+//! units the caller wants the result in (the protocol passes dataset units). Inputs must be
+//! finite: classify diverged rollouts first (see [`crate::Measured`]).
+
+use faer::MatRef;
+
+use crate::error::{Error, Result};
+
+fn check_finite(x: MatRef<'_, f64>, what: &'static str) -> Result<()> {
+    if x.nrows() == 0 || x.ncols() == 0 {
+        return Err(Error::Empty { what });
+    }
+    for j in 0..x.ncols() {
+        for i in 0..x.nrows() {
+            if !x[(i, j)].is_finite() {
+                return Err(Error::NonFinite { what });
+            }
+        }
+    }
+    Ok(())
+}
+
+fn same_shape(a: MatRef<'_, f64>, b: MatRef<'_, f64>, what: &'static str) -> Result<()> {
+    if a.nrows() != b.nrows() || a.ncols() != b.ncols() {
+        return Err(Error::ShapeMismatch {
+            what,
+            a_rows: a.nrows(),
+            a_cols: a.ncols(),
+            b_rows: b.nrows(),
+            b_cols: b.ncols(),
+        });
+    }
+    Ok(())
+}
+
+fn dist(a: MatRef<'_, f64>, i: usize, b: MatRef<'_, f64>, j: usize) -> f64 {
+    let mut s = 0.0;
+    for r in 0..a.nrows() {
+        let d = a[(r, i)] - b[(r, j)];
+        s += d * d;
+    }
+    s.sqrt()
+}
+
+/// Dynamic time warping distance.
+///
+/// Definition: with point cost `c(i, j) = ||a_i - b_j||_2` (Euclidean), the accumulated cost
+/// `D(i, j) = c(i, j) + min(D(i-1, j), D(i, j-1), D(i-1, j-1))`, `D(1, 1) = c(1, 1)`; the result is
+/// `D(T_a, T_b)`, unnormalised (in the trajectories' length units), no warping window, unit
+/// weights for all three steps. The lengths may differ.
+///
+/// Source: H. Sakoe and S. Chiba, "Dynamic programming algorithm optimization for spoken word
+/// recognition", IEEE Trans. ASSP 26(1), 1978 (classic dynamic programming; this is the
+/// unconstrained, unweighted step pattern). Used for LASA e.g. by A. Lemme, Y. Meirovitch,
+/// M. Khansari-Zadeh, T. Flash, A. Billard, J. J. Steil, "Open-source benchmarking for learned
+/// reaching motion generation in robotics", Paladyn 6(1), 2015, and by Rana et al.
+///
+/// # Errors
+/// [`Error::Empty`], [`Error::NonFinite`], [`Error::ShapeMismatch`] if the dimensions differ.
+pub fn dtw_distance(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Result<f64> {
+    check_finite(a, "dtw: first trajectory")?;
+    check_finite(b, "dtw: second trajectory")?;
+    if a.nrows() != b.nrows() {
+        return Err(Error::ShapeMismatch {
+            what: "dtw (dimensions)",
+            a_rows: a.nrows(),
+            a_cols: a.ncols(),
+            b_rows: b.nrows(),
+            b_cols: b.ncols(),
+        });
+    }
+    let (na, nb, dim) = (a.ncols(), b.ncols(), a.nrows());
+    // Point-major copies: the O(T_a T_b) loop then reads contiguous memory.
+    let points = |m: MatRef<'_, f64>| -> Vec<f64> {
+        (0..m.ncols())
+            .flat_map(|j| (0..dim).map(move |r| m[(r, j)]))
+            .collect()
+    };
+    let (pa, pb) = (points(a), points(b));
+    let mut prev = vec![f64::INFINITY; nb + 1];
+    let mut cur = vec![f64::INFINITY; nb + 1];
+    prev[0] = 0.0;
+    for ai in pa.chunks_exact(dim) {
+        cur[0] = f64::INFINITY;
+        for (j, bj) in pb.chunks_exact(dim).enumerate() {
+            let best = prev[j].min(prev[j + 1]).min(cur[j]);
+            let c: f64 = ai.iter().zip(bj).map(|(x, y)| (x - y) * (x - y)).sum();
+            cur[j + 1] = c.sqrt() + best;
+        }
+        std::mem::swap(&mut prev, &mut cur);
+    }
+    debug_assert_eq!(pa.len(), na * dim);
+    Ok(prev[nb])
+}
+
+type P = (f64, f64);
+
+fn cross(o: P, a: P, b: P) -> f64 {
+    (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0)
+}
+
+fn tri(a: P, b: P, c: P) -> f64 {
+    0.5 * cross(a, b, c).abs()
+}
+
+/// Intersection point of the open segments `p1p2` and `q1q2`, if they properly cross.
+fn crossing(p1: P, p2: P, q1: P, q2: P) -> Option<P> {
+    let d1 = cross(q1, q2, p1);
+    let d2 = cross(q1, q2, p2);
+    let d3 = cross(p1, p2, q1);
+    let d4 = cross(p1, p2, q2);
+    if d1 * d2 < 0.0 && d3 * d4 < 0.0 {
+        let t = d1 / (d1 - d2);
+        Some((p1.0 + t * (p2.0 - p1.0), p1.1 + t * (p2.1 - p1.1)))
+    } else {
+        None
+    }
+}
+
+/// Area of the quadrilateral `p0 p1 p2 p3` (in this order), also when it is self-intersecting
+/// (a "bow tie": then the two triangles on either side of the crossing are added).
+fn quad_area(p0: P, p1: P, p2: P, p3: P) -> f64 {
+    if let Some(x) = crossing(p0, p1, p2, p3) {
+        return tri(p0, x, p3) + tri(x, p1, p2);
+    }
+    if let Some(x) = crossing(p1, p2, p3, p0) {
+        return tri(p0, p1, x) + tri(x, p2, p3);
+    }
+    // Simple polygon (convex or not): shoelace.
+    0.5 * (cross(p0, p1, p2) + cross(p0, p2, p3)).abs()
+}
+
+/// Swept error area between two planar trajectories with corresponding samples.
+///
+/// Definition: `SEA = sum_{t=1}^{T-1} A(a_t, a_{t+1}, b_{t+1}, b_t)`, the area of the quadrilateral
+/// spanned by consecutive corresponding points of the reproduction `a` and the demonstration `b`
+/// (exact polygon area; a self-intersecting quadrilateral counts as its two triangles). Units:
+/// length².
+///
+/// Source: S. M. Khansari-Zadeh and A. Billard, "Learning control Lyapunov function to ensure
+/// stability of dynamical system-based robot reaching motions", Robotics and Autonomous Systems
+/// 62(6), 2014 (swept error area on LASA).
+///
+/// # Errors
+/// [`Error::NotPlanar`] unless both have 2 rows, [`Error::ShapeMismatch`], [`Error::Empty`],
+/// [`Error::NonFinite`].
+pub fn swept_error_area(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Result<f64> {
+    check_finite(a, "swept error area: first trajectory")?;
+    check_finite(b, "swept error area: second trajectory")?;
+    same_shape(a, b, "swept error area")?;
+    if a.nrows() != 2 {
+        return Err(Error::NotPlanar {
+            what: "swept error area",
+            rows: a.nrows(),
+        });
+    }
+    let pt = |m: MatRef<'_, f64>, t: usize| (m[(0, t)], m[(1, t)]);
+    Ok((0..a.ncols().saturating_sub(1))
+        .map(|t| quad_area(pt(a, t), pt(a, t + 1), pt(b, t + 1), pt(b, t)))
+        .sum())
+}
+
+/// Velocity root-mean-square error.
+///
+/// Definition: forward-difference velocities `v_t = (x_{t+1} - x_t) / dt`, `t = 1..T-1`, of both
+/// trajectories; `RMSE = sqrt( (1/(T-1)) sum_t ||v^a_t - v^b_t||_2^2 )` (Euclidean norm over the
+/// dimensions, mean over time). Units: length / time.
+///
+/// Source: the velocity RMSE of the LASA benchmarks, e.g. S. M. Khansari-Zadeh and A. Billard,
+/// "Learning stable nonlinear dynamical systems with Gaussian mixture models", IEEE T-RO 27(5), 2011,
+/// and Lemme et al. 2015 (see [`dtw_distance`]).
+///
+/// # Errors
+/// [`Error::ShapeMismatch`], [`Error::Empty`] (also for `T < 2`), [`Error::NonFinite`],
+/// [`Error::InvalidParameter`] for `dt <= 0` or non-finite.
+pub fn velocity_rmse(a: MatRef<'_, f64>, b: MatRef<'_, f64>, dt: f64) -> Result<f64> {
+    check_finite(a, "velocity rmse: first trajectory")?;
+    check_finite(b, "velocity rmse: second trajectory")?;
+    same_shape(a, b, "velocity rmse")?;
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(Error::InvalidParameter {
+            name: "dt",
+            value: dt.to_string(),
+            why: "must be finite and > 0",
+        });
+    }
+    if a.ncols() < 2 {
+        return Err(Error::Empty {
+            what: "velocity rmse: trajectory with fewer than 2 samples",
+        });
+    }
+    let mut s = 0.0;
+    for t in 0..a.ncols() - 1 {
+        for r in 0..a.nrows() {
+            let va = (a[(r, t + 1)] - a[(r, t)]) / dt;
+            let vb = (b[(r, t + 1)] - b[(r, t)]) / dt;
+            s += (va - vb) * (va - vb);
+        }
+    }
+    Ok((s / (a.ncols() - 1) as f64).sqrt())
+}
+
+/// Final-point error `||a_T - b_T||_2` (last samples; the lengths may differ). Units: length.
+///
+/// Source: the end-point (target) error reported for reaching motions on LASA, e.g. Lemme et al.
+/// 2015 (see [`dtw_distance`]).
+///
+/// # Errors
+/// [`Error::Empty`], [`Error::NonFinite`], [`Error::ShapeMismatch`] if the dimensions differ.
+pub fn final_point_error(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Result<f64> {
+    check_finite(a, "final point error: first trajectory")?;
+    check_finite(b, "final point error: second trajectory")?;
+    if a.nrows() != b.nrows() {
+        return Err(Error::ShapeMismatch {
+            what: "final point error (dimensions)",
+            a_rows: a.nrows(),
+            a_cols: a.ncols(),
+            b_rows: b.nrows(),
+            b_cols: b.ncols(),
+        });
+    }
+    Ok(dist(a, a.ncols() - 1, b, b.ncols() - 1))
+}
+
+/// The four literature metrics of one reproduction against its demonstration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LiteratureMetrics {
+    /// [`dtw_distance`].
+    pub dtw: f64,
+    /// [`swept_error_area`].
+    pub swept_error_area: f64,
+    /// [`velocity_rmse`].
+    pub velocity_rmse: f64,
+    /// [`final_point_error`].
+    pub final_point_error: f64,
+}
+
+impl LiteratureMetrics {
+    /// All four metrics of the planar reproduction `a` against the demonstration `b` (same shape),
+    /// velocities with sampling step `dt`.
+    ///
+    /// # Errors
+    /// Any error of the four metrics.
+    pub fn compute(a: MatRef<'_, f64>, b: MatRef<'_, f64>, dt: f64) -> Result<Self> {
+        Ok(Self {
+            dtw: dtw_distance(a, b)?,
+            swept_error_area: swept_error_area(a, b)?,
+            velocity_rmse: velocity_rmse(a, b, dt)?,
+            final_point_error: final_point_error(a, b)?,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use faer::Mat;
+
+    fn line(xs: &[(f64, f64)]) -> Mat<f64> {
+        Mat::from_fn(2, xs.len(), |i, j| if i == 0 { xs[j].0 } else { xs[j].1 })
+    }
+
+    #[test]
+    fn dtw_hand_values() {
+        let a = line(&[(0.0, 0.0), (1.0, 0.0), (2.0, 0.0)]);
+        assert_eq!(dtw_distance(a.as_ref(), a.as_ref()).unwrap(), 0.0);
+        // A time-stretched copy warps onto the original at zero cost.
+        let b = line(&[(0.0, 0.0), (0.0, 0.0), (1.0, 0.0), (2.0, 0.0), (2.0, 0.0)]);
+        assert_eq!(dtw_distance(a.as_ref(), b.as_ref()).unwrap(), 0.0);
+        // Shifted by 1 in y: every matched pair costs 1, best path is the diagonal (3 pairs).
+        let c = line(&[(0.0, 1.0), (1.0, 1.0), (2.0, 1.0)]);
+        assert!((dtw_distance(a.as_ref(), c.as_ref()).unwrap() - 3.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn sea_hand_values() {
+        // Two parallel unit-distance segments of length 2: a 2 x 1 rectangle.
+        let a = line(&[(0.0, 0.0), (1.0, 0.0), (2.0, 0.0)]);
+        let b = line(&[(0.0, 1.0), (1.0, 1.0), (2.0, 1.0)]);
+        assert!((swept_error_area(a.as_ref(), b.as_ref()).unwrap() - 2.0).abs() < 1e-15);
+        // Crossing trajectories: a from (0,0) to (1,1), b from (0,1) to (1,0): bow tie of two
+        // triangles with apex (0.5, 0.5), each of area 1/4.
+        let a = line(&[(0.0, 0.0), (1.0, 1.0)]);
+        let b = line(&[(0.0, 1.0), (1.0, 0.0)]);
+        assert!((swept_error_area(a.as_ref(), b.as_ref()).unwrap() - 0.5).abs() < 1e-15);
+        let three = Mat::<f64>::zeros(3, 2);
+        assert!(matches!(
+            swept_error_area(three.as_ref(), three.as_ref()),
+            Err(Error::NotPlanar { .. })
+        ));
+    }
+
+    #[test]
+    fn velocity_and_final() {
+        let a = line(&[(0.0, 0.0), (1.0, 0.0), (2.0, 0.0)]);
+        let b = line(&[(0.0, 0.0), (2.0, 0.0), (4.0, 0.0)]);
+        // Velocities 10 vs 20 per component at dt = 0.1: RMSE 10.
+        assert!((velocity_rmse(a.as_ref(), b.as_ref(), 0.1).unwrap() - 10.0).abs() < 1e-12);
+        assert_eq!(final_point_error(a.as_ref(), b.as_ref()).unwrap(), 2.0);
+        assert!(velocity_rmse(a.as_ref(), b.as_ref(), 0.0).is_err());
+        let mut bad = a.clone();
+        bad[(0, 1)] = f64::NAN;
+        assert!(matches!(
+            LiteratureMetrics::compute(bad.as_ref(), a.as_ref(), 0.1),
+            Err(Error::NonFinite { .. })
+        ));
+    }
+}

@@ -1,0 +1,150 @@
+//! Adam (Kingma & Ba 2015) over the model's variables, with its state in the open so checkpoints
+//! can store it and resume exactly.
+//!
+//! Per parameter entry, at step t (1-based):
+//! `m = b1 m + (1 - b1) g`, `v = b2 v + (1 - b2) g^2`,
+//! `theta -= lr (m / (1 - b1^t)) / (sqrt(v / (1 - b2^t)) + eps)`
+//! (the bias-corrected form of PyTorch's `Adam` and candle's `AdamW` with zero weight decay; candle
+//! keeps its moments private, hence this implementation).
+
+use autoencoder::Param;
+use candle_core::backprop::GradStore;
+use candle_core::Tensor;
+
+use crate::config::AdamConfig;
+use crate::{Error, Result};
+
+/// Adam's state: step count and both moments, one `Vec` per parameter in the model's order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Adam {
+    config: AdamConfig,
+    /// Steps taken so far.
+    pub step: u64,
+    /// First moments.
+    pub m: Vec<Vec<f64>>,
+    /// Second moments.
+    pub v: Vec<Vec<f64>>,
+}
+
+impl Adam {
+    /// Zero moments for `params`.
+    pub fn new(config: AdamConfig, params: &[Param]) -> Self {
+        let zeros: Vec<Vec<f64>> = params
+            .iter()
+            .map(|p| vec![0.0; p.var.elem_count()])
+            .collect();
+        Self {
+            config,
+            step: 0,
+            m: zeros.clone(),
+            v: zeros,
+        }
+    }
+
+    /// The hyper-parameters.
+    pub fn config(&self) -> AdamConfig {
+        self.config
+    }
+
+    /// Reads every gradient, checks it is finite, and updates the parameters in place.
+    ///
+    /// A parameter without a gradient (not reached by the loss) gets a zero gradient.
+    ///
+    /// # Errors
+    /// [`Error::NonFiniteGradient`] (`epoch` is only used for the message) before anything is
+    /// changed, so a failed step leaves parameters and moments untouched.
+    pub fn step(&mut self, params: &[Param], grads: &GradStore, epoch: usize) -> Result<()> {
+        let mut gs = Vec::with_capacity(params.len());
+        for p in params {
+            let g: Vec<f64> = match grads.get(p.var.as_tensor()) {
+                Some(g) => g.flatten_all()?.to_vec1()?,
+                None => vec![0.0; p.var.elem_count()],
+            };
+            if g.iter().any(|x| !x.is_finite()) {
+                return Err(Error::NonFiniteGradient {
+                    epoch,
+                    param: p.name.clone(),
+                });
+            }
+            gs.push(g);
+        }
+        self.step += 1;
+        let AdamConfig {
+            lr,
+            beta1,
+            beta2,
+            eps,
+        } = self.config;
+        let t = i32::try_from(self.step).unwrap_or(i32::MAX);
+        let c1 = 1.0 - beta1.powi(t);
+        let c2 = 1.0 - beta2.powi(t);
+        for (i, (p, g)) in params.iter().zip(gs).enumerate() {
+            let mut theta: Vec<f64> = p.var.as_tensor().flatten_all()?.to_vec1()?;
+            let (m, v) = (&mut self.m[i], &mut self.v[i]);
+            for j in 0..theta.len() {
+                m[j] = beta1 * m[j] + (1.0 - beta1) * g[j];
+                v[j] = beta2 * v[j] + (1.0 - beta2) * g[j] * g[j];
+                theta[j] -= lr * (m[j] / c1) / ((v[j] / c2).sqrt() + eps);
+            }
+            p.var
+                .set(&Tensor::from_vec(theta, p.var.shape(), p.var.device())?)?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use autoencoder::{Activation, Autoencoder, AutoencoderConfig};
+    use candle_core::Var;
+    use candle_nn::Optimizer;
+
+    #[test]
+    fn matches_candle_adamw_without_weight_decay() -> Result<()> {
+        // Reference: candle_nn::AdamW with weight_decay = 0 is bias-corrected Adam.
+        let cfg = AutoencoderConfig {
+            input_dim: 3,
+            latent_dim: 2,
+            hidden: vec![4],
+            activation: Activation::Tanh,
+        }
+        .check()?;
+        let ours = Autoencoder::new(&cfg, 9)?;
+        let theirs = Autoencoder::new(&cfg, 9)?;
+        let x = Tensor::from_vec(
+            (0..15)
+                .map(|i| (i as f64 * 0.37).sin())
+                .collect::<Vec<f64>>(),
+            (5, 3),
+            ours.device(),
+        )?;
+        let config = AdamConfig::default();
+        let mut adam = Adam::new(config, ours.params());
+        let vars: Vec<Var> = theirs.params().iter().map(|p| p.var.clone()).collect();
+        let mut reference = candle_nn::AdamW::new(
+            vars,
+            candle_nn::ParamsAdamW {
+                lr: config.lr,
+                beta1: config.beta1,
+                beta2: config.beta2,
+                eps: config.eps,
+                weight_decay: 0.0,
+            },
+        )?;
+        for epoch in 1..=5 {
+            let l1 = ours.decode(&ours.encode(&x)?)?.sqr()?.sum_all()?;
+            adam.step(ours.params(), &l1.backward()?, epoch)?;
+            let l2 = theirs.decode(&theirs.encode(&x)?)?.sqr()?.sum_all()?;
+            reference.backward_step(&l2)?;
+        }
+        for (a, b) in ours.params().iter().zip(theirs.params()) {
+            let d = (a.var.as_tensor() - b.var.as_tensor())?
+                .abs()?
+                .max_all()?
+                .to_scalar::<f64>()?;
+            assert!(d < 1e-15, "{}: {d}", a.name);
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,456 @@
+//! The run configuration (TOML): unchecked [`RunConfig`] -> [`RunConfig::check`] -> [`ValidRunConfig`].
+//!
+//! Every value of a training run is stated here; nothing is hidden in the code. Unknown keys are
+//! rejected (`deny_unknown_fields`), so a typo is an error rather than a silently ignored setting.
+
+use autoencoder::{AutoencoderConfig, ValidAutoencoderConfig};
+use serde::{Deserialize, Serialize};
+
+use crate::{Error, Result};
+
+/// Weights of the loss `L = L_lin + alpha L_pred + L_recon + beta ||W||^2`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LossConfig {
+    /// alpha, weight of the prediction loss (paper: 100).
+    pub alpha: f64,
+    /// beta, weight of the squared weight norm (paper: 1e-12).
+    pub beta: f64,
+}
+
+impl Default for LossConfig {
+    /// The paper's values: alpha = 100, beta = 1e-12.
+    fn default() -> Self {
+        Self {
+            alpha: 100.0,
+            beta: 1e-12,
+        }
+    }
+}
+
+/// Adam hyper-parameters (Kingma & Ba; no weight decay).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AdamConfig {
+    /// Learning rate (default 1e-3, Flux's and PyTorch's default).
+    pub lr: f64,
+    /// First-moment decay (default 0.9).
+    pub beta1: f64,
+    /// Second-moment decay (default 0.999).
+    pub beta2: f64,
+    /// Denominator offset (default 1e-8).
+    pub eps: f64,
+}
+
+impl Default for AdamConfig {
+    fn default() -> Self {
+        Self {
+            lr: 1e-3,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+        }
+    }
+}
+
+/// Noise augmentation: `N(0, sigma^2)` added to every component of every delay state of every
+/// training trajectory, redrawn each epoch.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseConfig {
+    /// Standard deviation in scaled units (paper: 0.05); 0 disables augmentation.
+    pub sigma: f64,
+}
+
+impl Default for NoiseConfig {
+    fn default() -> Self {
+        Self { sigma: 0.05 }
+    }
+}
+
+/// Pseudo-inverse truncation, as written in TOML: `truncation = { rel_tol = 1e-10 }`,
+/// `{ abs_tol = 1e-8 }` or `{ rank = 15 }`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum TruncationConfig {
+    /// Keep `sigma_j > rel * sigma_max`.
+    RelTol(f64),
+    /// Keep `sigma_j > abs`.
+    AbsTol(f64),
+    /// Keep the first `r`.
+    Rank(usize),
+}
+
+impl Default for TruncationConfig {
+    /// `RelTol(1e-10)`, the protocol's default.
+    fn default() -> Self {
+        TruncationConfig::RelTol(1e-10)
+    }
+}
+
+impl TruncationConfig {
+    /// As koopman-linalg's type (evaluation).
+    pub fn linalg(self) -> koopman_linalg::Truncation {
+        match self {
+            TruncationConfig::RelTol(r) => koopman_linalg::Truncation::RelTol(r),
+            TruncationConfig::AbsTol(a) => koopman_linalg::Truncation::AbsTol(a),
+            TruncationConfig::Rank(r) => koopman_linalg::Truncation::Rank(r),
+        }
+    }
+
+    /// As koopman-autodiff's type (the differentiable fit inside the loss).
+    pub fn autodiff(self) -> koopman_autodiff::Truncation {
+        match self {
+            TruncationConfig::RelTol(r) => koopman_autodiff::Truncation::RelTol(r),
+            TruncationConfig::AbsTol(a) => koopman_autodiff::Truncation::AbsTol(a),
+            TruncationConfig::Rank(r) => koopman_autodiff::Truncation::Rank(r),
+        }
+    }
+
+    /// From koopman-linalg's type.
+    pub fn from_linalg(t: koopman_linalg::Truncation) -> Self {
+        match t {
+            koopman_linalg::Truncation::RelTol(r) => TruncationConfig::RelTol(r),
+            koopman_linalg::Truncation::AbsTol(a) => TruncationConfig::AbsTol(a),
+            koopman_linalg::Truncation::Rank(r) => TruncationConfig::Rank(r),
+        }
+    }
+}
+
+/// How the evaluation fits each letter's `K` from the frozen encoder's codes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvalConfig {
+    /// Noisy-codes setting: number of noise-augmented copies of the letter whose codes are stacked
+    /// beside the clean ones as extra snapshot pairs (the clean-codes setting uses none).
+    pub noisy_fit_draws: usize,
+    /// Standard deviation of that augmentation (default: the training sigma, 0.05).
+    pub noisy_fit_sigma: f64,
+    /// Seed of that augmentation (per letter, stream = `metrics::stream_for_name(name)`).
+    pub noisy_fit_seed: u64,
+    /// Tolerance of the eigenmode filters: modes with `|lambda| > 1 + tol` are dropped/stabilised.
+    pub filter_tol: f64,
+}
+
+impl Default for EvalConfig {
+    fn default() -> Self {
+        Self {
+            noisy_fit_draws: 10,
+            noisy_fit_sigma: 0.05,
+            noisy_fit_seed: 7,
+            filter_tol: 1e-6,
+        }
+    }
+}
+
+/// A complete training run.
+///
+/// ```toml
+/// epochs = 30000
+/// seed = 1
+/// checkpoint_every = 1000
+/// threads = 1
+/// truncation = { rel_tol = 1e-10 }
+/// [model]
+/// input_dim = 42
+/// latent_dim = 20
+/// hidden = [20, 20]
+/// activation = { kind = "elu", alpha = 1.0 }
+/// [loss]
+/// alpha = 100.0
+/// beta = 1e-12
+/// [optimizer]
+/// lr = 1e-3
+/// beta1 = 0.9
+/// beta2 = 0.999
+/// eps = 1e-8
+/// [noise]
+/// sigma = 0.05
+/// [eval]
+/// noisy_fit_draws = 10
+/// noisy_fit_sigma = 0.05
+/// noisy_fit_seed = 7
+/// filter_tol = 1e-6
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// Architecture.
+    pub model: AutoencoderConfig,
+    /// Loss weights.
+    pub loss: LossConfig,
+    /// Optimiser.
+    pub optimizer: AdamConfig,
+    /// Number of full-batch epochs (one Adam step each).
+    pub epochs: usize,
+    /// Noise augmentation.
+    pub noise: NoiseConfig,
+    /// Seed of the weight initialisation (ChaCha8 stream 0) and of the per-epoch noise
+    /// (stream `1 + epoch`).
+    pub seed: u64,
+    /// Write a checkpoint every this many epochs (0: only at the end).
+    pub checkpoint_every: usize,
+    /// Truncation of the differentiable `K = Y2 pinv(Y1)` in the loss.
+    pub truncation: TruncationConfig,
+    /// Threads of the training loop. Only 1 is accepted: the MLPs run batched over all trajectories
+    /// on the calling thread, and candle's gemm is slower multi-threaded at these sizes (the field
+    /// is kept so that a run file states it).
+    pub threads: usize,
+    /// Evaluation settings (used after training).
+    pub eval: EvalConfig,
+}
+
+impl Default for RunConfig {
+    /// The paper's model and loss, Adam at 1e-3, sigma = 0.05, and this crate's measured default
+    /// budget (see the crate docs).
+    fn default() -> Self {
+        Self {
+            model: AutoencoderConfig::default(),
+            loss: LossConfig::default(),
+            optimizer: AdamConfig::default(),
+            epochs: DEFAULT_EPOCHS,
+            noise: NoiseConfig::default(),
+            seed: 1,
+            checkpoint_every: 1000,
+            truncation: TruncationConfig::default(),
+            threads: 1,
+            eval: EvalConfig::default(),
+        }
+    }
+}
+
+/// Default epoch budget.
+pub const DEFAULT_EPOCHS: usize = 30_000;
+
+fn invalid(field: &'static str, value: impl std::fmt::Display, reason: &'static str) -> Error {
+    Error::InvalidConfig {
+        field,
+        value: value.to_string(),
+        reason,
+    }
+}
+
+impl RunConfig {
+    /// Parses TOML (unknown keys rejected). Call [`RunConfig::check`] afterwards.
+    pub fn from_toml(text: &str) -> Result<Self> {
+        Ok(toml::from_str(text)?)
+    }
+
+    /// The configuration as TOML.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("RunConfig serialises to TOML")
+    }
+
+    /// Validates every value.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] naming the field (for example `optimizer.lr` must be finite and > 0,
+    /// `noise.sigma` finite and >= 0, `threads` == 1), or the model's own check.
+    pub fn check(&self) -> Result<ValidRunConfig> {
+        let model = self.model.check()?;
+        let pos = |v: f64| v.is_finite() && v > 0.0;
+        let nonneg = |v: f64| v.is_finite() && v >= 0.0;
+        let unit = |v: f64| v.is_finite() && (0.0..1.0).contains(&v);
+        if !nonneg(self.loss.alpha) {
+            return Err(invalid(
+                "loss.alpha",
+                self.loss.alpha,
+                "must be finite and >= 0",
+            ));
+        }
+        if !nonneg(self.loss.beta) {
+            return Err(invalid(
+                "loss.beta",
+                self.loss.beta,
+                "must be finite and >= 0",
+            ));
+        }
+        if !pos(self.optimizer.lr) {
+            return Err(invalid(
+                "optimizer.lr",
+                self.optimizer.lr,
+                "must be finite and > 0",
+            ));
+        }
+        if !unit(self.optimizer.beta1) {
+            return Err(invalid(
+                "optimizer.beta1",
+                self.optimizer.beta1,
+                "must be in [0, 1)",
+            ));
+        }
+        if !unit(self.optimizer.beta2) {
+            return Err(invalid(
+                "optimizer.beta2",
+                self.optimizer.beta2,
+                "must be in [0, 1)",
+            ));
+        }
+        if !pos(self.optimizer.eps) {
+            return Err(invalid(
+                "optimizer.eps",
+                self.optimizer.eps,
+                "must be finite and > 0",
+            ));
+        }
+        if !nonneg(self.noise.sigma) {
+            return Err(invalid(
+                "noise.sigma",
+                self.noise.sigma,
+                "must be finite and >= 0",
+            ));
+        }
+        match self.truncation {
+            TruncationConfig::RelTol(r) if !(r.is_finite() && (0.0..1.0).contains(&r)) => {
+                return Err(invalid("truncation.rel_tol", r, "must be in [0, 1)"));
+            }
+            TruncationConfig::AbsTol(a) if !nonneg(a) => {
+                return Err(invalid("truncation.abs_tol", a, "must be finite and >= 0"));
+            }
+            TruncationConfig::Rank(0) => {
+                return Err(invalid("truncation.rank", 0, "must be >= 1"));
+            }
+            _ => {}
+        }
+        if self.threads != 1 {
+            return Err(invalid(
+                "threads",
+                self.threads,
+                "only 1 is supported: the loss runs batched on the calling thread (see the crate docs)",
+            ));
+        }
+        if self.eval.noisy_fit_draws == 0 {
+            return Err(invalid("eval.noisy_fit_draws", 0, "must be >= 1"));
+        }
+        if !nonneg(self.eval.noisy_fit_sigma) {
+            return Err(invalid(
+                "eval.noisy_fit_sigma",
+                self.eval.noisy_fit_sigma,
+                "must be finite and >= 0",
+            ));
+        }
+        if !nonneg(self.eval.filter_tol) {
+            return Err(invalid(
+                "eval.filter_tol",
+                self.eval.filter_tol,
+                "must be finite and >= 0",
+            ));
+        }
+        Ok(ValidRunConfig {
+            config: self.clone(),
+            model,
+        })
+    }
+}
+
+/// A run configuration that passed [`RunConfig::check`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ValidRunConfig {
+    config: RunConfig,
+    model: ValidAutoencoderConfig,
+}
+
+impl ValidRunConfig {
+    /// The checked configuration.
+    pub fn get(&self) -> &RunConfig {
+        &self.config
+    }
+
+    /// The checked model configuration.
+    pub fn model(&self) -> &ValidAutoencoderConfig {
+        &self.model
+    }
+}
+
+impl std::ops::Deref for ValidRunConfig {
+    type Target = RunConfig;
+    fn deref(&self) -> &RunConfig {
+        &self.config
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_round_trips_through_toml() {
+        let c = RunConfig::default();
+        let back = RunConfig::from_toml(&c.to_toml()).expect("parses");
+        assert_eq!(back, c);
+        back.check().expect("default is valid");
+    }
+
+    #[test]
+    fn doc_example_parses() {
+        let text = r#"
+epochs = 30000
+seed = 1
+checkpoint_every = 1000
+threads = 1
+truncation = { rel_tol = 1e-10 }
+[model]
+input_dim = 42
+latent_dim = 20
+hidden = [20, 20]
+activation = { kind = "elu", alpha = 1.0 }
+[loss]
+alpha = 100.0
+beta = 1e-12
+[optimizer]
+lr = 1e-3
+beta1 = 0.9
+beta2 = 0.999
+eps = 1e-8
+[noise]
+sigma = 0.05
+[eval]
+noisy_fit_draws = 10
+noisy_fit_sigma = 0.05
+noisy_fit_seed = 7
+filter_tol = 1e-6
+"#;
+        let c = RunConfig::from_toml(text).expect("parses");
+        assert_eq!(c, RunConfig::default());
+    }
+
+    #[test]
+    fn unknown_key_is_rejected() {
+        let mut text = RunConfig::default().to_toml();
+        text = text.replace("[loss]\n", "[loss]\ngamma = 3.0\n");
+        let e = RunConfig::from_toml(&text).unwrap_err().to_string();
+        assert!(e.contains("gamma"), "{e}");
+        let text = format!("learning_rate = 0.1\n{}", RunConfig::default().to_toml());
+        assert!(RunConfig::from_toml(&text).is_err());
+    }
+
+    #[test]
+    fn missing_key_is_rejected() {
+        let text = RunConfig::default().to_toml().replace("seed = 1\n", "");
+        let e = RunConfig::from_toml(&text).unwrap_err().to_string();
+        assert!(e.contains("seed"), "{e}");
+    }
+
+    #[test]
+    fn invalid_values_name_the_field() {
+        type Mutation = Box<dyn Fn(&mut RunConfig)>;
+        let cases: Vec<(&str, Mutation)> = vec![
+            ("optimizer.lr", Box::new(|c| c.optimizer.lr = -1.0)),
+            ("optimizer.beta2", Box::new(|c| c.optimizer.beta2 = 1.0)),
+            ("noise.sigma", Box::new(|c| c.noise.sigma = f64::NAN)),
+            ("loss.alpha", Box::new(|c| c.loss.alpha = f64::INFINITY)),
+            ("threads", Box::new(|c| c.threads = 0)),
+            (
+                "truncation.rank",
+                Box::new(|c| c.truncation = TruncationConfig::Rank(0)),
+            ),
+            ("latent_dim", Box::new(|c| c.model.latent_dim = 0)),
+        ];
+        for (field, mutate) in cases {
+            let mut c = RunConfig::default();
+            mutate(&mut c);
+            let e = c.check().unwrap_err().to_string();
+            assert!(e.contains(field), "{field}: {e}");
+        }
+    }
+}

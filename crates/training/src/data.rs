@@ -1,0 +1,152 @@
+//! Training data: delay-embedded trajectories stacked as rows, and the per-epoch noise.
+
+use candle_core::{Device, Tensor};
+use faer::{Mat, MatRef};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+use crate::{Error, Result};
+
+/// Delay-embedded training trajectories (each `n_d x N_i`, columns = delay states, oldest first).
+#[derive(Debug, Clone)]
+pub struct TrainingData {
+    names: Vec<String>,
+    lengths: Vec<usize>,
+    nd: usize,
+    /// All states as rows, trajectory by trajectory, row-major (`sum N_i x n_d`).
+    rows: Vec<f64>,
+}
+
+impl TrainingData {
+    /// From already embedded trajectories.
+    ///
+    /// # Errors
+    /// [`Error::Data`] if there are none, the row counts differ, a trajectory has fewer than 2
+    /// states, or an entry is not finite.
+    pub fn from_delay_mats(trajs: &[(String, MatRef<'_, f64>)]) -> Result<Self> {
+        let Some((_, first)) = trajs.first() else {
+            return Err(Error::Data {
+                what: "no training trajectories".into(),
+            });
+        };
+        let nd = first.nrows();
+        let mut rows = Vec::new();
+        let mut lengths = Vec::new();
+        for (name, x) in trajs {
+            if x.nrows() != nd {
+                return Err(Error::Data {
+                    what: format!("{name} has {} rows, the first trajectory {nd}", x.nrows()),
+                });
+            }
+            if x.ncols() < 2 {
+                return Err(Error::Data {
+                    what: format!("{name} has {} delay states, need >= 2", x.ncols()),
+                });
+            }
+            for j in 0..x.ncols() {
+                for i in 0..nd {
+                    let v = x[(i, j)];
+                    if !v.is_finite() {
+                        return Err(Error::Data {
+                            what: format!("{name} has a non-finite entry at ({i}, {j})"),
+                        });
+                    }
+                    rows.push(v);
+                }
+            }
+            lengths.push(x.ncols());
+        }
+        Ok(Self {
+            names: trajs.iter().map(|(n, _)| n.clone()).collect(),
+            lengths,
+            nd,
+            rows,
+        })
+    }
+
+    /// Embeds measurement-space trajectories (`n x T`) with `delays` delay coordinates.
+    ///
+    /// # Errors
+    /// Embedding errors, then as [`TrainingData::from_delay_mats`].
+    pub fn from_trajectories(trajs: &[(String, MatRef<'_, f64>)], delays: usize) -> Result<Self> {
+        let embedded: Vec<(String, Mat<f64>)> = trajs
+            .iter()
+            .map(|(n, x)| Ok((n.clone(), delay_coordinates::embed(*x, delays)?)))
+            .collect::<Result<_>>()?;
+        let views: Vec<(String, MatRef<'_, f64>)> = embedded
+            .iter()
+            .map(|(n, m)| (n.clone(), m.as_ref()))
+            .collect();
+        Self::from_delay_mats(&views)
+    }
+
+    /// The protocol's training letters (`letter.train`), embedded with the protocol's delays.
+    ///
+    /// # Errors
+    /// As [`TrainingData::from_trajectories`]; [`Error::Data`] if no letter is a training letter.
+    pub fn from_letters(letters: &[protocol::Letter], delays: usize) -> Result<Self> {
+        let trajs: Vec<(String, MatRef<'_, f64>)> = letters
+            .iter()
+            .filter(|l| l.train)
+            .map(|l| (l.name.clone(), l.traj.as_ref()))
+            .collect();
+        Self::from_trajectories(&trajs, delays)
+    }
+
+    /// Trajectory names, in order.
+    pub fn names(&self) -> &[String] {
+        &self.names
+    }
+
+    /// Delay states per trajectory.
+    pub fn lengths(&self) -> &[usize] {
+        &self.lengths
+    }
+
+    /// n_d, the delay-state dimension.
+    pub fn state_dim(&self) -> usize {
+        self.nd
+    }
+
+    /// Total number of delay states.
+    pub fn total_states(&self) -> usize {
+        self.lengths.iter().sum()
+    }
+
+    /// The clean states as a `sum N_i x n_d` tensor.
+    pub fn clean(&self, device: &Device) -> Result<Tensor> {
+        Ok(Tensor::from_vec(
+            self.rows.clone(),
+            (self.total_states(), self.nd),
+            device,
+        )?)
+    }
+
+    /// The states plus this epoch's noise: `N(0, sigma^2)` on every component, drawn from
+    /// `ChaCha8Rng::seed_from_u64(seed)` on stream `1 + epoch` (stream 0 is the weight
+    /// initialisation), row by row. Depends only on `(seed, epoch)`, so a resumed run redraws the
+    /// same noise. `sigma = 0` returns the clean states.
+    pub fn noisy(&self, sigma: f64, seed: u64, epoch: usize, device: &Device) -> Result<Tensor> {
+        if sigma == 0.0 {
+            return self.clean(device);
+        }
+        let mut rng = noise_rng(seed, 1 + epoch as u64);
+        let v: Vec<f64> = self
+            .rows
+            .iter()
+            .map(|&x| {
+                let z: f64 = StandardNormal.sample(&mut rng);
+                x + sigma * z
+            })
+            .collect();
+        Ok(Tensor::from_vec(v, (self.total_states(), self.nd), device)?)
+    }
+}
+
+/// `ChaCha8Rng::seed_from_u64(seed)` switched to `stream`.
+pub fn noise_rng(seed: u64, stream: u64) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(stream);
+    rng
+}

@@ -1,0 +1,84 @@
+//! aDMD training (Han & Henshaw): the loss with a differentiable eDMD inside, a full-batch Adam
+//! trainer with noise augmentation, validated TOML run configurations, exact checkpoint/resume, and
+//! the evaluation of any letter with the frozen encoder.
+//!
+//! # Maths
+//! For a delay-embedded trajectory `X^(d) = [x_1 .. x_N]` (`n_d x N`): codes `Y = Phi(X^(d))`,
+//! `K = Y2 pinv(Y1)` (shifted codes; `koopman_autodiff::koopman_fit_shifted`, exact backward),
+//! `z_m = K^m Phi(x_1)` (`koopman_autodiff::rollout`), and
+//! `L = L_lin + alpha L_pred + L_recon + beta ||W||^2` with
+//! `L_lin = sum_m mse(z_m, Phi(x_{m+1}))`, `L_pred = sum_m mse(Psi(z_m), x_{m+1})`,
+//! `L_recon = sum_i mse(Psi(Phi(x_i)), x_i)`, `m = 1..N-1`, `mse` = mean over the components,
+//! summed over the training trajectories; `||W||^2` counts weight matrices, not biases
+//! (see [`loss`]). Training adds `N(0, sigma^2)` to every component of every delay state each
+//! epoch (the paper's appendix) and takes one Adam step per epoch on the full batch.
+//!
+//! # Design
+//! - [`RunConfig`] (TOML, `deny_unknown_fields`) states every value; [`RunConfig::check`] gives a
+//!   [`ValidRunConfig`]; [`Trainer`] only accepts the latter.
+//! - Reproducibility: one seed. Weights come from `ChaCha8(seed)` stream 0, the noise of epoch `e`
+//!   from stream `1 + e`. Everything runs on one thread in a fixed order, so the same seed and
+//!   config give bit-identical weights and losses, and a resumed run equals the uninterrupted one
+//!   bit for bit ([`checkpoint`] stores weights, both Adam moments, the step and the epoch; the
+//!   noise needs no state).
+//! - Adam is implemented here ([`adam`]) because candle's `AdamW` keeps its moments private.
+//! - A NaN/Inf loss term or gradient stops training with [`Error::NonFiniteLoss`] /
+//!   [`Error::NonFiniteGradient`] (epoch and term), before the step, so the last checkpoint on disk
+//!   is the last good state.
+//! - Evaluation ([`eval`]): each letter gets its own `K` from one pseudo-inverse of its own codes
+//!   ([`fit_new_demo`]), clean or noise-augmented ([`KFit`]), with an optional eigenmode filter.
+//! - Threads: one. candle's gemm is slower on 2 threads at these sizes (call
+//!   [`prefer_single_threaded_candle`] at program start), the MLPs already run batched over all
+//!   trajectories, and splitting the loss across trajectories with rayon was not implemented (the
+//!   per-trajectory part, 7 fits and rollouts, is a small share of an epoch). The evaluation runs
+//!   letters in parallel on rayon's current pool.
+//! - Speed: the autoencoder runs each MLP as one fused op (autoencoder crate) and the loss stacks
+//!   all trajectories so each MLP is called once forward and once backward per epoch.
+//!
+//! # Example
+//! ```
+//! use training::{RunConfig, Trainer, TrainingData};
+//! # let traj = faer::Mat::from_fn(2, 30, |i, j| { let s = j as f64 / 29.0;
+//! #     if i == 0 { (1.0 - s) * (3.0 * s).cos() } else { (1.0 - s) * (3.0 * s).sin() } });
+//! let mut config = RunConfig::default();
+//! config.model.input_dim = 2 * (4 + 1); // n (d + 1) with d = 4 delays
+//! config.model.latent_dim = 6;
+//! config.epochs = 5;
+//! let config = config.check()?;
+//! let data = TrainingData::from_trajectories(&[("spiral".into(), traj.as_ref())], 4)?;
+//! let mut trainer = Trainer::new(&config, data)?;
+//! let summary = trainer.run(None, &mut |_| {})?;
+//! assert_eq!(summary.final_epoch, 5);
+//! let demo = delay_coordinates::embed(traj.as_ref(), 4)?;
+//! let fit = training::fit_new_demo(trainer.model(), demo.as_ref(), koopman_linalg::Truncation::RelTol(1e-10))?;
+//! assert_eq!(fit.fit.k.nrows(), 6);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+#![deny(missing_docs)]
+
+pub mod adam;
+pub mod checkpoint;
+mod config;
+mod data;
+mod error;
+pub mod eval;
+pub mod loss;
+mod trainer;
+
+pub use config::{
+    AdamConfig, EvalConfig, LossConfig, NoiseConfig, RunConfig, TruncationConfig, ValidRunConfig,
+    DEFAULT_EPOCHS,
+};
+pub use data::{noise_rng, TrainingData};
+pub use error::{Error, Result};
+pub use eval::{
+    evaluate_letter, evaluate_letters, fit_new_demo, fit_new_demo_with, DemoFit, EvalSettings,
+    KFit, Reconstruction,
+};
+pub use loss::{batch_loss, LossTerms};
+pub use trainer::{
+    prefer_single_threaded_candle, EpochReport, RunSummary, Trainer, CHECKPOINT_FILE, MODEL_FILE,
+};
+
+#[cfg(test)]
+mod tests;

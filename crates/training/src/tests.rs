@@ -1,0 +1,224 @@
+//! Trainer-level tests: determinism, checkpoint round trip and exact resume, NaN detection.
+
+use super::*;
+use autoencoder::{Activation, AutoencoderConfig};
+use candle_core::Tensor;
+use faer::Mat;
+
+/// Two small planar curves (spiral-like, ending near the origin like LASA letters).
+fn tiny_data(delays: usize) -> TrainingData {
+    let curve = |w: f64| {
+        Mat::from_fn(2, 24, |i, j| {
+            let s = j as f64 / 23.0;
+            let r = 1.0 - s;
+            if i == 0 {
+                r * (w * s).cos()
+            } else {
+                r * (w * s).sin()
+            }
+        })
+    };
+    let (a, b) = (curve(3.0), curve(-2.0));
+    TrainingData::from_trajectories(
+        &[("a".into(), a.as_ref()), ("b".into(), b.as_ref())],
+        delays,
+    )
+    .expect("data")
+}
+
+fn tiny_config(epochs: usize) -> ValidRunConfig {
+    let mut c = RunConfig {
+        model: AutoencoderConfig {
+            input_dim: 2 * 4,
+            latent_dim: 5,
+            hidden: vec![8, 8],
+            activation: Activation::Elu { alpha: 1.0 },
+        },
+        epochs,
+        ..Default::default()
+    };
+    c.checkpoint_every = 3;
+    c.optimizer.lr = 5e-3;
+    c.check().expect("valid")
+}
+
+fn weights(t: &Trainer) -> Vec<Vec<f64>> {
+    t.model()
+        .params()
+        .iter()
+        .map(|p| p.var.as_tensor().flatten_all().unwrap().to_vec1().unwrap())
+        .collect()
+}
+
+#[test]
+fn same_seed_same_bits_and_loss_decreases() -> Result<()> {
+    let cfg = tiny_config(30);
+    let mut a = Trainer::new(&cfg, tiny_data(3))?;
+    let mut b = Trainer::new(&cfg, tiny_data(3))?;
+    let mut la = Vec::new();
+    let mut lb = Vec::new();
+    a.run(None, &mut |r| la.push(r.terms))?;
+    b.run(None, &mut |r| lb.push(r.terms))?;
+    assert_eq!(la, lb);
+    assert_eq!(weights(&a), weights(&b));
+    assert!(la[29].total < la[0].total, "{:?} -> {:?}", la[0], la[29]);
+    // A different seed gives different weights.
+    let mut other = tiny_config(30).get().clone();
+    other.seed = 2;
+    let mut c = Trainer::new(&other.check()?, tiny_data(3))?;
+    c.run(None, &mut |_| {})?;
+    assert_ne!(weights(&a), weights(&c));
+    Ok(())
+}
+
+#[test]
+fn resume_equals_uninterrupted_run_bit_for_bit() -> Result<()> {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let full_cfg = tiny_config(10);
+    let mut full = Trainer::new(&full_cfg, tiny_data(3))?;
+    let mut full_losses = Vec::new();
+    full.run(None, &mut |r| full_losses.push(r.terms))?;
+
+    // Stop after 6 epochs (checkpoint written at 3 and at the end = 6), then resume to 10.
+    let mut half_cfg = full_cfg.get().clone();
+    half_cfg.epochs = 6;
+    let mut first = Trainer::new(&half_cfg.check()?, tiny_data(3))?;
+    let mut losses = Vec::new();
+    first.run(Some(dir.path()), &mut |r| losses.push(r.terms))?;
+    let path = dir.path().join(CHECKPOINT_FILE);
+    assert!(path.exists() && dir.path().join(MODEL_FILE).exists());
+    assert!(!dir.path().join("checkpoint.safetensors.tmp").exists());
+
+    let mut resumed = Trainer::resume(&full_cfg, tiny_data(3), &path)?;
+    assert_eq!(resumed.epoch(), 6);
+    assert_eq!(resumed.adam(), first.adam());
+    assert_eq!(weights(&resumed), weights(&first));
+    resumed.run(None, &mut |r| losses.push(r.terms))?;
+    assert_eq!(losses, full_losses);
+    assert_eq!(weights(&resumed), weights(&full));
+    assert_eq!(resumed.adam(), full.adam());
+    Ok(())
+}
+
+#[test]
+fn resume_rejects_a_different_run() -> Result<()> {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let cfg = tiny_config(2);
+    Trainer::new(&cfg, tiny_data(3))?.run(Some(dir.path()), &mut |_| {})?;
+    let mut other = cfg.get().clone();
+    other.loss.alpha = 1.0;
+    let e = Trainer::resume(
+        &other.check()?,
+        tiny_data(3),
+        &dir.path().join(CHECKPOINT_FILE),
+    )
+    .unwrap_err();
+    assert!(matches!(e, Error::ResumeMismatch { .. }), "{e}");
+    assert!(e.to_string().contains("loss"), "{e}");
+    Ok(())
+}
+
+#[test]
+fn nan_weight_stops_with_epoch_and_term_and_keeps_the_checkpoint() -> Result<()> {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let cfg = tiny_config(3);
+    let mut t = Trainer::new(&cfg, tiny_data(3))?;
+    t.run(Some(dir.path()), &mut |_| {})?;
+    let path = dir.path().join(CHECKPOINT_FILE);
+    let before = std::fs::read(&path).expect("checkpoint");
+    let mut more = cfg.get().clone();
+    more.epochs = 6;
+    let mut t = Trainer::resume(&more.check()?, tiny_data(3), &path)?;
+    // Poison the decoder's output bias: L_lin stays finite, L_pred is the first non-finite term.
+    let p = t.model().params().last().expect("params").var.clone();
+    p.set(&Tensor::full(f64::NAN, p.dims(), p.device())?)?;
+    match t.run(Some(dir.path()), &mut |_| {}) {
+        Err(Error::NonFiniteLoss { epoch, term, .. }) => {
+            assert_eq!((epoch, term), (4, "L_pred"));
+        }
+        r => panic!("expected NonFiniteLoss, got {r:?}"),
+    }
+    assert_eq!(t.epoch(), 3);
+    assert_eq!(std::fs::read(&path).expect("checkpoint"), before);
+    Ok(())
+}
+
+#[test]
+fn data_dimension_must_match_the_model() {
+    let cfg = tiny_config(1);
+    let e = Trainer::new(&cfg, tiny_data(5)).unwrap_err();
+    assert!(e.to_string().contains("input_dim"), "{e}");
+}
+
+#[test]
+fn noise_depends_only_on_seed_and_epoch() -> Result<()> {
+    let d = tiny_data(3);
+    let dev = candle_core::Device::Cpu;
+    let v = |seed, epoch| -> Vec<f64> {
+        d.noisy(0.05, seed, epoch, &dev)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1()
+            .unwrap()
+    };
+    assert_eq!(v(1, 4), v(1, 4));
+    assert_ne!(v(1, 4), v(1, 5));
+    assert_ne!(v(1, 4), v(2, 4));
+    let clean: Vec<f64> = d.clean(&dev)?.flatten_all()?.to_vec1()?;
+    let diff: Vec<f64> = v(1, 4).iter().zip(&clean).map(|(a, b)| a - b).collect();
+    let sd = (diff.iter().map(|x| x * x).sum::<f64>() / diff.len() as f64).sqrt();
+    // 2 x 21 states x 8 components = 336 draws: the sample sd is within ~10% of 0.05.
+    assert!((sd - 0.05).abs() < 0.01, "sd {sd}");
+    Ok(())
+}
+
+#[test]
+fn fit_new_demo_recovers_an_exactly_linear_latent_system() -> Result<()> {
+    // Encoder with no hidden layer and identity-like weights: codes are the delay states, so K
+    // fitted from a linear system's delay states reproduces it.
+    let cfg = AutoencoderConfig {
+        input_dim: 2,
+        latent_dim: 2,
+        hidden: vec![],
+        activation: Activation::Tanh,
+    }
+    .check()?;
+    let model = autoencoder::Autoencoder::new(&cfg, 0)?;
+    let eye = Tensor::from_vec(vec![1.0f64, 0.0, 0.0, 1.0], (2, 2), model.device())?;
+    model.params()[0].var.set(&eye)?;
+    let (c, s) = (0.3f64.cos() * 0.95, 0.3f64.sin() * 0.95);
+    let mut x = Mat::<f64>::zeros(2, 12);
+    x[(0, 0)] = 1.0;
+    for j in 1..12 {
+        x[(0, j)] = c * x[(0, j - 1)] - s * x[(1, j - 1)];
+        x[(1, j)] = s * x[(0, j - 1)] + c * x[(1, j - 1)];
+    }
+    let fit = fit_new_demo(
+        &model,
+        x.as_ref(),
+        koopman_linalg::Truncation::RelTol(1e-10),
+    )?;
+    let want = [[c, -s], [s, c]];
+    for (i, row) in want.iter().enumerate() {
+        for (j, &w) in row.iter().enumerate() {
+            assert!((fit.fit.k[(i, j)] - w).abs() < 1e-12);
+        }
+    }
+    // Noisy-codes setting: more columns, still close (noise 1e-3).
+    let ev = EvalConfig {
+        noisy_fit_draws: 4,
+        noisy_fit_sigma: 1e-3,
+        ..EvalConfig::default()
+    };
+    let noisy = fit_new_demo_with(
+        &model,
+        x.as_ref(),
+        KFit::NoisyCodes,
+        koopman_linalg::Truncation::RelTol(1e-10),
+        &ev,
+        9,
+    )?;
+    assert!((noisy.fit.k[(0, 0)] - c).abs() < 1e-2);
+    Ok(())
+}

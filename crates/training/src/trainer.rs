@@ -1,0 +1,269 @@
+//! The training loop: full-batch Adam, one step per epoch, noise redrawn each epoch, checkpoints.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use autoencoder::Autoencoder;
+use candle_core::Tensor;
+
+use crate::adam::Adam;
+use crate::config::ValidRunConfig;
+use crate::data::TrainingData;
+use crate::loss::{batch_loss, LossTerms};
+use crate::{Error, Result};
+
+/// File name of the rolling checkpoint inside the output directory.
+pub const CHECKPOINT_FILE: &str = "checkpoint.safetensors";
+/// File name of the final model (weights + config) inside the output directory.
+pub const MODEL_FILE: &str = "model.safetensors";
+
+/// What one epoch produced.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpochReport {
+    /// 1-based epoch just completed.
+    pub epoch: usize,
+    /// The loss terms of this epoch's (noisy) batch, before the step.
+    pub terms: LossTerms<f64>,
+}
+
+/// Sets `RAYON_NUM_THREADS=1` unless the variable is already set.
+///
+/// candle's CPU matmul (gemm) splits work over `RAYON_NUM_THREADS` threads (default: all cores) and
+/// at these sizes 2 threads are slower than 1 (a 20 x 20 product: 0.8 us vs 16 us, see the
+/// workspace's dependency notes). Call it at program start, before any rayon pool exists; this
+/// crate's own parallelism uses a dedicated pool of `threads` threads.
+pub fn prefer_single_threaded_candle() {
+    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        std::env::set_var("RAYON_NUM_THREADS", "1");
+    }
+}
+
+/// A training run in progress.
+pub struct Trainer {
+    config: ValidRunConfig,
+    model: Autoencoder,
+    adam: Adam,
+    data: TrainingData,
+    epoch: usize,
+    last: Option<LossTerms<f64>>,
+}
+
+impl std::fmt::Debug for Trainer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Trainer")
+            .field("epoch", &self.epoch)
+            .field("config", self.config.get())
+            .finish()
+    }
+}
+
+impl Trainer {
+    /// A fresh run: weights from `config.seed`, zero Adam moments, epoch 0.
+    ///
+    /// # Errors
+    /// [`Error::Data`] if the data's state dimension is not the model's `input_dim`.
+    pub fn new(config: &ValidRunConfig, data: TrainingData) -> Result<Self> {
+        check_data(config, &data)?;
+        let model = Autoencoder::new(config.model(), config.seed)?;
+        let adam = Adam::new(config.optimizer, model.params());
+        Ok(Self {
+            config: config.clone(),
+            model,
+            adam,
+            data,
+            epoch: 0,
+            last: None,
+        })
+    }
+
+    /// Continues the run saved in `checkpoint` (see [`crate::checkpoint`]). The checkpoint's run
+    /// configuration must equal `config` except for `epochs`, `checkpoint_every`, `threads` and
+    /// `eval`, which may change.
+    ///
+    /// # Errors
+    /// [`Error::ResumeMismatch`], [`Error::BadCheckpoint`], I/O and format errors.
+    pub fn resume(config: &ValidRunConfig, data: TrainingData, checkpoint: &Path) -> Result<Self> {
+        check_data(config, &data)?;
+        let ck = crate::checkpoint::read(checkpoint)?;
+        crate::checkpoint::check_compatible(&ck.config, config.get(), checkpoint)?;
+        Ok(Self {
+            config: config.clone(),
+            model: ck.model,
+            adam: ck.adam,
+            data,
+            epoch: ck.epoch,
+            last: ck.last,
+        })
+    }
+
+    /// Epochs completed.
+    pub fn epoch(&self) -> usize {
+        self.epoch
+    }
+
+    /// The model being trained.
+    pub fn model(&self) -> &Autoencoder {
+        &self.model
+    }
+
+    /// The optimiser state.
+    pub fn adam(&self) -> &Adam {
+        &self.adam
+    }
+
+    /// The run configuration.
+    pub fn config(&self) -> &ValidRunConfig {
+        &self.config
+    }
+
+    /// The training data.
+    pub fn data(&self) -> &TrainingData {
+        &self.data
+    }
+
+    /// The loss terms of the last completed epoch.
+    pub fn last_terms(&self) -> Option<LossTerms<f64>> {
+        self.last
+    }
+
+    /// The loss on the clean (noise-free) training data with the current weights.
+    pub fn clean_loss(&self) -> Result<LossTerms<f64>> {
+        let x = self.data.clean(self.model.device())?;
+        self.loss_on(&x)?.values()
+    }
+
+    fn loss_on(&self, x: &Tensor) -> Result<LossTerms<Tensor>> {
+        batch_loss(
+            &self.model,
+            x,
+            self.data.lengths(),
+            self.config.loss,
+            self.config.truncation,
+        )
+    }
+
+    /// One epoch: draw the noise, compute the loss, check it, back-propagate, check the gradient,
+    /// take one Adam step.
+    ///
+    /// # Errors
+    /// [`Error::NonFiniteLoss`] / [`Error::NonFiniteGradient`] naming the epoch and the term or
+    /// parameter; the weights and optimiser are then unchanged.
+    pub fn step(&mut self) -> Result<EpochReport> {
+        let epoch = self.epoch + 1;
+        let cfg = &self.config;
+        let x = self
+            .data
+            .noisy(cfg.noise.sigma, cfg.seed, epoch, self.model.device())?;
+        let loss = self.loss_on(&x).map_err(|e| match e {
+            // A non-finite code matrix makes the fit fail inside the loss; name the term.
+            Error::Candle(c) if c.to_string().to_lowercase().contains("finite") => {
+                Error::NonFiniteLoss {
+                    epoch,
+                    term: "L_lin (K fit)",
+                    value: f64::NAN,
+                }
+            }
+            e => e,
+        })?;
+        let terms = loss.values()?;
+        if let Some((term, value)) = terms.first_non_finite() {
+            return Err(Error::NonFiniteLoss { epoch, term, value });
+        }
+        let grads = loss.total.backward()?;
+        self.adam.step(self.model.params(), &grads, epoch)?;
+        self.epoch = epoch;
+        self.last = Some(terms);
+        Ok(EpochReport { epoch, terms })
+    }
+
+    /// Trains up to `config.epochs`, calling `observer` after every epoch; with `out_dir`, writes
+    /// [`CHECKPOINT_FILE`] every `checkpoint_every` epochs and at the end, and [`MODEL_FILE`] at the
+    /// end. On a non-finite loss or gradient the error is returned and the files on disk stay at the
+    /// last good checkpoint.
+    ///
+    /// # Errors
+    /// As [`Trainer::step`]; I/O errors writing checkpoints.
+    pub fn run(
+        &mut self,
+        out_dir: Option<&Path>,
+        observer: &mut dyn FnMut(&EpochReport),
+    ) -> Result<RunSummary> {
+        if let Some(dir) = out_dir {
+            std::fs::create_dir_all(dir).map_err(|source| Error::Io {
+                path: dir.to_path_buf(),
+                source,
+            })?;
+        }
+        let started = Instant::now();
+        let first = self.epoch;
+        let every = self.config.checkpoint_every;
+        while self.epoch < self.config.epochs {
+            let report = self.step()?;
+            observer(&report);
+            if let Some(dir) = out_dir {
+                if every > 0 && report.epoch % every == 0 && report.epoch < self.config.epochs {
+                    self.save_checkpoint(&dir.join(CHECKPOINT_FILE))?;
+                }
+            }
+        }
+        let mut checkpoint = None;
+        if let Some(dir) = out_dir {
+            let path = dir.join(CHECKPOINT_FILE);
+            self.save_checkpoint(&path)?;
+            self.model.save(dir.join(MODEL_FILE))?;
+            checkpoint = Some(path);
+        }
+        Ok(RunSummary {
+            epochs_run: self.epoch - first,
+            final_epoch: self.epoch,
+            seconds: started.elapsed().as_secs_f64(),
+            last: self.last,
+            checkpoint,
+        })
+    }
+
+    /// Writes a checkpoint (weights, Adam state, epoch, configuration) atomically.
+    ///
+    /// # Errors
+    /// I/O or serialisation errors.
+    pub fn save_checkpoint(&self, path: &Path) -> Result<()> {
+        crate::checkpoint::write(
+            path,
+            &crate::checkpoint::CheckpointRef {
+                config: self.config.get(),
+                model: &self.model,
+                adam: &self.adam,
+                epoch: self.epoch,
+                last: self.last,
+            },
+        )
+    }
+}
+
+fn check_data(config: &ValidRunConfig, data: &TrainingData) -> Result<()> {
+    if data.state_dim() != config.model.input_dim {
+        return Err(Error::Data {
+            what: format!(
+                "delay states have dimension {}, model.input_dim is {}",
+                data.state_dim(),
+                config.model.input_dim
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// The outcome of [`Trainer::run`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSummary {
+    /// Epochs run in this call.
+    pub epochs_run: usize,
+    /// Epoch count reached.
+    pub final_epoch: usize,
+    /// Wall time of this call.
+    pub seconds: f64,
+    /// Loss terms of the last epoch.
+    pub last: Option<LossTerms<f64>>,
+    /// Path of the final checkpoint, if written.
+    pub checkpoint: Option<PathBuf>,
+}
