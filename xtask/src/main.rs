@@ -14,12 +14,15 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 
-mod pedmd_table;
-mod train;
+use xtask::{pedmd_table, reproduce, train};
 
 /// kdmp's task runner.
 #[derive(Parser)]
-#[command(name = "cargo xtask", about = "kdmp's task runner", arg_required_else_help = true)]
+#[command(
+    name = "cargo xtask",
+    about = "kdmp's task runner",
+    arg_required_else_help = true
+)]
 struct Cli {
     #[command(subcommand)]
     task: Task,
@@ -41,6 +44,14 @@ enum Task {
     },
     /// Train aDMD on the protocol's training letters and report its errors.
     Train(train::TrainArgs),
+    /// The main job: the paper's Table 1 and Table 2 beside its own numbers, plots and an MCAP log.
+    ReproduceTable(reproduce::ReproduceArgs),
+    /// Check a reproduce-table output directory: every output present, and aDMD below pEDMD n=3
+    /// on the training letters (CI's comparison).
+    CheckResults {
+        /// The run directory (default: target/reproduce-table-quick).
+        dir: Option<PathBuf>,
+    },
 }
 
 fn main() -> anyhow::Result<()> {
@@ -49,6 +60,12 @@ fn main() -> anyhow::Result<()> {
         Task::FetchData { dir } => fetch_data(dir),
         Task::PedmdTable { out } => pedmd_table::run(out),
         Task::Train(args) => train::run(args),
+        Task::ReproduceTable(args) => reproduce::run(args),
+        Task::CheckResults { dir } => {
+            reproduce::check_results(&dir.unwrap_or_else(|| {
+                reproduce::workspace_root().join("target/reproduce-table-quick")
+            }))
+        }
     }
 }
 
@@ -59,7 +76,9 @@ fn fetch_data(dir: Option<PathBuf>) -> anyhow::Result<()> {
         None => lasa::Lasa::open_default(),
     }
     .context("could not fetch the LASA dataset")?;
-    let shapes = lasa.single_stroke().context("could not read the LASA files")?;
+    let shapes = lasa
+        .single_stroke()
+        .context("could not read the LASA files")?;
     println!(
         "LASA Handwriting dataset ready in {} ({} single-stroke shapes of {} files, verified) in {:.2} s",
         lasa.dir().display(),

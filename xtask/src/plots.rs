@@ -132,13 +132,19 @@ where
         .draw()
         .map_err(err)?;
     let clip = |(x, y): (f64, f64)| (x.clamp(x_lo, x_hi), y.clamp(y_lo, y_hi));
-    let width = if letter.reconstructions.len() > 1 { 1 } else { 2 };
+    let width = if letter.reconstructions.len() > 1 {
+        1
+    } else {
+        2
+    };
     for reconstruction in &letter.reconstructions {
         for segment in finite_segments(reconstruction) {
             chart
                 .draw_series(LineSeries::new(
                     segment.into_iter().map(clip),
-                    colour.mix(if width == 1 { 0.35 } else { 1.0 }).stroke_width(width),
+                    colour
+                        .mix(if width == 1 { 0.35 } else { 1.0 })
+                        .stroke_width(width),
                 ))
                 .map_err(err)?;
         }
@@ -172,7 +178,14 @@ mod tests {
 
     #[test]
     fn splits_at_non_finite_points() {
-        let pts = [(0.0, 0.0), (1.0, 1.0), (f64::NAN, 0.0), (2.0, 2.0), (3.0, 3.0), (4.0, f64::INFINITY)];
+        let pts = [
+            (0.0, 0.0),
+            (1.0, 1.0),
+            (f64::NAN, 0.0),
+            (2.0, 2.0),
+            (3.0, 3.0),
+            (4.0, f64::INFINITY),
+        ];
         let segments = finite_segments(&pts);
         assert_eq!(segments.len(), 2);
         assert_eq!(segments[1], vec![(2.0, 2.0), (3.0, 3.0)]);

@@ -251,7 +251,10 @@ mod tests {
             .iter()
             .find(|r| r.letters == "train" && r.reconstruction == "noisy" && r.metric == "E_pred")
             .unwrap();
-        assert_eq!((noisy_train.n, noisy_train.diverged, noisy_train.paper), (0, 1, None));
+        assert_eq!(
+            (noisy_train.n, noisy_train.diverged, noisy_train.paper),
+            (0, 1, None)
+        );
         let md = table1_markdown(&rows);
         assert!(md.contains("pEDMD-3 (all)"));
         assert!(md.contains("[paper 0.1961]"));

@@ -131,11 +131,6 @@ impl RunLog {
         })
     }
 
-    /// The file this log writes.
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-
     /// Writes one JSON message on `topic` (which must be one of [`channel_specs`]).
     pub fn write(&mut self, topic: &str, message: &impl Serialize) -> anyhow::Result<()> {
         let channel_id = *self
@@ -225,14 +220,25 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("run.mcap");
         let mut log = RunLog::create(&path).unwrap();
-        log.write("/config", &json!({"git_revision": "abc", "seed": 1, "config": {}}))
-            .unwrap();
+        log.write(
+            "/config",
+            &json!({"git_revision": "abc", "seed": 1, "config": {}}),
+        )
+        .unwrap();
         for epoch in 0..3 {
             log.write("/train/loss", &json!({"epoch": epoch, "total": 1.0}))
                 .unwrap();
         }
-        log.trajectory("aDMD", "Angle", true, "original", 0, &[0.0, 1.0], &[1.0, 0.0])
-            .unwrap();
+        log.trajectory(
+            "aDMD",
+            "Angle",
+            true,
+            "original",
+            0,
+            &[0.0, 1.0],
+            &[1.0, 0.0],
+        )
+        .unwrap();
         assert!(log.write("/no/such/topic", &json!({})).is_err());
         log.finish().unwrap();
         let counts = message_counts(&path).unwrap();

@@ -155,6 +155,11 @@ pub struct Reconstruction {
     /// Single reconstruction in measurement space, `n x N` (column 0 = the true `x_1`, then
     /// `h(Psi(K^m Phi(x^(d)_1)))`), scaled units.
     pub single: Mat<f64>,
+    /// Noisy reconstructions in measurement space, `n x N` each (column 0 = the perturbed
+    /// initial condition's first `n` rows), scaled units, in the sampler's order.
+    pub noisy: Vec<Mat<f64>>,
+    /// The letter's fitted (unfiltered) Koopman matrix.
+    pub k: Mat<f64>,
     /// Eigenvalues removed or stabilised.
     pub n_filtered: usize,
     /// Spectral radius of the fitted (unfiltered) `K`.
@@ -231,6 +236,15 @@ pub fn evaluate_letter(
     for i in 0..n {
         single[(i, 0)] = x[(i, 0)];
     }
+    let mut noisy_recs: Vec<Mat<f64>> = (0..count)
+        .map(|c| {
+            Mat::from_fn(
+                n,
+                nd_states,
+                |i, j| if j == 0 { ics[(i, c + 1)] } else { 0.0 },
+            )
+        })
+        .collect();
     for s in 0..steps {
         let truth_code = fit.codes.col(s + 1);
         let truth_x: Vec<f64> = (0..n).map(|i| x[(i, s + 1)]).collect();
@@ -241,10 +255,13 @@ pub fn evaluate_letter(
             let hc: Vec<f64> = (0..n).map(|i| decoded[(i, c)]).collect();
             lin[ic].push(&zc, &tc);
             pred[ic].push(&hc, &truth_x);
-            if ic == 0 {
-                for (i, &v) in hc.iter().enumerate() {
-                    single[(i, s + 1)] = v;
-                }
+            let target = if ic == 0 {
+                &mut single
+            } else {
+                &mut noisy_recs[ic - 1]
+            };
+            for (i, &v) in hc.iter().enumerate() {
+                target[(i, s + 1)] = v;
             }
         }
     }
@@ -283,6 +300,8 @@ pub fn evaluate_letter(
         result,
         Reconstruction {
             single,
+            noisy: noisy_recs,
+            k: fit.fit.k.clone(),
             n_filtered,
             spectral_radius,
             rank: fit.fit.rank,

@@ -1,0 +1,193 @@
+//! The run configuration of `reproduce-table` (TOML): every protocol, evaluation and training value.
+//!
+//! The library crates keep their parameter types free of serialisation; this module is the
+//! serialisable counterpart at the edge (see `docs/architecture.md`). Unknown keys are rejected.
+
+use std::path::Path;
+
+use anyhow::Context;
+use koopman_linalg::{FilterPolicy, Truncation};
+use serde::{Deserialize, Serialize};
+use training::{KFit, RunConfig, TruncationConfig};
+
+/// `[protocol]`: the evaluation protocol (`docs/protocol.md`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProtocolConfig {
+    /// Shapes evaluated, in order.
+    pub shapes: Vec<String>,
+    /// 1-based demonstration used per shape.
+    pub demo: usize,
+    /// Keep every `subsample`-th sample.
+    pub subsample: usize,
+    /// Delay coordinates (aDMD).
+    pub delays: usize,
+    /// Pseudo-inverse truncation of every fitted K.
+    pub truncation: TruncationConfig,
+    /// Noisy initial conditions per letter.
+    pub noisy_ics: usize,
+    /// Standard deviation of the initial-condition noise (scaled units).
+    pub noise_sigma: f64,
+    /// Truncation of the initial-condition noise, in standard deviations.
+    pub noise_truncation_sigmas: f64,
+    /// Every `train_every`-th shape is a training letter.
+    pub train_every: usize,
+    /// Seed of the noisy initial conditions.
+    pub seed: u64,
+}
+
+impl Default for ProtocolConfig {
+    fn default() -> Self {
+        Self::from_params(&protocol::ProtocolParams::default())
+    }
+}
+
+impl ProtocolConfig {
+    fn from_params(p: &protocol::ProtocolParams) -> Self {
+        Self {
+            shapes: p.shapes.clone(),
+            demo: p.demo_index + 1,
+            subsample: p.subsample,
+            delays: p.delays,
+            truncation: TruncationConfig::from_linalg(p.truncation),
+            noisy_ics: p.noisy_ics,
+            noise_sigma: p.noise_sigma,
+            noise_truncation_sigmas: p.noise_truncation_sigmas,
+            train_every: p.train_every,
+            seed: p.seed,
+        }
+    }
+
+    /// The protocol crate's parameters (unchecked).
+    pub fn params(&self) -> anyhow::Result<protocol::ProtocolParams> {
+        anyhow::ensure!(
+            self.demo >= 1,
+            "invalid protocol.demo = 0: demonstrations are numbered from 1"
+        );
+        Ok(protocol::ProtocolParams {
+            shapes: self.shapes.clone(),
+            demo_index: self.demo - 1,
+            subsample: self.subsample,
+            delays: self.delays,
+            truncation: self.truncation.linalg(),
+            noisy_ics: self.noisy_ics,
+            noise_sigma: self.noise_sigma,
+            noise_truncation_sigmas: self.noise_truncation_sigmas,
+            train_every: self.train_every,
+            seed: self.seed,
+        })
+    }
+}
+
+/// Eigenmode filtering policy names in the config.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FilterName {
+    /// No filtering.
+    None,
+    /// Drop modes with |lambda| > 1 + tol (the paper).
+    Drop,
+    /// Project such eigenvalues onto the unit circle.
+    Stabilize,
+}
+
+/// `[evaluation]`: how every method is evaluated.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvaluationConfig {
+    /// Polynomial eDMD degrees of the baseline.
+    pub pedmd_degrees: Vec<usize>,
+    /// Eigenmode filter of the pEDMD rollouts.
+    pub pedmd_filter: FilterName,
+    /// Eigenmode filter of the aDMD rollouts.
+    pub admd_filter: FilterName,
+    /// Tolerance of the filter: modes with |lambda| > 1 + tol are filtered.
+    pub filter_tol: f64,
+    /// How each letter's aDMD K is fitted: from its clean codes or noise-augmented codes.
+    pub admd_kfit: KFit,
+    /// Noisy reconstructions drawn in the Table 2 plots per letter (all are evaluated).
+    pub plotted_noisy: usize,
+}
+
+impl Default for EvaluationConfig {
+    fn default() -> Self {
+        Self {
+            pedmd_degrees: vec![3, 4],
+            pedmd_filter: FilterName::None,
+            admd_filter: FilterName::None,
+            filter_tol: 1e-6,
+            admd_kfit: KFit::NoisyCodes,
+            plotted_noisy: 20,
+        }
+    }
+}
+
+impl EvaluationConfig {
+    /// A filter name as a koopman-linalg policy.
+    pub fn policy(&self, name: FilterName) -> FilterPolicy {
+        match name {
+            FilterName::None => FilterPolicy::None,
+            FilterName::Drop => FilterPolicy::Drop {
+                tol: self.filter_tol,
+            },
+            FilterName::Stabilize => FilterPolicy::Stabilize {
+                tol: self.filter_tol,
+            },
+        }
+    }
+}
+
+/// The whole `reproduce-table` configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct ReproduceConfig {
+    /// The evaluation protocol.
+    pub protocol: ProtocolConfig,
+    /// Evaluation choices.
+    pub evaluation: EvaluationConfig,
+    /// aDMD training (model, loss, optimiser, epochs, noise, seed, ...).
+    pub training: RunConfig,
+}
+
+/// Epochs of the `--quick` profile (same code path, reduced budget, for CI).
+pub const QUICK_EPOCHS: usize = 4000;
+
+impl ReproduceConfig {
+    /// Reads a TOML file (every key required, unknown keys rejected).
+    pub fn from_file(path: &Path) -> anyhow::Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read the config {}", path.display()))?;
+        toml::from_str(&text).with_context(|| format!("invalid config {}", path.display()))
+    }
+
+    /// The configuration as TOML.
+    pub fn to_toml(&self) -> anyhow::Result<String> {
+        Ok(toml::to_string(self)?)
+    }
+
+    /// The protocol's truncation as a koopman-linalg value.
+    pub fn truncation(&self) -> Truncation {
+        self.protocol.truncation.linalg()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_round_trips_through_toml() {
+        let config = ReproduceConfig::default();
+        let text = config.to_toml().unwrap();
+        let back: ReproduceConfig = toml::from_str(&text).unwrap();
+        assert_eq!(back, config);
+    }
+
+    #[test]
+    fn unknown_key_is_an_error_naming_it() {
+        let mut text = ReproduceConfig::default().to_toml().unwrap();
+        text = text.replace("[evaluation]\n", "[evaluation]\nfilter_tolerance = 1.0\n");
+        let err = toml::from_str::<ReproduceConfig>(&text).unwrap_err();
+        assert!(err.to_string().contains("filter_tolerance"), "{err}");
+    }
+}
