@@ -60,8 +60,8 @@ fn same_seed_gives_identical_table1_and_a_readable_mcap() {
     let results: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(a.join("results.json")).unwrap()).unwrap();
     let rows = results["table1"].as_array().unwrap();
-    // 3 methods x 3 letter groups x 2 reconstructions x 2 metrics.
-    assert_eq!(rows.len(), 36);
+    // aDMD and pEDMD-3/4: 3 letter groups x 2 reconstructions x 2 metrics; DMP: E_pred only.
+    assert_eq!(rows.len(), 3 * 12 + 6);
     for key in [
         "method",
         "letters",
@@ -80,9 +80,9 @@ fn same_seed_gives_identical_table1_and_a_readable_mcap() {
     let counts = xtask::runlog::message_counts(&a.join("run.mcap")).unwrap();
     assert_eq!(counts["/config"], 1);
     assert_eq!(counts["/train/loss"], 30);
-    // Per method and letter: original + single + 3 plotted noisy reconstructions.
-    assert_eq!(counts["/letters/trajectory"], 3 * 5 * (1 + 1 + 3));
-    // Per method and letter: eigenvalues before and after filtering.
+    // Per method (aDMD, pEDMD-3, pEDMD-4, DMP) and letter: original + single + 3 plotted noisy.
+    assert_eq!(counts["/letters/trajectory"], 4 * 5 * (1 + 1 + 3));
+    // Per Koopman method and letter: eigenvalues before and after filtering.
     assert_eq!(counts["/koopman/eigenvalues"], 3 * 5 * 2);
     assert_eq!(counts["/tables/table1"], 1);
     assert_eq!(counts["/tables/metrics"], 1);

@@ -107,6 +107,22 @@ pub struct EvaluationConfig {
     pub admd_kfit: KFit,
     /// Noisy reconstructions drawn in the Table 2 plots per letter (all are evaluated).
     pub plotted_noisy: usize,
+    /// Whether to evaluate the DMP baseline (a column of Table 1, E_pred only).
+    pub dmp: bool,
+    /// Gaussian basis functions of each DMP's forcing term.
+    pub dmp_basis: usize,
+    /// DMP forcing-term scaling: `goal_span` (Ijspeert et al.: by g - y0) or `unit`.
+    pub dmp_scaling: DmpScaling,
+}
+
+/// DMP forcing-term scaling in the config.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DmpScaling {
+    /// Scale by g - y0 per dimension (Ijspeert et al. 2013).
+    GoalSpan,
+    /// No scaling.
+    Unit,
 }
 
 impl Default for EvaluationConfig {
@@ -118,11 +134,24 @@ impl Default for EvaluationConfig {
             filter_tol: 1e-6,
             admd_kfit: KFit::NoisyCodes,
             plotted_noisy: 20,
+            dmp: true,
+            dmp_basis: dmp::DmpParams::new().n_basis,
+            dmp_scaling: DmpScaling::Unit,
         }
     }
 }
 
 impl EvaluationConfig {
+    /// The DMP baseline's parameters (unchecked).
+    pub fn dmp_params(&self) -> dmp::DmpParams {
+        dmp::DmpParams::new()
+            .n_basis(self.dmp_basis)
+            .scaling(match self.dmp_scaling {
+                DmpScaling::GoalSpan => dmp::ForcingScaling::GoalSpan,
+                DmpScaling::Unit => dmp::ForcingScaling::Unit,
+            })
+    }
+
     /// A filter name as a koopman-linalg policy.
     pub fn policy(&self, name: FilterName) -> FilterPolicy {
         match name {

@@ -108,6 +108,9 @@ struct MethodRun {
     /// Eigenvalues of each letter's K before and after filtering: (re, im) pairs.
     eigenvalues: Vec<(Vec<faer::c64>, Vec<faer::c64>)>,
     policy: FilterPolicy,
+    /// Whether E_lin applies (not for the DMP, which has no observable space; its `lin` fields
+    /// are never read).
+    has_lin: bool,
 }
 
 /// Runs the main job.
@@ -195,6 +198,7 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
 
     // 3. Data.
     let lasa = lasa::Lasa::open_default().context("the LASA dataset is not available")?;
+    phases.say(&lasa.fetch_report().to_string());
     let shapes = protocol
         .params()
         .shapes
@@ -234,6 +238,11 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
             "pEDMD n={degree} fitted and evaluated on every letter"
         ));
         runs.push(run);
+    }
+
+    if config.evaluation.dmp {
+        runs.push(dmp_run(&protocol, &letters, &config)?);
+        phases.say("DMP fitted and evaluated on every letter");
     }
 
     // 5. aDMD training.
@@ -428,6 +437,7 @@ fn pedmd_run(
         noisy,
         eigenvalues,
         policy,
+        has_lin: true,
     })
 }
 
@@ -452,6 +462,7 @@ fn admd_run(
         noisy: Vec::new(),
         eigenvalues: Vec::new(),
         policy,
+        has_lin: true,
     };
     for (result, reconstruction) in evaluated {
         run.results.push(result);
@@ -476,18 +487,90 @@ fn measured(m: &metrics::Measured) -> Option<f64> {
     }
 }
 
-fn letter_errors(results: &[LetterResult]) -> Vec<LetterErrors> {
+fn letter_errors(results: &[LetterResult], has_lin: bool) -> Vec<LetterErrors> {
     results
         .iter()
         .map(|r| LetterErrors {
             letter: r.name.clone(),
             train: r.train,
             single_pred: measured(&r.single.pred),
-            single_lin: measured(&r.single.lin),
+            single_lin: measured(&r.single.lin).filter(|_| has_lin),
             noisy_pred: measured(&r.noisy.pred),
-            noisy_lin: measured(&r.noisy.lin),
+            noisy_lin: measured(&r.noisy.lin).filter(|_| has_lin),
         })
         .collect()
+}
+
+/// The DMP baseline: one DMP per letter fitted on the letter itself (its own goal = the letter's
+/// last point, the origin), reconstructing `x_2 .. x_T` from `x_1` and from the protocol's noisy
+/// initial conditions (the same draws as pEDMD). E_lin does not apply.
+fn dmp_run(
+    protocol: &Protocol,
+    letters: &[Letter],
+    config: &ReproduceConfig,
+) -> anyhow::Result<MethodRun> {
+    let params = config.evaluation.dmp_params().check()?;
+    let mut run = MethodRun {
+        method: "DMP".to_string(),
+        results: Vec::new(),
+        single: Vec::new(),
+        noisy: Vec::new(),
+        eigenvalues: Vec::new(),
+        policy: FilterPolicy::None,
+        has_lin: false,
+    };
+    for letter in letters {
+        let x = letter.traj.as_ref();
+        let steps = x.ncols() - 1;
+        let truth = x.subcols(1, steps);
+        let dmp = dmp::Dmp::fit(x, letter.dt, &params)
+            .with_context(|| format!("DMP fit of {}", letter.name))?;
+        let x1 = col(x, 0);
+        let single_pred = dmp.reconstruct(&x1, steps);
+        let single_err = metrics::e_pred(single_pred.as_ref(), truth);
+        let ics = protocol
+            .sampler()
+            .sample(&x1, metrics::stream_for_name(&letter.name))?;
+        let mut noisy_errs = Vec::new();
+        let mut draws = Vec::new();
+        for j in 0..ics.ncols() {
+            let ic = col(ics.as_ref(), j);
+            let pred = dmp.reconstruct(&ic, steps);
+            noisy_errs.push(metrics::e_pred(pred.as_ref(), truth));
+            if j < config.evaluation.plotted_noisy {
+                draws.push(with_start(&ic, pred.as_ref()));
+            }
+        }
+        let single = with_start(&x1, single_pred.as_ref());
+        let literature = if single_err.is_diverged() {
+            None
+        } else {
+            let a = letter.scaling.invert(single.as_ref());
+            let b = letter.traj_dataset_units();
+            metrics::LiteratureMetrics::compute(a.as_ref(), b.as_ref(), letter.dt).ok()
+        };
+        let noisy_err = metrics::aggregate_mean(&noisy_errs);
+        run.results.push(LetterResult {
+            name: letter.name.clone(),
+            train: letter.train,
+            single: protocol::Errors {
+                pred: single_err,
+                lin: single_err,
+            },
+            noisy: protocol::Errors {
+                pred: noisy_err,
+                lin: noisy_err,
+            },
+            literature,
+            rank: 0,
+            observables: 0,
+            n_filtered: 0,
+        });
+        run.single.push(single);
+        run.noisy.push(draws);
+        run.eigenvalues.push((Vec::new(), Vec::new()));
+    }
+    Ok(run)
 }
 
 fn points(m: MatRef<'_, f64>) -> Vec<(f64, f64)> {
@@ -507,9 +590,9 @@ fn write_outputs(
     for run in runs {
         rows.extend(method_rows(
             &run.method,
-            &letter_errors(&run.results),
+            &letter_errors(&run.results, run.has_lin),
             &["train", "unseen", "all"],
-            true,
+            run.has_lin,
         ));
     }
     let mut md = String::from("# Table 1: errors per trajectory (kdmp protocol)\n\n");
@@ -525,7 +608,7 @@ fn write_outputs(
     let diverged: Vec<String> = runs
         .iter()
         .flat_map(|run| {
-            letter_errors(&run.results)
+            letter_errors(&run.results, run.has_lin)
                 .into_iter()
                 .filter_map(move |l| {
                     let bad: Vec<&str> = [("single", l.single_pred), ("noisy", l.noisy_pred)]
@@ -650,6 +733,9 @@ fn write_outputs(
             }
             let (before, after) = &run.eigenvalues[i];
             for (stage, values) in [("before", before), ("after", after)] {
+                if values.is_empty() {
+                    continue;
+                }
                 let abs: Vec<f64> = values.iter().map(|z| z.norm()).collect();
                 log.write(
                     "/koopman/eigenvalues",
@@ -672,7 +758,7 @@ fn write_outputs(
                 "rank": r.rank,
                 "observables": r.observables,
                 "n_filtered": r.n_filtered,
-                "errors": serde_json::to_value(&letter_errors(std::slice::from_ref(r))[0])?,
+                "errors": serde_json::to_value(&letter_errors(std::slice::from_ref(r), run.has_lin)[0])?,
                 "literature": r.literature.as_ref().map(|l| json!({
                     "dtw": l.dtw, "swept_error_area": l.swept_error_area,
                     "velocity_rmse": l.velocity_rmse, "final_point_error": l.final_point_error,

@@ -202,7 +202,8 @@ impl Dmp {
     /// (crate doc, "Generalisation"). The phase keeps decaying after `tau`, so `steps` may
     /// exceed the demo length; the rollout then settles on `goal`.
     ///
-    /// Panics if `y0` or `goal` does not have one entry per dimension.
+    /// Panics if `y0` or `goal` does not have one entry per dimension; non-finite entries
+    /// propagate into the output (no check).
     #[track_caller]
     pub fn rollout(&self, y0: &[f64], goal: &[f64], steps: usize) -> Mat<f64> {
         self.check_len("y0", y0);
@@ -365,13 +366,14 @@ impl Dmp {
                 f[d] = scale[d] * acc;
             }
         };
+        #[cfg(test)]
         let mut sample = 0usize;
         while col < steps {
-            sample += 1;
             #[cfg(test)]
-            let x_next = (-p.alpha_x * sample as f64 * self.dt / tau).exp();
-            #[cfg(not(test))]
-            let _ = sample;
+            let x_next = {
+                sample += 1;
+                (-p.alpha_x * sample as f64 * self.dt / tau).exp()
+            };
             for _ in 0..p.substeps {
                 let mut kx = [0.0; 4];
                 for stage in 0..4 {

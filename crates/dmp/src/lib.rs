@@ -1,4 +1,141 @@
 //! Discrete dynamic movement primitives (Ijspeert et al. 2013): the DMP baseline.
+//!
+//! # The model
+//!
+//! A DMP for an n-dimensional motion is, per dimension `y` (with goal `g`, start `y0`),
+//!
+//! ```text
+//! tau dz/dt = alpha_z (beta_z (g - y) - z) + f(x)      transformation system
+//! tau dy/dt = z
+//! tau dx/dt = -alpha_x x,   x(0) = 1                   canonical system (phase)
+//! f(x) = (sum_i psi_i(x) w_i / sum_i psi_i(x)) x s,    psi_i(x) = exp(-h_i (x - c_i)^2)
+//! ```
+//!
+//! with `s = g - y0` (Ijspeert et al. 2013, eqs. 2.1-2.3; see "Generalisation" for the
+//! exceptions). `alpha_z = 25`, `beta_z = alpha_z / 4` (critical damping) by default.
+//!
+//! **Time.** A demo of T samples at period `dt` spans `tau = (T - 1) dt`, and `tau` is the
+//! DMP's time constant, so the phase is `x(t) = exp(-alpha_x t / tau)`.
+//! **`alpha_x`** defaults to `ln 100`, i.e. `x(tau) = 0.01`: the forcing term has decayed to
+//! 1 % of its scale at the end of the demo, so the spring alone settles the motion, while the
+//! late basis functions are not squeezed into a tiny range of `x`. On LASA (protocol below)
+//! `alpha_x` in `{1, 2, ln 100}` gives the same error (3.0e-5, 3.0e-5, 2.9e-5) and `alpha_z / 3 = 8.3`
+//! (`x(tau) = 2.4e-4`) a slightly worse 4.7e-5.
+//!
+//! **Basis.** `n_basis` centres evenly spaced *in time*: `c_i = exp(-alpha_x i / (n - 1))`
+//! (the phase at `t_i = i tau / (n - 1)`, `i = 0..n`), widths from the spacing,
+//! `h_i = 1 / (c_{i+1} - c_i)^2` and `h_{n-1} = h_{n-2}`: each Gaussian has fallen to `e^-1`
+//! at the next centre. (`n = 1`: `c = exp(-alpha_x / 2)`, `h = 1 / (1 - exp(-alpha_x))^2`.)
+//! The normalisation is computed with the exponents shifted by their minimum, so it never
+//! becomes 0/0 far from the centres.
+//!
+//! # Fitting ([`Dmp::fit`])
+//!
+//! From ONE demo (n x T, columns = samples): start = first column, goal = last column.
+//! Velocities and accelerations by second-order finite differences: central inside
+//! (`(y_{k+1} - y_{k-1}) / 2dt`, `(y_{k+1} - 2 y_k + y_{k-1}) / dt^2`), one-sided at the
+//! ends (`(-3 y_0 + 4 y_1 - y_2) / 2dt`, `(2 y_0 - 5 y_1 + 4 y_2 - y_3) / dt^2`, mirrored at
+//! the end), hence at least [`MIN_SAMPLES`] = 4 samples. The target forcing term is
+//!
+//! ```text
+//! f_target(t_k) = tau^2 ydd_k - alpha_z (beta_z (g - y_k) - tau yd_k)
+//! ```
+//!
+//! divided by `s` and regressed on the normalised basis `phi_i(x) = x psi_i(x) / sum psi` at
+//! the analytic phases `x_k = exp(-alpha_x k / (T - 1))`. Default
+//! ([`FitMethod::LeastSquares`]): ridge least squares over all weights jointly,
+//! `min ||Phi w - f||^2 + lambda ||w||^2` with `lambda = regularisation * sigma_max(Phi)^2`
+//! (default `regularisation = 1e-8`), solved through the thin SVD of `Phi`
+//! (`w = V diag(s / (s^2 + lambda)) U^T f`). The alternative [`FitMethod::Lwr`] is the
+//! classic per-basis locally weighted regression (eq. 2.14). Least squares is the default
+//! because it fits the sum of overlapping basis functions, not each one alone: on LASA it
+//! reproduces with 50 basis functions 60x better than LWR (2.9e-5 vs 1.8e-3), and LWR needs
+//! 200 basis functions to come close (7e-5). The rollout starts with the demo's velocity,
+//! `z0 = tau yd_0`.
+//!
+//! # Integration ([`Dmp::rollout`], [`Dmp::reconstruct`])
+//!
+//! Classical RK4 on the full state `(x, y, z)`, `substeps` steps per sample period (default
+//! 4), with the forcing term evaluated **at each stage's own phase** `x`. The trap: a popular
+//! Python DMP library's RK4 evaluates the forcing term once, at the phase one step ahead, for
+//! all stages; that is a first-order error in `dt` that no number of substeps removes (in the
+//! tests it makes the reproduction error 3000x larger, with 4 or 64 substeps alike). The tests
+//! check fourth-order convergence against a 256-substep reference (error ratios 17.1, 16.5,
+//! 16.3 when halving the step). On LASA the default 4 substeps are within 1.9e-8 (max norm)
+//! of the 256-substep solution, far below the fit error.
+//!
+//! Output conventions: [`Dmp::rollout`]`(y0, goal, steps)` returns n x `steps` states at times
+//! `0, dt, ..., (steps - 1) dt`, **column 0 = `y0`**. [`Dmp::reconstruct`]`(y0, steps)` uses
+//! the demo goal and returns the states at `dt, ..., steps dt` **without** the start: for the
+//! protocol, `reconstruct(x_1, T - 1)` predicts `x_2..x_T`. Rollouts may run past `tau`; the
+//! phase keeps decaying and the DMP settles on the goal.
+//!
+//! # Generalisation
+//!
+//! For a new start `y0'` and goal `g'`, [`ForcingScaling::GoalSpan`] (default, as in
+//! Ijspeert et al. 2013) scales dimension d's forcing term by `g'_d - y0'_d` and the start
+//! velocity by `(g'_d - y0'_d) / (g_d - y0_d)`. The equations are then invariant under
+//! `y -> g' + s_d (y - g)`, so the new motion is the demo mapped affinely per dimension (tested
+//! to 1e-10). Known issue: when the demo's span `g - y0` is ~0 in some dimension (a loop
+//! returning to its start) the fitted weights, being `f / (g - y0)`, blow up, and a small
+//! change of the start flips or inflates the shape. What this crate does: a dimension whose
+//! `|g - y0|` is at most `min_goal_span` (default 1e-3) times the demo's largest excursion
+//! `max_k |y_k - y0|` in that dimension is fitted and replayed with scale 1 (shape kept in
+//! absolute units; [`Dmp::scaled_dims`] reports which). That fixes exact zeros only: 11 of
+//! the 26 LASA letters (scaled into [-1, 1]) have a span of 0.011 to 0.077 in one dimension
+//! (Sharpc: 0.011 in x), where a start perturbation of 0.05 changes that dimension's
+//! amplitude by up to several times (table below). [`ForcingScaling::Unit`] uses scale
+//! 1 everywhere: a new start or goal then only moves where the spring pulls.
+//!
+//! # Measured on LASA
+//!
+//! Protocol: demo 1 of each of the 26 single-stroke shapes, every 10th sample (T = 100), each
+//! shape scaled into [-1, 1] by the max |pos| over its 7 demos, the origin as the goal;
+//! E_pred = sum over the 99 predicted steps of the per-step MSE (mean over the 2 dims), mean
+//! over the 26 letters. Noisy: start perturbed by N(0, 0.05^2) truncated to +-0.1, 20 draws.
+//!
+//! | setting | E_pred clean | E_pred noisy |
+//! |---|---|---|
+//! | defaults (50 basis, LS, GoalSpan) | 2.9e-5 | 12.6 (Sharpc 216, Leaf_1 58) |
+//! | n_basis 10 / 25 / 100 | 5.4e-3 / 6.4e-5 / 3.1e-5 | |
+//! | `min_goal_span` 0.1 / 0.5 | 2.9e-5 | 0.21 / 0.074 |
+//! | [`ForcingScaling::Unit`] | 2.9e-5 | 0.018 |
+//! | [`FitMethod::Lwr`], 25 / 50 / 100 basis | 2.0e-2 / 1.8e-3 / 2.1e-4 | |
+//!
+//! Hence `n_basis = 50` (25 is twice as bad, 10 is 180x; more gains nothing). The
+//! regularisation is harmless up to 1e-6 (3.1e-5) and hurts from 1e-4 (2.1e-3).
+//!
+//! # References
+//!
+//! A. J. Ijspeert, J. Nakanishi, H. Hoffmann, P. Pastor, S. Schaal, "Dynamical Movement
+//! Primitives: Learning Attractor Models for Motor Behaviors", Neural Computation 25(2):
+//! 328-373, 2013. T. Flash, N. Hogan, "The coordination of arm movements", J. Neurosci. 5(7),
+//! 1985 (the minimum-jerk test demo).
+//!
+//! # Example
+//!
+//! ```
+//! use dmp::{Dmp, DmpParams};
+//! use faer::Mat;
+//!
+//! // A 2-D demo of 100 samples ending at the origin.
+//! let demo = Mat::from_fn(2, 100, |i, k| {
+//!     let s = k as f64 / 99.0;
+//!     let m = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s); // minimum jerk
+//!     (1.0 - m) * if i == 0 { -0.9 + 0.3 * (6.0 * s).sin() } else { 0.7 * (4.0 * s).cos() }
+//! });
+//! let dmp = Dmp::fit(demo.as_ref(), 0.01, &DmpParams::new().check()?)?;
+//!
+//! // Reproduce samples 2..=100 from the first one.
+//! let pred = dmp.reconstruct(dmp.start(), 99);
+//! assert!((pred[(0, 98)] - demo[(0, 99)]).abs() < 1e-3);
+//!
+//! // Generalise: new start and goal; the rollout settles on the new goal.
+//! let out = dmp.rollout(&[0.5, 0.5], &[0.2, -0.3], 300);
+//! assert_eq!(out[(0, 0)], 0.5); // column 0 is the start
+//! assert!((out[(1, 299)] + 0.3).abs() < 1e-4);
+//! Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 #![deny(missing_docs)]
 
 mod dmp;
@@ -8,3 +145,6 @@ pub mod params;
 pub use crate::dmp::{Dmp, MIN_SAMPLES};
 pub use crate::error::{Error, Result};
 pub use crate::params::{DmpParams, FitMethod, ForcingScaling, ValidDmpParams};
+
+#[cfg(test)]
+mod tests;

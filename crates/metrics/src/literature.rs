@@ -72,27 +72,199 @@ pub fn dtw_distance(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Result<f64> {
         });
     }
     let (na, nb, dim) = (a.ncols(), b.ncols(), a.nrows());
-    // Point-major copies: the O(T_a T_b) loop then reads contiguous memory.
-    let points = |m: MatRef<'_, f64>| -> Vec<f64> {
-        (0..m.ncols())
-            .flat_map(|j| (0..dim).map(move |r| m[(r, j)]))
-            .collect()
-    };
-    let (pa, pb) = (points(a), points(b));
-    let mut prev = vec![f64::INFINITY; nb + 1];
-    let mut cur = vec![f64::INFINITY; nb + 1];
-    prev[0] = 0.0;
-    for ai in pa.chunks_exact(dim) {
-        cur[0] = f64::INFINITY;
-        for (j, bj) in pb.chunks_exact(dim).enumerate() {
-            let best = prev[j].min(prev[j + 1]).min(cur[j]);
-            let c: f64 = ai.iter().zip(bj).map(|(x, y)| (x - y) * (x - y)).sum();
-            cur[j + 1] = c.sqrt() + best;
+    Ok(dtw_wavefront(a, b, na, nb, dim))
+}
+
+/// The DTW recursion of [`dtw_distance`] evaluated by anti-diagonals (wavefront) with exact
+/// pruning.
+///
+/// Wavefront: every cell of the diagonal `i + j = d` depends only on diagonals `d-1` and `d-2`,
+/// so the inner loop has no loop-carried dependency and vectorises (the row-by-row recursion is
+/// latency-bound on `cur[j] -> cur[j+1]`). Each computed cell performs exactly the same
+/// floating-point operations as the row-by-row recursion (same cost `sqrt(sum_r (a_ri - b_rj)^2)`
+/// summed over `r` in order, the exact `min` of the same predecessors, one addition).
+///
+/// Pruning (exact, in the spirit of PrunedDTW, D. F. Silva and G. E. Batista, SDM 2016): `ub` is
+/// the cost of one admissible path (diagonal, then straight), accumulated in floating point with
+/// the same operations as the recursion, so `D(T_a, T_b) <= ub` (rounding is monotone). Costs are
+/// `>= 0`, so `D` never decreases along a path: a cell with `D > ub` cannot lie on a path whose
+/// cost is `<= ub`, and a cell whose predecessors all have `D > ub` has `D > ub` itself. Each
+/// diagonal is therefore computed only over the index range reachable from the previous
+/// diagonals' cells with `D <= ub` ("active"); cells outside it read as `+inf`. Every cell with
+/// `D <= ub` sees its true minimising predecessor, so it - and the result - is bit-identical to
+/// the full recursion. The results stay exact for any input; only the speed-up depends on how
+/// close the trajectories are.
+fn dtw_wavefront(a: MatRef<'_, f64>, b: MatRef<'_, f64>, na: usize, nb: usize, dim: usize) -> f64 {
+    // Dimension-major copies: `ac[r * na + i] = a[r, i]`, `br[r * nb + m] = b[r, nb - 1 - m]`
+    // (b reversed, so that on a diagonal `j = d - i` runs contiguously as `i` grows).
+    let mut ac = vec![0.0; dim * na];
+    let mut br = vec![0.0; dim * nb];
+    for r in 0..dim {
+        for i in 0..na {
+            ac[r * na + i] = a[(r, i)];
         }
-        std::mem::swap(&mut prev, &mut cur);
+        for m in 0..nb {
+            br[r * nb + m] = b[(r, nb - 1 - m)];
+        }
     }
-    debug_assert_eq!(pa.len(), na * dim);
-    Ok(prev[nb])
+    wavefront_dispatch(&ac, &br, na, nb, dim)
+}
+
+fn wavefront_dispatch(ac: &[f64], br: &[f64], na: usize, nb: usize, dim: usize) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above), the only requirement of a
+            // `#[target_feature(enable = "avx2")]` function; its body is safe Rust.
+            return unsafe { wavefront_avx2(ac, br, na, nb, dim) };
+        }
+    }
+    wavefront_portable(ac, br, na, nb, dim)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn wavefront_avx2(ac: &[f64], br: &[f64], na: usize, nb: usize, dim: usize) -> f64 {
+    wavefront_portable(ac, br, na, nb, dim)
+}
+
+/// Exact minimum of two non-NaN values (the DTW inputs are finite, so no NaN can arise: sums of
+/// finite values and `+inf` are never NaN); written as a compare-select so it vectorises.
+#[inline(always)]
+fn min2(x: f64, y: f64) -> f64 {
+    if y < x {
+        y
+    } else {
+        x
+    }
+}
+
+/// Point cost `c(i, j)` with the same operations as the wavefront (`j` via the reversed `br`).
+#[inline(always)]
+fn point_cost(ac: &[f64], br: &[f64], na: usize, nb: usize, dim: usize, i: usize, j: usize) -> f64 {
+    let m = nb - 1 - j;
+    let mut s = 0.0;
+    for r in 0..dim {
+        let d = ac[r * na + i] - br[r * nb + m];
+        if r == 0 {
+            s = d * d;
+        } else {
+            s += d * d;
+        }
+    }
+    s.sqrt()
+}
+
+/// An inclusive index range on a diagonal, `None` if empty.
+type IndexRange = Option<(usize, usize)>;
+
+/// One diagonal's buffer: values by slot `i + 1` (slot 0 = the virtual row `i = -1`), and the
+/// computed `i` range. Invariant: every slot outside the computed range holds `+inf`.
+struct DiagBuf {
+    v: Vec<f64>,
+    computed: IndexRange,
+}
+
+#[inline(always)]
+fn wavefront_portable(ac: &[f64], br: &[f64], na: usize, nb: usize, dim: usize) -> f64 {
+    // Upper bound: the diagonal-then-straight path, accumulated like the recursion.
+    let (mut i, mut j) = (0, 0);
+    let mut ub = point_cost(ac, br, na, nb, dim, 0, 0) + 0.0;
+    while i + 1 < na || j + 1 < nb {
+        i = (i + 1).min(na - 1);
+        j = (j + 1).min(nb - 1);
+        // `ub + c` equals the recursion's `c + best` exactly (IEEE addition is commutative).
+        ub += point_cost(ac, br, na, nb, dim, i, j);
+    }
+    let new_buf = || DiagBuf {
+        v: vec![f64::INFINITY; na + 1],
+        computed: None,
+    };
+    let (mut d2, mut d1, mut d0) = (new_buf(), new_buf(), new_buf());
+    // Active (D <= ub) index ranges of diagonals d-1 and d-2.
+    let (mut act1, mut act2): (IndexRange, IndexRange) = (None, None);
+    let mut sq = vec![0.0; na];
+    for d in 0..na + nb - 1 {
+        // Cells (i, d - i) with 0 <= i < na, 0 <= d - i < nb.
+        let lo = d.saturating_sub(nb - 1);
+        let hi = d.min(na - 1);
+        // Restore the invariant of the buffer being reused (it held diagonal d-3).
+        if let Some((s, e)) = d0.computed.take() {
+            d0.v[s + 1..e + 2].fill(f64::INFINITY);
+        }
+        // Candidates: cells with an active predecessor (i-1 or i on d-1, i-1 on d-2).
+        let range = if d == 0 {
+            Some((0, 0))
+        } else {
+            let mut cand: IndexRange = None;
+            let mut widen = |s: usize, e: usize| {
+                cand = Some(match cand {
+                    None => (s, e),
+                    Some((a, b)) => (a.min(s), b.max(e)),
+                });
+            };
+            if let Some((p, q)) = act1 {
+                widen(p, q + 1);
+            }
+            if let Some((r, t)) = act2 {
+                widen(r + 1, t + 1);
+            }
+            cand.map(|(s, e)| (s.max(lo), e.min(hi)))
+                .filter(|&(s, e)| s <= e)
+        };
+        let mut act0 = None;
+        if let Some((s, e)) = range {
+            let len = e + 1 - s;
+            // Squared distances, summed over the dimensions in order (as the row recursion).
+            // j = d - i  <->  reversed index m = nb - 1 - d + i, contiguous in i.
+            let m0 = nb - 1 + s - d;
+            let sqd = &mut sq[..len];
+            for r in 0..dim {
+                let ai = &ac[r * na + s..r * na + s + len];
+                let bj = &br[r * nb + m0..r * nb + m0 + len];
+                if r == 0 {
+                    for ((o, &x), &y) in sqd.iter_mut().zip(ai).zip(bj) {
+                        *o = (x - y) * (x - y);
+                    }
+                } else {
+                    for ((o, &x), &y) in sqd.iter_mut().zip(ai).zip(bj) {
+                        *o += (x - y) * (x - y);
+                    }
+                }
+            }
+            if d == 0 {
+                // D(0, 0) = c(0, 0) + 0 (the virtual D(-1, -1) = 0).
+                d0.v[1] = sqd[0].sqrt() + 0.0;
+            } else {
+                // Slot i + 1 of d0 gets cell (i, d - i), from
+                //   (i-1, j) = d1 slot i,   (i, j-1) = d1 slot i + 1,   (i-1, j-1) = d2 slot i.
+                let up = &d1.v[s..s + len];
+                let left = &d1.v[s + 1..s + 1 + len];
+                let diag = &d2.v[s..s + len];
+                let out = &mut d0.v[s + 1..s + 1 + len];
+                for ((((o, &c), &u), &l), &g) in
+                    out.iter_mut().zip(sqd.iter()).zip(up).zip(left).zip(diag)
+                {
+                    let best = min2(min2(g, u), l);
+                    *o = c.sqrt() + best;
+                }
+            }
+            d0.computed = Some((s, e));
+            let vals = &d0.v[s + 1..e + 2];
+            if let (Some(f), Some(l)) = (
+                vals.iter().position(|&v| v <= ub),
+                vals.iter().rposition(|&v| v <= ub),
+            ) {
+                act0 = Some((s + f, s + l));
+            }
+        }
+        // Rotate: d-2 <- d-1 <- d.
+        std::mem::swap(&mut d2, &mut d1);
+        std::mem::swap(&mut d1, &mut d0);
+        act2 = act1;
+        act1 = act0;
+    }
+    d1.v[na]
 }
 
 type P = (f64, f64);
@@ -260,6 +432,78 @@ mod tests {
 
     fn line(xs: &[(f64, f64)]) -> Mat<f64> {
         Mat::from_fn(2, xs.len(), |i, j| if i == 0 { xs[j].0 } else { xs[j].1 })
+    }
+
+    /// The row-by-row recursion (the definition in [`dtw_distance`]'s doc), as reference.
+    fn dtw_rows(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> f64 {
+        let nb = b.ncols();
+        let mut prev = vec![f64::INFINITY; nb + 1];
+        let mut cur = vec![f64::INFINITY; nb + 1];
+        prev[0] = 0.0;
+        for i in 0..a.ncols() {
+            cur[0] = f64::INFINITY;
+            for j in 0..nb {
+                let best = prev[j].min(prev[j + 1]).min(cur[j]);
+                let c: f64 = (0..a.nrows())
+                    .map(|r| (a[(r, i)] - b[(r, j)]) * (a[(r, i)] - b[(r, j)]))
+                    .sum();
+                cur[j + 1] = c.sqrt() + best;
+            }
+            std::mem::swap(&mut prev, &mut cur);
+        }
+        prev[nb]
+    }
+
+    #[test]
+    fn dtw_wavefront_is_bit_identical_to_rows() {
+        // Pseudo-random walks of assorted shapes (including 1 x N, N x 1 and dim 1 and 3).
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut rnd = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for &(dim, na, nb) in &[
+            (2, 1, 1),
+            (2, 1, 7),
+            (2, 9, 1),
+            (2, 37, 53),
+            (2, 64, 64),
+            (1, 20, 5),
+            (3, 13, 29),
+            (2, 200, 150),
+            (2, 1000, 1000),
+            (2, 999, 1000),
+        ] {
+            // Close trajectories: a smooth curve and a time-warped, slightly perturbed copy (the
+            // pruned band is then narrow, so pruning is exercised).
+            let curve =
+                |t: f64, r: usize| if r == 0 { (3.0 * t).sin() } else { t * t } + 0.3 * r as f64;
+            let a = Mat::from_fn(dim, na, |r, i| {
+                curve(i as f64 / na as f64, r) + 1e-3 * rnd()
+            });
+            let b = Mat::from_fn(dim, nb, |r, j| {
+                let t = j as f64 / nb as f64;
+                curve(t + 0.05 * (6.0 * t).sin(), r) + 1e-3 * rnd()
+            });
+            let got = dtw_distance(a.as_ref(), b.as_ref()).unwrap();
+            let want = dtw_rows(a.as_ref(), b.as_ref());
+            assert_eq!(
+                got.to_bits(),
+                want.to_bits(),
+                "close {dim} x {na} vs {nb}: {got} vs {want}"
+            );
+            let a = Mat::from_fn(dim, na, |_, _| rnd());
+            let b = Mat::from_fn(dim, nb, |_, _| rnd());
+            let got = dtw_distance(a.as_ref(), b.as_ref()).unwrap();
+            let want = dtw_rows(a.as_ref(), b.as_ref());
+            assert_eq!(
+                got.to_bits(),
+                want.to_bits(),
+                "{dim} x {na} vs {nb}: {got} vs {want}"
+            );
+        }
     }
 
     #[test]

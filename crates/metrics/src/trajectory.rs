@@ -196,6 +196,10 @@ impl ErrorAccumulator {
 pub struct BatchErrorAccumulator {
     sums: Vec<f64>,
     step_sq: Vec<f64>,
+    /// Scratch for the fast path: `sums + step_sq / width`.
+    next_sums: Vec<f64>,
+    /// True once any reconstruction diverged (then every step takes the per-row path).
+    any_diverged: bool,
     diverged: Vec<Option<(DivergenceKind, usize)>>,
     steps: usize,
 }
@@ -207,6 +211,8 @@ impl BatchErrorAccumulator {
         Self {
             sums: vec![0.0; batch],
             step_sq: vec![0.0; batch],
+            next_sums: vec![0.0; batch],
+            any_diverged: false,
             diverged: vec![None; batch],
             steps: 0,
         }
@@ -232,15 +238,32 @@ impl BatchErrorAccumulator {
         );
         assert!(!truth.is_empty(), "BatchErrorAccumulator::push: empty step");
         self.steps += 1;
-        self.step_sq.iter_mut().for_each(|v| *v = 0.0);
-        for (j, &t) in truth.iter().enumerate() {
-            let c = pred.col(j);
-            if let Some(c) = c.try_as_col_major() {
-                for (acc, &p) in self.step_sq.iter_mut().zip(c.as_slice()) {
-                    let d = p - t;
-                    *acc += d * d;
+        // Column slices on the stack for up to `STACK_COLS` columns (no allocation per step).
+        const STACK_COLS: usize = 32;
+        let mut stack: [&[f64]; STACK_COLS] = [&[]; STACK_COLS];
+        let mut heap: Vec<&[f64]> = Vec::new();
+        let cols: &mut [&[f64]] = if truth.len() <= STACK_COLS {
+            &mut stack[..truth.len()]
+        } else {
+            heap.resize(truth.len(), &[]);
+            &mut heap
+        };
+        let mut contiguous = true;
+        for (j, c) in cols.iter_mut().enumerate() {
+            match pred.col(j).try_as_col_major() {
+                Some(col) => *c = col.as_slice(),
+                None => {
+                    contiguous = false;
+                    break;
                 }
-            } else {
+            }
+        }
+        if contiguous {
+            accumulate_sq(&mut self.step_sq, cols, truth);
+        } else {
+            self.step_sq.iter_mut().for_each(|v| *v = 0.0);
+            for (j, &t) in truth.iter().enumerate() {
+                let c = pred.col(j);
                 for (b, acc) in self.step_sq.iter_mut().enumerate() {
                     let d = c[b] - t;
                     *acc += d * d;
@@ -248,6 +271,22 @@ impl BatchErrorAccumulator {
             }
         }
         let width = truth.len() as f64;
+        if !self.any_diverged {
+            // Fast path (vectorises): while every running sum is finite, `sums + mse` is finite
+            // exactly when both `mse` and the new sum are, so one check over the batch decides
+            // whether the per-row classification below can be skipped. Same operations, same
+            // results.
+            let mut all_finite = true;
+            for ((n, &s), &q) in self.next_sums.iter_mut().zip(&self.sums).zip(&self.step_sq) {
+                *n = s + q / width;
+                all_finite &= n.is_finite();
+            }
+            if all_finite {
+                std::mem::swap(&mut self.sums, &mut self.next_sums);
+                return;
+            }
+        }
+        self.any_diverged = true;
         for b in 0..batch {
             if self.diverged[b].is_some() {
                 continue;
@@ -295,6 +334,69 @@ impl BatchErrorAccumulator {
                 }),
             })
             .collect()
+    }
+}
+
+/// Rows per register block of [`accumulate_sq`].
+const SQ_BLOCK: usize = 16;
+
+/// `step_sq[b] = sum_j (cols[j][b] - truth[j])^2`, summed over `j` in ascending order from `0.0`
+/// (one rounded multiply and one rounded add per term, as the plain loop), register-blocked over
+/// `SQ_BLOCK` rows. Compiled for AVX-512F, AVX2 (runtime checks) and portably; all paths perform
+/// the same operations, so the results are bit-identical.
+fn accumulate_sq(step_sq: &mut [f64], cols: &[&[f64]], truth: &[f64]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports AVX-512F (checked just above), the only requirement of a
+            // `#[target_feature(enable = "avx512f")]` function; its body is safe Rust.
+            unsafe { accumulate_sq_avx512(step_sq, cols, truth) };
+            return;
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above), the only requirement of a
+            // `#[target_feature(enable = "avx2")]` function; its body is safe Rust.
+            unsafe { accumulate_sq_avx2(step_sq, cols, truth) };
+            return;
+        }
+    }
+    accumulate_sq_portable(step_sq, cols, truth);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn accumulate_sq_avx512(step_sq: &mut [f64], cols: &[&[f64]], truth: &[f64]) {
+    accumulate_sq_portable(step_sq, cols, truth);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn accumulate_sq_avx2(step_sq: &mut [f64], cols: &[&[f64]], truth: &[f64]) {
+    accumulate_sq_portable(step_sq, cols, truth);
+}
+
+#[inline(always)]
+fn accumulate_sq_portable(step_sq: &mut [f64], cols: &[&[f64]], truth: &[f64]) {
+    let batch = step_sq.len();
+    let full = batch / SQ_BLOCK * SQ_BLOCK;
+    for rb in (0..full).step_by(SQ_BLOCK) {
+        let mut acc = [0.0f64; SQ_BLOCK];
+        for (c, &t) in cols.iter().zip(truth) {
+            let p: &[f64; SQ_BLOCK] = c[rb..rb + SQ_BLOCK].try_into().expect("SQ_BLOCK elements");
+            for (a, &v) in acc.iter_mut().zip(p) {
+                let d = v - t;
+                *a += d * d;
+            }
+        }
+        step_sq[rb..full.min(rb + SQ_BLOCK)].copy_from_slice(&acc);
+    }
+    for (b, out) in step_sq.iter_mut().enumerate().skip(full) {
+        let mut a = 0.0;
+        for (c, &t) in cols.iter().zip(truth) {
+            let d = c[b] - t;
+            a += d * d;
+        }
+        *out = a;
     }
 }
 
@@ -465,6 +567,44 @@ mod tests {
         let want: Vec<Measured> = single.iter().map(ErrorAccumulator::finish).collect();
         assert_eq!(batch.finish(), want);
         assert!(want[2].is_diverged() && want[3].is_diverged() && !want[0].is_diverged());
+    }
+
+    #[test]
+    fn blocked_batch_accumulator_matches_single_ones() {
+        // 37 rows (two full register blocks and a remainder), 5 steps of width 3; row 20 turns
+        // NaN at step 3, row 33 overflows at step 2; contiguous and strided (transposed) inputs.
+        let (batch, width) = (37, 3);
+        let truth: Vec<Vec<f64>> = (0..5)
+            .map(|m| {
+                (0..width)
+                    .map(|j| 0.1 * (m * width + j) as f64 - 0.4)
+                    .collect()
+            })
+            .collect();
+        let step = |m: usize| {
+            Mat::from_fn(batch, width, |b, j| match (b, m, j) {
+                (20, 3, 2) => f64::NAN,
+                (33, 2, 0) => 1e200,
+                _ => ((b * 7 + j * 3 + m) % 11) as f64 * 0.17 - 0.8,
+            })
+        };
+        let mut blocked = BatchErrorAccumulator::new(batch);
+        let mut strided = BatchErrorAccumulator::new(batch);
+        let mut single = vec![ErrorAccumulator::new(); batch];
+        for (m, t) in truth.iter().enumerate() {
+            let p = step(m);
+            blocked.push(p.as_ref(), t);
+            let pt = p.transpose().to_owned();
+            strided.push(pt.as_ref().transpose(), t);
+            for (b, acc) in single.iter_mut().enumerate() {
+                let row: Vec<f64> = (0..width).map(|j| p[(b, j)]).collect();
+                acc.push(&row, t);
+            }
+        }
+        let want: Vec<Measured> = single.iter().map(ErrorAccumulator::finish).collect();
+        assert_eq!(blocked.finish(), want);
+        assert_eq!(strided.finish(), want);
+        assert!(want[20].is_diverged() && want[33].is_diverged() && !want[19].is_diverged());
     }
 
     #[test]

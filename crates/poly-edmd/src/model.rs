@@ -185,7 +185,8 @@ impl PolyEdmdModel {
     /// condition per *row*: `Z_0 = g(X0)^T` (`B x k` for the `n x B` matrix `X0`),
     /// `Z_m = Z_{m-1} K^T`, calling `visit(m, Z_m)` for `m = 1..=steps` without storing the whole
     /// rollout. Row `b` of `Z_m` is `(K^m g(x0_b))^T`. One `B x k` by `k x k` product per step
-    /// (sequential, see `rows_times_kt`: callers parallelise across trajectories).
+    /// (register-blocked, fused multiply-adds, sequential, see `rows_times_kt`: callers parallelise
+    /// across trajectories). The rows of `Z_m` passed to `visit` are contiguous per column.
     ///
     /// Equivalent to [`reconstruct`](Self::reconstruct) with `FilterPolicy::None` for each column.
     ///
@@ -197,62 +198,119 @@ impl PolyEdmdModel {
         steps: usize,
         mut visit: impl FnMut(usize, MatRef<'_, f64>),
     ) -> Result<()> {
-        let mut z = self.dictionary.lift(x0)?.transpose().to_owned();
-        let mut next = Mat::<f64>::zeros(z.nrows(), z.ncols());
+        let lifted = self.dictionary.lift(x0)?;
+        let (kk, batch) = (lifted.nrows(), lifted.ncols());
+        // Column-major `ld x k` buffers, the batch padded with zero rows to a multiple of the
+        // kernel's row block (zero rows stay zero and are never shown to `visit`).
+        let ld = batch.div_ceil(ROW_BLOCK) * ROW_BLOCK;
+        let mut z = vec![0.0; ld * kk];
+        for j in 0..kk {
+            for b in 0..batch {
+                z[j * ld + b] = lifted[(j, b)];
+            }
+        }
+        let mut next = vec![0.0; ld * kk];
+        // kt[j * k + i] = K[i, j]: the kernel reads K^T row by row.
         let k = self.k();
+        let kt: Vec<f64> = (0..kk)
+            .flat_map(|j| (0..kk).map(move |i| k[(i, j)]))
+            .collect();
         for m in 1..=steps {
-            rows_times_kt(&mut next, z.as_ref(), k);
+            rows_times_kt(&mut next, &z, &kt, ld, kk);
             std::mem::swap(&mut z, &mut next);
-            visit(m, z.as_ref());
+            visit(
+                m,
+                MatRef::from_column_major_slice_with_stride(&z, batch, kk, ld),
+            );
         }
         Ok(())
     }
 }
 
-/// `dst = z * k^T` (`B x k` times `k x k`), column by column: `dst[:, i] = sum_j k[i, j] z[:, j]`,
-/// axpys over contiguous columns of length `B`. For these small sizes this is faster and steadier
-/// than faer's gemm dispatch, and leaves no dirty AVX upper state for the caller's scalar code.
-/// Uses AVX2+FMA when the CPU has them (runtime check), else the portable loop.
-fn rows_times_kt(dst: &mut Mat<f64>, z: MatRef<'_, f64>, k: MatRef<'_, f64>) {
+/// Rows per register block of [`rows_times_kt`].
+const ROW_BLOCK: usize = 16;
+/// Output columns per register block of [`rows_times_kt`].
+const COL_BLOCK: usize = 4;
+
+/// `dst = z * K^T` for column-major `ld x k` buffers (`ld` a multiple of [`ROW_BLOCK`]) and
+/// `kt[j * k + i] = K[i, j]`: `dst[b, i] = sum_j z[b, j] K[i, j]`, summed over `j` in ascending
+/// order from `0.0` with one fused multiply-add (`f64::mul_add`, correctly rounded) per term.
+///
+/// Register-blocked: a `ROW_BLOCK x COL_BLOCK` tile of `dst` stays in registers while `j` runs,
+/// so each step loads every element of `z` `k / COL_BLOCK` times instead of `k` times and never
+/// reloads `dst`. The same source is compiled for AVX-512F, for AVX2+FMA (runtime checks) and
+/// portably; since every path performs the same correctly rounded operations in the same order,
+/// all give bit-identical results (the portable path is slower only where the CPU lacks FMA).
+/// Sequential: callers parallelise across trajectories.
+fn rows_times_kt(dst: &mut [f64], z: &[f64], kt: &[f64], ld: usize, kk: usize) {
     #[cfg(target_arch = "x86_64")]
     {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports AVX-512F (checked just above), the only requirement of a
+            // `#[target_feature(enable = "avx512f")]` function; the body is safe Rust.
+            unsafe { rows_times_kt_avx512(dst, z, kt, ld, kk) };
+            return;
+        }
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
         {
             // SAFETY: the CPU supports AVX2 and FMA (checked just above), the only requirement of
             // a `#[target_feature(enable = "avx2,fma")]` function; the body is safe Rust.
-            unsafe { rows_times_kt_avx2(dst, z, k) };
+            unsafe { rows_times_kt_avx2(dst, z, kt, ld, kk) };
             return;
         }
     }
-    rows_times_kt_portable(dst, z, k);
+    rows_times_kt_portable(dst, z, kt, ld, kk);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn rows_times_kt_avx512(dst: &mut [f64], z: &[f64], kt: &[f64], ld: usize, kk: usize) {
+    rows_times_kt_portable(dst, z, kt, ld, kk);
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn rows_times_kt_avx2(dst: &mut Mat<f64>, z: MatRef<'_, f64>, k: MatRef<'_, f64>) {
-    rows_times_kt_portable(dst, z, k);
+fn rows_times_kt_avx2(dst: &mut [f64], z: &[f64], kt: &[f64], ld: usize, kk: usize) {
+    rows_times_kt_portable(dst, z, kt, ld, kk);
 }
 
 #[inline(always)]
-fn rows_times_kt_portable(dst: &mut Mat<f64>, z: MatRef<'_, f64>, k: MatRef<'_, f64>) {
-    let kk = k.nrows();
-    for i in 0..kk {
-        let out = dst
-            .col_mut(i)
-            .try_as_col_major_mut()
-            .expect("owned Mat columns are contiguous")
-            .as_slice_mut();
-        out.iter_mut().for_each(|v| *v = 0.0);
+fn rows_times_kt_portable(dst: &mut [f64], z: &[f64], kt: &[f64], ld: usize, kk: usize) {
+    debug_assert_eq!(ld % ROW_BLOCK, 0);
+    let mut ib = 0;
+    while ib + COL_BLOCK <= kk {
+        tile::<COL_BLOCK>(dst, z, kt, ld, kk, ib);
+        ib += COL_BLOCK;
+    }
+    match kk - ib {
+        0 => {}
+        1 => tile::<1>(dst, z, kt, ld, kk, ib),
+        2 => tile::<2>(dst, z, kt, ld, kk, ib),
+        3 => tile::<3>(dst, z, kt, ld, kk, ib),
+        r => unreachable!("remainder {r} >= COL_BLOCK"),
+    }
+}
+
+/// Output columns `ib..ib + IC` of `dst = z * K^T`, one `ROW_BLOCK x IC` register tile at a time.
+#[inline(always)]
+fn tile<const IC: usize>(dst: &mut [f64], z: &[f64], kt: &[f64], ld: usize, kk: usize, ib: usize) {
+    for rb in (0..ld).step_by(ROW_BLOCK) {
+        let mut acc = [[0.0f64; ROW_BLOCK]; IC];
         for j in 0..kk {
-            let kij = k[(i, j)];
-            let zj = z
-                .col(j)
-                .try_as_col_major()
-                .expect("owned Mat columns are contiguous")
-                .as_slice();
-            for (o, &v) in out.iter_mut().zip(zj) {
-                *o += v * kij;
+            let zj: &[f64; ROW_BLOCK] = z[j * ld + rb..j * ld + rb + ROW_BLOCK]
+                .try_into()
+                .expect("ROW_BLOCK elements");
+            let kr: &[f64; IC] = kt[j * kk + ib..j * kk + ib + IC]
+                .try_into()
+                .expect("IC elements");
+            for (a, &kij) in acc.iter_mut().zip(kr) {
+                for (v, &zv) in a.iter_mut().zip(zj) {
+                    *v = zv.mul_add(kij, *v);
+                }
             }
+        }
+        for (t, a) in acc.iter().enumerate() {
+            dst[(ib + t) * ld + rb..(ib + t) * ld + rb + ROW_BLOCK].copy_from_slice(a);
         }
     }
 }
@@ -302,29 +360,36 @@ mod tests {
 
     #[test]
     fn batch_rollout_matches_single() {
+        // Degree 3 (k = 10) and 4 (k = 15): both column-block remainders; 3 and 37 initial
+        // conditions: a partial and several full row blocks.
         let x = spiral(40);
-        let model = PolyEdmdParams::new(3)
-            .check()
-            .unwrap()
-            .fit(x.as_ref())
-            .unwrap();
-        let x0 = Mat::from_fn(2, 3, |i, j| x[(i, 0)] + 0.01 * (i + 2 * j) as f64);
-        let mut got = vec![Mat::<f64>::zeros(10, 39); 3];
-        model
-            .rollout_batch(x0.as_ref(), 39, |m, z| {
-                for (b, g) in got.iter_mut().enumerate() {
-                    for j in 0..10 {
-                        g[(j, m - 1)] = z[(b, j)];
-                    }
-                }
-            })
-            .unwrap();
-        for (b, g) in got.iter().enumerate() {
-            let r = model
-                .reconstruct(&[x0[(0, b)], x0[(1, b)]], 39, FilterPolicy::None)
+        for (degree, count) in [(3, 3), (4, 37)] {
+            let model = PolyEdmdParams::new(degree)
+                .check()
+                .unwrap()
+                .fit(x.as_ref())
                 .unwrap();
-            let scale = r.lifted.norm_max().max(1.0);
-            assert!((g - &r.lifted).norm_max() <= 1e-12 * scale);
+            let k = model.dictionary.len();
+            let x0 = Mat::from_fn(2, count, |i, j| x[(i, 0)] + 0.01 * (i + 2 * j) as f64);
+            let mut got = vec![Mat::<f64>::zeros(k, 39); count];
+            model
+                .rollout_batch(x0.as_ref(), 39, |m, z| {
+                    assert_eq!((z.nrows(), z.ncols()), (count, k));
+                    for (b, g) in got.iter_mut().enumerate() {
+                        for j in 0..k {
+                            g[(j, m - 1)] = z[(b, j)];
+                        }
+                    }
+                })
+                .unwrap();
+            for (b, g) in got.iter().enumerate() {
+                let r = model
+                    .reconstruct(&[x0[(0, b)], x0[(1, b)]], 39, FilterPolicy::None)
+                    .unwrap();
+                let scale = r.lifted.norm_max().max(1.0);
+                let diff = (g - &r.lifted).norm_max();
+                assert!(diff <= 1e-12 * scale, "degree {degree}, ic {b}: {diff}");
+            }
         }
     }
 

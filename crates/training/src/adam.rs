@@ -54,6 +54,20 @@ impl Adam {
     /// [`Error::NonFiniteGradient`] (`epoch` is only used for the message) before anything is
     /// changed, so a failed step leaves parameters and moments untouched.
     pub fn step(&mut self, params: &[Param], grads: &GradStore, epoch: usize) -> Result<()> {
+        self.step_with_lr(params, grads, epoch, self.config.lr)
+    }
+
+    /// [`Adam::step`] with the learning rate `lr` in place of the configured one (schedules).
+    ///
+    /// # Errors
+    /// As [`Adam::step`].
+    pub fn step_with_lr(
+        &mut self,
+        params: &[Param],
+        grads: &GradStore,
+        epoch: usize,
+        lr: f64,
+    ) -> Result<()> {
         let mut gs = Vec::with_capacity(params.len());
         for p in params {
             let g: Vec<f64> = match grads.get(p.var.as_tensor()) {
@@ -70,10 +84,7 @@ impl Adam {
         }
         self.step += 1;
         let AdamConfig {
-            lr,
-            beta1,
-            beta2,
-            eps,
+            beta1, beta2, eps, ..
         } = self.config;
         let t = i32::try_from(self.step).unwrap_or(i32::MAX);
         let c1 = 1.0 - beta1.powi(t);

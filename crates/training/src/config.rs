@@ -40,6 +40,10 @@ pub struct AdamConfig {
     pub beta2: f64,
     /// Denominator offset (default 1e-8).
     pub eps: f64,
+    /// Learning rate at the last epoch: the rate follows a cosine from `lr` at epoch 1 to
+    /// `lr_final` at the run's last epoch. Default `lr_final = lr`: a constant rate, the paper's
+    /// Adam. A cosine decay to 1e-4 was measured worse on unseen letters (`docs/protocol.md`).
+    pub lr_final: f64,
 }
 
 impl Default for AdamConfig {
@@ -49,7 +53,21 @@ impl Default for AdamConfig {
             beta1: 0.9,
             beta2: 0.999,
             eps: 1e-8,
+            lr_final: 1e-3,
         }
+    }
+}
+
+impl AdamConfig {
+    /// The learning rate of 1-based `epoch` out of `epochs` (cosine from `lr` to `lr_final`).
+    #[must_use]
+    pub fn lr_at(&self, epoch: usize, epochs: usize) -> f64 {
+        if epochs <= 1 {
+            return self.lr;
+        }
+        let progress = (epoch.saturating_sub(1) as f64 / (epochs - 1) as f64).min(1.0);
+        self.lr_final
+            + (self.lr - self.lr_final) * 0.5 * (1.0 + (std::f64::consts::PI * progress).cos())
     }
 }
 
@@ -164,6 +182,7 @@ impl Default for EvalConfig {
 /// beta1 = 0.9
 /// beta2 = 0.999
 /// eps = 1e-8
+/// lr_final = 1e-3
 /// [noise]
 /// sigma = 0.05
 /// [eval]
@@ -269,6 +288,13 @@ impl RunConfig {
             return Err(invalid(
                 "optimizer.lr",
                 self.optimizer.lr,
+                "must be finite and > 0",
+            ));
+        }
+        if !pos(self.optimizer.lr_final) {
+            return Err(invalid(
+                "optimizer.lr_final",
+                self.optimizer.lr_final,
                 "must be finite and > 0",
             ));
         }
@@ -402,6 +428,7 @@ lr = 1e-3
 beta1 = 0.9
 beta2 = 0.999
 eps = 1e-8
+lr_final = 1e-3
 [noise]
 sigma = 0.05
 [eval]
@@ -452,5 +479,23 @@ filter_tol = 1e-6
             let e = c.check().unwrap_err().to_string();
             assert!(e.contains(field), "{field}: {e}");
         }
+    }
+
+    #[test]
+    fn learning_rate_follows_a_cosine_from_lr_to_lr_final() {
+        let adam = AdamConfig {
+            lr_final: 1e-4,
+            ..AdamConfig::default()
+        };
+        assert_eq!(adam.lr_at(1, 101), adam.lr);
+        assert!((adam.lr_at(101, 101) - adam.lr_final).abs() < 1e-18);
+        let mid = adam.lr_at(51, 101);
+        assert!((mid - 0.5 * (adam.lr + adam.lr_final)).abs() < 1e-15);
+        let constant = AdamConfig {
+            lr_final: adam.lr,
+            ..adam
+        };
+        assert_eq!(constant.lr_at(70, 101), adam.lr);
+        assert_eq!(adam.lr_at(5, 1), adam.lr);
     }
 }

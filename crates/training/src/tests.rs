@@ -79,14 +79,16 @@ fn resume_equals_uninterrupted_run_bit_for_bit() -> Result<()> {
     let mut full_losses = Vec::new();
     full.run(None, &mut |r| full_losses.push(r.terms))?;
 
-    // Stop after 6 epochs (checkpoint written at 3 and at the end = 6), then resume to 10.
-    let mut half_cfg = full_cfg.get().clone();
-    half_cfg.epochs = 6;
-    let mut first = Trainer::new(&half_cfg.check()?, tiny_data(3))?;
+    // Stop after 6 of the 10 epochs (the learning-rate schedule is the 10-epoch one), checkpoint,
+    // then resume to 10.
+    let mut first = Trainer::new(&full_cfg, tiny_data(3))?;
     let mut losses = Vec::new();
-    first.run(Some(dir.path()), &mut |r| losses.push(r.terms))?;
+    for _ in 0..6 {
+        losses.push(first.step()?.terms);
+    }
     let path = dir.path().join(CHECKPOINT_FILE);
-    assert!(path.exists() && dir.path().join(MODEL_FILE).exists());
+    first.save_checkpoint(&path)?;
+    assert!(path.exists());
     assert!(!dir.path().join("checkpoint.safetensors.tmp").exists());
 
     let mut resumed = Trainer::resume(&full_cfg, tiny_data(3), &path)?;

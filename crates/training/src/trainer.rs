@@ -170,7 +170,9 @@ impl Trainer {
             return Err(Error::NonFiniteLoss { epoch, term, value });
         }
         let grads = loss.total.backward()?;
-        self.adam.step(self.model.params(), &grads, epoch)?;
+        let lr = cfg.optimizer.lr_at(epoch, cfg.epochs);
+        self.adam
+            .step_with_lr(self.model.params(), &grads, epoch, lr)?;
         self.epoch = epoch;
         self.last = Some(terms);
         Ok(EpochReport { epoch, terms })
