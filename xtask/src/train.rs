@@ -1,7 +1,7 @@
 //! `cargo xtask train`: train aDMD on the protocol's training letters, checkpoint, and report the
 //! paper's errors for the training and unseen letters under every K-fit setting and filter.
 //!
-//! Files written to `--out` (default `runs/train`): `config.toml` (the exact run configuration),
+//! Files written to `--out` (default `target/train`): `config.toml` (the exact run configuration),
 //! `checkpoint.safetensors` (every `checkpoint_every` epochs and at the end; weights, Adam state,
 //! epoch), `model.safetensors` (final weights + config), `eval.json` (every per-letter number).
 
@@ -22,7 +22,7 @@ pub struct TrainArgs {
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Output directory (checkpoints, final model, config.toml, eval.json).
-    #[arg(long, default_value = "runs/train")]
+    #[arg(long, default_value = "target/train")]
     pub out: PathBuf,
     /// Override the config's seed.
     #[arg(long)]

@@ -33,6 +33,15 @@
 //! eigenvalues before and after and the number filtered; [`filtered_operator`] returns the real matrix
 //! `K_f = V diag(mu) V^{-1}` whose powers give the same rollout.
 //!
+//! **Stable fit** ([`fit_dmd_stable`], [`fit_dmd_stable_shifted`], module [`stable`]): `K` with
+//! `rho(K) <= rho_max` (`rho_max` in `(0, 1]`). The plain fit is eigendecomposed, eigenvalues with
+//! `|lambda| > rho_max` are clipped to `rho_max lambda / |lambda|` (pairs together), and then all
+//! eigenvalues are re-fitted by the convex least squares `min ||Y2 - V diag(d) V^{-1} Y1||_F` subject to
+//! `|d_j| <= rho_max`, eigenvectors `V` fixed (projected gradient from the clipped start, so the
+//! one-step residual is never worse than plain clipping). The bound is exact for the
+//! eigen-representation; the assembled `K`'s computed spectral radius is within `~cond(V) eps` of it
+//! and is reported. An already stable fit is returned unchanged.
+//!
 //! # Design
 //!
 //! * f64, `faer` matrices with columns = snapshots; every numerical choice (truncation, filter
@@ -88,6 +97,7 @@ mod dmd;
 mod eigen;
 pub mod error;
 mod filter;
+pub mod stable;
 mod svd;
 
 pub use avx::clear_upper_avx_state;
@@ -96,6 +106,10 @@ pub use eigen::{eigen, rollout, rollout_modal, spectral_radius, Eigen};
 pub use error::{Error, Result};
 pub use faer::c64;
 pub use filter::{filtered_operator, filtered_rollout, FilterPolicy, FilteredRollout};
+pub use stable::{
+    fit_dmd_stable, fit_dmd_stable_shifted, StableFit, StableMethod, STABLE_MAX_ITER,
+    STABLE_STEP_TOL,
+};
 pub use svd::{pinv, thin_svd, Pinv, ThinSvd, Truncation};
 #[cfg(test)]
 mod tests;
