@@ -67,27 +67,18 @@ pub fn paper_value(method: &str, reconstruction: &str, metric: &str) -> Option<f
     })
 }
 
-/// Mean, median and counts of a set of per-letter values.
+/// Mean, median and counts of a set of per-letter values (`None` or non-finite = diverged), by
+/// the protocol crate's aggregation (`protocol::Summary`).
 pub fn summarise(values: &[Option<f64>]) -> (Option<f64>, Option<f64>, usize, usize) {
-    let mut finite: Vec<f64> = values
+    let finite: Vec<f64> = values
         .iter()
         .flatten()
         .copied()
         .filter(|v| v.is_finite())
         .collect();
     let diverged = values.len() - finite.len();
-    if finite.is_empty() {
-        return (None, None, 0, diverged);
-    }
-    finite.sort_by(f64::total_cmp);
-    let n = finite.len();
-    let mean = finite.iter().sum::<f64>() / n as f64;
-    let median = if n % 2 == 1 {
-        finite[n / 2]
-    } else {
-        0.5 * (finite[n / 2 - 1] + finite[n / 2])
-    };
-    (Some(mean), Some(median), n, diverged)
+    let s = protocol::Summary::from_values(finite, diverged);
+    (s.mean, s.median, s.n, s.diverged)
 }
 
 /// Table 1 rows of one method: `groups` lists which letter groups get rows (the paper's value is

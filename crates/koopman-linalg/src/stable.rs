@@ -14,12 +14,14 @@
 //!    In the real basis `P = [.., Re v_j, Im v_j, ..]` the operator is `P M(theta) P^{-1}` with
 //!    `M` block diagonal (`d` for a real eigenvalue, `[[a, b], [-b, a]]` for a pair `a +- ib`), which is
 //!    *linear* in the `n` real parameters `theta`; the constraint set is a product of intervals and
-//!    disks. This convex quadratic programme is solved by projected gradient with step `1 / L`
-//!    (`L` = largest eigenvalue of the Hessian), started from the clipped `mu`, for at most
-//!    [`STABLE_MAX_ITER`] iterations or until the step is below [`STABLE_STEP_TOL`] (relative).
-//!    Projected gradient with step `1 / L` never increases the objective, so the result predicts `Y2`
-//!    from `Y1` at least as well as `K_c` ([`StableMethod::EigenvalueLs`]); should rounding make it
-//!    worse, `K_c` is returned ([`StableMethod::Clipped`]).
+//!    disks. This convex quadratic programme is solved by monotone accelerated projected gradient
+//!    (MFISTA, Beck & Teboulle 2009) with step `1 / L` (`L` = largest eigenvalue of the Hessian),
+//!    started from the clipped `mu`, for at most [`STABLE_MAX_ITER`] iterations or until the
+//!    projected-gradient step is below [`STABLE_STEP_TOL`] (relative). The iterate never increases
+//!    the objective, so the result predicts `Y2` from `Y1` at least as well as `K_c`
+//!    ([`StableMethod::EigenvalueLs`]); should rounding make the assembled operator's residual worse,
+//!    `K_c` is returned ([`StableMethod::Clipped`]). Cost: `O(n^3 N)` for the Hessian (one
+//!    `n x n^2 N` by `n^2 N x n` product), negligible iterations.
 //!
 //! Why not re-fit a full matrix `W` in `K_s = W diag(mu) V^{-1}` (`min_W ||Y2 - W diag(mu) V^{-1} Y1||`)?
 //! When `diag(mu) V^{-1}` is invertible that is just the unconstrained fit re-parametrised
@@ -51,7 +53,8 @@ use crate::svd::Truncation;
 /// Maximum projected-gradient iterations of the eigenvalue least squares.
 pub const STABLE_MAX_ITER: usize = 2000;
 
-/// Projected gradient stops when `||theta_new - theta|| <= STABLE_STEP_TOL * max(1, ||theta||)`.
+/// The eigenvalue least squares stops when the projected-gradient step from the extrapolated point is
+/// `<= STABLE_STEP_TOL * max(1, ||theta||)` (`theta`: the `n` real eigenvalue parameters).
 pub const STABLE_STEP_TOL: f64 = 1e-13;
 
 /// Which path [`fit_dmd_stable`] took.
@@ -187,18 +190,7 @@ fn stable_impl(
     }
 
     // Real eigenbasis P and its inverse.
-    let mut p = Mat::<f64>::zeros(n, n);
-    for b in &blocks {
-        let j = match *b {
-            Block::Real(j) | Block::Pair(j) => j,
-        };
-        for i in 0..n {
-            p[(i, j)] = eig.modes[(i, j)].re;
-            if matches!(*b, Block::Pair(_)) {
-                p[(i, j + 1)] = eig.modes[(i, j)].im;
-            }
-        }
-    }
+    let p = real_basis(&eig, &blocks);
     let mut pinv = Mat::<f64>::identity(n, n);
     lu_solve_seq(p.clone(), pinv.as_mut());
     if let Some(value) = pinv
@@ -211,58 +203,75 @@ fn stable_impl(
     let k_c = assemble(&p, &pinv, &blocks, &theta);
 
     // Basis images G_k = P E_k X, X = P^{-1} Y1, so that P M(theta) P^{-1} Y1 = sum_k theta_k G_k.
+    // Row k of `g` is vec(G_k) (column-major, n * N entries); H = g g^T, rhs = g vec(Y2).
     let x = matmul(pinv.as_ref(), y1);
     let ncol = y1.ncols();
-    let mut g: Vec<Mat<f64>> = vec![Mat::zeros(0, 0); n];
+    let mut g = Mat::<f64>::zeros(n, n * ncol);
     for b in &blocks {
-        match *b {
-            Block::Real(j) => g[j] = Mat::from_fn(n, ncol, |i, c| p[(i, j)] * x[(j, c)]),
-            Block::Pair(j) => {
-                let (pj, qj) = (j, j + 1);
-                g[j] = Mat::from_fn(n, ncol, |i, c| {
-                    p[(i, pj)] * x[(j, c)] + p[(i, qj)] * x[(j + 1, c)]
-                });
-                g[j + 1] = Mat::from_fn(n, ncol, |i, c| {
-                    p[(i, pj)] * x[(j + 1, c)] - p[(i, qj)] * x[(j, c)]
-                });
+        for c in 0..ncol {
+            for i in 0..n {
+                match *b {
+                    Block::Real(j) => g[(j, c * n + i)] = p[(i, j)] * x[(j, c)],
+                    Block::Pair(j) => {
+                        let (pi, qi) = (p[(i, j)], p[(i, j + 1)]);
+                        let (xa, xb) = (x[(j, c)], x[(j + 1, c)]);
+                        g[(j, c * n + i)] = pi * xa + qi * xb;
+                        g[(j + 1, c * n + i)] = pi * xb - qi * xa;
+                    }
+                }
             }
         }
     }
-    let dot = |a: &Mat<f64>, b: MatRef<'_, f64>| -> f64 {
-        let mut s = 0.0;
-        for c in 0..a.ncols() {
-            for i in 0..a.nrows() {
-                s += a[(i, c)] * b[(i, c)];
-            }
-        }
-        s
-    };
-    let h = Mat::from_fn(n, n, |k, l| dot(&g[k], g[l].as_ref()));
-    let rhs: Vec<f64> = g.iter().map(|gk| dot(gk, y2)).collect();
-    // Hessian is 2H; gradient step with 1/L for f = theta^T H theta - 2 rhs^T theta uses L = 2 l_max(H).
+    let y2v = Mat::from_fn(n * ncol, 1, |r, _| y2[(r % n, r / n)]);
+    let h = matmul(g.as_ref(), g.transpose());
+    let rhs_m = matmul(g.as_ref(), y2v.as_ref());
+    let rhs: Vec<f64> = (0..n).map(|k| rhs_m[(k, 0)]).collect();
+    // f(theta) = theta^T H theta - 2 rhs^T theta (+ ||Y2||^2); grad = 2 (H theta - rhs), Lipschitz
+    // constant 2 l_max(H), so the 1/L step is theta - (H theta - rhs) / l_max.
     let l_max = spectral_radius(h.as_ref())?;
+    let hv = |v: &[f64]| -> Vec<f64> {
+        (0..n)
+            .map(|k| (0..n).map(|l| h[(k, l)] * v[l]).sum::<f64>())
+            .collect()
+    };
+    let obj = |v: &[f64]| -> f64 {
+        let hvv = hv(v);
+        (0..n).map(|k| v[k] * hvv[k] - 2.0 * rhs[k] * v[k]).sum()
+    };
     let mut method = StableMethod::Clipped;
     let mut k_out = None;
     if l_max.is_finite() && l_max > 0.0 {
         let step = 1.0 / (l_max * (1.0 + 1e-9));
         let theta0 = theta.clone();
+        // Monotone FISTA (Beck & Teboulle 2009, "Fast gradient-based algorithms for constrained total
+        // variation image denoising and deblurring", MFISTA): accelerated projected gradient whose
+        // iterate x_k never increases f.
+        let mut f_x = obj(&theta);
+        let mut yk = theta.clone();
+        let mut tk = 1.0f64;
         for _ in 0..STABLE_MAX_ITER {
-            let mut next: Vec<f64> = (0..n)
+            let hy = hv(&yk);
+            let mut z: Vec<f64> = (0..n).map(|k| yk[k] - step * (hy[k] - rhs[k])).collect();
+            project(&mut z, &blocks, rho_max);
+            let gap = norm(z.iter().zip(&yk).map(|(a, b)| a - b));
+            let f_z = obj(&z);
+            let x_new = if f_z <= f_x {
+                f_x = f_z;
+                z.clone()
+            } else {
+                theta.clone()
+            };
+            let t_next = 0.5 * (1.0 + (1.0 + 4.0 * tk * tk).sqrt());
+            yk = (0..n)
                 .map(|k| {
-                    let hk: f64 = (0..n).map(|l| h[(k, l)] * theta[l]).sum();
-                    theta[k] - step * (hk - rhs[k])
+                    x_new[k]
+                        + (tk / t_next) * (z[k] - x_new[k])
+                        + ((tk - 1.0) / t_next) * (x_new[k] - theta[k])
                 })
                 .collect();
-            project(&mut next, &blocks, rho_max);
-            let dn = next
-                .iter()
-                .zip(&theta)
-                .map(|(a, b)| (a - b).powi(2))
-                .sum::<f64>()
-                .sqrt();
-            let tn = theta.iter().map(|a| a * a).sum::<f64>().sqrt();
-            theta = next;
-            if dn <= STABLE_STEP_TOL * tn.max(1.0) {
+            theta = x_new;
+            tk = t_next;
+            if gap <= STABLE_STEP_TOL * norm(theta.iter().copied()).max(1.0) {
                 break;
             }
         }
@@ -284,6 +293,28 @@ fn stable_impl(
         n_clipped,
         method,
     })
+}
+
+/// Real eigenbasis `P = [.., v_j, .., Re v_j, Im v_j, ..]` (real eigenvector; pair, `+im` member).
+fn real_basis(eig: &crate::eigen::Eigen, blocks: &[Block]) -> Mat<f64> {
+    let n = eig.dim();
+    let mut p = Mat::<f64>::zeros(n, n);
+    for b in blocks {
+        let j = match *b {
+            Block::Real(j) | Block::Pair(j) => j,
+        };
+        for i in 0..n {
+            p[(i, j)] = eig.modes[(i, j)].re;
+            if matches!(*b, Block::Pair(_)) {
+                p[(i, j + 1)] = eig.modes[(i, j)].im;
+            }
+        }
+    }
+    p
+}
+
+fn norm(v: impl Iterator<Item = f64>) -> f64 {
+    v.map(|a| a * a).sum::<f64>().sqrt()
 }
 
 /// Projects each block onto `|d| <= rho_max` (interval for a real eigenvalue, disk for a pair).
@@ -519,6 +550,68 @@ mod tests {
         assert_eq!(s1.k, s2.k);
         assert!(s1.spectral_radius <= 1.0 + 1e-12);
         assert!(fit_dmd_stable_shifted(y.subcols(0, 1), t, 1.0).is_err());
+    }
+
+    #[test]
+    fn eigenvalue_ls_is_optimal_among_feasible_perturbations() {
+        // First-order optimality of the constrained least squares: no feasible perturbation of the
+        // eigenvalues (eigenvectors fixed) lowers the one-step residual.
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        let mut checked = 0;
+        for case in 0..10 {
+            let a = system(
+                &[1.2, 0.4],
+                &[(1.1, rng.random_range(0.2..2.5)), (0.8, 1.0)],
+                &mut rng,
+            );
+            let (y1, y2) = data(&a, 50, 0.02, &mut rng);
+            let s =
+                fit_dmd_stable(y1.as_ref(), y2.as_ref(), Truncation::default_rel(), 1.0).unwrap();
+            assert_eq!(s.method, StableMethod::EigenvalueLs, "case {case}");
+            let eig = eigen(s.k.as_ref()).unwrap();
+            let blocks = eig.blocks().unwrap();
+            let n_pairs = blocks
+                .iter()
+                .filter(|b| matches!(b, Block::Pair(_)))
+                .count();
+            if n_pairs != 2 {
+                continue; // a pair collapsed onto the real axis: the labelling below would differ
+            }
+            let p = real_basis(&eig, &blocks);
+            let mut pinv = Mat::<f64>::identity(6, 6);
+            lu_solve_seq(p.clone(), pinv.as_mut());
+            let mut theta = vec![0.0; 6];
+            for b in &blocks {
+                match *b {
+                    Block::Real(j) => theta[j] = eig.eigenvalues[j].re,
+                    Block::Pair(j) => {
+                        theta[j] = eig.eigenvalues[j].re;
+                        theta[j + 1] = eig.eigenvalues[j].im;
+                    }
+                }
+            }
+            let base = residual(
+                assemble(&p, &pinv, &blocks, &theta).as_ref(),
+                y1.as_ref(),
+                y2.as_ref(),
+            );
+            assert!((base - residual(s.k.as_ref(), y1.as_ref(), y2.as_ref())).abs() <= 1e-9 * base);
+            for _ in 0..50 {
+                let mut t2: Vec<f64> = theta
+                    .iter()
+                    .map(|v| v + 1e-3 * rng.random_range(-1.0..1.0))
+                    .collect();
+                project(&mut t2, &blocks, 1.0);
+                let r = residual(
+                    assemble(&p, &pinv, &blocks, &t2).as_ref(),
+                    y1.as_ref(),
+                    y2.as_ref(),
+                );
+                assert!(r >= base * (1.0 - 1e-10), "case {case}: {r} < {base}");
+            }
+            checked += 1;
+        }
+        assert!(checked >= 5, "only {checked} cases checked");
     }
 
     #[test]
