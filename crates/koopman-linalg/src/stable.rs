@@ -36,6 +36,28 @@
 //! spectral radius is reported in [`StableFit::spectral_radius`]. A defective or nearly defective `K`
 //! (singular `V`) gives [`Error::SingularModes`].
 //!
+//! # Example
+//!
+//! ```
+//! use faer::Mat;
+//! use koopman_linalg::{fit_dmd_stable_shifted, rollout, StableMethod, Truncation};
+//!
+//! // x_{k+1} = A x_k with a rotation by 0.3 rad scaled by 1.05 (unstable) plus a little "noise".
+//! let (c, s) = (1.05 * 0.3f64.cos(), 1.05 * 0.3f64.sin());
+//! let a = Mat::from_fn(2, 2, |i, j| [[c, -s], [s, c]][i][j]);
+//! let r = rollout(a.as_ref(), &[1.0, 0.0], 39);
+//! let y = Mat::from_fn(2, 40, |i, t| {
+//!     let x = if t == 0 { [1.0, 0.0][i] } else { r[(i, t - 1)] };
+//!     x + 1e-3 * ((7 * t + 3 * i) as f64).sin()
+//! });
+//! let fit = fit_dmd_stable_shifted(y.as_ref(), Truncation::default_rel(), 1.0)?;
+//! assert!(fit.spectral_radius_before > 1.04);
+//! assert_eq!(fit.n_clipped, 2); // the conjugate pair, together
+//! assert!(fit.spectral_radius <= 1.0 + 1e-12);
+//! assert_ne!(fit.method, StableMethod::Unchanged);
+//! Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
 //! Related literature (not implemented here): Boots, Gordon, Siddiqi 2008, "A constraint generation
 //! approach to learning stable linear dynamical systems" (NIPS); Mamakoukas et al. 2020,
 //! "Memory-efficient learning of stable linear dynamical systems for prediction and control" (NeurIPS),
