@@ -145,7 +145,7 @@ impl Eigen {
 }
 
 /// Solves `w x = rhs` in place by LU with partial pivoting, `Par::Seq`.
-fn lu_solve_seq(mut w: Mat<f64>, rhs: faer::MatMut<'_, f64>) {
+pub(crate) fn lu_solve_seq(mut w: Mat<f64>, rhs: faer::MatMut<'_, f64>) {
     use faer::linalg::lu::partial_pivoting::{factor, solve};
     let n = w.nrows();
     let par = Par::Seq;

@@ -63,12 +63,11 @@
 //! "Memory-efficient learning of stable linear dynamical systems for prediction and control" (NeurIPS),
 //! which also optimise the eigenvectors.
 
-use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::{Accum, Mat, MatRef, Par};
 
 use crate::avx::clear_upper_avx_state;
 use crate::dmd::fit_dmd;
-use crate::eigen::{eigen, spectral_radius, Block};
+use crate::eigen::{eigen, lu_solve_seq, spectral_radius, Block};
 use crate::error::{Error, Result};
 use crate::svd::Truncation;
 
@@ -386,36 +385,6 @@ fn matmul(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Mat<f64> {
 fn residual(k: MatRef<'_, f64>, y1: MatRef<'_, f64>, y2: MatRef<'_, f64>) -> f64 {
     let ky = matmul(k, y1);
     (y2 - &ky).norm_l2()
-}
-
-/// Solves `w x = rhs` in place by LU with partial pivoting, `Par::Seq`.
-fn lu_solve_seq(mut w: Mat<f64>, rhs: faer::MatMut<'_, f64>) {
-    use faer::linalg::lu::partial_pivoting::{factor, solve};
-    let n = w.nrows();
-    let par = Par::Seq;
-    let (mut fwd, mut bwd) = (vec![0usize; n], vec![0usize; n]);
-    let mut buf = MemBuffer::new(
-        factor::lu_in_place_scratch::<usize, f64>(n, n, par, Default::default()).or(
-            solve::solve_in_place_scratch::<usize, f64>(n, rhs.ncols(), par),
-        ),
-    );
-    let (_, perm) = factor::lu_in_place(
-        w.as_mut(),
-        &mut fwd,
-        &mut bwd,
-        par,
-        MemStack::new(&mut buf),
-        Default::default(),
-    );
-    solve::solve_in_place_with_conj(
-        w.as_ref(),
-        w.as_ref(),
-        perm,
-        faer::Conj::No,
-        rhs,
-        par,
-        MemStack::new(&mut buf),
-    );
 }
 
 #[cfg(test)]
