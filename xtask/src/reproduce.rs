@@ -708,8 +708,7 @@ fn write_outputs(
                 letter.train,
                 "original",
                 0,
-                &col_row(original.as_ref(), 0),
-                &col_row(original.as_ref(), 1),
+                original.as_ref(),
             )?;
             log.trajectory(
                 &run.method,
@@ -717,8 +716,7 @@ fn write_outputs(
                 letter.train,
                 "single",
                 0,
-                &col_row(single.as_ref(), 0),
-                &col_row(single.as_ref(), 1),
+                single.as_ref(),
             )?;
             for (j, m) in noisy.iter().enumerate() {
                 log.trajectory(
@@ -727,8 +725,7 @@ fn write_outputs(
                     letter.train,
                     "noisy",
                     j,
-                    &col_row(m.as_ref(), 0),
-                    &col_row(m.as_ref(), 1),
+                    m.as_ref(),
                 )?;
             }
             let (before, after) = &run.eigenvalues[i];
@@ -815,10 +812,6 @@ fn write_outputs(
     )?;
     written.push(results);
     Ok(written)
-}
-
-fn col_row(m: MatRef<'_, f64>, row: usize) -> Vec<f64> {
-    (0..m.ncols()).map(|j| m[(row, j)]).collect()
 }
 
 /// `cargo xtask check-results DIR`: CI's comparison. Fails unless every output exists and aDMD's

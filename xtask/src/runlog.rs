@@ -19,6 +19,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
+use faer::MatRef;
 use serde::Serialize;
 use serde_json::json;
 
@@ -156,8 +157,8 @@ impl RunLog {
         Ok(())
     }
 
-    /// Writes a trajectory (2-D or higher: the first two rows are `x` and `y`).
-    #[allow(clippy::too_many_arguments)]
+    /// Writes a trajectory `traj` (rows = dimensions, columns = samples; the first two rows are
+    /// drawn as `x` and `y`).
     pub fn trajectory(
         &mut self,
         method: &str,
@@ -165,12 +166,13 @@ impl RunLog {
         train: bool,
         kind: &str,
         index: usize,
-        x: &[f64],
-        y: &[f64],
+        traj: MatRef<'_, f64>,
     ) -> anyhow::Result<()> {
+        let row = |i: usize| -> Vec<f64> { (0..traj.ncols()).map(|j| traj[(i, j)]).collect() };
+        let (x, y) = (row(0), row(1));
         let points: Vec<_> = x
             .iter()
-            .zip(y)
+            .zip(&y)
             .map(|(x, y)| json!({"x": x, "y": y, "z": 0.0}))
             .collect();
         self.write(
@@ -235,8 +237,7 @@ mod tests {
             true,
             "original",
             0,
-            &[0.0, 1.0],
-            &[1.0, 0.0],
+            faer::mat![[0.0, 1.0], [1.0, 0.0]].as_ref(),
         )
         .unwrap();
         assert!(log.write("/no/such/topic", &json!({})).is_err());

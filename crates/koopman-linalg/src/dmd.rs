@@ -74,6 +74,15 @@ pub fn fit_dmd(y1: MatRef<'_, f64>, y2: MatRef<'_, f64>, t: Truncation) -> Resul
 /// # Errors
 /// As [`fit_dmd`]; [`Error::EmptyInput`] if `y` has fewer than 2 columns.
 pub fn fit_dmd_shifted(y: MatRef<'_, f64>, t: Truncation) -> Result<DmdFit> {
+    let (y1, y2) = shifted_pair(y)?;
+    fit_dmd(y1, y2, t)
+}
+
+/// The one-step snapshot pair of one trajectory: `Y1` = columns `0..N-1`, `Y2` = columns `1..N`.
+///
+/// # Errors
+/// [`Error::EmptyInput`] if `y` has fewer than 2 columns.
+pub(crate) fn shifted_pair(y: MatRef<'_, f64>) -> Result<(MatRef<'_, f64>, MatRef<'_, f64>)> {
     if y.ncols() < 2 {
         return Err(Error::EmptyInput {
             what: "shifted snapshots (need >= 2 columns)",
@@ -82,7 +91,7 @@ pub fn fit_dmd_shifted(y: MatRef<'_, f64>, t: Truncation) -> Result<DmdFit> {
         });
     }
     let n = y.ncols() - 1;
-    fit_dmd(y.subcols(0, n), y.subcols(1, n), t)
+    Ok((y.subcols(0, n), y.subcols(1, n)))
 }
 
 /// `K Y1 ~= Y2` solved by the chosen [`FitMethod`]. All kernels run with `Par::Seq`; parallelise across

@@ -66,7 +66,7 @@
 use faer::{Accum, Mat, MatRef, Par};
 
 use crate::avx::clear_upper_avx_state;
-use crate::dmd::fit_dmd;
+use crate::dmd::{fit_dmd, shifted_pair};
 use crate::eigen::{eigen, lu_solve_seq, spectral_radius, Block};
 use crate::error::{Error, Result};
 use crate::svd::Truncation;
@@ -132,15 +132,8 @@ pub fn fit_dmd_stable_shifted(
     t: Truncation,
     rho_max: f64,
 ) -> Result<StableFit> {
-    if y.ncols() < 2 {
-        return Err(Error::EmptyInput {
-            what: "shifted snapshots (need >= 2 columns)",
-            rows: y.nrows(),
-            cols: y.ncols(),
-        });
-    }
-    let n = y.ncols() - 1;
-    fit_dmd_stable(y.subcols(0, n), y.subcols(1, n), t, rho_max)
+    let (y1, y2) = shifted_pair(y)?;
+    fit_dmd_stable(y1, y2, t, rho_max)
 }
 
 fn stable_impl(
