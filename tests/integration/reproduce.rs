@@ -60,8 +60,11 @@ fn same_seed_gives_identical_table1_and_a_readable_mcap() {
     let results: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(a.join("results.json")).unwrap()).unwrap();
     let rows = results["table1"].as_array().unwrap();
-    // aDMD and pEDMD-3/4: 3 letter groups x 2 reconstructions x 2 metrics; DMP: E_pred only.
-    assert_eq!(rows.len(), 3 * 12 + 6);
+    // aDMD (stable fit, the default), aDMD[none] and pEDMD-3/4: 3 letter groups x 2 reconstructions x 2 metrics; DMP:
+    // E_pred only.
+    assert_eq!(rows.len(), 4 * 12 + 6);
+    assert!(rows.iter().any(|r| r["method"] == "aDMD[none]"));
+    assert!(rows.iter().any(|r| r["method"] == "DMP"));
     for key in [
         "method",
         "letters",
@@ -80,13 +83,30 @@ fn same_seed_gives_identical_table1_and_a_readable_mcap() {
     let counts = xtask::runlog::message_counts(&a.join("run.mcap")).unwrap();
     assert_eq!(counts["/config"], 1);
     assert_eq!(counts["/train/loss"], 30);
-    // Per method (aDMD, pEDMD-3, pEDMD-4, DMP) and letter: original + single + 3 plotted noisy.
-    assert_eq!(counts["/letters/trajectory"], 4 * 5 * (1 + 1 + 3));
-    // Per Koopman method and letter: eigenvalues before and after filtering.
-    assert_eq!(counts["/koopman/eigenvalues"], 3 * 5 * 2);
+    // Per method (aDMD, aDMD[none], pEDMD-3, pEDMD-4, DMP) and letter: original + single +
+    // 3 plotted noisy.
+    assert_eq!(counts["/letters/trajectory"], 5 * 5 * (1 + 1 + 3));
+    // Per Koopman method and letter: eigenvalues before and after filtering (or the stable fit).
+    assert_eq!(counts["/koopman/eigenvalues"], 4 * 5 * 2);
     assert_eq!(counts["/tables/table1"], 1);
     assert_eq!(counts["/tables/metrics"], 1);
     let bytes = std::fs::read(a.join("run.mcap")).unwrap();
+    // The stable fit's operators have spectral radius <= 1 (koopman-linalg's guarantee, up to the
+    // eigensolver's rounding), whatever the plain fit's was.
+    let mut stable_after = 0;
+    for message in mcap::MessageStream::new(&bytes).unwrap() {
+        let message = message.unwrap();
+        if message.channel.topic != "/koopman/eigenvalues" {
+            continue;
+        }
+        let v: serde_json::Value = serde_json::from_slice(&message.data).unwrap();
+        if v["method"] == "aDMD" && v["stage"] == "after" {
+            let rho = v["spectral_radius"].as_f64().unwrap();
+            assert!(rho <= 1.0 + 1e-9, "{}: stable fit rho {rho}", v["letter"]);
+            stable_after += 1;
+        }
+    }
+    assert_eq!(stable_after, 5);
     let summary = mcap::Summary::read(&bytes)
         .unwrap()
         .expect("a finished log has a summary");

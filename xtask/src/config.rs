@@ -89,6 +89,21 @@ pub enum FilterName {
     Drop,
     /// Project such eigenvalues onto the unit circle.
     Stabilize,
+    /// No filter, but `K` from the stable fit (`koopman_linalg::fit_dmd_stable`, spectral radius at
+    /// most `stable_rho_max` by construction). aDMD only.
+    StableFit,
+}
+
+impl FilterName {
+    /// The name as written in the config.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            FilterName::None => "none",
+            FilterName::Drop => "drop",
+            FilterName::Stabilize => "stabilize",
+            FilterName::StableFit => "stable_fit",
+        }
+    }
 }
 
 /// `[evaluation]`: how every method is evaluated.
@@ -105,6 +120,14 @@ pub struct EvaluationConfig {
     pub filter_tol: f64,
     /// How each letter's aDMD K is fitted: from its clean codes or noise-augmented codes.
     pub admd_kfit: KFit,
+    /// How aDMD codes are mapped back to measurements: `decoder` (the paper's `h(Psi(z))`),
+    /// `linear` (a per-letter least-squares readout of its own codes) or `decoder_plus_linear`.
+    pub admd_readout: training::Readout,
+    /// Radius bound of the `stable_fit` policy (in `(0, 1]`).
+    pub stable_rho_max: f64,
+    /// Further aDMD rows of Table 1: the same model evaluated with these policies (each becomes a
+    /// method `aDMD[policy]`, with its own plots).
+    pub admd_compare: Vec<FilterName>,
     /// Noisy reconstructions drawn in the Table 2 plots per letter (all are evaluated).
     pub plotted_noisy: usize,
     /// Whether to evaluate the DMP baseline (a column of Table 1, E_pred only).
@@ -130,9 +153,12 @@ impl Default for EvaluationConfig {
         Self {
             pedmd_degrees: vec![3, 4],
             pedmd_filter: FilterName::None,
-            admd_filter: FilterName::None,
+            admd_filter: FilterName::StableFit,
             filter_tol: 1e-6,
             admd_kfit: KFit::NoisyCodes,
+            admd_readout: training::Readout::Decoder,
+            stable_rho_max: 1.0,
+            admd_compare: vec![FilterName::None],
             plotted_noisy: 20,
             dmp: true,
             dmp_basis: dmp::DmpParams::new().n_basis,
@@ -152,10 +178,10 @@ impl EvaluationConfig {
             })
     }
 
-    /// A filter name as a koopman-linalg policy.
+    /// A filter name as a koopman-linalg policy (`stable_fit` is a fit, not a filter: `None`).
     pub fn policy(&self, name: FilterName) -> FilterPolicy {
         match name {
-            FilterName::None => FilterPolicy::None,
+            FilterName::None | FilterName::StableFit => FilterPolicy::None,
             FilterName::Drop => FilterPolicy::Drop {
                 tol: self.filter_tol,
             },
@@ -163,6 +189,51 @@ impl EvaluationConfig {
                 tol: self.filter_tol,
             },
         }
+    }
+}
+
+impl EvaluationConfig {
+    /// The aDMD evaluation settings of one policy name.
+    pub fn admd_settings(
+        &self,
+        name: FilterName,
+        truncation: Truncation,
+        noisy: training::EvalConfig,
+    ) -> training::EvalSettings {
+        training::EvalSettings {
+            kfit: self.admd_kfit,
+            policy: self.policy(name),
+            truncation,
+            noisy,
+            stable_rho_max: (name == FilterName::StableFit).then_some(self.stable_rho_max),
+            readout: self.admd_readout,
+        }
+    }
+
+    /// Checks the values serde cannot: degrees, tolerances, the radius, policies per method.
+    pub fn check(&self) -> anyhow::Result<()> {
+        for &degree in &self.pedmd_degrees {
+            anyhow::ensure!(
+                (1..=8).contains(&degree),
+                "invalid evaluation.pedmd_degrees entry {degree}: use degrees 1 to 8"
+            );
+        }
+        anyhow::ensure!(
+            self.filter_tol >= 0.0 && self.filter_tol.is_finite(),
+            "invalid evaluation.filter_tol = {}: must be finite and >= 0",
+            self.filter_tol
+        );
+        anyhow::ensure!(
+            self.stable_rho_max > 0.0 && self.stable_rho_max <= 1.0,
+            "invalid evaluation.stable_rho_max = {}: must be in (0, 1]",
+            self.stable_rho_max
+        );
+        anyhow::ensure!(
+            self.pedmd_filter != FilterName::StableFit,
+            "invalid evaluation.pedmd_filter = \"stable_fit\": the stable fit is an aDMD option; \
+             use none, drop or stabilize"
+        );
+        Ok(())
     }
 }
 
@@ -176,6 +247,8 @@ pub struct ReproduceConfig {
     pub evaluation: EvaluationConfig,
     /// aDMD training (model, loss, optimiser, epochs, noise, seed, ...).
     pub training: RunConfig,
+    /// Extra training trajectories from the training letters (demonstrations, rotations).
+    pub augmentation: crate::augment::AugmentationConfig,
 }
 
 /// Epochs of the `--quick` profile (same code path, reduced budget, for CI).

@@ -6,10 +6,12 @@
 //! line.
 #![deny(missing_docs)]
 
+pub mod augment;
 pub mod config;
 pub mod pedmd_table;
 pub mod plots;
 pub mod report;
 pub mod reproduce;
 pub mod runlog;
+pub mod study;
 pub mod train;

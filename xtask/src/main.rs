@@ -5,6 +5,7 @@
 //! - `pedmd-table`: the polynomial eDMD (n = 3, 4) rows of the paper's Table 1 under `docs/protocol.md`.
 //! - `train`: train aDMD on the protocol's training letters and report its errors.
 //! - `reproduce-table`: the main job (the paper's Tables 1 and 2 beside its own numbers).
+//! - `study`: the generalisation study of aDMD on the unseen letters (docs/generalisation.md).
 //!
 //! Run without a task, it prints the list of tasks.
 
@@ -14,7 +15,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 
-use xtask::{pedmd_table, reproduce, train};
+use xtask::{pedmd_table, reproduce, study, train};
 
 /// kdmp's task runner.
 #[derive(Parser)]
@@ -46,6 +47,8 @@ enum Task {
     Train(train::TrainArgs),
     /// The main job: the paper's Table 1 and Table 2 beside its own numbers, plots and an MCAP log.
     ReproduceTable(reproduce::ReproduceArgs),
+    /// The generalisation study: aDMD on the unseen letters, one option changed at a time.
+    Study(study::StudyArgs),
     /// Check a reproduce-table output directory: every output present, and aDMD below pEDMD n=3
     /// on the training letters (CI's comparison).
     CheckResults {
@@ -61,6 +64,7 @@ fn main() -> anyhow::Result<()> {
         Task::PedmdTable { out } => pedmd_table::run(out),
         Task::Train(args) => train::run(args),
         Task::ReproduceTable(args) => reproduce::run(args),
+        Task::Study(args) => study::run(args),
         Task::CheckResults { dir } => {
             reproduce::check_results(&dir.unwrap_or_else(|| {
                 reproduce::workspace_root().join("target/reproduce-table-quick")

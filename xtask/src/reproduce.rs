@@ -25,7 +25,7 @@ use koopman_linalg::FilterPolicy;
 use protocol::{Letter, LetterResult, Protocol};
 use serde_json::json;
 
-use crate::config::{ReproduceConfig, QUICK_EPOCHS};
+use crate::config::{FilterName, ReproduceConfig, QUICK_EPOCHS};
 use crate::plots::{draw_grid, LetterPlot};
 use crate::report::{method_rows, table1_markdown, LetterErrors, Table1Row};
 use crate::runlog::RunLog;
@@ -100,9 +100,9 @@ impl Phases {
 }
 
 /// Method name and per-letter reconstructions (scaled units, `n x T` each, column 0 = x_1).
-struct MethodRun {
-    method: String,
-    results: Vec<LetterResult>,
+pub(crate) struct MethodRun {
+    pub(crate) method: String,
+    pub(crate) results: Vec<LetterResult>,
     single: Vec<Mat<f64>>,
     noisy: Vec<Vec<Mat<f64>>>,
     /// Eigenvalues of each letter's K before and after filtering: (re, im) pairs.
@@ -136,43 +136,7 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
         config.training.seed = seed;
         config.protocol.seed = seed;
     }
-    let protocol = config
-        .protocol
-        .params()?
-        .check()
-        .context("invalid [protocol] configuration")?;
-    let n_d = 2 * (protocol.params().delays + 1);
-    if config.training.model.input_dim != n_d {
-        bail!(
-            "invalid configuration: training.model.input_dim = {} but the protocol's {} delays on \
-             2-D letters give delay states of n(d+1) = {n_d}",
-            config.training.model.input_dim,
-            protocol.params().delays
-        );
-    }
-    if config.training.truncation != config.protocol.truncation {
-        bail!(
-            "invalid configuration: training.truncation ({:?}) differs from protocol.truncation \
-             ({:?}); the loss and the evaluation must fit K the same way",
-            config.training.truncation,
-            config.protocol.truncation
-        );
-    }
-    let training_config = config
-        .training
-        .check()
-        .context("invalid [training] configuration")?;
-    for &degree in &config.evaluation.pedmd_degrees {
-        anyhow::ensure!(
-            (1..=8).contains(&degree),
-            "invalid evaluation.pedmd_degrees entry {degree}: use degrees 1 to 8"
-        );
-    }
-    anyhow::ensure!(
-        config.evaluation.filter_tol >= 0.0 && config.evaluation.filter_tol.is_finite(),
-        "invalid evaluation.filter_tol = {}: must be finite and >= 0",
-        config.evaluation.filter_tol
-    );
+    let (protocol, training_config) = checked(&config)?;
 
     // 2. Output directory: writable before any work.
     let out = args.out.clone().unwrap_or_else(|| {
@@ -197,16 +161,8 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
     ));
 
     // 3. Data.
-    let lasa = lasa::Lasa::open_default().context("the LASA dataset is not available")?;
+    let (lasa, letters) = load_letters(&protocol)?;
     phases.say(&lasa.fetch_report().to_string());
-    let shapes = protocol
-        .params()
-        .shapes
-        .iter()
-        .map(|name| lasa.shape(name))
-        .collect::<Result<Vec<_>, _>>()
-        .context("cannot read the LASA files")?;
-    let letters = protocol.prepare(&shapes)?;
     phases.say(&format!(
         "dataset verified in {}: {} letters ({} training, {} unseen), T = {}",
         lasa.dir().display(),
@@ -246,14 +202,10 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
     }
 
     // 5. aDMD training.
-    let data = training::TrainingData::from_letters(
-        &letters
-            .iter()
-            .filter(|l| l.train)
-            .cloned()
-            .collect::<Vec<_>>(),
-        protocol.params().delays,
-    )?;
+    let set = config
+        .augmentation
+        .training_set(&protocol, &lasa, &letters)?;
+    let data = crate::augment::training_data(&set, protocol.params().delays)?;
     let model_dir = out.join("model");
     std::fs::create_dir_all(&model_dir)?;
     let trainer = match &args.from_checkpoint {
@@ -292,9 +244,29 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
     phases.say(&format!("aDMD trained ({} epochs)", trainer.epoch()));
 
     // 6. aDMD evaluation: every letter gets its own K from its own codes.
-    let admd = admd_run(trainer.model(), &protocol, &letters, &config)?;
+    let default_filter = config.evaluation.admd_filter;
+    let admd = admd_run(
+        trainer.model(),
+        &protocol,
+        &letters,
+        &config,
+        default_filter,
+    )?;
     phases.say("aDMD evaluated on every letter with the frozen encoder");
     runs.insert(0, admd);
+    let mut compared = vec![default_filter];
+    for &name in &config.evaluation.admd_compare {
+        if compared.contains(&name) {
+            continue;
+        }
+        compared.push(name);
+        let run = admd_run(trainer.model(), &protocol, &letters, &config, name)?;
+        phases.say(&format!(
+            "aDMD re-evaluated with the {} policy",
+            name.as_str()
+        ));
+        runs.insert(compared.len() - 1, run);
+    }
 
     // 7. Outputs.
     let outputs = write_outputs(&out, &letters, &runs, &config, &mut log)?;
@@ -306,6 +278,62 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
         println!("  {}", path.display());
     }
     Ok(())
+}
+
+/// Validates a whole configuration (protocol, training, evaluation, and their consistency) before
+/// any work.
+pub(crate) fn checked(
+    config: &ReproduceConfig,
+) -> anyhow::Result<(Protocol, training::ValidRunConfig)> {
+    let protocol = config
+        .protocol
+        .params()?
+        .check()
+        .context("invalid [protocol] configuration")?;
+    let n_d = 2 * (protocol.params().delays + 1);
+    if config.training.model.input_dim != n_d {
+        bail!(
+            "invalid configuration: training.model.input_dim = {} but the protocol's {} delays on \
+             2-D letters give delay states of n(d+1) = {n_d}",
+            config.training.model.input_dim,
+            protocol.params().delays
+        );
+    }
+    if config.training.truncation != config.protocol.truncation {
+        bail!(
+            "invalid configuration: training.truncation ({:?}) differs from protocol.truncation \
+             ({:?}); the loss and the evaluation must fit K the same way",
+            config.training.truncation,
+            config.protocol.truncation
+        );
+    }
+    let training_config = config
+        .training
+        .check()
+        .context("invalid [training] configuration")?;
+    config
+        .evaluation
+        .check()
+        .context("invalid [evaluation] configuration")?;
+    config
+        .augmentation
+        .check()
+        .context("invalid [augmentation] configuration")?;
+    Ok((protocol, training_config))
+}
+
+/// Opens (fetching if needed) the LASA data and prepares the protocol's letters.
+pub(crate) fn load_letters(protocol: &Protocol) -> anyhow::Result<(lasa::Lasa, Vec<Letter>)> {
+    let lasa = lasa::Lasa::open_default().context("the LASA dataset is not available")?;
+    let shapes = protocol
+        .params()
+        .shapes
+        .iter()
+        .map(|name| lasa.shape(name))
+        .collect::<Result<Vec<_>, _>>()
+        .context("cannot read the LASA files")?;
+    let letters = protocol.prepare(&shapes)?;
+    Ok((lasa, letters))
 }
 
 fn train(
@@ -397,66 +425,59 @@ fn eigen_pair(
     Ok((before, after))
 }
 
-fn pedmd_run(
+pub(crate) fn pedmd_run(
     protocol: &Protocol,
     letters: &[Letter],
     degree: usize,
     policy: FilterPolicy,
     config: &ReproduceConfig,
 ) -> anyhow::Result<MethodRun> {
-    let results = protocol::evaluate_pedmd(protocol, letters, degree, policy)?;
-    let method = poly_edmd::PolyEdmdParams::new(degree)
-        .truncation(protocol.params().truncation)
-        .check()?;
-    let mut single = Vec::new();
-    let mut noisy = Vec::new();
-    let mut eigenvalues = Vec::new();
-    for letter in letters {
-        let x = letter.traj.as_ref();
-        let steps = x.ncols() - 1;
-        let model = method.fit(x)?;
-        let x1 = col(x, 0);
-        let r = model.reconstruct(&x1, steps, policy)?;
-        single.push(with_start(&x1, r.measurement.as_ref()));
-        let ics = protocol
-            .sampler()
-            .sample(&x1, metrics::stream_for_name(&letter.name))?;
-        let mut draws = Vec::new();
-        for j in 0..ics.ncols().min(config.evaluation.plotted_noisy) {
-            let ic = col(ics.as_ref(), j);
-            let r = model.reconstruct(&ic, steps, policy)?;
-            draws.push(with_start(&ic, r.measurement.as_ref()));
-        }
-        noisy.push(draws);
-        eigenvalues.push(eigen_pair(model.k(), policy)?);
-    }
-    Ok(MethodRun {
+    let evaluated =
+        protocol::evaluate_pedmd_with_reconstructions(protocol, letters, degree, policy)?;
+    let mut run = MethodRun {
         method: format!("pEDMD-{degree}"),
-        results,
-        single,
-        noisy,
-        eigenvalues,
+        results: Vec::new(),
+        single: Vec::new(),
+        noisy: Vec::new(),
+        eigenvalues: Vec::new(),
         policy,
         has_lin: true,
-    })
+    };
+    for (result, rec) in evaluated {
+        run.results.push(result);
+        run.single.push(rec.single);
+        run.noisy.push(
+            rec.noisy
+                .into_iter()
+                .take(config.evaluation.plotted_noisy)
+                .collect(),
+        );
+        run.eigenvalues
+            .push((rec.eigenvalues_before, rec.eigenvalues_after));
+    }
+    Ok(run)
 }
 
-fn admd_run(
+pub(crate) fn admd_run(
     model: &autoencoder::Autoencoder,
     protocol: &Protocol,
     letters: &[Letter],
     config: &ReproduceConfig,
+    filter: FilterName,
 ) -> anyhow::Result<MethodRun> {
-    let policy = config.evaluation.policy(config.evaluation.admd_filter);
-    let settings = training::EvalSettings {
-        kfit: config.evaluation.admd_kfit,
-        policy,
-        truncation: config.truncation(),
-        noisy: config.training.eval,
-    };
+    let settings =
+        config
+            .evaluation
+            .admd_settings(filter, config.truncation(), config.training.eval);
+    let policy = settings.policy;
     let evaluated = training::evaluate_letters(model, protocol, letters, &settings)?;
+    let method = if filter == config.evaluation.admd_filter {
+        "aDMD".to_string()
+    } else {
+        format!("aDMD[{}]", filter.as_str())
+    };
     let mut run = MethodRun {
-        method: "aDMD".to_string(),
+        method,
         results: Vec::new(),
         single: Vec::new(),
         noisy: Vec::new(),
@@ -474,8 +495,14 @@ fn admd_run(
                 .take(config.evaluation.plotted_noisy)
                 .collect(),
         );
-        run.eigenvalues
-            .push(eigen_pair(reconstruction.k.as_ref(), policy)?);
+        run.eigenvalues.push(match &reconstruction.unconstrained_k {
+            // Stable fit: before = the plain pinv fit, after = the stable operator.
+            Some(plain) => (
+                koopman_linalg::eigen(plain.as_ref())?.eigenvalues,
+                koopman_linalg::eigen(reconstruction.k.as_ref())?.eigenvalues,
+            ),
+            None => eigen_pair(reconstruction.k.as_ref(), policy)?,
+        });
     }
     Ok(run)
 }
@@ -504,7 +531,7 @@ fn letter_errors(results: &[LetterResult], has_lin: bool) -> Vec<LetterErrors> {
 /// The DMP baseline: one DMP per letter fitted on the letter itself (its own goal = the letter's
 /// last point, the origin), reconstructing `x_2 .. x_T` from `x_1` and from the protocol's noisy
 /// initial conditions (the same draws as pEDMD). E_lin does not apply.
-fn dmp_run(
+pub(crate) fn dmp_run(
     protocol: &Protocol,
     letters: &[Letter],
     config: &ReproduceConfig,
@@ -779,7 +806,12 @@ fn write_outputs(
                 reconstructions: noisy.iter().map(|m| points(m.as_ref())).collect(),
             });
         }
-        let slug = run.method.to_lowercase().replace('-', "");
+        let slug = run
+            .method
+            .to_lowercase()
+            .replace('-', "")
+            .replace('[', "_")
+            .replace(']', "");
         let (png, svg) = draw_grid(
             &out.join(format!("table2_{slug}_single")),
             &format!(

@@ -162,25 +162,21 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .into_iter()
         .flat_map(|kfit| {
             [
-                FilterPolicy::None,
-                FilterPolicy::Drop { tol },
-                FilterPolicy::Stabilize { tol },
+                ("none", FilterPolicy::None, None),
+                ("drop", FilterPolicy::Drop { tol }, None),
+                ("stab", FilterPolicy::Stabilize { tol }, None),
+                ("stablefit", FilterPolicy::None, Some(1.0)),
             ]
             .into_iter()
-            .map(move |policy| (kfit, policy))
+            .map(move |(name, policy, stable)| (kfit, name, policy, stable))
         })
-        .map(|(kfit, policy)| {
+        .map(|(kfit, name, policy, stable_rho_max)| {
             let label = format!(
-                "{}/{}",
+                "{}/{name}",
                 match kfit {
                     KFit::Clean => "clean",
                     KFit::NoisyCodes => "noisyK",
                 },
-                match policy {
-                    FilterPolicy::None => "none",
-                    FilterPolicy::Drop { .. } => "drop",
-                    FilterPolicy::Stabilize { .. } => "stab",
-                }
             );
             (
                 label,
@@ -189,6 +185,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                     policy,
                     truncation: protocol.params().truncation,
                     noisy: config.eval,
+                    stable_rho_max,
+                    readout: training::Readout::Decoder,
                 },
             )
         })

@@ -15,8 +15,11 @@
 //!   (candle's own CPU initialisers cannot be seeded).
 //! - f64 throughout. Candle tensors hold samples as rows (`N x n_d`); [`Autoencoder::encode_mat`] /
 //!   [`Autoencoder::decode_mat`] take faer matrices with samples as columns (the workspace convention).
-//! - For f64, `Mlp::forward` runs the whole network as one fused candle op (forward and backward
-//!   on faer, the forward's activations cached for the backward); `Mlp::forward_layers` is the
+//! - [`dense::DenseMlp`] is the MLP on faer matrices (samples as rows, flat parameter slice,
+//!   reusable [`dense::Tape`], exact backward, vectorised ELU); the training crate's native engine
+//!   calls it directly.
+//! - For f64, `Mlp::forward` runs the whole network as one fused candle op (the [`dense`]
+//!   numerics, the forward's tape cached for the backward); `Mlp::forward_layers` is the
 //!   plain layer-by-layer candle graph, tested equal to it (1e-13). ELU alone is also a fused op
 //!   ([`elu`]). Both clear the AVX upper state after faer kernels (`vzeroupper`), without which
 //!   `exp` on the same thread runs about 10-35x slower.
@@ -42,6 +45,7 @@
 #![deny(missing_docs)]
 
 mod config;
+pub mod dense;
 pub mod elu;
 mod error;
 mod fused;

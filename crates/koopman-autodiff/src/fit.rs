@@ -123,6 +123,55 @@ pub(crate) fn cholesky_inverse(w: MatRef<'_, f64>) -> Option<Mat<f64>> {
     Some(mul(li.transpose(), li))
 }
 
+/// `(lower bound of lam_max, upper bound of lam_min)` of the SPD `w` with `q = w^{-1}`: the largest
+/// Rayleigh quotient `v^T W v / v^T v` over 8 power iterations with `W` and the smallest over 8
+/// inverse iterations (products with `Q`). Every Rayleigh quotient lies in `[lam_min, lam_max]`.
+fn rayleigh_bounds(w: MatRef<'_, f64>, q: MatRef<'_, f64>) -> (f64, f64) {
+    let n = w.nrows();
+    // Column-major copies: for a symmetric matrix (A v)_j = <A[:, j], v>.
+    let dense =
+        |a: MatRef<'_, f64>| -> Vec<f64> { (0..n * n).map(|k| a[(k % n, k / n)]).collect() };
+    let (wd, qd) = (dense(w), dense(q));
+    let matvec = |a: &[f64], v: &[f64], out: &mut [f64]| {
+        for (j, o) in out.iter_mut().enumerate() {
+            *o = a[j * n..(j + 1) * n]
+                .iter()
+                .zip(v)
+                .map(|(x, y)| x * y)
+                .sum();
+        }
+    };
+    let mut wv = vec![0.0; n];
+    let mut rq = |v: &[f64]| -> f64 {
+        matvec(&wd, v, &mut wv);
+        let num: f64 = v.iter().zip(&wv).map(|(a, b)| a * b).sum();
+        let den: f64 = v.iter().map(|a| a * a).sum();
+        num / den
+    };
+    let mut iterate = |a: &[f64], keep_max: bool| -> f64 {
+        // A fixed start with every component non-zero.
+        let mut v: Vec<f64> = (0..n).map(|i| 1.0 + 0.1 * i as f64).collect();
+        let mut best = rq(&v);
+        let mut next = vec![0.0; n];
+        for _ in 0..8 {
+            matvec(a, &v, &mut next);
+            let norm = next.iter().map(|x| x * x).sum::<f64>().sqrt();
+            if !(norm.is_finite() && norm > 0.0) {
+                break;
+            }
+            for (vi, ni) in v.iter_mut().zip(&next) {
+                *vi = ni / norm;
+            }
+            let r = rq(&v);
+            best = if keep_max { best.max(r) } else { best.min(r) };
+        }
+        best
+    };
+    let hi = iterate(&wd, true);
+    let lo = iterate(&qd, false);
+    (hi, lo)
+}
+
 /// Symmetric eigen-decomposition, eigenvalues non-increasing.
 fn sym_eig_desc(w: MatRef<'_, f64>) -> Result<(Mat<f64>, Vec<f64>)> {
     let n = w.nrows();
@@ -247,6 +296,8 @@ pub(crate) fn forward(
 
     // Tier 1: Cholesky, when the truncation provably keeps all m singular values.
     let may_keep_all = m <= n && !matches!(t, Truncation::Rank(r) if r < m);
+    // Set when tier 1's bounds prove that tier 2 would reject W (see below).
+    let mut skip_eigen = false;
     if matches!(prm.solver, Solver::Auto | Solver::Cholesky) && may_keep_all {
         if let Some(q) = cholesky_inverse(w.as_ref()) {
             // Certified bounds: lam_max <= (sum lam^4)^(1/4) = ||W^2||_F^(1/2) and
@@ -275,6 +326,21 @@ pub(crate) fn forward(
                     why: format!("cannot certify that {t:?} keeps all {m} singular values"),
                 });
             }
+            // Rayleigh quotients bound lam_max from below and lam_min from above
+            // (`rayleigh_bounds`: a few power / inverse iterations on m x m matrices). If
+            // cond(W) > gram_max_cond^2 even so (with 1% margin over rounding, about
+            // eps * cond), tier 2 would fail its `kept_ok` test at r = m, and at r < m its
+            // `thr_ok` test fails whenever the threshold lies below the eigenvalue noise floor:
+            // skip the eigen-decomposition (same result, less work).
+            let (lam_max_lb, lam_min_ub) = rayleigh_bounds(w.as_ref(), q.as_ref());
+            let ill = lam_max_lb > 1.01 * c2 * lam_min_ub;
+            let thr_fails = match t {
+                Truncation::RelTol(tol) => tol * tol * c2 < 1.0,
+                Truncation::AbsTol(a) => a * a * c2 < lam_max_lb,
+                Truncation::Rank(_) => false,
+            };
+            // (c2 <= 1e10 keeps 1/c2 far above the eigenvalues' rounding floor, ~1e-15 lam_max.)
+            skip_eigen = prm.solver == Solver::Auto && ill && thr_fails && c2 <= 1e10;
         } else if prm.solver == Solver::Cholesky {
             return Err(Error::SolverUnavailable {
                 solver: "Cholesky",
@@ -289,7 +355,7 @@ pub(crate) fn forward(
     }
 
     // Tier 2: eigen-decomposition of the Gram matrix.
-    if matches!(prm.solver, Solver::Auto | Solver::GramEigen) {
+    if !skip_eigen && matches!(prm.solver, Solver::Auto | Solver::GramEigen) {
         let (u, mut lam) = sym_eig_desc(w.as_ref())?;
         for l in &mut lam {
             *l = l.max(0.0);
@@ -407,6 +473,49 @@ impl RowMajor {
     }
 }
 
+/// The right-hand factor of one gradient term `coef * rhs`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Rhs {
+    /// `Y1` (m x N).
+    Y1,
+    /// `Y2` (m x N).
+    Y2,
+    /// `V_k^T` (k x N), the first k right singular vectors of the SVD path.
+    Vt(usize),
+}
+
+/// The gradients as sums of small-coefficient products:
+/// `dL/dY1 = sum coef * rhs` over `dy1`, `dL/dY2` likewise over `dy2`. Every `coef` is m x m
+/// (or m x k for `Rhs::Vt(k)`), so applying the terms costs a few m x m x N products.
+#[derive(Debug, Clone)]
+pub(crate) struct GradTerms {
+    pub dy1: Vec<(Mat<f64>, Rhs)>,
+    pub dy2: Vec<(Mat<f64>, Rhs)>,
+}
+
+/// `dst += sum coef * rhs` for `terms`.
+pub(crate) fn accumulate(
+    terms: &[(Mat<f64>, Rhs)],
+    cache: &FitCache,
+    y1: MatRef<'_, f64>,
+    y2: MatRef<'_, f64>,
+    mut dst: MatMut<'_, f64>,
+) {
+    for (coef, rhs) in terms {
+        let r = match *rhs {
+            Rhs::Y1 => y1,
+            Rhs::Y2 => y2,
+            Rhs::Vt(k) => match &cache.factor {
+                Factor::Spectral(Spectral {
+                    svd: Some((_, v)), ..
+                }) => v.as_ref().subcols(0, k).transpose(),
+                _ => unreachable!("Rhs::Vt is only produced by the SVD path"),
+            },
+        };
+        mm(dst.as_mut(), Accum::Add, coef.as_ref(), r, 1.0);
+    }
+}
+
 /// Backward pass: given `G = dL/dK`, return `(dL/dY1, dL/dY2)` (row-major buffers).
 pub(crate) fn backward(
     cache: &FitCache,
@@ -415,35 +524,46 @@ pub(crate) fn backward(
     g: MatRef<'_, f64>,
 ) -> (RowMajor, RowMajor) {
     let (m, n) = y1.shape();
+    let terms = grad_terms(cache, g);
+    let mut dy1 = RowMajor::zeros(m, n);
+    let mut dy2 = RowMajor::zeros(m, n);
+    accumulate(&terms.dy1, cache, y1, y2, dy1.as_mut());
+    accumulate(&terms.dy2, cache, y1, y2, dy2.as_mut());
+    (dy1, dy2)
+}
+
+/// The gradient terms for `G = dL/dK` (all m x m work; no O(N) products).
+pub(crate) fn grad_terms(cache: &FitCache, g: MatRef<'_, f64>) -> GradTerms {
     let k = cache.k.as_ref();
     match &cache.factor {
         Factor::Cholesky { q } => {
             // dY2 = G Q Y1 ; dY1 = T Y2 + (-K^T G Q - T K) Y1 with T = Q G^T.
             let gq = mul(g, q.as_ref());
-            let mut dy2 = RowMajor::zeros(m, n);
-            mm(dy2.as_mut(), Accum::Replace, gq.as_ref(), y1, 1.0);
             let t = mul(q.as_ref(), g.transpose());
             let mut s = mul(t.as_ref(), k);
             mm(s.as_mut(), Accum::Add, k.transpose(), gq.as_ref(), 1.0);
-            let mut dy1 = RowMajor::zeros(m, n);
-            mm(dy1.as_mut(), Accum::Replace, t.as_ref(), y2, 1.0);
-            mm(dy1.as_mut(), Accum::Add, s.as_ref(), y1, -1.0);
-            (dy1, dy2)
+            for j in 0..s.ncols() {
+                for i in 0..s.nrows() {
+                    s[(i, j)] = -s[(i, j)];
+                }
+            }
+            GradTerms {
+                dy1: vec![(t, Rhs::Y2), (s, Rhs::Y1)],
+                dy2: vec![(gq, Rhs::Y1)],
+            }
         }
-        Factor::Spectral(sp) => backward_spectral(sp, cache.rank, cache.gradient, k, y1, y2, g),
+        Factor::Spectral(sp) => grad_terms_spectral(sp, cache.rank, cache.gradient, k, g),
     }
 }
 
-fn backward_spectral(
+fn grad_terms_spectral(
     sp: &Spectral,
     r: usize,
     mode: TruncatedGradient,
     k: MatRef<'_, f64>,
-    y1: MatRef<'_, f64>,
-    y2: MatRef<'_, f64>,
     g: MatRef<'_, f64>,
-) -> (RowMajor, RowMajor) {
-    let (m, n) = y1.shape();
+) -> GradTerms {
+    let m = k.nrows();
     let u = sp.u.as_ref();
     let lam = &sp.lam;
     // Gamma = U^T G U, M = chat^T Gamma.
@@ -484,9 +604,6 @@ fn backward_spectral(
             // dY1 = T Y2 + (U X U^T - T K) Y1 ; dY2 = G Q Y1 = (G U_r diag(1/lam_r) U_r^T) Y1.
             let mut s = mul(ux.as_ref(), u.transpose());
             mm(s.as_mut(), Accum::Add, t.as_ref(), k, -1.0);
-            let mut dy1 = RowMajor::zeros(m, n);
-            mm(dy1.as_mut(), Accum::Replace, t.as_ref(), y2, 1.0);
-            mm(dy1.as_mut(), Accum::Add, s.as_ref(), y1, 1.0);
             let mut gur = gu.subcols(0, r).to_owned();
             for j in 0..r {
                 let inv = 1.0 / lam[j];
@@ -495,27 +612,34 @@ fn backward_spectral(
                 }
             }
             let gq = mul(gur.as_ref(), u.subcols(0, r).transpose());
-            let mut dy2 = RowMajor::zeros(m, n);
-            mm(dy2.as_mut(), Accum::Replace, gq.as_ref(), y1, 1.0);
-            (dy1, dy2)
+            GradTerms {
+                dy1: vec![(t, Rhs::Y2), (s, Rhs::Y1)],
+                dy2: vec![(gq, Rhs::Y1)],
+            }
         }
-        Some((s, v)) => {
+        Some((s, _)) => {
             let p = s.len();
-            let vr = v.subcols(0, r);
-            // E = Y2 - (Y2 V_r) V_r^T
-            let y2vr = mul(y2, vr);
-            let mut e = y2.to_owned();
-            mm(e.as_mut(), Accum::Add, y2vr.as_ref(), vr.transpose(), -1.0);
-            // dY1 = T E + (U X S_p) V_p^T
+            // dY1 = T E + (U X S_p) V_p^T with E = Y2 - (Y2 V_r) V_r^T, i.e.
+            // dY1 = T Y2 - (T Y2 V_r) V_r^T + (U X S_p) V_p^T. Here Y2 V_r = K U_r S_r
+            // (K = (Y2 V_r) S_r^-1 U_r^T and U_r^T U_r = I), so no O(N) product is needed.
+            let mut ks = mul(k, u.subcols(0, r));
+            for j in 0..r {
+                for i in 0..m {
+                    ks[(i, j)] *= s[j];
+                }
+            }
+            let mut tks = mul(t.as_ref(), ks.as_ref());
+            for j in 0..r {
+                for i in 0..m {
+                    tks[(i, j)] = -tks[(i, j)];
+                }
+            }
             let mut uxs = ux.subcols(0, p).to_owned();
             for j in 0..p {
                 for i in 0..m {
                     uxs[(i, j)] *= s[j];
                 }
             }
-            let mut dy1 = RowMajor::zeros(m, n);
-            mm(dy1.as_mut(), Accum::Replace, t.as_ref(), e.as_ref(), 1.0);
-            mm(dy1.as_mut(), Accum::Add, uxs.as_ref(), v.transpose(), 1.0);
             // dY2 = (G U_r diag(1/s_r)) V_r^T
             let mut gus = gu.subcols(0, r).to_owned();
             for j in 0..r {
@@ -524,15 +648,10 @@ fn backward_spectral(
                     gus[(i, j)] *= inv;
                 }
             }
-            let mut dy2 = RowMajor::zeros(m, n);
-            mm(
-                dy2.as_mut(),
-                Accum::Replace,
-                gus.as_ref(),
-                vr.transpose(),
-                1.0,
-            );
-            (dy1, dy2)
+            GradTerms {
+                dy1: vec![(t, Rhs::Y2), (tks, Rhs::Vt(r)), (uxs, Rhs::Vt(p))],
+                dy2: vec![(gus, Rhs::Vt(r))],
+            }
         }
     }
 }

@@ -88,6 +88,14 @@
 //! * faer's AVX-512 kernels leave the upper AVX state dirty, which makes later libm calls on the
 //!   same thread (candle's `exp`/`elu`) ~15-35x slower; every `cpu_fwd`/`bwd` ends with
 //!   [`clear_upper_avx_state`] (`vzeroupper`, re-exported from koopman-linalg). The bench `avx_trap/elu_after_fit` guards this.
+//! * [`dense`] exposes the same forward and backward numerics on faer matrices, without candle
+//!   (`fit_forward[_shifted]`, `fit_backward[_shifted]` accumulating into caller buffers,
+//!   `rollout_forward`, `rollout_backward`); the candle ops call them, and so does the training
+//!   crate's native engine. The fit's backward is a short list of `coef * rhs` terms (m x m
+//!   coefficients times `Y1`, `Y2` or `V^T`), so its O(N) work is a few m x m x N products.
+//! * In [`Solver::Auto`], when the Cholesky tier's Rayleigh-quotient bounds already prove
+//!   `cond(W) > gram_max_cond^2` (and the truncation threshold lies below the eigenvalue noise
+//!   floor), the eigen tier is skipped: it would reject `W`, so the result is the same.
 //! * f64 and CPU only (typed errors otherwise). Second-order derivatives are not supported (the
 //!   gradients returned by `bwd` are constants in the graph).
 //!
@@ -115,6 +123,7 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod dense;
 mod error;
 mod fit;
 mod ops;

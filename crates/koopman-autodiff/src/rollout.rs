@@ -1,11 +1,11 @@
 //! Dense numerics of the fused Koopman rollout `z_j = K z_{j-1}`, j = 1..steps, and its adjoint.
 
-use faer::{Accum, Mat, MatRef};
+use faer::{Accum, Mat, MatMut, MatRef};
 
 use crate::fit::mm;
 
 /// `y += a * x` (contiguous, auto-vectorised).
-#[inline]
+#[inline(always)]
 fn axpy(y: &mut [f64], a: f64, x: &[f64]) {
     for (yi, xi) in y.iter_mut().zip(x) {
         *yi += a * xi;
@@ -26,18 +26,116 @@ fn col_major(k: MatRef<'_, f64>) -> Vec<f64> {
 
 /// Columns `K^1 z0, ..., K^steps z0` (m x steps).
 pub(crate) fn forward(k: MatRef<'_, f64>, z0: &[f64], steps: usize) -> Mat<f64> {
-    let m = k.nrows();
-    let kc = col_major(k);
-    let mut z = vec![0.0; m * steps];
-    let mut prev = z0.to_vec();
-    for s in 0..steps {
-        let next = &mut z[s * m..(s + 1) * m];
-        for (j, &pj) in prev.iter().enumerate() {
-            axpy(next, pj, &kc[j * m..(j + 1) * m]);
+    let mut z = Mat::zeros(k.nrows(), steps);
+    forward_into(k, z0, z.as_mut());
+    z
+}
+
+/// Defines `$name(args)` calling the `#[inline(always)]` kernel `$kernel` compiled for the widest
+/// available vector unit (AVX-512F, AVX2, or the baseline). The kernels are plain loops that the
+/// compiler vectorises; no FMA contraction happens (Rust never fuses `a * b + c`), so every
+/// variant gives the same bits.
+macro_rules! multiversion {
+    ($name:ident, $kernel:ident, ($($arg:ident: $ty:ty),*)) => {
+        fn $name($($arg: $ty),*) {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f")]
+                unsafe fn avx512($($arg: $ty),*) {
+                    $kernel($($arg),*)
+                }
+                #[target_feature(enable = "avx2")]
+                unsafe fn avx2($($arg: $ty),*) {
+                    $kernel($($arg),*)
+                }
+                if std::arch::is_x86_feature_detected!("avx512f") {
+                    // SAFETY: the CPU supports AVX-512F (checked above).
+                    unsafe { avx512($($arg),*) };
+                    crate::clear_upper_avx_state();
+                    return;
+                }
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    // SAFETY: the CPU supports AVX2 (checked above).
+                    unsafe { avx2($($arg),*) };
+                    crate::clear_upper_avx_state();
+                    return;
+                }
+            }
+            $kernel($($arg),*)
         }
-        prev.copy_from_slice(next);
+    };
+}
+
+multiversion!(forward_fast, forward_kernel, (kc: &[f64], m: usize, z0: &[f64], z: &mut [f64]));
+multiversion!(backward_fast, backward_kernel, (ktc: &[f64], m: usize, a: &mut [f64], dz0: &mut [f64]));
+
+/// `z[s] = K z[s-1]` (`z[-1] = z0`), all column-major contiguous, `kc` = K column-major. Four
+/// partial sums over the columns of K (combined in a fixed order) shorten the dependency chain.
+#[inline(always)]
+fn forward_kernel(kc: &[f64], m: usize, z0: &[f64], z: &mut [f64]) {
+    let steps = z.len() / m;
+    let mut acc = vec![0.0; 4 * m];
+    for s in 0..steps {
+        let (done, rest) = z.split_at_mut(s * m);
+        let prev = if s == 0 { z0 } else { &done[(s - 1) * m..] };
+        let next = &mut rest[..m];
+        matvec4(kc, m, prev, &mut acc, next);
     }
-    Mat::from_fn(m, steps, |i, j| z[j * m + i])
+}
+
+/// `out = A v` for `A` (m x m, column-major `a`), accumulated as four interleaved partial sums
+/// over the columns (`acc` is 4 m scratch), then `(p0 + p1) + (p2 + p3)`.
+#[inline(always)]
+fn matvec4(a: &[f64], m: usize, v: &[f64], acc: &mut [f64], out: &mut [f64]) {
+    acc.fill(0.0);
+    let (p01, p23) = acc.split_at_mut(2 * m);
+    let (p0, p1) = p01.split_at_mut(m);
+    let (p2, p3) = p23.split_at_mut(m);
+    let mut j = 0;
+    while j + 4 <= m {
+        axpy(p0, v[j], &a[j * m..(j + 1) * m]);
+        axpy(p1, v[j + 1], &a[(j + 1) * m..(j + 2) * m]);
+        axpy(p2, v[j + 2], &a[(j + 2) * m..(j + 3) * m]);
+        axpy(p3, v[j + 3], &a[(j + 3) * m..(j + 4) * m]);
+        j += 4;
+    }
+    while j < m {
+        axpy(p0, v[j], &a[j * m..(j + 1) * m]);
+        j += 1;
+    }
+    for i in 0..m {
+        out[i] = (p0[i] + p1[i]) + (p2[i] + p3[i]);
+    }
+}
+
+/// [`forward`] into `z` (m x steps, any strides; overwritten).
+pub(crate) fn forward_into(k: MatRef<'_, f64>, z0: &[f64], mut z: MatMut<'_, f64>) {
+    let m = k.nrows();
+    let steps = z.ncols();
+    let kc = col_major(k);
+    let mut buf = vec![0.0; m * steps];
+    forward_fast(&kc, m, z0, &mut buf);
+    z.copy_from(MatRef::from_column_major_slice(&buf, m, steps));
+}
+
+/// `a[s] = g[s] + K^T a[s+1]` backwards from `a[steps-1] = g[steps-1]`, then `dz0 = K^T a[0]`;
+/// `ktc` = K^T column-major, `a` holds `g` on entry.
+#[inline(always)]
+fn backward_kernel(ktc: &[f64], m: usize, a: &mut [f64], dz0: &mut [f64]) {
+    let steps = a.len() / m;
+    let mut acc = vec![0.0; 4 * m];
+    let mut kv = vec![0.0; m];
+    for s in (0..steps.saturating_sub(1)).rev() {
+        let (head, tail) = a.split_at_mut((s + 1) * m);
+        matvec4(ktc, m, &tail[..m], &mut acc, &mut kv);
+        for (c, k) in head[s * m..].iter_mut().zip(&kv) {
+            *c += k;
+        }
+    }
+    matvec4(ktc, m, &a[..m], &mut acc, &mut kv);
+    for (d, k) in dz0.iter_mut().zip(&kv) {
+        *d += k;
+    }
 }
 
 /// Adjoint recurrence. `z` = forward output (m x steps), `g` = dL/dZ (m x steps).
@@ -51,25 +149,11 @@ pub(crate) fn backward(
     let m = k.nrows();
     let steps = z.ncols();
     let ktc = col_major(k.transpose());
-    // a (m x steps), column-major, and zprev = [z0, z_1 .. z_{steps-1}].
+    // a (m x steps), column-major, starting as G; and zprev = [z0, z_1 .. z_{steps-1}].
     let mut a = vec![0.0; m * steps];
-    let mut next = vec![0.0; m];
-    for s in (0..steps).rev() {
-        let col = &mut a[s * m..(s + 1) * m];
-        for (i, ci) in col.iter_mut().enumerate() {
-            *ci = g[(i, s)];
-        }
-        if s + 1 < steps {
-            for (l, &nl) in next.iter().enumerate() {
-                axpy(col, nl, &ktc[l * m..(l + 1) * m]);
-            }
-        }
-        next.copy_from_slice(col);
-    }
+    MatMut::from_column_major_slice_mut(&mut a, m, steps).copy_from(g);
     let mut dz0 = vec![0.0; m];
-    for (l, &al) in next.iter().enumerate() {
-        axpy(&mut dz0, al, &ktc[l * m..(l + 1) * m]);
-    }
+    backward_fast(&ktc, m, &mut a, &mut dz0);
     let a = MatRef::from_column_major_slice(&a, m, steps);
     let zprev = Mat::from_fn(m, steps, |i, j| if j == 0 { z0[i] } else { z[(i, j - 1)] });
     let mut dk = Mat::<f64>::zeros(m, m);

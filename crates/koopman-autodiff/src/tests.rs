@@ -572,3 +572,29 @@ fn rank_is_reported() -> R<()> {
     assert_eq!((rank, k.dims2()?), (12, (20, 20)));
     Ok(())
 }
+
+#[test]
+fn auto_picks_the_tier_by_conditioning_and_the_eigen_skip_changes_nothing() -> R<()> {
+    // cond(Y1) = 1e2 (< gram_max_cond = 1e3): Cholesky. cond(Y1) = 1e4: the Cholesky tier's
+    // Rayleigh bounds prove cond(W) = 1e8 > 1e6, the eigen tier is skipped, and the result is the
+    // SVD solver's, bit for bit. cond(Y1) = 2e3, just above the limit: whether or not the bounds
+    // prove it, the eigen tier rejects W and the result is again the SVD solver's.
+    let mut r = rng(41);
+    for (cond, want) in [
+        (1e2f64, FitMethod::Cholesky),
+        (1e4, FitMethod::Svd),
+        (2e3, FitMethod::Svd),
+    ] {
+        let s: Vec<f64> = (0..20).map(|i| cond.powf(-(i as f64) / 19.0)).collect();
+        let y1 = with_singular_values(&mut r, 20, 79, &s);
+        let y2 = rand_mat(&mut r, 20, 79);
+        let t = Truncation::RelTol(1e-10);
+        let auto = fit::forward(y1.as_ref(), y2.as_ref(), &cfg(t, Solver::Auto))?;
+        assert_eq!(auto.method, want, "cond {cond}");
+        if want == FitMethod::Svd {
+            let svd = fit::forward(y1.as_ref(), y2.as_ref(), &cfg(t, Solver::Svd))?;
+            assert_eq!(auto.k, svd.k, "cond {cond}");
+        }
+    }
+    Ok(())
+}

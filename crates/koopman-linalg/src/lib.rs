@@ -14,7 +14,9 @@
 //! * `Rank(r)`: keep the first `r` (never an exactly zero `s_j`).
 //!
 //! The fit is computed as `K = (Y2 V_r diag(1/s_r)) U_r^T` without forming `Y1^+`. The kept rank and
-//! all singular values are returned ([`DmdFit`]).
+//! all singular values are returned ([`DmdFit`]). [`fit_dmd_qr`] computes the same fit (to
+//! rounding) through a Householder QR of `Y1^T` and the SVD of the small triangular factor,
+//! cheaper for short, wide `Y1`.
 //!
 //! **Modes.** `K V = V diag(lambda)` ([`eigen`]); for an initial state `z_0` the amplitudes solve
 //! `V a = z_0` ([`Eigen::amplitudes`]) and
@@ -101,7 +103,9 @@ pub mod stable;
 mod svd;
 
 pub use avx::clear_upper_avx_state;
-pub use dmd::{fit_dmd, fit_dmd_shifted, fit_dmd_with, DmdFit, FitMethod};
+pub use dmd::{
+    fit_dmd, fit_dmd_qr, fit_dmd_qr_shifted, fit_dmd_shifted, fit_dmd_with, DmdFit, FitMethod,
+};
 pub use eigen::{eigen, rollout, rollout_modal, spectral_radius, Eigen};
 pub use error::{Error, Result};
 pub use faer::c64;

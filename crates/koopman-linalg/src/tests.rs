@@ -181,6 +181,89 @@ fn normal_equations_agree_with_svd_on_well_conditioned_data() {
     }
 }
 
+/// Checks a QR fit against the SVD fit: same rank, singular values within
+/// `c eps size s_max`, `K` within `c eps size cond_r ||K||` (perturbation bound of the truncated
+/// least-squares solution, `cond_r = s_1 / s_r`).
+fn check_qr_fit(y1: MatRef<'_, f64>, y2: MatRef<'_, f64>, t: Truncation) {
+    let svd = fit_dmd(y1, y2, t).unwrap();
+    let qr = fit_dmd_qr(y1, y2, t).unwrap();
+    assert_eq!(qr.rank, svd.rank);
+    assert_eq!(qr.singular_values.len(), svd.singular_values.len());
+    let size = y1.nrows().max(y1.ncols()) as f64;
+    let smax = svd.singular_values[0];
+    for (a, b) in qr.singular_values.iter().zip(&svd.singular_values) {
+        assert!((a - b).abs() <= 100.0 * EPS * size * smax, "{a} vs {b}");
+    }
+    let cond = smax / svd.singular_values[svd.rank - 1];
+    let tol = 100.0 * EPS * size * cond * svd.k.norm_max().max(1.0);
+    let d = diff(qr.k.as_ref(), svd.k.as_ref());
+    assert!(d <= tol, "K differs by {d} > {tol} (cond {cond:e})");
+}
+
+#[test]
+fn qr_fit_agrees_with_svd_fit() {
+    // Random (well conditioned) short-wide snapshots, and a known linear system.
+    for (m, n, seed) in [(10, 99, 1), (15, 99, 2), (20, 980, 3), (3, 3, 4), (1, 7, 5)] {
+        let y = random(m, n + 1, seed);
+        check_qr_fit(y.subcols(0, n), y.subcols(1, n), Truncation::default_rel());
+    }
+    let a = stable(6, 0.95, 9);
+    let y = random(6, 40, 10);
+    let y2 = mul(a.as_ref(), y.as_ref());
+    check_qr_fit(y.as_ref(), y2.as_ref(), Truncation::default_rel());
+    let fit = fit_dmd_qr(y.as_ref(), y2.as_ref(), Truncation::default_rel()).unwrap();
+    let cond = fit.singular_values[0] / fit.singular_values[5];
+    assert!(diff(fit.k.as_ref(), a.as_ref()) <= 100.0 * EPS * cond * 40.0);
+    // Different output dimension (m2 != m1).
+    let y2 = random(4, 50, 11);
+    let y1 = random(7, 50, 12);
+    check_qr_fit(y1.as_ref(), y2.as_ref(), Truncation::default_rel());
+}
+
+#[test]
+fn qr_fit_agrees_with_svd_fit_on_rank_deficient_data() {
+    // Exact rank 3 of 8 (truncated by RelTol), a duplicated row, an all-zero row, and
+    // Rank/AbsTol truncations; plus a tall Y1 (m1 > N), which takes the SVD path.
+    let y = low_rank(8, 100, 3, 5);
+    let (y1, y2) = (y.subcols(0, 99), y.subcols(1, 99));
+    check_qr_fit(y1, y2, Truncation::default_rel());
+    assert_eq!(
+        fit_dmd_qr(y1, y2, Truncation::default_rel()).unwrap().rank,
+        3
+    );
+    check_qr_fit(y1, y2, Truncation::Rank(2));
+    check_qr_fit(y1, y2, Truncation::AbsTol(1e-6));
+    let mut d = random(6, 60, 6);
+    for j in 0..60 {
+        d[(4, j)] = d[(1, j)];
+        d[(5, j)] = 0.0;
+    }
+    check_qr_fit(
+        d.subcols(0, 59),
+        d.subcols(1, 59),
+        Truncation::default_rel(),
+    );
+    assert_eq!(
+        fit_dmd_qr_shifted(d.as_ref(), Truncation::default_rel())
+            .unwrap()
+            .rank,
+        4
+    );
+    let tall = random(12, 9, 7);
+    check_qr_fit(
+        tall.subcols(0, 8),
+        tall.subcols(1, 8),
+        Truncation::default_rel(),
+    );
+    // Errors as for the SVD fit.
+    let z = Mat::<f64>::zeros(3, 10);
+    assert!(matches!(
+        fit_dmd_qr(z.as_ref(), z.as_ref(), Truncation::default_rel()),
+        Err(Error::RankZero { .. })
+    ));
+    assert!(fit_dmd_qr_shifted(z.subcols(0, 1), Truncation::default_rel()).is_err());
+}
+
 #[test]
 fn normal_equations_reject_rank_deficient_data() {
     let y = low_rank(8, 100, 3, 5);
@@ -485,6 +568,21 @@ proptest! {
         // The product of random factors has rank r exactly; cond of its nonzero part is moderate.
         prop_assert_eq!(p.rank, r);
         check_moore_penrose(a.as_ref(), &p);
+    }
+
+    #[test]
+    fn prop_qr_fit_agrees_with_svd_fit((a, _r) in arb_matrix(20), extra in 0usize..30, seed in any::<u64>()) {
+        // Low-rank Y1 of any shape with some extra columns; Y2 random.
+        let y1 = if extra > 0 {
+            let more = random(a.nrows(), extra, seed);
+            Mat::from_fn(a.nrows(), a.ncols() + extra, |i, j| {
+                if j < a.ncols() { a[(i, j)] } else { more[(i, j - a.ncols())] * 1e-3 }
+            })
+        } else {
+            a.clone()
+        };
+        let y2 = random(3, y1.ncols(), seed ^ 0x77);
+        check_qr_fit(y1.as_ref(), y2.as_ref(), Truncation::default_rel());
     }
 
     #[test]

@@ -113,12 +113,25 @@ fn dtw_wavefront(a: MatRef<'_, f64>, b: MatRef<'_, f64>, na: usize, nb: usize, d
 fn wavefront_dispatch(ac: &[f64], br: &[f64], na: usize, nb: usize, dim: usize) -> f64 {
     #[cfg(target_arch = "x86_64")]
     {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports AVX-512F (checked just above), the only requirement of a
+            // `#[target_feature(enable = "avx512f")]` function; its body is safe Rust.
+            return unsafe { wavefront_avx512(ac, br, na, nb, dim) };
+        }
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked just above), the only requirement of a
             // `#[target_feature(enable = "avx2")]` function; its body is safe Rust.
             return unsafe { wavefront_avx2(ac, br, na, nb, dim) };
         }
     }
+    wavefront_portable(ac, br, na, nb, dim)
+}
+
+/// [`wavefront_portable`] compiled for AVX-512F (8-lane `sqrt`/`min`; the same correctly rounded
+/// operations, so bit-identical results).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn wavefront_avx512(ac: &[f64], br: &[f64], na: usize, nb: usize, dim: usize) -> f64 {
     wavefront_portable(ac, br, na, nb, dim)
 }
 

@@ -270,16 +270,66 @@ impl BatchErrorAccumulator {
                 }
             }
         }
-        let width = truth.len() as f64;
+        self.record_step(pred);
+    }
+
+    /// Adds one step whose squared errors the caller has already computed (for example fused
+    /// into a rollout kernel): `pred` is the `B x d` block of this step and `step_sq[b]` must be
+    /// `sum_j (pred[b, j] - truth_j)^2` summed over `j` in ascending order from `0.0` (one
+    /// rounded multiply and one rounded add per term), which makes the result bit-identical to
+    /// [`push`](Self::push) with the same truth. `pred` is read only to classify a divergence
+    /// (non-finite rollout or overflow) and for its width `d`.
+    ///
+    /// # Panics
+    /// If `pred.nrows() != B`, `step_sq.len() != B` or `d == 0` (caller bug).
+    #[track_caller]
+    pub fn push_squared(&mut self, pred: MatRef<'_, f64>, step_sq: &[f64]) {
+        let batch = self.sums.len();
+        assert_eq!(
+            pred.nrows(),
+            batch,
+            "BatchErrorAccumulator::push_squared: wrong batch size"
+        );
+        assert_eq!(
+            step_sq.len(),
+            batch,
+            "BatchErrorAccumulator::push_squared: wrong number of squared errors"
+        );
+        assert!(
+            pred.ncols() > 0,
+            "BatchErrorAccumulator::push_squared: empty step"
+        );
+        self.steps += 1;
+        self.step_sq.copy_from_slice(step_sq);
+        self.record_step(pred);
+    }
+
+    /// Classifies and adds the step whose squared errors are in `self.step_sq` (`steps` already
+    /// counts it); `pred` (`B x d`) is read only on the divergence path.
+    fn record_step(&mut self, pred: MatRef<'_, f64>) {
+        let batch = self.sums.len();
+        let width = pred.ncols() as f64;
         if !self.any_diverged {
             // Fast path (vectorises): while every running sum is finite, `sums + mse` is finite
             // exactly when both `mse` and the new sum are, so one check over the batch decides
             // whether the per-row classification below can be skipped. Same operations, same
             // results.
             let mut all_finite = true;
-            for ((n, &s), &q) in self.next_sums.iter_mut().zip(&self.sums).zip(&self.step_sq) {
-                *n = s + q / width;
-                all_finite &= n.is_finite();
+            let pairs = self.next_sums.iter_mut().zip(&self.sums).zip(&self.step_sq);
+            if pred.ncols().is_power_of_two() {
+                // `q / 2^e` and `q * 2^-e` are the same correctly rounded value (both exact
+                // unless the result is subnormal, where both round the same exact quotient), and
+                // a multiply is much cheaper than a divide.
+                let inv = 1.0 / width;
+                for ((n, &s), &q) in pairs {
+                    *n = s + q * inv;
+                    all_finite &= n.is_finite();
+                }
+            } else {
+                for ((n, &s), &q) in pairs {
+                    *n = s + q / width;
+                    all_finite &= n.is_finite();
+                }
             }
             if all_finite {
                 std::mem::swap(&mut self.sums, &mut self.next_sums);
@@ -605,6 +655,53 @@ mod tests {
         assert_eq!(blocked.finish(), want);
         assert_eq!(strided.finish(), want);
         assert!(want[20].is_diverged() && want[33].is_diverged() && !want[19].is_diverged());
+    }
+
+    #[test]
+    fn push_squared_matches_push() {
+        // Widths 2 (power of two: multiply path) and 3 (divide path); row 4 turns NaN at step 2,
+        // row 6 overflows at step 3; the squared errors summed as `push_squared` documents.
+        for width in [2usize, 3] {
+            let batch = 9;
+            let truth: Vec<Vec<f64>> = (0..4)
+                .map(|m| (0..width).map(|j| 0.2 * (m + j) as f64 - 0.3).collect())
+                .collect();
+            let step = |m: usize| {
+                Mat::from_fn(batch, width, |b, j| match (b, m, j) {
+                    (4, 1, 0) => f64::NAN,
+                    (6, 2, 1) => 1e200,
+                    _ => ((b * 5 + j * 7 + m) % 13) as f64 * 0.11 - 0.6,
+                })
+            };
+            let mut direct = BatchErrorAccumulator::new(batch);
+            let mut fused = BatchErrorAccumulator::new(batch);
+            for (m, t) in truth.iter().enumerate() {
+                let p = step(m);
+                direct.push(p.as_ref(), t);
+                let sq: Vec<f64> = (0..batch)
+                    .map(|b| {
+                        let mut a = 0.0;
+                        for (j, &tj) in t.iter().enumerate() {
+                            let d = p[(b, j)] - tj;
+                            a += d * d;
+                        }
+                        a
+                    })
+                    .collect();
+                fused.push_squared(p.as_ref(), &sq);
+            }
+            let want = direct.finish();
+            assert_eq!(fused.finish(), want, "width {width}");
+            assert!(want[4].is_diverged() && want[6].is_diverged() && !want[0].is_diverged());
+            // The multiply path gives exactly the per-reconstruction accumulator's division.
+            let mut single = ErrorAccumulator::new();
+            for (m, t) in truth.iter().enumerate() {
+                let p = step(m);
+                let row: Vec<f64> = (0..width).map(|j| p[(0, j)]).collect();
+                single.push(&row, t);
+            }
+            assert_eq!(single.finish(), want[0]);
+        }
     }
 
     #[test]

@@ -231,15 +231,16 @@ impl MonomialDictionary {
         let k = self.len();
         let mut out = Mat::<f64>::zeros(k, x.ncols());
         let mut p = vec![0.0; self.n];
-        let mut g = vec![0.0; k];
         for t in 0..x.ncols() {
             for (i, pi) in p.iter_mut().enumerate() {
                 *pi = x[(i, t)];
             }
-            self.lift_point_into(&p, &mut g);
-            for (j, &gj) in g.iter().enumerate() {
-                out[(j, t)] = gj;
-            }
+            let g = out
+                .col_mut(t)
+                .try_as_col_major_mut()
+                .expect("faer Mat columns are contiguous")
+                .as_slice_mut();
+            self.lift_point_into(&p, g);
         }
         Ok(out)
     }

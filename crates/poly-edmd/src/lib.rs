@@ -14,7 +14,10 @@
 //! [`PolyEdmdParams`] (unchecked) -> [`PolyEdmdParams::check`] -> [`PolyEdmd`] ->
 //! [`PolyEdmd::fit`] -> [`PolyEdmdModel`]. Degree 1 is plain DMD on `[1; x]`.
 //! [`PolyEdmdModel::rollout_batch`] propagates many initial conditions with one matrix product
-//! per step (used by the noisy-reconstruction evaluation).
+//! per step (used by the noisy-reconstruction evaluation); [`PolyEdmdModel::rollout_batch_errors`]
+//! also returns each step's squared errors against a lifted truth, computed in the product kernel.
+//! The fit takes the QR route (`koopman_linalg::fit_dmd_qr`) unless it is ill conditioned
+//! ([`QR_FIT_MAX_COND`]), where the reference SVD of `Y1` is used.
 //!
 //! # Example
 //! ```
@@ -44,4 +47,6 @@ pub use dictionary::{
     dictionary_size, monomial_exponents, MonomialDictionary, MAX_DICTIONARY_SIZE,
 };
 pub use error::{Error, Result};
-pub use model::{check_truncation, PolyEdmd, PolyEdmdModel, PolyEdmdParams, Reconstruction};
+pub use model::{
+    check_truncation, PolyEdmd, PolyEdmdModel, PolyEdmdParams, Reconstruction, QR_FIT_MAX_COND,
+};

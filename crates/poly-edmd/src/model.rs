@@ -92,10 +92,31 @@ impl PolyEdmd {
         }
         let dictionary = MonomialDictionary::new(x.nrows(), self.params.degree)?;
         let y = dictionary.lift(x)?;
-        let fit = koopman_linalg::fit_dmd_shifted(y.as_ref(), self.params.truncation)?;
+        // Fast route: Householder QR of the lifted snapshots, then a k x k SVD (the same K as the
+        // reference SVD of Y1 up to rounding, about 2x cheaper for k x (T-1) snapshots). Their
+        // difference is ~ eps * cond_r (times the rollout's amplification), so for an
+        // ill-conditioned fit the reference route is taken (see `QR_FIT_MAX_COND`).
+        let qr = koopman_linalg::fit_dmd_qr_shifted(y.as_ref(), self.params.truncation)?;
+        let s = &qr.singular_values;
+        let fit = if s[0] <= QR_FIT_MAX_COND * s[qr.rank - 1] {
+            qr
+        } else {
+            koopman_linalg::fit_dmd_shifted(y.as_ref(), self.params.truncation)?
+        };
         Ok(PolyEdmdModel { dictionary, fit })
     }
 }
+
+/// Largest `cond_r = s_1 / s_r` (kept singular values of `Y1`) for which [`PolyEdmd::fit`] keeps
+/// the QR-based fit (`koopman_linalg::fit_dmd_qr`); above it the reference thin SVD of `Y1`
+/// (`koopman_linalg::fit_dmd`) is used. Both are backward stable and differ by
+/// `~ eps * cond_r` relative in `K`, which a 99-step rollout amplifies: on the LASA letters
+/// (T = 100) the per-letter errors of the two routes differed by <= 3e-9 relative up to
+/// `cond_r ~ 5e5`, but by 1.7e-3 for the degree-4 fit of the straight `Line` (`cond_r ~ 5e8`,
+/// nearly collinear monomials), where the value depends on the algorithm at that level. With
+/// this threshold such fits keep the reference algorithm, so published tables do not depend on
+/// the optimisation.
+pub const QR_FIT_MAX_COND: f64 = 1e6;
 
 fn is_finite(x: MatRef<'_, f64>) -> bool {
     (0..x.ncols()).all(|j| (0..x.nrows()).all(|i| x[(i, j)].is_finite()))
@@ -198,11 +219,49 @@ impl PolyEdmdModel {
         steps: usize,
         mut visit: impl FnMut(usize, MatRef<'_, f64>),
     ) -> Result<()> {
+        self.rollout_core(x0, steps, None, |m, z, _, _| visit(m, z))
+    }
+
+    /// [`rollout_batch`](Self::rollout_batch) with the squared errors of every step against a
+    /// lifted truth computed inside the product kernel, while each output tile is still in
+    /// registers: `truth` is `k x steps` (column `m-1` = the true lifted state at step `m`, e.g.
+    /// `g(x_{m+1})`), and `visit(m, Z_m, sq_lifted, sq_linear)` receives, for every row `b`,
+    /// `sq_lifted[b] = sum_j (Z_m[b, j] - truth[j, m-1])^2` over all `k` monomials and
+    /// `sq_linear[b]` the same sum over the linear rows `1..=n` only (the paper's `E_pred`), both
+    /// summed in ascending `j` from `0.0` with one rounded multiply and one rounded add per term,
+    /// i.e. exactly the operations of `metrics::BatchErrorAccumulator::push` (so
+    /// `push_squared(Z_m, sq_lifted)` is bit-identical to `push(Z_m, truth_m)`).
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] if `x0.nrows() != n` or `truth.nrows() != k`.
+    pub fn rollout_batch_errors(
+        &self,
+        x0: MatRef<'_, f64>,
+        truth: MatRef<'_, f64>,
+        visit: impl FnMut(usize, MatRef<'_, f64>, &[f64], &[f64]),
+    ) -> Result<()> {
+        if truth.nrows() != self.dictionary.len() {
+            return Err(Error::DimensionMismatch {
+                expected: self.dictionary.len(),
+                got: truth.nrows(),
+            });
+        }
+        self.rollout_core(x0, truth.ncols(), Some(truth), visit)
+    }
+
+    fn rollout_core(
+        &self,
+        x0: MatRef<'_, f64>,
+        steps: usize,
+        truth: Option<MatRef<'_, f64>>,
+        mut visit: impl FnMut(usize, MatRef<'_, f64>, &[f64], &[f64]),
+    ) -> Result<()> {
         let lifted = self.dictionary.lift(x0)?;
         let (kk, batch) = (lifted.nrows(), lifted.ncols());
         // Column-major `ld x k` buffers, the batch padded with zero rows to a multiple of the
         // kernel's row block (zero rows stay zero and are never shown to `visit`).
-        let ld = batch.div_ceil(ROW_BLOCK) * ROW_BLOCK;
+        let pad = row_padding();
+        let ld = batch.div_ceil(pad) * pad;
         let mut z = vec![0.0; ld * kk];
         for j in 0..kk {
             for b in 0..batch {
@@ -215,16 +274,57 @@ impl PolyEdmdModel {
         let kt: Vec<f64> = (0..kk)
             .flat_map(|j| (0..kk).map(move |i| k[(i, j)]))
             .collect();
+        let (mut sq_all, mut sq_lin) = match truth {
+            Some(_) => (vec![0.0; ld], vec![0.0; ld]),
+            None => (Vec::new(), Vec::new()),
+        };
+        let mut g = vec![0.0; kk];
+        let lr = self.dictionary.linear_rows();
         for m in 1..=steps {
-            rows_times_kt(&mut next, &z, &kt, ld, kk);
+            match truth {
+                Some(t) => {
+                    for (j, gj) in g.iter_mut().enumerate() {
+                        *gj = t[(j, m - 1)];
+                    }
+                    sq_all.fill(0.0);
+                    sq_lin.fill(0.0);
+                    let mut sq = SqErrors {
+                        truth: &g,
+                        all: &mut sq_all,
+                        linear: &mut sq_lin,
+                        linear_rows: (lr.start, lr.end),
+                    };
+                    rows_times_kt(&mut next, &z, &kt, ld, kk, Some(&mut sq));
+                }
+                None => rows_times_kt(&mut next, &z, &kt, ld, kk, None),
+            }
             std::mem::swap(&mut z, &mut next);
+            let (sa, sl) = if truth.is_some() {
+                (&sq_all[..batch], &sq_lin[..batch])
+            } else {
+                (&[][..], &[][..])
+            };
             visit(
                 m,
                 MatRef::from_column_major_slice_with_stride(&z, batch, kk, ld),
+                sa,
+                sl,
             );
         }
         Ok(())
     }
+}
+
+/// The row padding [`rows_times_kt`] needs on this CPU: 8 (one vector) for the AVX-512 kernel,
+/// [`ROW_BLOCK`] for the others.
+fn row_padding() -> usize {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            return 8;
+        }
+    }
+    ROW_BLOCK
 }
 
 /// Rows per register block of [`rows_times_kt`].
@@ -232,9 +332,21 @@ const ROW_BLOCK: usize = 16;
 /// Output columns per register block of [`rows_times_kt`].
 const COL_BLOCK: usize = 4;
 
+/// Squared-error outputs of one step, fused into [`rows_times_kt`]: for each row `b`,
+/// `all[b] += (dst[b, i] - truth[i])^2` for every output column `i` in ascending order, and
+/// `linear[b] += ...` for `i` in `linear_rows` (both zeroed by the caller before the step).
+struct SqErrors<'a> {
+    truth: &'a [f64],
+    all: &'a mut [f64],
+    linear: &'a mut [f64],
+    linear_rows: (usize, usize),
+}
+
 /// `dst = z * K^T` for column-major `ld x k` buffers (`ld` a multiple of [`ROW_BLOCK`]) and
 /// `kt[j * k + i] = K[i, j]`: `dst[b, i] = sum_j z[b, j] K[i, j]`, summed over `j` in ascending
 /// order from `0.0` with one fused multiply-add (`f64::mul_add`, correctly rounded) per term.
+/// With `sq`, also the squared errors of `dst` against `sq.truth` (see [`SqErrors`]), from the
+/// register tiles.
 ///
 /// Register-blocked: a `ROW_BLOCK x COL_BLOCK` tile of `dst` stays in registers while `j` runs,
 /// so each step loads every element of `z` `k / COL_BLOCK` times instead of `k` times and never
@@ -242,58 +354,262 @@ const COL_BLOCK: usize = 4;
 /// portably; since every path performs the same correctly rounded operations in the same order,
 /// all give bit-identical results (the portable path is slower only where the CPU lacks FMA).
 /// Sequential: callers parallelise across trajectories.
-fn rows_times_kt(dst: &mut [f64], z: &[f64], kt: &[f64], ld: usize, kk: usize) {
+fn rows_times_kt(
+    dst: &mut [f64],
+    z: &[f64],
+    kt: &[f64],
+    ld: usize,
+    kk: usize,
+    sq: Option<&mut SqErrors<'_>>,
+) {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx512f") {
             // SAFETY: the CPU supports AVX-512F (checked just above), the only requirement of a
-            // `#[target_feature(enable = "avx512f")]` function; the body is safe Rust.
-            unsafe { rows_times_kt_avx512(dst, z, kt, ld, kk) };
+            // `#[target_feature(enable = "avx512f")]` function.
+            unsafe { avx512::rows_times_kt(dst, z, kt, ld, kk, sq) };
             return;
         }
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
         {
             // SAFETY: the CPU supports AVX2 and FMA (checked just above), the only requirement of
             // a `#[target_feature(enable = "avx2,fma")]` function; the body is safe Rust.
-            unsafe { rows_times_kt_avx2(dst, z, kt, ld, kk) };
+            unsafe { rows_times_kt_avx2(dst, z, kt, ld, kk, sq) };
             return;
         }
     }
-    rows_times_kt_portable(dst, z, kt, ld, kk);
+    rows_times_kt_portable(dst, z, kt, ld, kk, sq);
 }
 
+/// The AVX-512F kernel of [`rows_times_kt`] written with intrinsics (the portable source
+/// compiled for AVX-512F was auto-vectorised with a mix of 512-, 256- and 128-bit operations).
+/// Each register tile holds `R` vectors of 8 rows times `C` output columns; per term it performs
+/// the same correctly rounded `fma(z[b, j], K[i, j], acc)` in ascending `j` from `0.0`, and the
+/// squared errors the same `d = v - g_i; s += d * d` in ascending `i`, so the results are
+/// bit-identical to the portable path.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-fn rows_times_kt_avx512(dst: &mut [f64], z: &[f64], kt: &[f64], ld: usize, kk: usize) {
-    rows_times_kt_portable(dst, z, kt, ld, kk);
+// The AVX-512 intrinsics and `#[target_feature(enable = "avx512f")]` are stable since Rust 1.89,
+// the workspace's MSRV.
+mod avx512 {
+    use super::SqErrors;
+    use std::arch::x86_64::{
+        __m512d, _mm512_add_pd, _mm512_fmadd_pd, _mm512_loadu_pd, _mm512_mul_pd, _mm512_set1_pd,
+        _mm512_setzero_pd, _mm512_storeu_pd, _mm512_sub_pd,
+    };
+
+    /// Lanes per vector.
+    const W: usize = 8;
+    /// Most vectors (of 8 rows) per register tile.
+    const MAX_R: usize = 6;
+    /// Output columns per register tile (`R * C <= 21` accumulators plus `R` loads: at most 28
+    /// of the 32 vector registers).
+    const C: usize = 3;
+
+    /// `dst = z * K^T` (and the squared errors), see [`super::rows_times_kt`]; `ld` must be a
+    /// multiple of 8.
+    ///
+    /// # Safety
+    /// The CPU must support AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn rows_times_kt(
+        dst: &mut [f64],
+        z: &[f64],
+        kt: &[f64],
+        ld: usize,
+        kk: usize,
+        mut sq: Option<&mut SqErrors<'_>>,
+    ) {
+        assert!(
+            ld.is_multiple_of(W),
+            "rows_times_kt: ld {ld} is not a multiple of {W}"
+        );
+        assert!(z.len() >= ld * kk && dst.len() >= ld * kk && kt.len() >= kk * kk);
+        if let Some(s) = sq.as_deref() {
+            assert!(s.all.len() >= ld && s.linear.len() >= ld && s.truth.len() >= kk);
+        }
+        // Split the `ld / 8` row vectors into near-equal chunks of at most MAX_R.
+        let nv = ld / W;
+        let chunks = nv.div_ceil(MAX_R);
+        let (base, extra) = (nv / chunks.max(1), nv % chunks.max(1));
+        let mut v0 = 0;
+        for c in 0..chunks {
+            let r = base + usize::from(c < extra);
+            // SAFETY (all arms): AVX-512F is enabled in this function, which is all `chunk`
+            // requires; the slice bounds it relies on were asserted above.
+            unsafe {
+                match r {
+                    1 => chunk::<1>(dst, z, kt, ld, kk, v0, sq.as_deref_mut()),
+                    2 => chunk::<2>(dst, z, kt, ld, kk, v0, sq.as_deref_mut()),
+                    3 => chunk::<3>(dst, z, kt, ld, kk, v0, sq.as_deref_mut()),
+                    4 => chunk::<4>(dst, z, kt, ld, kk, v0, sq.as_deref_mut()),
+                    5 => chunk::<5>(dst, z, kt, ld, kk, v0, sq.as_deref_mut()),
+                    6 => chunk::<6>(dst, z, kt, ld, kk, v0, sq.as_deref_mut()),
+                    7 => chunk::<7>(dst, z, kt, ld, kk, v0, sq.as_deref_mut()),
+                    _ => unreachable!("chunk of {r} vectors"),
+                }
+            }
+            v0 += r;
+        }
+    }
+
+    /// Row vectors `v0..v0 + R`, all output columns.
+    ///
+    /// # Safety
+    /// AVX-512F; the caller asserted the slice lengths of [`rows_times_kt`].
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn chunk<const R: usize>(
+        dst: &mut [f64],
+        z: &[f64],
+        kt: &[f64],
+        ld: usize,
+        kk: usize,
+        v0: usize,
+        mut sq: Option<&mut SqErrors<'_>>,
+    ) {
+        let mut ib = 0;
+        // SAFETY (all calls): as for this function.
+        unsafe {
+            while ib + C <= kk {
+                tile::<R, C>(dst, z, kt, ld, kk, v0, ib, sq.as_deref_mut());
+                ib += C;
+            }
+            match kk - ib {
+                0 => {}
+                1 => tile::<R, 1>(dst, z, kt, ld, kk, v0, ib, sq),
+                2 => tile::<R, 2>(dst, z, kt, ld, kk, v0, ib, sq),
+                r => unreachable!("remainder {r} >= {C}"),
+            }
+        }
+    }
+
+    /// One `8R x IC` register tile: output columns `ib..ib + IC`, rows `8 v0..8 (v0 + R)`.
+    ///
+    /// # Safety
+    /// AVX-512F; `z`, `dst` hold `ld * kk`, `kt` `kk * kk` values, `8 (v0 + R) <= ld`,
+    /// `ib + IC <= kk`, and `sq`'s buffers hold `ld` (`truth`: `kk`) values.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn tile<const R: usize, const IC: usize>(
+        dst: &mut [f64],
+        z: &[f64],
+        kt: &[f64],
+        ld: usize,
+        kk: usize,
+        v0: usize,
+        ib: usize,
+        sq: Option<&mut SqErrors<'_>>,
+    ) {
+        let r0 = v0 * W;
+        let mut acc = [[_mm512_setzero_pd(); R]; IC];
+        for j in 0..kk {
+            let zs = &z[j * ld + r0..j * ld + r0 + R * W];
+            let ks = &kt[j * kk + ib..j * kk + ib + IC];
+            let kb: [__m512d; IC] = std::array::from_fn(|c| _mm512_set1_pd(ks[c]));
+            // One row vector at a time: `R * IC` accumulators, `IC` broadcasts and one load live.
+            for r in 0..R {
+                // SAFETY: `zs` holds R * W values, so the 8-lane load at `r * W` is in bounds.
+                let zr = unsafe { _mm512_loadu_pd(zs.as_ptr().add(r * W)) };
+                for (a, &k) in acc.iter_mut().zip(&kb) {
+                    a[r] = _mm512_fmadd_pd(zr, k, a[r]);
+                }
+            }
+        }
+        for (t, a) in acc.iter().enumerate() {
+            let out = &mut dst[(ib + t) * ld + r0..(ib + t) * ld + r0 + R * W];
+            for (r, &v) in a.iter().enumerate() {
+                // SAFETY: `out` holds R * W values.
+                unsafe { _mm512_storeu_pd(out.as_mut_ptr().add(r * W), v) };
+            }
+        }
+        if let Some(sq) = sq {
+            let all = &mut sq.all[r0..r0 + R * W];
+            let lin = &mut sq.linear[r0..r0 + R * W];
+            let g: [__m512d; IC] = std::array::from_fn(|t| _mm512_set1_pd(sq.truth[ib + t]));
+            let linear: [bool; IC] =
+                std::array::from_fn(|t| (sq.linear_rows.0..sq.linear_rows.1).contains(&(ib + t)));
+            let any_linear = linear.iter().any(|&l| l);
+            #[allow(clippy::needless_range_loop)] // `r` indexes `acc[t]` for every `t` below
+            for r in 0..R {
+                // SAFETY: `all` and `lin` hold R * W values, so the loads and stores at `r * W`
+                // are in bounds.
+                unsafe {
+                    let pa = all.as_mut_ptr().add(r * W);
+                    let pl = lin.as_mut_ptr().add(r * W);
+                    // Column by column in ascending `i`, kept in registers across the tile.
+                    let mut s = _mm512_loadu_pd(pa);
+                    let mut l = if any_linear {
+                        _mm512_loadu_pd(pl)
+                    } else {
+                        _mm512_setzero_pd()
+                    };
+                    for t in 0..IC {
+                        let d = _mm512_sub_pd(acc[t][r], g[t]);
+                        let e = _mm512_mul_pd(d, d);
+                        s = _mm512_add_pd(s, e);
+                        if linear[t] {
+                            l = _mm512_add_pd(l, e);
+                        }
+                    }
+                    _mm512_storeu_pd(pa, s);
+                    if any_linear {
+                        _mm512_storeu_pd(pl, l);
+                    }
+                }
+            }
+        }
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn rows_times_kt_avx2(dst: &mut [f64], z: &[f64], kt: &[f64], ld: usize, kk: usize) {
-    rows_times_kt_portable(dst, z, kt, ld, kk);
+fn rows_times_kt_avx2(
+    dst: &mut [f64],
+    z: &[f64],
+    kt: &[f64],
+    ld: usize,
+    kk: usize,
+    sq: Option<&mut SqErrors<'_>>,
+) {
+    rows_times_kt_portable(dst, z, kt, ld, kk, sq);
 }
 
 #[inline(always)]
-fn rows_times_kt_portable(dst: &mut [f64], z: &[f64], kt: &[f64], ld: usize, kk: usize) {
+fn rows_times_kt_portable(
+    dst: &mut [f64],
+    z: &[f64],
+    kt: &[f64],
+    ld: usize,
+    kk: usize,
+    mut sq: Option<&mut SqErrors<'_>>,
+) {
     debug_assert_eq!(ld % ROW_BLOCK, 0);
     let mut ib = 0;
     while ib + COL_BLOCK <= kk {
-        tile::<COL_BLOCK>(dst, z, kt, ld, kk, ib);
+        tile::<COL_BLOCK>(dst, z, kt, ld, kk, ib, sq.as_deref_mut());
         ib += COL_BLOCK;
     }
     match kk - ib {
         0 => {}
-        1 => tile::<1>(dst, z, kt, ld, kk, ib),
-        2 => tile::<2>(dst, z, kt, ld, kk, ib),
-        3 => tile::<3>(dst, z, kt, ld, kk, ib),
+        1 => tile::<1>(dst, z, kt, ld, kk, ib, sq),
+        2 => tile::<2>(dst, z, kt, ld, kk, ib, sq),
+        3 => tile::<3>(dst, z, kt, ld, kk, ib, sq),
         r => unreachable!("remainder {r} >= COL_BLOCK"),
     }
 }
 
 /// Output columns `ib..ib + IC` of `dst = z * K^T`, one `ROW_BLOCK x IC` register tile at a time.
 #[inline(always)]
-fn tile<const IC: usize>(dst: &mut [f64], z: &[f64], kt: &[f64], ld: usize, kk: usize, ib: usize) {
+fn tile<const IC: usize>(
+    dst: &mut [f64],
+    z: &[f64],
+    kt: &[f64],
+    ld: usize,
+    kk: usize,
+    ib: usize,
+    mut sq: Option<&mut SqErrors<'_>>,
+) {
     for rb in (0..ld).step_by(ROW_BLOCK) {
         let mut acc = [[0.0f64; ROW_BLOCK]; IC];
         for j in 0..kk {
@@ -311,6 +627,31 @@ fn tile<const IC: usize>(dst: &mut [f64], z: &[f64], kt: &[f64], ld: usize, kk: 
         }
         for (t, a) in acc.iter().enumerate() {
             dst[(ib + t) * ld + rb..(ib + t) * ld + rb + ROW_BLOCK].copy_from_slice(a);
+        }
+        if let Some(sq) = sq.as_deref_mut() {
+            let all: &mut [f64; ROW_BLOCK] = (&mut sq.all[rb..rb + ROW_BLOCK])
+                .try_into()
+                .expect("ROW_BLOCK elements");
+            let lin: &mut [f64; ROW_BLOCK] = (&mut sq.linear[rb..rb + ROW_BLOCK])
+                .try_into()
+                .expect("ROW_BLOCK elements");
+            for (t, a) in acc.iter().enumerate() {
+                let i = ib + t;
+                let gi = sq.truth[i];
+                if (sq.linear_rows.0..sq.linear_rows.1).contains(&i) {
+                    for ((s, l), &v) in all.iter_mut().zip(lin.iter_mut()).zip(a) {
+                        let d = v - gi;
+                        let e = d * d;
+                        *s += e;
+                        *l += e;
+                    }
+                } else {
+                    for (s, &v) in all.iter_mut().zip(a) {
+                        let d = v - gi;
+                        *s += d * d;
+                    }
+                }
+            }
         }
     }
 }
@@ -390,6 +731,99 @@ mod tests {
                 let diff = (g - &r.lifted).norm_max();
                 assert!(diff <= 1e-12 * scale, "degree {degree}, ic {b}: {diff}");
             }
+        }
+    }
+
+    /// The errors of a batch computed by `metrics::BatchErrorAccumulator::push` from the rows.
+    fn reference_sq(z: MatRef<'_, f64>, truth: &[f64], cols: std::ops::Range<usize>) -> Vec<f64> {
+        (0..z.nrows())
+            .map(|b| {
+                let mut a = 0.0;
+                for j in cols.clone() {
+                    let d = z[(b, j)] - truth[j];
+                    a += d * d;
+                }
+                a
+            })
+            .collect()
+    }
+
+    #[test]
+    fn fused_squared_errors_are_bit_identical() {
+        // Degree 3 (k = 10) and 4 (k = 15); batches 1, 5, 16, 37, 101 (one vector, partial and
+        // several chunks of the AVX-512 kernel, several row blocks of the portable one).
+        let x = spiral(30);
+        for degree in [3, 4] {
+            let model = PolyEdmdParams::new(degree)
+                .check()
+                .unwrap()
+                .fit(x.as_ref())
+                .unwrap();
+            let k = model.dictionary.len();
+            let truth = model.dictionary.lift(x.subcols(1, 29)).unwrap();
+            for count in [1, 5, 16, 37, 101] {
+                let x0 = Mat::from_fn(2, count, |i, j| x[(i, 0)] + 0.003 * (i + 3 * j) as f64);
+                let mut plain = Vec::new();
+                model
+                    .rollout_batch(x0.as_ref(), 29, |_, z| plain.push(z.to_owned()))
+                    .unwrap();
+                let mut steps = 0;
+                model
+                    .rollout_batch_errors(x0.as_ref(), truth.as_ref(), |m, z, sa, sl| {
+                        steps += 1;
+                        assert_eq!(z, plain[m - 1].as_ref(), "same rollout");
+                        let g: Vec<f64> = (0..k).map(|j| truth[(j, m - 1)]).collect();
+                        assert_eq!(sa, reference_sq(z, &g, 0..k).as_slice());
+                        assert_eq!(sl, reference_sq(z, &g, 1..3).as_slice());
+                    })
+                    .unwrap();
+                assert_eq!(steps, 29);
+            }
+            assert!(model
+                .rollout_batch_errors(
+                    x.as_ref(),
+                    Mat::<f64>::zeros(k + 1, 3).as_ref(),
+                    |_, _, _, _| {}
+                )
+                .is_err());
+        }
+    }
+
+    #[test]
+    fn every_kernel_path_is_bit_identical() {
+        // The dispatched kernel (AVX-512 intrinsics here) against the portable source, with and
+        // without the fused squared errors, on random data with k = 10 and 15.
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut rnd = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for (kk, ld) in [(10, 16), (15, 48), (15, 112)] {
+            let z: Vec<f64> = (0..ld * kk).map(|_| rnd()).collect();
+            let kt: Vec<f64> = (0..kk * kk).map(|_| rnd()).collect();
+            let truth: Vec<f64> = (0..kk).map(|_| rnd()).collect();
+            let run = |portable: bool| {
+                let mut dst = vec![0.0; ld * kk];
+                let (mut all, mut lin) = (vec![0.0; ld], vec![0.0; ld]);
+                let mut sq = SqErrors {
+                    truth: &truth,
+                    all: &mut all,
+                    linear: &mut lin,
+                    linear_rows: (1, 3),
+                };
+                if portable {
+                    rows_times_kt_portable(&mut dst, &z, &kt, ld, kk, Some(&mut sq));
+                } else {
+                    rows_times_kt(&mut dst, &z, &kt, ld, kk, Some(&mut sq));
+                }
+                let mut plain = vec![0.0; ld * kk];
+                rows_times_kt(&mut plain, &z, &kt, ld, kk, None);
+                assert_eq!(plain, dst);
+                (dst, all, lin)
+            };
+            assert_eq!(run(false), run(true), "k = {kk}, ld = {ld}");
         }
     }
 

@@ -1,7 +1,8 @@
 //! Benchmark of the pEDMD table: for all 26 letters, polynomial eDMD of degree 3 and 4, each with
 //! fit + single + 100 noisy reconstructions and their errors (`E_pred`, `E_lin`, literature
 //! metrics of the single reconstruction). `t100`: every 10th sample (T = 100, the protocol);
-//! `t1000`: every sample (T = 1000). Data are loaded and prepared outside the timed loop.
+//! `t1000`: every sample (T = 1000). Data are loaded and prepared outside the timed loop; the two
+//! degrees run concurrently (`rayon::join`).
 use criterion::{criterion_group, criterion_main, Criterion};
 use koopman_linalg::FilterPolicy;
 use protocol::{evaluate_pedmd, ProtocolParams};
@@ -21,8 +22,12 @@ fn bench(c: &mut Criterion) {
         let letters = protocol.prepare(&shapes).expect("letters");
         group.bench_function(id, |b| {
             b.iter(|| {
-                let r3 = evaluate_pedmd(&protocol, &letters, 3, FilterPolicy::None).expect("n=3");
-                let r4 = evaluate_pedmd(&protocol, &letters, 4, FilterPolicy::None).expect("n=4");
+                // Both degrees at once: rayon balances letters x degrees over the pool (the same
+                // work as two sequential calls, without each call's tail of idle threads).
+                let (r3, r4) = rayon::join(
+                    || evaluate_pedmd(&protocol, &letters, 3, FilterPolicy::None).expect("n=3"),
+                    || evaluate_pedmd(&protocol, &letters, 4, FilterPolicy::None).expect("n=4"),
+                );
                 std::hint::black_box((r3, r4))
             });
         });

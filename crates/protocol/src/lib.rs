@@ -52,6 +52,9 @@ pub mod params;
 pub mod summary;
 
 pub use error::{Error, Result};
-pub use evaluate::{evaluate_pedmd, literature_metrics, Errors, LetterResult};
+pub use evaluate::{
+    evaluate_pedmd, evaluate_pedmd_with_reconstructions, literature_metrics, Errors, LetterResult,
+    PedmdReconstructions,
+};
 pub use params::{Letter, Protocol, ProtocolParams, DEFAULT_SEED, DEFAULT_TRUNCATION};
 pub use summary::{diverged_letters, Group, Quantity, Stat, Summary};

@@ -104,6 +104,47 @@ impl Adam {
     }
 }
 
+impl Adam {
+    /// The same update as [`Adam::step_with_lr`] on flat slices: `theta` and `grad` hold every
+    /// parameter in the model's order, `ranges[i]` is parameter i's range (the native engine's
+    /// layout). The caller checks that `grad` is finite. Bit-identical to `step_with_lr` for the
+    /// same gradient.
+    ///
+    /// # Panics
+    /// If `ranges` does not match the moments' sizes (caller bug).
+    #[track_caller]
+    pub fn step_flat(
+        &mut self,
+        theta: &mut [f64],
+        grad: &[f64],
+        ranges: &[std::ops::Range<usize>],
+        lr: f64,
+    ) {
+        assert_eq!(
+            ranges.len(),
+            self.m.len(),
+            "Adam::step_flat: parameter count"
+        );
+        self.step += 1;
+        let AdamConfig {
+            beta1, beta2, eps, ..
+        } = self.config;
+        let t = i32::try_from(self.step).unwrap_or(i32::MAX);
+        let c1 = 1.0 - beta1.powi(t);
+        let c2 = 1.0 - beta2.powi(t);
+        for (i, r) in ranges.iter().enumerate() {
+            let (m, v) = (&mut self.m[i], &mut self.v[i]);
+            assert_eq!(m.len(), r.len(), "Adam::step_flat: parameter {i} size");
+            let (th, g) = (&mut theta[r.clone()], &grad[r.clone()]);
+            for j in 0..th.len() {
+                m[j] = beta1 * m[j] + (1.0 - beta1) * g[j];
+                v[j] = beta2 * v[j] + (1.0 - beta2) * g[j] * g[j];
+                th[j] -= lr * (m[j] / c1) / ((v[j] / c2).sqrt() + eps);
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -25,7 +25,7 @@ use crate::{Error, Result};
 /// Format tag of this version.
 pub const FORMAT: &str = "kdmp-checkpoint-v1";
 
-/// What [`write`] stores (borrowed).
+/// What [`write()`] stores (borrowed).
 #[derive(Debug)]
 pub struct CheckpointRef<'a> {
     /// The run configuration.
@@ -100,7 +100,7 @@ fn bad(path: &Path, what: impl Into<String>) -> Error {
     }
 }
 
-/// Reads a checkpoint written by [`write`].
+/// Reads a checkpoint written by [`write()`].
 ///
 /// # Errors
 /// I/O, format, missing or malformed fields, tensors not matching the stored architecture.

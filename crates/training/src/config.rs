@@ -6,6 +6,7 @@
 use autoencoder::{AutoencoderConfig, ValidAutoencoderConfig};
 use serde::{Deserialize, Serialize};
 
+use crate::engine::Engine;
 use crate::{Error, Result};
 
 /// Weights of the loss `L = L_lin + alpha L_pred + L_recon + beta ||W||^2`.
@@ -168,6 +169,7 @@ impl Default for EvalConfig {
 /// seed = 1
 /// checkpoint_every = 1000
 /// threads = 1
+/// engine = "native"
 /// truncation = { rel_tol = 1e-10 }
 /// [model]
 /// input_dim = 42
@@ -217,6 +219,11 @@ pub struct RunConfig {
     pub threads: usize,
     /// Evaluation settings (used after training).
     pub eval: EvalConfig,
+    /// How the loss gradient is computed: `"native"` (default: [`crate::engine::NativeEngine`],
+    /// loss and exact gradient in one pass on faer) or `"candle"` (the reference candle graph,
+    /// [`crate::batch_loss`] + autograd). Both give the same numbers to rounding. May be omitted.
+    #[serde(default)]
+    pub engine: Engine,
 }
 
 impl Default for RunConfig {
@@ -234,6 +241,7 @@ impl Default for RunConfig {
             truncation: TruncationConfig::default(),
             threads: 1,
             eval: EvalConfig::default(),
+            engine: Engine::Native,
         }
     }
 }

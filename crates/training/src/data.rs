@@ -128,19 +128,29 @@ impl TrainingData {
     /// initialisation), row by row. Depends only on `(seed, epoch)`, so a resumed run redraws the
     /// same noise. `sigma = 0` returns the clean states.
     pub fn noisy(&self, sigma: f64, seed: u64, epoch: usize, device: &Device) -> Result<Tensor> {
+        let mut v = Vec::new();
+        self.noisy_into(sigma, seed, epoch, &mut v);
+        Ok(Tensor::from_vec(v, (self.total_states(), self.nd), device)?)
+    }
+
+    /// The values of [`TrainingData::noisy`] written into `out` (cleared first; row-major
+    /// `sum N_i x n_d`), reusing its allocation.
+    pub fn noisy_into(&self, sigma: f64, seed: u64, epoch: usize, out: &mut Vec<f64>) {
+        out.clear();
         if sigma == 0.0 {
-            return self.clean(device);
+            out.extend_from_slice(&self.rows);
+            return;
         }
         let mut rng = noise_rng(seed, 1 + epoch as u64);
-        let v: Vec<f64> = self
-            .rows
-            .iter()
-            .map(|&x| {
-                let z: f64 = StandardNormal.sample(&mut rng);
-                x + sigma * z
-            })
-            .collect();
-        Ok(Tensor::from_vec(v, (self.total_states(), self.nd), device)?)
+        out.extend(self.rows.iter().map(|&x| {
+            let z: f64 = StandardNormal.sample(&mut rng);
+            x + sigma * z
+        }));
+    }
+
+    /// The clean states, row-major `sum N_i x n_d`.
+    pub fn clean_rows(&self) -> &[f64] {
+        &self.rows
     }
 }
 

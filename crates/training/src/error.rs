@@ -90,6 +90,10 @@ pub enum Error {
     /// A candle operation failed (including the differentiable fit).
     #[error(transparent)]
     Candle(#[from] candle_core::Error),
+
+    /// An error of the differentiable fit on the native engine's path.
+    #[error(transparent)]
+    Autodiff(#[from] koopman_autodiff::Error),
 }
 
 /// Result alias of this crate.

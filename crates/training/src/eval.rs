@@ -6,6 +6,9 @@
 //!    either the clean codes ([`KFit::Clean`]) or the clean codes plus `draws` noise-augmented copies
 //!    of the letter (`N(0, sigma^2)` on every delay-state component, as in training), their shifted
 //!    pairs stacked side by side ([`KFit::NoisyCodes`]);
+//!    Or, with [`EvalSettings::stable_rho_max`] set, the *stable* fit of the same snapshot pairs
+//!    (`koopman_linalg::fit_dmd_stable`: eigenvalues clipped to the radius and re-fitted by
+//!    constrained least squares, so `rho(K) <= rho_max` by construction);
 //! 2. optionally the eigenmode filter (`FilterPolicy`), applied to `K` once
 //!    (`koopman_linalg::filtered_operator`, so every initial condition shares it);
 //! 3. `z_m = K^m Phi(x^(d)_1)`, `m = 1..N-1`, and the measurement-space prediction
@@ -17,7 +20,7 @@
 use autoencoder::Autoencoder;
 use candle_core::Tensor;
 use faer::{Mat, MatRef};
-use koopman_linalg::{DmdFit, FilterPolicy, Truncation};
+use koopman_linalg::{DmdFit, FilterPolicy, StableFit, Truncation};
 use metrics::{ErrorAccumulator, Measured};
 use protocol::{Errors, Letter, LetterResult, Protocol};
 use rand_distr::{Distribution, StandardNormal};
@@ -37,6 +40,21 @@ pub enum KFit {
     NoisyCodes,
 }
 
+/// How rolled-out codes are mapped back to the measurement space.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Readout {
+    /// The paper's `h(Psi(z))`: the first `n` rows of the decoded delay state.
+    Decoder,
+    /// A per-demo linear readout `x ~= C [z; 1]`, `C = X pinv([Y; 1])` from the demo's own clean
+    /// codes `Y` and samples `X` (eDMD's reconstruction through Koopman modes, Williams et al.
+    /// 2015): one more pseudo-inverse, no retraining; the decoder is not used.
+    Linear,
+    /// The decoder plus a per-demo linear correction of its residual:
+    /// `x ~= h(Psi(z)) + C [z; 1]`, `C = (X - h(Psi(Y))) pinv([Y; 1])`.
+    DecoderPlusLinear,
+}
+
 /// Everything the evaluation of one letter needs besides the model and the protocol.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EvalSettings {
@@ -48,6 +66,11 @@ pub struct EvalSettings {
     pub truncation: Truncation,
     /// Noise-augmentation settings for [`KFit::NoisyCodes`].
     pub noisy: EvalConfig,
+    /// `Some(rho_max)`: fit `K` with `koopman_linalg::fit_dmd_stable` (spectral radius at most
+    /// `rho_max`, in `(0, 1]`) instead of the plain pseudo-inverse; `None`: the plain fit.
+    pub stable_rho_max: Option<f64>,
+    /// The map from codes back to measurements.
+    pub readout: Readout,
 }
 
 /// A new demonstration's own Koopman operator from the frozen encoder.
@@ -93,12 +116,79 @@ pub fn fit_new_demo_with(
     noisy: &EvalConfig,
     stream: u64,
 ) -> Result<DemoFit> {
-    let clean = fit_new_demo(model, traj_delay, truncation)?;
     if kfit == KFit::Clean {
-        return Ok(clean);
+        return fit_new_demo(model, traj_delay, truncation);
     }
+    let pairs = snapshot_pairs(model, traj_delay, kfit, noisy, stream)?;
+    let fit = koopman_linalg::fit_dmd(pairs.y1.as_ref(), pairs.y2.as_ref(), truncation)?;
+    Ok(DemoFit {
+        fit,
+        codes: pairs.codes,
+    })
+}
+
+/// [`fit_new_demo_with`] plus the stable fit (`koopman_linalg::fit_dmd_stable`) of the same
+/// snapshot pairs: [`StableFit::k`] has spectral radius at most `rho_max` by construction (an
+/// already stable fit is returned unchanged), and the [`StableFit`] reports the radius before and
+/// after and the clipped count. The [`DemoFit`] holds the plain fit `Y2 pinv(Y1)` and the codes.
+///
+/// # Errors
+/// As [`fit_new_demo`]; `rho_max` outside `(0, 1]`; a defective fitted `K` (singular modes).
+#[track_caller]
+pub fn fit_new_demo_stable(
+    model: &Autoencoder,
+    traj_delay: MatRef<'_, f64>,
+    kfit: KFit,
+    truncation: Truncation,
+    noisy: &EvalConfig,
+    stream: u64,
+    rho_max: f64,
+) -> Result<(DemoFit, StableFit)> {
+    let pairs = snapshot_pairs(model, traj_delay, kfit, noisy, stream)?;
+    let (y1, y2) = (pairs.y1.as_ref(), pairs.y2.as_ref());
+    let fit = koopman_linalg::fit_dmd(y1, y2, truncation)?;
+    let stable = koopman_linalg::fit_dmd_stable(y1, y2, truncation, rho_max)?;
+    Ok((
+        DemoFit {
+            fit,
+            codes: pairs.codes,
+        },
+        stable,
+    ))
+}
+
+/// A letter's clean codes and the snapshot pairs `K` is fitted from.
+struct SnapshotPairs {
+    codes: Mat<f64>,
+    y1: Mat<f64>,
+    y2: Mat<f64>,
+}
+
+/// The clean shifted pairs, then (for [`KFit::NoisyCodes`]) those of `draws` noise-augmented copies
+/// side by side.
+#[track_caller]
+fn snapshot_pairs(
+    model: &Autoencoder,
+    traj_delay: MatRef<'_, f64>,
+    kfit: KFit,
+    noisy: &EvalConfig,
+    stream: u64,
+) -> Result<SnapshotPairs> {
     let (nd, n) = (traj_delay.nrows(), traj_delay.ncols());
-    let draws = noisy.noisy_fit_draws;
+    if n < 2 {
+        // The same error the plain shifted fit gives.
+        return Err(koopman_linalg::Error::EmptyInput {
+            what: "shifted snapshots (need >= 2 delay states)",
+            rows: nd,
+            cols: n,
+        }
+        .into());
+    }
+    let codes = model.encode_mat(traj_delay)?;
+    let draws = match kfit {
+        KFit::Clean => 0,
+        KFit::NoisyCodes => noisy.noisy_fit_draws,
+    };
     let mut rng = noise_rng(noisy.noisy_fit_seed, stream);
     // All noisy copies side by side, encoded in one call.
     let mut copies = Mat::<f64>::zeros(nd, n * draws);
@@ -110,14 +200,18 @@ pub fn fit_new_demo_with(
             }
         }
     }
-    let noisy_codes = model.encode_mat(copies.as_ref())?;
-    let m = clean.codes.nrows();
+    let noisy_codes = if draws > 0 {
+        model.encode_mat(copies.as_ref())?
+    } else {
+        Mat::zeros(codes.nrows(), 0)
+    };
+    let m = codes.nrows();
     let pairs = (n - 1) * (draws + 1);
     let mut y1 = Mat::<f64>::zeros(m, pairs);
     let mut y2 = Mat::<f64>::zeros(m, pairs);
     for c in 0..=draws {
         let (src, base) = if c == 0 {
-            (clean.codes.as_ref(), 0)
+            (codes.as_ref(), 0)
         } else {
             (noisy_codes.as_ref(), (c - 1) * n)
         };
@@ -128,11 +222,7 @@ pub fn fit_new_demo_with(
             }
         }
     }
-    let fit = koopman_linalg::fit_dmd(y1.as_ref(), y2.as_ref(), truncation)?;
-    Ok(DemoFit {
-        fit,
-        codes: clean.codes,
-    })
+    Ok(SnapshotPairs { codes, y1, y2 })
 }
 
 /// Decodes columns (any values, divergent ones included) without the finiteness check of
@@ -158,11 +248,14 @@ pub struct Reconstruction {
     /// Noisy reconstructions in measurement space, `n x N` each (column 0 = the perturbed
     /// initial condition's first `n` rows), scaled units, in the sampler's order.
     pub noisy: Vec<Mat<f64>>,
-    /// The letter's fitted (unfiltered) Koopman matrix.
+    /// The letter's fitted (unfiltered) Koopman matrix (the stable fit's, if one was asked for).
     pub k: Mat<f64>,
-    /// Eigenvalues removed or stabilised.
+    /// The plain pseudo-inverse fit `Y2 pinv(Y1)` when [`Reconstruction::k`] is the stable fit's
+    /// (`None` otherwise).
+    pub unconstrained_k: Option<Mat<f64>>,
+    /// Eigenvalues removed or stabilised by the filter, plus those clipped by the stable fit.
     pub n_filtered: usize,
-    /// Spectral radius of the fitted (unfiltered) `K`.
+    /// Spectral radius of the fitted (unfiltered) `K` (after the stable fit, if one was asked for).
     pub spectral_radius: f64,
     /// Kept rank of the fit.
     pub rank: usize,
@@ -189,20 +282,51 @@ pub fn evaluate_letter(
     let nd_states = xd.ncols();
     let steps = nd_states - 1;
     let stream = metrics::stream_for_name(&letter.name);
-    let fit = fit_new_demo_with(
-        model,
-        xd.as_ref(),
-        settings.kfit,
-        settings.truncation,
-        &settings.noisy,
-        stream,
-    )
-    .map_err(ev)?;
-    let spectral_radius =
-        koopman_linalg::spectral_radius(fit.fit.k.as_ref()).map_err(|e| ev(e.into()))?;
+    // `k_fit`: the operator the rollouts use before any filter.
+    let (fit, k_fit, spectral_radius, clipped, unconstrained_k) = match settings.stable_rho_max {
+        None => {
+            let fit = fit_new_demo_with(
+                model,
+                xd.as_ref(),
+                settings.kfit,
+                settings.truncation,
+                &settings.noisy,
+                stream,
+            )
+            .map_err(ev)?;
+            let rho =
+                koopman_linalg::spectral_radius(fit.fit.k.as_ref()).map_err(|e| ev(e.into()))?;
+            let k = fit.fit.k.clone();
+            (fit, k, rho, 0, None)
+        }
+        Some(rho_max) => {
+            let (fit, stable) = fit_new_demo_stable(
+                model,
+                xd.as_ref(),
+                settings.kfit,
+                settings.truncation,
+                &settings.noisy,
+                stream,
+                rho_max,
+            )
+            .map_err(ev)?;
+            let plain = fit.fit.k.clone();
+            (
+                fit,
+                stable.k,
+                stable.spectral_radius,
+                stable.n_clipped,
+                Some(plain),
+            )
+        }
+    };
     let (k, n_filtered) = match settings.policy {
-        FilterPolicy::None => (fit.fit.k.clone(), 0),
-        p => koopman_linalg::filtered_operator(fit.fit.k.as_ref(), p).map_err(|e| ev(e.into()))?,
+        FilterPolicy::None => (k_fit.clone(), clipped),
+        p => {
+            let (k, n) =
+                koopman_linalg::filtered_operator(k_fit.as_ref(), p).map_err(|e| ev(e.into()))?;
+            (k, n + clipped)
+        }
     };
     // Initial conditions: column 0 the true x^(d)_1, then the protocol's noisy ones.
     let noisy_ics = protocol
@@ -230,6 +354,42 @@ pub fn evaluate_letter(
     }
     koopman_linalg::clear_upper_avx_state();
     let decoded = decode_cols(model, z_all.as_ref()).map_err(ev)?;
+    // The per-demo linear readout (or residual correction), fitted on the clean codes.
+    let readout = match settings.readout {
+        Readout::Decoder => None,
+        r => {
+            let codes = fit.codes.as_ref();
+            let cols = codes.ncols();
+            let yaug = Mat::from_fn(m + 1, cols, |i, j| if i < m { codes[(i, j)] } else { 1.0 });
+            let target = if r == Readout::Linear {
+                Mat::from_fn(n, cols, |i, j| x[(i, j)])
+            } else {
+                let own = decode_cols(model, codes).map_err(ev)?;
+                Mat::from_fn(n, cols, |i, j| x[(i, j)] - own[(i, j)])
+            };
+            let c = koopman_linalg::fit_dmd(yaug.as_ref(), target.as_ref(), settings.truncation)
+                .map_err(|e| ev(e.into()))?
+                .k;
+            Some((c, r == Readout::DecoderPlusLinear))
+        }
+    };
+    let read = |col: usize| -> Vec<f64> {
+        match &readout {
+            None => (0..n).map(|i| decoded[(i, col)]).collect(),
+            Some((c, plus_decoder)) => (0..n)
+                .map(|i| {
+                    let mut v = c[(i, m)];
+                    for r in 0..m {
+                        v += c[(i, r)] * z_all[(r, col)];
+                    }
+                    if *plus_decoder {
+                        v += decoded[(i, col)];
+                    }
+                    v
+                })
+                .collect(),
+        }
+    };
     let mut lin = vec![ErrorAccumulator::new(); b];
     let mut pred = vec![ErrorAccumulator::new(); b];
     let mut single = Mat::<f64>::zeros(n, nd_states);
@@ -252,7 +412,7 @@ pub fn evaluate_letter(
         for ic in 0..b {
             let c = s * b + ic;
             let zc: Vec<f64> = (0..m).map(|i| z_all[(i, c)]).collect();
-            let hc: Vec<f64> = (0..n).map(|i| decoded[(i, c)]).collect();
+            let hc = read(c);
             lin[ic].push(&zc, &tc);
             pred[ic].push(&hc, &truth_x);
             let target = if ic == 0 {
@@ -301,7 +461,8 @@ pub fn evaluate_letter(
         Reconstruction {
             single,
             noisy: noisy_recs,
-            k: fit.fit.k.clone(),
+            k: k_fit,
+            unconstrained_k,
             n_filtered,
             spectral_radius,
             rank: fit.fit.rank,

@@ -27,13 +27,22 @@
 //!   is the last good state.
 //! - Evaluation ([`eval`]): each letter gets its own `K` from one pseudo-inverse of its own codes
 //!   ([`fit_new_demo`]), clean or noise-augmented ([`KFit`]), with an optional eigenmode filter.
+//! - Engines ([`RunConfig::engine`]): by default the [`NativeEngine`] ([`engine`]) computes the
+//!   loss **and** its exact gradient with respect to the flat parameter vector in one pass on faer
+//!   (encoder on all stacked states, per-trajectory fit and rollout with their adjoints from
+//!   `koopman_autodiff::dense`, decoder, MLP backward from `autoencoder::dense`), with workspaces
+//!   reused across epochs and Adam on flat slices ([`adam::Adam::step_flat`]); the parameters are
+//!   read from and written back to the candle model every epoch, so the model stays the single
+//!   source of truth. `engine = "candle"` selects the reference path ([`batch_loss`] + candle
+//!   autograd). Tests check that both give the same loss terms and gradient to ~1e-13 relative on
+//!   the benchmark's letters (every factorisation, truncated and full rank) and the same training
+//!   run to 1e-9.
 //! - Threads: one. candle's gemm is slower on 2 threads at these sizes (call
 //!   [`prefer_single_threaded_candle`] at program start), the MLPs already run batched over all
-//!   trajectories, and splitting the loss across trajectories with rayon was not implemented (the
-//!   per-trajectory part, 7 fits and rollouts, is a small share of an epoch). The evaluation runs
-//!   letters in parallel on rayon's current pool.
-//! - Speed: the autoencoder runs each MLP as one fused op (autoencoder crate) and the loss stacks
-//!   all trajectories so each MLP is called once forward and once backward per epoch.
+//!   trajectories, and the engine runs the trajectories one after the other (deterministic order).
+//!   The evaluation runs letters in parallel on rayon's current pool.
+//! - Speed: each MLP runs once forward and once backward per epoch on all trajectories stacked;
+//!   on the candle path as one fused op per MLP (autoencoder crate).
 //!
 //! # Example
 //! ```
@@ -60,6 +69,7 @@ pub mod adam;
 pub mod checkpoint;
 mod config;
 mod data;
+pub mod engine;
 mod error;
 pub mod eval;
 pub mod loss;
@@ -70,10 +80,11 @@ pub use config::{
     DEFAULT_EPOCHS,
 };
 pub use data::{noise_rng, TrainingData};
+pub use engine::{Engine, NativeEngine};
 pub use error::{Error, Result};
 pub use eval::{
-    evaluate_letter, evaluate_letters, fit_new_demo, fit_new_demo_with, DemoFit, EvalSettings,
-    KFit, Reconstruction,
+    evaluate_letter, evaluate_letters, fit_new_demo, fit_new_demo_stable, fit_new_demo_with,
+    DemoFit, EvalSettings, KFit, Readout, Reconstruction,
 };
 pub use loss::{batch_loss, LossTerms};
 pub use trainer::{

@@ -122,8 +122,17 @@ fn resume_rejects_a_different_run() -> Result<()> {
 
 #[test]
 fn nan_weight_stops_with_epoch_and_term_and_keeps_the_checkpoint() -> Result<()> {
+    for engine in [Engine::Native, Engine::Candle] {
+        nan_stop(engine)?;
+    }
+    Ok(())
+}
+
+fn nan_stop(engine: Engine) -> Result<()> {
     let dir = tempfile::tempdir().expect("tempdir");
-    let cfg = tiny_config(3);
+    let mut cfg = tiny_config(3).get().clone();
+    cfg.engine = engine;
+    let cfg = cfg.check()?;
     let mut t = Trainer::new(&cfg, tiny_data(3))?;
     t.run(Some(dir.path()), &mut |_| {})?;
     let path = dir.path().join(CHECKPOINT_FILE);
@@ -136,9 +145,9 @@ fn nan_weight_stops_with_epoch_and_term_and_keeps_the_checkpoint() -> Result<()>
     p.set(&Tensor::full(f64::NAN, p.dims(), p.device())?)?;
     match t.run(Some(dir.path()), &mut |_| {}) {
         Err(Error::NonFiniteLoss { epoch, term, .. }) => {
-            assert_eq!((epoch, term), (4, "L_pred"));
+            assert_eq!((epoch, term), (4, "L_pred"), "{engine:?}");
         }
-        r => panic!("expected NonFiniteLoss, got {r:?}"),
+        r => panic!("{engine:?}: expected NonFiniteLoss, got {r:?}"),
     }
     assert_eq!(t.epoch(), 3);
     assert_eq!(std::fs::read(&path).expect("checkpoint"), before);
@@ -222,5 +231,58 @@ fn fit_new_demo_recovers_an_exactly_linear_latent_system() -> Result<()> {
         9,
     )?;
     assert!((noisy.fit.k[(0, 0)] - c).abs() < 1e-2);
+    Ok(())
+}
+
+#[test]
+fn native_and_candle_engines_train_the_same_run() -> Result<()> {
+    // The same 20 epochs on both engines: per-epoch losses and final weights agree to rounding
+    // (the engines differ only in summation order), and both are deterministic.
+    type Run = (Vec<LossTerms<f64>>, Vec<Vec<f64>>);
+    let run = |engine: Engine| -> Result<Run> {
+        let mut c = tiny_config(20).get().clone();
+        c.engine = engine;
+        let mut t = Trainer::new(&c.check()?, tiny_data(3))?;
+        let mut losses = Vec::new();
+        t.run(None, &mut |r| losses.push(r.terms))?;
+        Ok((losses, weights(&t)))
+    };
+    let (ln, wn) = run(Engine::Native)?;
+    let (lc, wc) = run(Engine::Candle)?;
+    assert_eq!(run(Engine::Native)?.0, ln);
+    assert_eq!(run(Engine::Candle)?.0, lc);
+    for (e, (a, b)) in ln.iter().zip(&lc).enumerate() {
+        for (x, y) in [
+            (a.lin, b.lin),
+            (a.pred, b.pred),
+            (a.recon, b.recon),
+            (a.weight_norm, b.weight_norm),
+            (a.total, b.total),
+        ] {
+            assert!(
+                (x - y).abs() <= 1e-9 * y.abs(),
+                "epoch {}: {a:?} vs {b:?}",
+                e + 1
+            );
+        }
+    }
+    for (a, b) in wn.iter().flatten().zip(wc.iter().flatten()) {
+        assert!((a - b).abs() <= 1e-9 * b.abs().max(1e-3), "{a} vs {b}");
+    }
+    Ok(())
+}
+
+#[test]
+fn engine_defaults_to_native_and_parses() -> Result<()> {
+    assert_eq!(RunConfig::default().engine, Engine::Native);
+    let text = RunConfig::default().to_toml();
+    assert!(text.contains("engine = \"native\""), "{text}");
+    let candle = RunConfig::from_toml(&text.replace("engine = \"native\"", "engine = \"candle\""))?;
+    assert_eq!(candle.engine, Engine::Candle);
+    let omitted = RunConfig::from_toml(&text.replace("engine = \"native\"\n", ""))?;
+    assert_eq!(omitted.engine, Engine::Native);
+    assert!(
+        RunConfig::from_toml(&text.replace("engine = \"native\"", "engine = \"jax\"")).is_err()
+    );
     Ok(())
 }

@@ -9,6 +9,7 @@ use candle_core::Tensor;
 use crate::adam::Adam;
 use crate::config::ValidRunConfig;
 use crate::data::TrainingData;
+use crate::engine::{read_theta, write_theta, Engine, NativeEngine};
 use crate::loss::{batch_loss, LossTerms};
 use crate::{Error, Result};
 
@@ -46,6 +47,17 @@ pub struct Trainer {
     data: TrainingData,
     epoch: usize,
     last: Option<LossTerms<f64>>,
+    /// The native engine and its buffers, built by the first native step.
+    native: Option<Box<NativeState>>,
+}
+
+/// The native engine with its flat buffers (reused every epoch).
+struct NativeState {
+    engine: NativeEngine,
+    ranges: Vec<std::ops::Range<usize>>,
+    theta: Vec<f64>,
+    grad: Vec<f64>,
+    x: Vec<f64>,
 }
 
 impl std::fmt::Debug for Trainer {
@@ -73,6 +85,7 @@ impl Trainer {
             data,
             epoch: 0,
             last: None,
+            native: None,
         })
     }
 
@@ -93,6 +106,7 @@ impl Trainer {
             data,
             epoch: ck.epoch,
             last: ck.last,
+            native: None,
         })
     }
 
@@ -149,6 +163,80 @@ impl Trainer {
     /// [`Error::NonFiniteLoss`] / [`Error::NonFiniteGradient`] naming the epoch and the term or
     /// parameter; the weights and optimiser are then unchanged.
     pub fn step(&mut self) -> Result<EpochReport> {
+        match self.config.engine {
+            Engine::Native => self.step_native(),
+            Engine::Candle => self.step_candle(),
+        }
+    }
+
+    /// [`Trainer::step`] on the native engine: noise into a reused buffer, the parameters read
+    /// from the model, loss and gradient in one pass, checks, Adam on flat slices, parameters
+    /// written back.
+    fn step_native(&mut self) -> Result<EpochReport> {
+        let epoch = self.epoch + 1;
+        if self.native.is_none() {
+            let engine = NativeEngine::new(
+                &self.model,
+                self.data.lengths(),
+                self.config.loss,
+                self.config.truncation,
+            )?;
+            let n = engine.n_params();
+            self.native = Some(Box::new(NativeState {
+                ranges: engine
+                    .param_ranges()
+                    .iter()
+                    .map(|(_, r)| r.clone())
+                    .collect(),
+                engine,
+                theta: Vec::with_capacity(n),
+                grad: vec![0.0; n],
+                x: Vec::new(),
+            }));
+        }
+        let Self {
+            config: cfg,
+            model,
+            adam,
+            data,
+            native,
+            ..
+        } = self;
+        let st = native.as_deref_mut().expect("native state was just built");
+        data.noisy_into(cfg.noise.sigma, cfg.seed, epoch, &mut st.x);
+        read_theta(model, &mut st.theta)?;
+        let x = faer::MatRef::from_row_major_slice(&st.x, data.total_states(), data.state_dim());
+        let terms = st.engine.forward(&st.theta, x).map_err(|e| match e {
+            // A non-finite code matrix makes the fit fail inside the loss; name the term.
+            Error::Autodiff(koopman_autodiff::Error::NonFinite { .. }) => Error::NonFiniteLoss {
+                epoch,
+                term: "L_lin (K fit)",
+                value: f64::NAN,
+            },
+            e => e,
+        })?;
+        if let Some((term, value)) = terms.first_non_finite() {
+            return Err(Error::NonFiniteLoss { epoch, term, value });
+        }
+        st.engine.backward(&st.theta, &mut st.grad);
+        for (name, r) in st.engine.param_ranges() {
+            if st.grad[r.clone()].iter().any(|g| !g.is_finite()) {
+                return Err(Error::NonFiniteGradient {
+                    epoch,
+                    param: name.clone(),
+                });
+            }
+        }
+        let lr = cfg.optimizer.lr_at(epoch, cfg.epochs);
+        adam.step_flat(&mut st.theta, &st.grad, &st.ranges, lr);
+        write_theta(model, &st.theta)?;
+        self.epoch = epoch;
+        self.last = Some(terms);
+        Ok(EpochReport { epoch, terms })
+    }
+
+    /// [`Trainer::step`] on the candle graph (the reference path).
+    fn step_candle(&mut self) -> Result<EpochReport> {
         let epoch = self.epoch + 1;
         let cfg = &self.config;
         let x = self

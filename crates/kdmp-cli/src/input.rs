@@ -1,0 +1,662 @@
+//! Reading demonstrations: CSV, LASA `.mat` and MCAP (JSON messages), by file extension.
+//!
+//! Every reader returns a [`Trajectory`] (`n x T`, columns = samples, uniform step `dt`) or an
+//! [`Error`] naming the file and the line/column or message/field.
+
+use std::path::Path;
+
+use faer::Mat;
+
+use crate::{Error, Result};
+
+/// Relative tolerance on the sampling step: every `t_{j+1} - t_j` must be within this fraction of
+/// the mean step (the Koopman model advances by one fixed step).
+pub const UNIFORM_DT_TOL: f64 = 0.01;
+
+/// A demonstration or a generated motion: `n x T` samples with their times.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trajectory {
+    /// Name (the file stem; `stem#k` for demo `k` of a `.mat` file).
+    pub name: String,
+    /// Column names of the state (`x1..xn` unless the CSV header names them).
+    pub columns: Vec<String>,
+    /// Times, one per sample.
+    pub t: Vec<f64>,
+    /// The step between samples.
+    pub dt: f64,
+    /// States, `n x T` (rows = dimensions, columns = samples), user units.
+    pub x: Mat<f64>,
+}
+
+impl Trajectory {
+    /// State dimension `n`.
+    #[must_use]
+    pub fn dim(&self) -> usize {
+        self.x.nrows()
+    }
+
+    /// Number of samples `T`.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.x.ncols()
+    }
+
+    /// True without samples.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.x.ncols() == 0
+    }
+
+    /// Every `every`-th sample, starting with the first (`dt` multiplied by `every`).
+    ///
+    /// # Errors
+    /// [`Error::Usage`] for `every == 0`.
+    pub fn subsampled(&self, every: usize) -> Result<Self> {
+        if every == 0 {
+            return Err(Error::usage("--subsample must be >= 1"));
+        }
+        if every == 1 {
+            return Ok(self.clone());
+        }
+        let x = delay_coordinates::subsample(self.x.as_ref(), every)?;
+        let t = self.t.iter().step_by(every).copied().collect();
+        Ok(Self {
+            name: self.name.clone(),
+            columns: self.columns.clone(),
+            t,
+            dt: self.dt * every as f64,
+            x,
+        })
+    }
+}
+
+/// How to read an input file (the flags shared by every command).
+#[derive(Debug, Clone, PartialEq)]
+pub struct InputOptions {
+    /// Sampling step for a CSV without a `t` column (`--dt`).
+    pub dt: Option<f64>,
+    /// 1-based demonstration of a `.mat` file (`--demo-index`, default 1).
+    pub demo_index: usize,
+    /// MCAP channel (topic) to read (`--channel`).
+    pub channel: Option<String>,
+    /// MCAP message field holding the state array (`--field`, dotted path, default `x`).
+    pub field: String,
+    /// MCAP message field holding the time in seconds (`--time-field`, default `t`; a number or
+    /// `{sec, nsec}`); the value `log_time` uses the MCAP log time instead.
+    pub time_field: String,
+}
+
+impl Default for InputOptions {
+    fn default() -> Self {
+        Self {
+            dt: None,
+            demo_index: 1,
+            channel: None,
+            field: "x".into(),
+            time_field: "t".into(),
+        }
+    }
+}
+
+/// Reads a demonstration from `path`, choosing the reader by extension (`.csv`, `.mat`, `.mcap`).
+///
+/// # Errors
+/// [`Error::Read`], [`Error::Input`] (unknown extension, malformed content),
+/// [`Error::UnknownChannel`].
+pub fn read_trajectory(path: &Path, options: &InputOptions) -> Result<Trajectory> {
+    let ext = extension(path);
+    let read = || {
+        std::fs::read(path).map_err(|source| Error::Read {
+            file: path.to_path_buf(),
+            source,
+        })
+    };
+    match ext.as_str() {
+        "csv" => {
+            let bytes = read()?;
+            let text = std::str::from_utf8(&bytes)
+                .map_err(|e| Error::input(path, format!("not UTF-8 text: {e}")))?;
+            parse_csv(text, path, options.dt)
+        }
+        "mat" => {
+            if options.dt.is_some() {
+                return Err(Error::usage(format!(
+                    "{}: --dt applies to CSV files without a `t` column; a .mat file has its own dt",
+                    path.display()
+                )));
+            }
+            read_mat(&read()?, path, options.demo_index)
+        }
+        "mcap" => {
+            let channel = options.channel.as_deref().ok_or_else(|| {
+                Error::usage(format!(
+                    "{}: an MCAP input needs --channel NAME (and --field, --time-field)",
+                    path.display()
+                ))
+            })?;
+            read_mcap(&read()?, path, channel, &options.field, &options.time_field)
+        }
+        other => Err(Error::input(
+            path,
+            format!("unknown input format `.{other}`: expected .csv, .mat or .mcap"),
+        )),
+    }
+}
+
+pub(crate) fn extension(path: &Path) -> String {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase()
+}
+
+pub(crate) fn stem(path: &Path) -> String {
+    path.file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("demo")
+        .to_string()
+}
+
+/// Parses CSV text: a header line (`t,x1,...,xn`, or `x1,...,xn` with `dt`), then one sample
+/// per line. `#` lines and blank lines are skipped; cells are trimmed. `source` names the file in
+/// errors (line numbers are 1-based lines of the file).
+///
+/// # Errors
+/// [`Error::Input`] for a missing or numeric header, a ragged row, a non-numeric or non-finite
+/// cell (line and column named), times that are not increasing or not uniform, a missing or
+/// conflicting `dt`, no state column, or no data row; [`Error::Usage`] for an invalid `dt`.
+pub fn parse_csv(text: &str, source: &Path, dt: Option<f64>) -> Result<Trajectory> {
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .map(|(i, l)| (i + 1, l.trim()))
+        .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
+    let Some((header_line, header)) = lines.next() else {
+        return Err(Error::input(source, "empty file (no header line)"));
+    };
+    let names: Vec<String> = header.split(',').map(|c| c.trim().to_string()).collect();
+    if names.iter().all(|c| c.parse::<f64>().is_ok()) {
+        return Err(Error::input(
+            source,
+            format!(
+                "line {header_line} looks like data; a header line is required \
+                 (`t,x1,...,xn`, or `x1,...,xn` with --dt)"
+            ),
+        ));
+    }
+    if let Some(j) = names.iter().position(String::is_empty) {
+        return Err(Error::input(
+            source,
+            format!("line {header_line}: header column {} is empty", j + 1),
+        ));
+    }
+    let has_t = matches!(names[0].to_ascii_lowercase().as_str(), "t" | "time");
+    let first_state = usize::from(has_t);
+    if names.len() <= first_state {
+        return Err(Error::input(
+            source,
+            format!("line {header_line}: the header has no state column"),
+        ));
+    }
+    let n = names.len() - first_state;
+    let mut t = Vec::new();
+    let mut values: Vec<f64> = Vec::new();
+    let mut row_lines = Vec::new();
+    for (line, row) in lines {
+        let cells: Vec<&str> = row.split(',').map(str::trim).collect();
+        if cells.len() != names.len() {
+            return Err(Error::input(
+                source,
+                format!(
+                    "line {line}: {} cells, the header has {} (ragged row)",
+                    cells.len(),
+                    names.len()
+                ),
+            ));
+        }
+        for (j, cell) in cells.iter().enumerate() {
+            let v: f64 = cell.parse().map_err(|_| {
+                Error::input(
+                    source,
+                    format!(
+                        "line {line}, column `{}`: `{cell}` is not a number",
+                        names[j]
+                    ),
+                )
+            })?;
+            if !v.is_finite() {
+                return Err(Error::input(
+                    source,
+                    format!(
+                        "line {line}, column `{}`: non-finite value `{cell}`",
+                        names[j]
+                    ),
+                ));
+            }
+            if has_t && j == 0 {
+                t.push(v);
+            } else {
+                values.push(v);
+            }
+        }
+        row_lines.push(line);
+    }
+    let samples = row_lines.len();
+    if samples == 0 {
+        return Err(Error::input(source, "no data rows after the header"));
+    }
+    let (t, dt) = match (has_t, dt) {
+        (true, Some(_)) => {
+            return Err(Error::usage(format!(
+                "{}: the file has a `{}` column, so --dt must not be given",
+                source.display(),
+                names[0]
+            )))
+        }
+        (true, None) => {
+            let dt = check_times(&t, |j| format!("line {}", row_lines[j]), source)?;
+            (t, dt)
+        }
+        (false, Some(dt)) => {
+            check_dt(dt)?;
+            ((0..samples).map(|j| j as f64 * dt).collect(), dt)
+        }
+        (false, None) => {
+            return Err(Error::input(
+                source,
+                format!(
+                    "no time column (the header's first column is `{}`, not `t`); \
+                     add a `t` column or pass --dt",
+                    names[0]
+                ),
+            ))
+        }
+    };
+    let x = Mat::from_fn(n, samples, |i, j| values[j * n + i]);
+    Ok(Trajectory {
+        name: stem(source),
+        columns: names[first_state..].to_vec(),
+        t,
+        dt,
+        x,
+    })
+}
+
+fn check_dt(dt: f64) -> Result<()> {
+    if dt.is_finite() && dt > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::usage(format!("--dt {dt}: must be finite and > 0")))
+    }
+}
+
+/// Checks that `t` increases with a uniform step; returns the mean step. `at(j)` names sample `j`.
+fn check_times(t: &[f64], at: impl Fn(usize) -> String, source: &Path) -> Result<f64> {
+    if t.len() < 2 {
+        return Err(Error::input(
+            source,
+            "a single sample: cannot infer the time step",
+        ));
+    }
+    for j in 1..t.len() {
+        if t[j] <= t[j - 1] {
+            return Err(Error::input(
+                source,
+                format!(
+                    "{}: time {} is not after the previous {}",
+                    at(j),
+                    t[j],
+                    t[j - 1]
+                ),
+            ));
+        }
+    }
+    let dt = (t[t.len() - 1] - t[0]) / (t.len() - 1) as f64;
+    for j in 1..t.len() {
+        let step = t[j] - t[j - 1];
+        if (step - dt).abs() > UNIFORM_DT_TOL * dt {
+            return Err(Error::input(
+                source,
+                format!(
+                    "{}: time step {step} differs from the mean step {dt} by more than {}%; \
+                     resample to a fixed step",
+                    at(j),
+                    100.0 * UNIFORM_DT_TOL
+                ),
+            ));
+        }
+    }
+    Ok(dt)
+}
+
+/// Demonstration `demo_index` (1-based) of a LASA-layout `.mat` file (`lasa::parse_mat`).
+fn read_mat(bytes: &[u8], path: &Path, demo_index: usize) -> Result<Trajectory> {
+    let file_name = path
+        .file_name()
+        .and_then(|s| s.to_str())
+        .unwrap_or("demo.mat");
+    let shape = lasa::parse_mat(bytes, file_name).map_err(|e| Error::input(path, e.to_string()))?;
+    let count = shape.demos.len();
+    if demo_index == 0 || demo_index > count {
+        return Err(Error::usage(format!(
+            "{}: --demo-index {demo_index} is out of range: the file has demos 1..={count}",
+            path.display()
+        )));
+    }
+    let demo = &shape.demos[demo_index - 1];
+    let samples = demo.pos.ncols();
+    let t0 = demo.t.first().copied().unwrap_or(0.0);
+    Ok(Trajectory {
+        name: format!("{}#{demo_index}", shape.name),
+        columns: vec!["x".into(), "y".into()],
+        t: (0..samples).map(|j| t0 + j as f64 * demo.dt).collect(),
+        dt: demo.dt,
+        x: demo.pos.clone(),
+    })
+}
+
+/// The JSON value at a dotted path.
+fn get_path<'a>(v: &'a serde_json::Value, path: &str) -> Option<&'a serde_json::Value> {
+    path.split('.').try_fold(v, |v, key| v.get(key))
+}
+
+/// Seconds from a JSON number or a `{sec, nsec}` object (Foxglove's time).
+fn json_time(v: &serde_json::Value) -> Option<f64> {
+    if let Some(s) = v.as_f64() {
+        return Some(s);
+    }
+    let sec = v.get("sec")?.as_f64()?;
+    let nsec = v
+        .get("nsec")
+        .and_then(serde_json::Value::as_f64)
+        .unwrap_or(0.0);
+    Some(sec + 1e-9 * nsec)
+}
+
+/// Channel `channel` of an MCAP file, JSON messages with a numeric-array field and a time field.
+fn read_mcap(
+    bytes: &[u8],
+    path: &Path,
+    channel: &str,
+    field: &str,
+    time_field: &str,
+) -> Result<Trajectory> {
+    let bad = |e: mcap::McapError| Error::input(path, format!("not a readable MCAP file: {e}"));
+    let stream = mcap::MessageStream::new(bytes).map_err(bad)?;
+    let mut topics: Vec<String> = Vec::new();
+    let mut t = Vec::new();
+    let mut values = Vec::new();
+    let mut n = None;
+    for (index, message) in stream.enumerate() {
+        let message = message.map_err(bad)?;
+        let topic = &message.channel.topic;
+        if topic != channel {
+            if !topics.contains(topic) {
+                topics.push(topic.clone());
+            }
+            continue;
+        }
+        let at = format!("channel `{channel}`, message {}", t.len() + 1);
+        if message.channel.message_encoding != "json" {
+            return Err(Error::input(
+                path,
+                format!(
+                    "{at}: message encoding `{}`, only `json` is read",
+                    message.channel.message_encoding
+                ),
+            ));
+        }
+        let v: serde_json::Value = serde_json::from_slice(&message.data)
+            .map_err(|e| Error::input(path, format!("{at}: invalid JSON: {e}")))?;
+        let time = if time_field == "log_time" {
+            message.log_time as f64 * 1e-9
+        } else {
+            let tv = get_path(&v, time_field)
+                .ok_or_else(|| Error::input(path, format!("{at}: no time field `{time_field}`")))?;
+            json_time(tv).ok_or_else(|| {
+                Error::input(
+                    path,
+                    format!("{at}: time field `{time_field}` is not a number or {{sec, nsec}}"),
+                )
+            })?
+        };
+        let arr = get_path(&v, field)
+            .ok_or_else(|| Error::input(path, format!("{at}: no field `{field}`")))?
+            .as_array()
+            .ok_or_else(|| Error::input(path, format!("{at}: field `{field}` is not an array")))?;
+        let expected = *n.get_or_insert(arr.len());
+        if arr.len() != expected {
+            return Err(Error::input(
+                path,
+                format!(
+                    "{at}: field `{field}` has {} numbers, the first message {expected}",
+                    arr.len()
+                ),
+            ));
+        }
+        for (i, e) in arr.iter().enumerate() {
+            let x = e.as_f64().filter(|x| x.is_finite()).ok_or_else(|| {
+                Error::input(
+                    path,
+                    format!("{at}: `{field}[{i}]` = {e} is not a finite number"),
+                )
+            })?;
+            values.push(x);
+        }
+        if !time.is_finite() {
+            return Err(Error::input(path, format!("{at}: time is not finite")));
+        }
+        t.push(time);
+        let _ = index;
+    }
+    let Some(n) = n else {
+        return Err(Error::UnknownChannel {
+            file: path.to_path_buf(),
+            channel: channel.to_string(),
+            available: if topics.is_empty() {
+                "(none)".into()
+            } else {
+                topics.join(", ")
+            },
+        });
+    };
+    if n == 0 {
+        return Err(Error::input(
+            path,
+            format!("channel `{channel}`: field `{field}` is an empty array"),
+        ));
+    }
+    let dt = check_times(
+        &t,
+        |j| format!("channel `{channel}`, message {}", j + 1),
+        path,
+    )?;
+    let samples = t.len();
+    Ok(Trajectory {
+        name: stem(path),
+        columns: (1..=n).map(|i| format!("x{i}")).collect(),
+        t,
+        dt,
+        x: Mat::from_fn(n, samples, |i, j| values[j * n + i]),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::BTreeMap;
+    use std::io::Cursor;
+
+    fn p() -> &'static Path {
+        Path::new("demo.csv")
+    }
+
+    #[test]
+    fn csv_with_time_column() {
+        let t = parse_csv("t,a,b\n0,1,2\n0.5,3,4\n1.0,5,6\n", p(), None).unwrap();
+        assert_eq!((t.dim(), t.len()), (2, 3));
+        assert_eq!(t.dt, 0.5);
+        assert_eq!(t.columns, ["a", "b"]);
+        assert_eq!(t.x[(1, 2)], 6.0);
+    }
+
+    #[test]
+    fn csv_with_dt_flag() {
+        let t = parse_csv("x1,x2\n1,2\n3,4\n", p(), Some(0.1)).unwrap();
+        assert_eq!(t.t, [0.0, 0.1]);
+        assert_eq!(t.x[(0, 1)], 3.0);
+    }
+
+    #[test]
+    fn ragged_row_names_the_line() {
+        let e = parse_csv("t,a,b\n0,1,2\n1,3\n", p(), None).unwrap_err();
+        let s = e.to_string();
+        assert!(
+            s.contains("demo.csv") && s.contains("line 3") && s.contains("ragged"),
+            "{s}"
+        );
+        assert_eq!(e.exit_code(), 2);
+    }
+
+    #[test]
+    fn non_numeric_cell_names_line_and_column() {
+        let e = parse_csv("t,a,b\n0,1,2\n1,3,abc\n", p(), None).unwrap_err();
+        let s = e.to_string();
+        assert!(
+            s.contains("line 3") && s.contains("column `b`") && s.contains("`abc`"),
+            "{s}"
+        );
+        assert_eq!(e.exit_code(), 2);
+    }
+
+    #[test]
+    fn nan_and_inf_are_rejected() {
+        for bad in ["NaN", "inf", "-Infinity"] {
+            let e = parse_csv(&format!("t,a\n0,1\n1,{bad}\n"), p(), None).unwrap_err();
+            let s = e.to_string();
+            assert!(s.contains("line 3") && s.contains("non-finite"), "{s}");
+        }
+    }
+
+    #[test]
+    fn header_and_time_problems() {
+        let cases = [
+            ("1,2\n3,4\n", None, "header line is required"),
+            ("a,b\n1,2\n", None, "pass --dt"),
+            ("t,a\n0,1\n0,2\n", None, "not after"),
+            ("t,a\n0,1\n1,2\n3,3\n", None, "resample"),
+            ("t,a\n", None, "no data rows"),
+            ("t\n0\n", None, "no state column"),
+            ("", None, "empty file"),
+        ];
+        for (text, dt, want) in cases {
+            let s = parse_csv(text, p(), dt).unwrap_err().to_string();
+            assert!(s.contains(want), "{text:?}: {s}");
+        }
+        let e = parse_csv("t,a\n0,1\n1,2\n", p(), Some(0.1)).unwrap_err();
+        assert!(e.to_string().contains("--dt"), "{e}");
+        assert!(parse_csv("a\n1\n", p(), Some(-1.0)).is_err());
+    }
+
+    #[test]
+    fn comments_blank_lines_and_crlf() {
+        let t = parse_csv("# recorded\r\nt,a\r\n\r\n0,1\r\n1,2\r\n", p(), None).unwrap();
+        assert_eq!(t.len(), 2);
+    }
+
+    #[test]
+    fn subsampling_keeps_every_kth() {
+        let t = parse_csv("t,a\n0,0\n1,1\n2,2\n3,3\n4,4\n", p(), None).unwrap();
+        let s = t.subsampled(2).unwrap();
+        assert_eq!(s.t, [0.0, 2.0, 4.0]);
+        assert_eq!(s.dt, 2.0);
+        assert_eq!(s.x[(0, 2)], 4.0);
+        assert!(t.subsampled(0).is_err());
+    }
+
+    fn mcap_bytes(topic: &str, messages: &[serde_json::Value]) -> Vec<u8> {
+        let mut w = mcap::Writer::new(Cursor::new(Vec::new())).unwrap();
+        let schema = w.add_schema("s", "jsonschema", b"{}").unwrap();
+        let ch = w
+            .add_channel(schema, topic, "json", &BTreeMap::new())
+            .unwrap();
+        for (i, m) in messages.iter().enumerate() {
+            w.write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: ch,
+                    sequence: i as u32,
+                    log_time: i as u64 * 1_000_000,
+                    publish_time: 0,
+                },
+                &serde_json::to_vec(m).unwrap(),
+            )
+            .unwrap();
+        }
+        w.finish().unwrap();
+        w.into_inner().into_inner()
+    }
+
+    #[test]
+    fn mcap_channel_is_read() {
+        let msgs: Vec<_> = (0..5)
+            .map(|i| serde_json::json!({"t": i as f64 * 0.01, "q": {"pos": [i, 2 * i, 3]}}))
+            .collect();
+        let bytes = mcap_bytes("/joints", &msgs);
+        let t = read_mcap(&bytes, Path::new("r.mcap"), "/joints", "q.pos", "t").unwrap();
+        assert_eq!((t.dim(), t.len()), (3, 5));
+        assert!((t.dt - 0.01).abs() < 1e-15);
+        assert_eq!(t.x[(1, 4)], 8.0);
+        let lt = read_mcap(&bytes, Path::new("r.mcap"), "/joints", "q.pos", "log_time").unwrap();
+        assert!((lt.dt - 1e-3).abs() < 1e-15);
+    }
+
+    #[test]
+    fn mcap_unknown_channel_lists_the_topics() {
+        let bytes = mcap_bytes("/joints", &[serde_json::json!({"t": 0.0, "x": [1.0]})]);
+        let e = read_mcap(&bytes, Path::new("r.mcap"), "/arm", "x", "t").unwrap_err();
+        let s = e.to_string();
+        assert!(
+            s.contains("r.mcap") && s.contains("/arm") && s.contains("/joints"),
+            "{s}"
+        );
+        assert_eq!(e.exit_code(), 2);
+    }
+
+    #[test]
+    fn mcap_bad_messages_name_message_and_field() {
+        let msgs = [
+            serde_json::json!({"t": 0.0, "x": [1.0, 2.0]}),
+            serde_json::json!({"t": 0.1, "x": [1.0, "a"]}),
+        ];
+        let bytes = mcap_bytes("/j", &msgs);
+        let s = read_mcap(&bytes, Path::new("r.mcap"), "/j", "x", "t")
+            .unwrap_err()
+            .to_string();
+        assert!(s.contains("message 2") && s.contains("x[1]"), "{s}");
+        let s = read_mcap(&bytes, Path::new("r.mcap"), "/j", "y", "t")
+            .unwrap_err()
+            .to_string();
+        assert!(s.contains("message 1") && s.contains("no field `y`"), "{s}");
+        let msgs = [
+            serde_json::json!({"t": 0.0, "x": [1.0, 2.0]}),
+            serde_json::json!({"t": 0.1, "x": [1.0]}),
+        ];
+        let bytes = mcap_bytes("/j", &msgs);
+        let s = read_mcap(&bytes, Path::new("r.mcap"), "/j", "x", "t")
+            .unwrap_err()
+            .to_string();
+        assert!(s.contains("message 2") && s.contains("1 numbers"), "{s}");
+    }
+
+    #[test]
+    fn unknown_extension_and_missing_file() {
+        let e = read_trajectory(Path::new("a.txt"), &InputOptions::default()).unwrap_err();
+        assert!(e.to_string().contains(".txt"), "{e}");
+        let e =
+            read_trajectory(Path::new("/nonexistent/a.csv"), &InputOptions::default()).unwrap_err();
+        assert!(e.to_string().contains("/nonexistent/a.csv"), "{e}");
+        assert_eq!(e.exit_code(), 2);
+        let e = read_trajectory(Path::new("a.mcap"), &InputOptions::default()).unwrap_err();
+        assert!(e.to_string().contains("--channel"), "{e}");
+    }
+}

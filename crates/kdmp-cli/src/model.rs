@@ -1,0 +1,239 @@
+//! The model directory: the trainer's own files plus [`META_FILE`], and loading it with every
+//! consistency check.
+
+use std::path::{Path, PathBuf};
+
+use autoencoder::Autoencoder;
+use delay_coordinates::Scaling;
+use serde::{Deserialize, Serialize};
+use training::{RunConfig, ValidRunConfig};
+
+use crate::input::Trajectory;
+use crate::{Error, Result};
+
+/// The metadata file this tool adds to the trainer's output.
+pub const META_FILE: &str = "kdmp.json";
+/// The exact run configuration of the training (TOML).
+pub const CONFIG_FILE: &str = "config.toml";
+/// Format tag of [`ModelMeta`].
+pub const MODEL_FORMAT: &str = "kdmp-model-v1";
+
+/// One training demonstration as recorded in [`ModelMeta`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DemoRecord {
+    /// Name (file stem, `stem#k` for a `.mat` demo).
+    pub name: String,
+    /// Path as given on the command line.
+    pub path: String,
+    /// Samples after subsampling.
+    pub samples: usize,
+}
+
+/// `kdmp.json`: what the model needs besides its weights to read a new demonstration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelMeta {
+    /// [`MODEL_FORMAT`].
+    pub format: String,
+    /// State dimension `n` of the demonstrations.
+    pub state_dim: usize,
+    /// Delay coordinates `d` (so `model.input_dim = n (d + 1)`).
+    pub delays: usize,
+    /// Scale divisor: max |x| over the training demos (after subsampling); every later demo is
+    /// divided by it before encoding and outputs are multiplied back.
+    pub scale_factor: f64,
+    /// `scale_factor.to_bits()`: the exact value (a JSON number may be read back one ulp off;
+    /// this field makes the scaling, and so a resumed training, bit-exact).
+    pub scale_factor_bits: u64,
+    /// Subsampling step used in training (the default of `fit` and `eval`).
+    pub subsample: usize,
+    /// Sampling step of the first training demo after subsampling.
+    pub dt: f64,
+    /// Column names of the first training demo.
+    pub columns: Vec<String>,
+    /// The training demonstrations.
+    pub demos: Vec<DemoRecord>,
+}
+
+/// A loaded, consistent model directory.
+#[derive(Debug)]
+pub struct Model {
+    /// The directory.
+    pub dir: PathBuf,
+    /// `kdmp.json`.
+    pub meta: ModelMeta,
+    /// `config.toml`, checked.
+    pub config: ValidRunConfig,
+    /// The frozen autoencoder from `model.safetensors`.
+    pub autoencoder: Autoencoder,
+}
+
+fn dir_err(dir: &Path, file: &str, what: impl Into<String>) -> Error {
+    Error::ModelDir {
+        dir: dir.to_path_buf(),
+        file: file.to_string(),
+        what: what.into(),
+    }
+}
+
+impl ModelMeta {
+    /// The scaling applied to every demonstration.
+    ///
+    /// # Errors
+    /// A non-positive factor (a corrupted file).
+    pub fn scaling(&self) -> Result<Scaling> {
+        Ok(Scaling::new(self.scale_factor)?)
+    }
+
+    /// Reads and checks `dir/kdmp.json`.
+    ///
+    /// # Errors
+    /// [`Error::ModelDir`] for a missing or unparsable file, another format version, or a field
+    /// out of range.
+    pub fn read(dir: &Path) -> Result<Self> {
+        let path = dir.join(META_FILE);
+        let text = std::fs::read_to_string(&path).map_err(|e| {
+            dir_err(
+                dir,
+                META_FILE,
+                format!("cannot read it ({e}); is this a directory written by `kdmp train`?"),
+            )
+        })?;
+        let raw: serde_json::Value = serde_json::from_str(&text)
+            .map_err(|e| dir_err(dir, META_FILE, format!("invalid JSON: {e}")))?;
+        let format = raw.get("format").and_then(|f| f.as_str()).unwrap_or("");
+        if format != MODEL_FORMAT {
+            return Err(dir_err(
+                dir,
+                META_FILE,
+                format!("field `format` is `{format}`, this kdmp reads `{MODEL_FORMAT}`"),
+            ));
+        }
+        let mut meta: ModelMeta = serde_json::from_value(raw)
+            .map_err(|e| dir_err(dir, META_FILE, format!("invalid field: {e}")))?;
+        let exact = f64::from_bits(meta.scale_factor_bits);
+        if !rel_close(meta.scale_factor, exact) {
+            return Err(dir_err(
+                dir,
+                META_FILE,
+                format!(
+                    "fields `scale_factor` = {} and `scale_factor_bits` (= {exact}) disagree",
+                    meta.scale_factor
+                ),
+            ));
+        }
+        meta.scale_factor = exact;
+        if meta.state_dim == 0 {
+            return Err(dir_err(dir, META_FILE, "field `state_dim` is 0"));
+        }
+        if meta.subsample == 0 {
+            return Err(dir_err(dir, META_FILE, "field `subsample` is 0"));
+        }
+        if !(meta.scale_factor.is_finite() && meta.scale_factor > 0.0) {
+            return Err(dir_err(
+                dir,
+                META_FILE,
+                format!(
+                    "field `scale_factor` = {} must be finite and > 0",
+                    meta.scale_factor
+                ),
+            ));
+        }
+        Ok(meta)
+    }
+}
+
+/// `|a - b| <= 1e-12 |b|` (false for NaN): a JSON number read back may be one ulp off.
+pub(crate) fn rel_close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-12 * b.abs()
+}
+
+/// Reads `dir/config.toml` and checks it.
+pub(crate) fn read_config(dir: &Path) -> Result<ValidRunConfig> {
+    let path = dir.join(CONFIG_FILE);
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| dir_err(dir, CONFIG_FILE, format!("cannot read it ({e})")))?;
+    RunConfig::from_toml(&text)
+        .and_then(|c| c.check())
+        .map_err(|e| dir_err(dir, CONFIG_FILE, e.to_string()))
+}
+
+impl Model {
+    /// Loads `dir`: `kdmp.json`, `config.toml`, `model.safetensors`, and checks that they agree
+    /// (`model.input_dim = state_dim (delays + 1)`, the weights' embedded architecture equals
+    /// `config.toml`'s).
+    ///
+    /// # Errors
+    /// [`Error::ModelDir`] naming the file and field.
+    pub fn load(dir: &Path) -> Result<Self> {
+        let meta = ModelMeta::read(dir)?;
+        let config = read_config(dir)?;
+        let nd = meta.state_dim * (meta.delays + 1);
+        if config.model.input_dim != nd {
+            return Err(dir_err(
+                dir,
+                CONFIG_FILE,
+                format!(
+                    "`model.input_dim` = {} but kdmp.json's state_dim {} and delays {} give \
+                     n (d + 1) = {nd}: the files come from different runs",
+                    config.model.input_dim, meta.state_dim, meta.delays
+                ),
+            ));
+        }
+        let weights = dir.join(training::MODEL_FILE);
+        if !weights.exists() {
+            return Err(dir_err(
+                dir,
+                training::MODEL_FILE,
+                format!(
+                    "missing: training has not finished; `kdmp train ... --resume` continues from \
+                     {}",
+                    training::CHECKPOINT_FILE
+                ),
+            ));
+        }
+        let autoencoder = Autoencoder::load_expecting(&weights, &config.model)
+            .map_err(|e| dir_err(dir, training::MODEL_FILE, e.to_string()))?;
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            meta,
+            config,
+            autoencoder,
+        })
+    }
+
+    /// Checks a demonstration against the model: dimension and length (`>= d + 2` samples).
+    ///
+    /// # Errors
+    /// [`Error::DimMismatch`], [`Error::TooShort`].
+    pub fn check_demo(&self, file: &Path, demo: &Trajectory, subsample: usize) -> Result<()> {
+        if demo.dim() != self.meta.state_dim {
+            return Err(Error::DimMismatch {
+                file: file.to_path_buf(),
+                found: demo.dim(),
+                expected: self.meta.state_dim,
+                expected_from: format!("the model {}", self.dir.display()),
+            });
+        }
+        check_length(file, demo, self.meta.delays, subsample)
+    }
+}
+
+/// `demo` has at least `delays + 2` samples (two delay states, one snapshot pair).
+pub(crate) fn check_length(
+    file: &Path,
+    demo: &Trajectory,
+    delays: usize,
+    subsample: usize,
+) -> Result<()> {
+    if demo.len() < delays + 2 {
+        return Err(Error::TooShort {
+            file: file.to_path_buf(),
+            samples: demo.len(),
+            subsample,
+            delays,
+            need: delays + 2,
+        });
+    }
+    Ok(())
+}

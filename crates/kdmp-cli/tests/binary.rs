@@ -1,0 +1,510 @@
+//! The real `kdmp` binary on synthetic 7-D joint-space demos: train -> fit -> generate -> eval,
+//! bad input (exit code 2, one line, nothing written), and Ctrl-C during training.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::OnceLock;
+
+const BIN: &str = env!("CARGO_BIN_EXE_kdmp");
+const DIMS: usize = 7;
+const SAMPLES: usize = 120;
+const DELAYS: usize = 5;
+const DT: f64 = 0.01;
+
+/// Demo `k` of a family of 7-D point-to-point joint motions: every joint goes from its start to
+/// the common goal `g_i` along a damped oscillation, `q_i(u) = g_i + a_ki (1 - u)^2 cos(w_i u + p_ki)`,
+/// `u = j / (T - 1)`.
+fn joint_demo(k: usize) -> String {
+    let mut s = String::from("t");
+    for i in 0..DIMS {
+        s.push_str(&format!(",q{}", i + 1));
+    }
+    s.push('\n');
+    for j in 0..SAMPLES {
+        let u = j as f64 / (SAMPLES - 1) as f64;
+        s.push_str(&format!("{}", j as f64 * DT));
+        for i in 0..DIMS {
+            let g = 0.3 * i as f64 - 0.9;
+            let a = 0.8 + 0.15 * k as f64 + 0.05 * i as f64;
+            let w = 2.0 + 0.5 * i as f64;
+            let p = 0.4 * k as f64 + 0.3 * i as f64;
+            s.push_str(&format!(
+                ",{}",
+                g + a * (1.0 - u).powi(2) * (w * u + p).cos()
+            ));
+        }
+        s.push('\n');
+    }
+    s
+}
+
+fn config_toml(epochs: usize, checkpoint_every: usize) -> String {
+    let mut c = training::RunConfig::default();
+    c.model.hidden = vec![32, 32];
+    c.model.latent_dim = 16;
+    c.epochs = epochs;
+    c.checkpoint_every = checkpoint_every;
+    c.eval.noisy_fit_draws = 3;
+    c.to_toml()
+}
+
+fn kdmp(args: &[&str]) -> Output {
+    Command::new(BIN)
+        .args(args)
+        .output()
+        .expect("the kdmp binary runs")
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+fn ok(out: &Output) -> String {
+    assert!(
+        out.status.success(),
+        "exit {:?}\nstdout:\n{}\nstderr:\n{}",
+        out.status.code(),
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Exit code 2 and a one-line error on stderr; returns the line.
+fn fails_with_2(out: &Output) -> String {
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(2), "stderr: {err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "not one line: {err}");
+    err
+}
+
+struct Setup {
+    dir: tempfile::TempDir,
+}
+
+impl Setup {
+    fn path(&self, name: &str) -> PathBuf {
+        self.dir.path().join(name)
+    }
+    fn demo(&self, k: usize) -> PathBuf {
+        self.path(&format!("reach{k}.csv"))
+    }
+    fn model(&self) -> PathBuf {
+        self.path("model")
+    }
+}
+
+/// Demos 0..3 for training, demo 3 held out; one model trained through the binary.
+fn setup() -> &'static Setup {
+    static S: OnceLock<Setup> = OnceLock::new();
+    S.get_or_init(|| {
+        let st = Setup {
+            dir: tempfile::tempdir().unwrap(),
+        };
+        for k in 0..4 {
+            std::fs::write(st.demo(k), joint_demo(k)).unwrap();
+        }
+        std::fs::write(st.path("run.toml"), config_toml(400, 100)).unwrap();
+        let delays = DELAYS.to_string();
+        ok(&kdmp(&[
+            "train",
+            "--demos",
+            s(&st.demo(0)),
+            s(&st.demo(1)),
+            s(&st.demo(2)),
+            "--config",
+            s(&st.path("run.toml")),
+            "--delays",
+            &delays,
+            "--quiet",
+            "--out",
+            s(&st.model()),
+        ]));
+        st
+    })
+}
+
+fn read_csv(path: &Path) -> Vec<Vec<f64>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap();
+    assert!(header.starts_with("t,q1,"), "{header}");
+    lines
+        .map(|l| l.split(',').map(|c| c.parse::<f64>().unwrap()).collect())
+        .collect()
+}
+
+#[test]
+fn help_shows_examples() {
+    let top = ok(&kdmp(&["--help"]));
+    assert!(top.contains("Example") && top.contains("kdmp fit"), "{top}");
+    for sub in ["train", "fit", "generate", "eval"] {
+        let h = ok(&kdmp(&[sub, "--help"]));
+        assert!(
+            h.contains("Example:") && h.contains(&format!("kdmp {sub}")),
+            "{sub}: {h}"
+        );
+    }
+}
+
+#[test]
+fn seven_d_train_fit_generate_eval() {
+    let st = setup();
+    // fit the held-out demo: its own K from the frozen encoder.
+    let k = st.path("reach3.k.json");
+    let out = ok(&kdmp(&[
+        "fit",
+        "--model",
+        s(&st.model()),
+        "--demo",
+        s(&st.demo(3)),
+        "--out",
+        s(&k),
+    ]));
+    for want in [
+        "kept rank",
+        "spectral radius",
+        "eigenvalues",
+        "stable fit (radius <= 1)",
+    ] {
+        assert!(out.contains(want), "{want}: {out}");
+    }
+    let kf: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&k).unwrap()).unwrap();
+    assert_eq!(kf["k"].as_array().unwrap().len(), 16 * 16);
+    assert_eq!(kf["eigenvalues"].as_array().unwrap().len(), 16);
+
+    // generate from the demo's own start: T - d samples, close to the demo.
+    let gen = st.path("reach3_gen.csv");
+    ok(&kdmp(&[
+        "generate",
+        "--model",
+        s(&st.model()),
+        "--koopman",
+        s(&k),
+        "--out",
+        s(&gen),
+    ]));
+    let rows = read_csv(&gen);
+    assert_eq!(rows.len(), SAMPLES - DELAYS);
+    assert!(rows
+        .iter()
+        .all(|r| r.len() == DIMS + 1 && r.iter().all(|v| v.is_finite())));
+    let demo = read_csv(&st.demo(3));
+    let mut sq = 0.0;
+    for (g, d) in rows.iter().zip(&demo) {
+        for i in 1..=DIMS {
+            sq += (g[i] - d[i]).powi(2);
+        }
+    }
+    let rms = (sq / (rows.len() * DIMS) as f64).sqrt();
+    eprintln!("rms error of the generated motion: {rms}");
+    // The joints span about 2.6 rad; measured rms 0.058 after 400 epochs (seed 1).
+    assert!(rms < 0.25, "rms error of the generated motion {rms}");
+
+    // generate from a new start as MCAP: the first sample is the start.
+    let start = [0.1, -0.5, 0.0, 0.2, 0.4, 0.6, 1.0];
+    let start_arg = start.map(|v| v.to_string()).join(",");
+    let mcap_out = st.path("new.mcap");
+    ok(&kdmp(&[
+        "generate",
+        "--model",
+        s(&st.model()),
+        "--koopman",
+        s(&k),
+        "--start",
+        &start_arg,
+        "--steps",
+        "200",
+        "--out",
+        s(&mcap_out),
+    ]));
+    let bytes = std::fs::read(&mcap_out).unwrap();
+    let msgs: Vec<serde_json::Value> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| {
+            let m = m.unwrap();
+            assert_eq!(m.channel.topic, "/kdmp/trajectory");
+            assert_eq!(m.channel.schema.as_ref().unwrap().encoding, "jsonschema");
+            serde_json::from_slice(&m.data).unwrap()
+        })
+        .collect();
+    assert_eq!(msgs.len(), 200);
+    let x0: Vec<f64> = msgs[0]["x"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert_eq!(x0, start);
+    assert!(msgs
+        .iter()
+        .all(|m| m["x"].as_array().unwrap().len() == DIMS));
+
+    // eval: one entry per demo, training flags, finite errors.
+    let json = st.path("eval.json");
+    let table = ok(&kdmp(&[
+        "eval",
+        "--model",
+        s(&st.model()),
+        "--demos",
+        s(&st.demo(0)),
+        s(&st.demo(1)),
+        s(&st.demo(2)),
+        s(&st.demo(3)),
+        "--json",
+        s(&json),
+    ]));
+    assert!(
+        table.contains("E_pred") && table.contains("reach3"),
+        "{table}"
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let demos = v["demos"].as_array().unwrap();
+    assert_eq!(demos.len(), 4);
+    let train: Vec<bool> = demos
+        .iter()
+        .map(|d| d["train"].as_bool().unwrap())
+        .collect();
+    assert_eq!(train, [true, true, true, false]);
+    for d in demos {
+        let e = d["single_pred"].as_f64().expect("finite E_pred");
+        assert!(e.is_finite() && e < 5.0, "E_pred {e}");
+        assert!(d["dtw"].as_f64().is_some());
+        assert!(d["swept_error_area"].is_null(), "7-D: no planar metric");
+    }
+}
+
+#[test]
+fn bad_input_exits_2_with_one_line_and_writes_nothing() {
+    let st = setup();
+    let model = st.model();
+    let out = st.path("bad.k.json");
+    // A non-numeric cell: line and column named.
+    let bad = st.path("bad_cell.csv");
+    let text = joint_demo(1);
+    // Replace q3 on line 7 (the header is line 1, so t = 0.05) by a word.
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    let mut cells: Vec<String> = lines[6].split(',').map(String::from).collect();
+    cells[3] = "oops".into();
+    lines[6] = cells.join(",");
+    std::fs::write(&bad, lines.join("\n")).unwrap();
+    let err = fails_with_2(&kdmp(&[
+        "fit",
+        "--model",
+        s(&model),
+        "--demo",
+        s(&bad),
+        "--out",
+        s(&out),
+    ]));
+    assert!(
+        err.contains("bad_cell.csv") && err.contains("line 7") && err.contains("column `q3`"),
+        "{err}"
+    );
+    // A ragged row.
+    let ragged = st.path("ragged.csv");
+    lines[6] = "0.05,1,2".into();
+    std::fs::write(&ragged, lines.join("\n")).unwrap();
+    let err = fails_with_2(&kdmp(&[
+        "fit",
+        "--model",
+        s(&model),
+        "--demo",
+        s(&ragged),
+        "--out",
+        s(&out),
+    ]));
+    assert!(
+        err.contains("ragged.csv") && err.contains("line 7"),
+        "{err}"
+    );
+    // NaN.
+    let nan = st.path("nan.csv");
+    lines[6] = format!("0.05{}", ",NaN".repeat(DIMS));
+    std::fs::write(&nan, lines.join("\n")).unwrap();
+    let err = fails_with_2(&kdmp(&[
+        "fit",
+        "--model",
+        s(&model),
+        "--demo",
+        s(&nan),
+        "--out",
+        s(&out),
+    ]));
+    assert!(err.contains("non-finite"), "{err}");
+    // A 2-D demo against the 7-D model.
+    let planar = st.path("planar.csv");
+    let text: String = (0..30)
+        .map(|j| format!("{},{},{}\n", j as f64 * 0.1, j, 2 * j))
+        .collect();
+    std::fs::write(&planar, format!("t,x,y\n{text}")).unwrap();
+    let err = fails_with_2(&kdmp(&[
+        "fit",
+        "--model",
+        s(&model),
+        "--demo",
+        s(&planar),
+        "--out",
+        s(&out),
+    ]));
+    assert!(
+        err.contains("state dimension 2") && err.contains("7"),
+        "{err}"
+    );
+    // Too short.
+    let short: String = joint_demo(0)
+        .lines()
+        .take(1 + DELAYS + 1)
+        .collect::<Vec<_>>()
+        .join("\n");
+    let short_path = st.path("short.csv");
+    std::fs::write(&short_path, short).unwrap();
+    let err = fails_with_2(&kdmp(&[
+        "fit",
+        "--model",
+        s(&model),
+        "--demo",
+        s(&short_path),
+        "--out",
+        s(&out),
+    ]));
+    assert!(err.contains("d + 2 = 7"), "{err}");
+    // An unknown MCAP channel (the generated file has /kdmp/trajectory only).
+    let gen = st.path("for_channel.mcap");
+    let k = st.path("for_channel.k.json");
+    ok(&kdmp(&[
+        "fit",
+        "--model",
+        s(&model),
+        "--demo",
+        s(&st.demo(0)),
+        "--out",
+        s(&k),
+    ]));
+    ok(&kdmp(&[
+        "generate",
+        "--model",
+        s(&model),
+        "--koopman",
+        s(&k),
+        "--out",
+        s(&gen),
+    ]));
+    let err = fails_with_2(&kdmp(&[
+        "eval",
+        "--model",
+        s(&model),
+        "--demos",
+        s(&gen),
+        "--channel",
+        "/joints",
+    ]));
+    assert!(
+        err.contains("/joints") && err.contains("/kdmp/trajectory"),
+        "{err}"
+    );
+    // ... and the right channel reads it back as a demo.
+    ok(&kdmp(&[
+        "eval",
+        "--model",
+        s(&model),
+        "--demos",
+        s(&gen),
+        "--channel",
+        "/kdmp/trajectory",
+    ]));
+    // A directory that is not a model.
+    let err = fails_with_2(&kdmp(&[
+        "fit",
+        "--model",
+        s(st.dir.path()),
+        "--demo",
+        s(&st.demo(0)),
+        "--out",
+        s(&out),
+    ]));
+    assert!(err.contains("kdmp.json"), "{err}");
+    // A clap usage error is exit code 2 too.
+    assert_eq!(kdmp(&["fit", "--model", s(&model)]).status.code(), Some(2));
+    assert!(!out.exists(), "a failed command wrote {}", out.display());
+    // Train with a bad demo creates no directory.
+    let dir = st.path("never");
+    fails_with_2(&kdmp(&[
+        "train",
+        "--demos",
+        s(&st.demo(0)),
+        s(&bad),
+        "--out",
+        s(&dir),
+    ]));
+    assert!(!dir.exists());
+}
+
+#[test]
+fn ctrl_c_during_training_leaves_a_checkpoint_and_resume_finishes() {
+    let st = setup();
+    let dir = st.path("interrupted");
+    let cfg = st.path("long.toml");
+    std::fs::write(&cfg, config_toml(1_000_000, 20)).unwrap();
+    let delays = DELAYS.to_string();
+    let child = Command::new(BIN)
+        .args([
+            "train",
+            "--demos",
+            s(&st.demo(0)),
+            "--config",
+            s(&cfg),
+            "--delays",
+            &delays,
+            "--quiet",
+            "--out",
+            s(&dir),
+        ])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let ck = dir.join("checkpoint.safetensors");
+    let started = std::time::Instant::now();
+    while !ck.exists() {
+        assert!(
+            started.elapsed().as_secs() < 120,
+            "no checkpoint after 120 s"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let status = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{err}");
+    assert!(err.contains("interrupted at epoch"), "{err}");
+    assert!(ck.exists() && !dir.join("model.safetensors").exists());
+    let epoch: usize = err
+        .split("interrupted at epoch ")
+        .nth(1)
+        .and_then(|r| r.split(':').next())
+        .and_then(|e| e.trim().parse().ok())
+        .expect("epoch in the message");
+    let target = (epoch + 5).to_string();
+    ok(&kdmp(&[
+        "train",
+        "--demos",
+        s(&st.demo(0)),
+        "--config",
+        s(&cfg),
+        "--delays",
+        &delays,
+        "--quiet",
+        "--out",
+        s(&dir),
+        "--resume",
+        "--epochs",
+        &target,
+    ]));
+    assert!(dir.join("model.safetensors").exists());
+}

@@ -1,0 +1,597 @@
+//! The native engine: the batch loss of [`crate::loss`] **and** its exact gradient with respect to
+//! the flat parameter vector, in one pass on faer, without building a candle graph.
+//!
+//! `theta` is every parameter of the model in [`autoencoder::Autoencoder::params`] order (per
+//! layer the weight row-major, then the bias; encoder, then decoder), i.e. the encoder's and the
+//! decoder's [`DenseMlp`] parameter slices one after the other.
+//!
+//! Forward (samples as rows, column-major `N x width` workspaces):
+//! 1. `Y = Phi(X)` for all `sum N_i` stacked states at once ([`DenseMlp::forward`]).
+//! 2. Per trajectory: `K = Y2 pinv_r(Y1)` ([`koopman_autodiff::dense::fit_forward_shifted`], the
+//!    same numerics as the candle op) and `z_j = K^j y_1` ([`koopman_autodiff::dense::rollout_forward`]).
+//! 3. `Psi` on `[Y; Z]` stacked ([`DenseMlp::forward`]), then the four terms.
+//!
+//! Backward, in reverse: `dL/d(decoder output)` is formed in the forward; the decoder's backward
+//! gives `dL/d[Y; Z]`; per trajectory `dL/dZ` gets the `L_lin` term, the rollout adjoint gives
+//! `dL/dK` and `dL/dy_1`, the fit adjoint adds `dL/dY1`, `dL/dY2` into `dL/dY`
+//! ([`koopman_autodiff::dense::fit_backward_shifted`]); the encoder's backward gives its parameter
+//! gradient; `2 beta W` is added to the weight entries.
+//!
+//! Workspaces are allocated once per engine and reused every epoch. Everything runs on the calling
+//! thread in a fixed order, so results are bit-reproducible. The candle path
+//! ([`crate::batch_loss`] + autograd) is the reference; tests check both agree to rounding.
+
+use std::ops::Range;
+
+use autoencoder::dense::{DenseMlp, Tape};
+use autoencoder::{Autoencoder, ParamKind};
+use faer::{Mat, MatRef};
+use koopman_autodiff::dense::{self as kd, FitState};
+use koopman_autodiff::{KoopmanFitConfig, KoopmanFitParams};
+
+use crate::config::{LossConfig, TruncationConfig};
+use crate::loss::LossTerms;
+use crate::Result;
+
+/// Per-trajectory scratch.
+#[derive(Debug)]
+struct Traj {
+    /// First row of the trajectory in the stacked states.
+    off: usize,
+    /// Number of states `N_i`.
+    len: usize,
+    /// First row of its rollout in the decoder's `Z` block.
+    zoff: usize,
+    /// The forward's fit.
+    fit: Option<FitState>,
+    /// `y_1` (length m).
+    y0: Vec<f64>,
+    /// `dL/dZ^T` ((N-1) x m).
+    gz: Mat<f64>,
+    /// `dL/dK` (m x m).
+    dk: Mat<f64>,
+    /// `dL/dy_1` (m).
+    dz0: Vec<f64>,
+}
+
+/// The loss and its gradient on faer, with reusable workspaces (see the module docs).
+#[derive(Debug)]
+pub struct NativeEngine {
+    enc: DenseMlp,
+    dec: DenseMlp,
+    n_enc: usize,
+    nd: usize,
+    m: usize,
+    ntot: usize,
+    fit: KoopmanFitConfig,
+    weights: LossConfig,
+    /// Ranges of `theta` holding weight matrices (counted in `||W||^2`).
+    weight_ranges: Vec<Range<usize>>,
+    /// `(name, range)` of every parameter, in order.
+    param_ranges: Vec<(String, Range<usize>)>,
+    trajs: Vec<Traj>,
+    enc_tape: Tape,
+    dec_tape: Tape,
+    /// The stacked states (N x n_d).
+    x: Mat<f64>,
+    /// Decoder input `[Y; Z]` ((N + N_z) x m).
+    dec_in: Mat<f64>,
+    /// `Z - Y_next` per trajectory, stacked like `Z` (N_z x m).
+    r: Mat<f64>,
+    /// `dL/d(decoder output)` ((N + N_z) x n_d).
+    g_out: Mat<f64>,
+    /// `dL/d(decoder input)` ((N + N_z) x m).
+    d_in: Mat<f64>,
+    /// `dL/dY` (N x m).
+    dy: Mat<f64>,
+}
+
+impl NativeEngine {
+    /// An engine for `model`'s architecture, trajectories of `lengths` states (each >= 2), the
+    /// loss weights and the truncation.
+    ///
+    /// # Errors
+    /// [`crate::Error::Autodiff`] if the truncation is invalid.
+    ///
+    /// # Panics
+    /// If a length is below 2 (caller bug).
+    #[track_caller]
+    pub fn new(
+        model: &Autoencoder,
+        lengths: &[usize],
+        weights: LossConfig,
+        truncation: TruncationConfig,
+    ) -> Result<Self> {
+        assert!(
+            !lengths.is_empty() && lengths.iter().all(|&n| n >= 2),
+            "NativeEngine: every trajectory needs >= 2 states, got {lengths:?}"
+        );
+        let cfg = model.config();
+        let enc = DenseMlp::new(cfg.encoder_layers(), cfg.activation);
+        let dec = DenseMlp::new(cfg.decoder_layers(), cfg.activation);
+        let (nd, m) = (cfg.input_dim, cfg.latent_dim);
+        let mut param_ranges = Vec::new();
+        let mut weight_ranges = Vec::new();
+        let mut off = 0;
+        for p in model.params() {
+            let r = off..off + p.var.elem_count();
+            off = r.end;
+            if p.kind == ParamKind::Weight {
+                weight_ranges.push(r.clone());
+            }
+            param_ranges.push((p.name.clone(), r));
+        }
+        assert_eq!(
+            off,
+            enc.n_params() + dec.n_params(),
+            "NativeEngine: parameter layout"
+        );
+        let ntot: usize = lengths.iter().sum();
+        let nz = ntot - lengths.len();
+        let mut trajs = Vec::with_capacity(lengths.len());
+        let (mut o, mut zo) = (0, 0);
+        for &n in lengths {
+            trajs.push(Traj {
+                off: o,
+                len: n,
+                zoff: zo,
+                fit: None,
+                y0: vec![0.0; m],
+                gz: Mat::zeros(n - 1, m),
+                dk: Mat::zeros(m, m),
+                dz0: vec![0.0; m],
+            });
+            o += n;
+            zo += n - 1;
+        }
+        Ok(Self {
+            n_enc: enc.n_params(),
+            enc,
+            dec,
+            nd,
+            m,
+            ntot,
+            fit: KoopmanFitParams::new(truncation.autodiff()).check()?,
+            weights,
+            weight_ranges,
+            param_ranges,
+            trajs,
+            enc_tape: Tape::new(),
+            dec_tape: Tape::new(),
+            x: Mat::zeros(ntot, nd),
+            dec_in: Mat::zeros(ntot + nz, m),
+            r: Mat::zeros(nz, m),
+            g_out: Mat::zeros(ntot + nz, nd),
+            d_in: Mat::zeros(ntot + nz, m),
+            dy: Mat::zeros(ntot, m),
+        })
+    }
+
+    /// Length of `theta`.
+    pub fn n_params(&self) -> usize {
+        self.n_enc + self.dec.n_params()
+    }
+
+    /// `(name, range in theta)` of every parameter, in the model's order.
+    pub fn param_ranges(&self) -> &[(String, Range<usize>)] {
+        &self.param_ranges
+    }
+
+    /// `(kept rank, method)` of each trajectory's fit in the last forward.
+    pub fn fits(&self) -> Vec<Option<(usize, koopman_autodiff::FitMethod)>> {
+        self.trajs
+            .iter()
+            .map(|t| t.fit.as_ref().map(|f| (f.rank(), f.method())))
+            .collect()
+    }
+
+    /// Number of stacked states (rows of `x`).
+    pub fn total_states(&self) -> usize {
+        self.ntot
+    }
+
+    /// The loss terms at `theta` for the stacked states `x` (`sum N_i x n_d`, any strides), keeping
+    /// everything [`NativeEngine::backward`] needs.
+    ///
+    /// # Errors
+    /// The fit's errors ([`crate::Error::Autodiff`], e.g. non-finite codes).
+    ///
+    /// # Panics
+    /// If `theta` or `x` has the wrong size (caller bug).
+    #[track_caller]
+    pub fn forward(&mut self, theta: &[f64], x: MatRef<'_, f64>) -> Result<LossTerms<f64>> {
+        assert_eq!(theta.len(), self.n_params(), "NativeEngine: theta length");
+        assert_eq!(
+            x.shape(),
+            (self.ntot, self.nd),
+            "NativeEngine: x must be {} x {}",
+            self.ntot,
+            self.nd
+        );
+        let (te, td) = theta.split_at(self.n_enc);
+        let (ntot, m, nd) = (self.ntot, self.m, self.nd);
+        self.x.as_mut().copy_from(x);
+        let x = self.x.as_ref();
+        self.enc.forward(te, x, &mut self.enc_tape);
+        let y = self.enc_tape.output();
+        self.dec_in.as_mut().subrows_mut(0, ntot).copy_from(y);
+        let mut lin = 0.0;
+        for t in &mut self.trajs {
+            let (n, s) = (t.len, t.len - 1);
+            let yl = y.subrows(t.off, n).transpose();
+            let fit = kd::fit_forward_shifted(yl, &self.fit)?;
+            for (i, v) in t.y0.iter_mut().enumerate() {
+                *v = y[(t.off, i)];
+            }
+            let mut z = self.dec_in.as_mut().subrows_mut(ntot + t.zoff, s);
+            kd::rollout_forward(fit.k(), &t.y0, z.as_mut().transpose_mut());
+            t.fit = Some(fit);
+            for i in 0..m {
+                let zc = &col(self.dec_in.as_ref(), i)[ntot + t.zoff..][..s];
+                let yc = &col(y, i)[t.off + 1..][..s];
+                let rc = &mut col_mut(self.r.as_mut(), i)[t.zoff..][..s];
+                lin += residual(zc, yc, rc, 1.0);
+            }
+        }
+        let lin = lin / m as f64;
+        self.dec
+            .forward(td, self.dec_in.as_ref(), &mut self.dec_tape);
+        let out = self.dec_tape.output();
+        // Residuals of the decoder output, stored as dL/d(output).
+        let (alpha, beta) = (self.weights.alpha, self.weights.beta);
+        let (mut recon, mut pred) = (0.0, 0.0);
+        let scale = 2.0 / nd as f64;
+        let ascale = alpha * scale;
+        for c in 0..nd {
+            let oc = col(out, c);
+            let xc = col(x, c);
+            let gc = col_mut(self.g_out.as_mut(), c);
+            recon += residual(&oc[..ntot], xc, &mut gc[..ntot], scale);
+            for t in &self.trajs {
+                let s = t.len - 1;
+                let r0 = ntot + t.zoff;
+                let xs = &xc[t.off + 1..][..s];
+                pred += residual(&oc[r0..r0 + s], xs, &mut gc[r0..r0 + s], ascale);
+            }
+        }
+        let recon = recon / nd as f64;
+        let pred = pred / nd as f64;
+        let weight_norm: f64 = self
+            .weight_ranges
+            .iter()
+            .map(|r| theta[r.clone()].iter().map(|w| w * w).sum::<f64>())
+            .sum();
+        Ok(LossTerms {
+            lin,
+            pred,
+            recon,
+            weight_norm,
+            total: lin + alpha * pred + recon + beta * weight_norm,
+        })
+    }
+
+    /// `grad = dL/dtheta` (overwritten) for the last [`NativeEngine::forward`] (same `theta`; the
+    /// forward kept its own copy of `x`).
+    ///
+    /// # Panics
+    /// If no forward has run or the sizes differ (caller bug).
+    #[track_caller]
+    pub fn backward(&mut self, theta: &[f64], grad: &mut [f64]) {
+        assert_eq!(grad.len(), self.n_params(), "NativeEngine: grad length");
+        let (te, td) = theta.split_at(self.n_enc);
+        let (ge, gd) = grad.split_at_mut(self.n_enc);
+        let (ntot, m) = (self.ntot, self.m);
+        self.dec.backward(
+            td,
+            self.dec_in.as_ref(),
+            &mut self.dec_tape,
+            self.g_out.as_ref(),
+            gd,
+            Some(self.d_in.as_mut()),
+        );
+        self.dy
+            .as_mut()
+            .copy_from(self.d_in.as_ref().subrows(0, ntot));
+        let y = self.enc_tape.output();
+        let lin_scale = 2.0 / m as f64;
+        for t in &mut self.trajs {
+            let s = t.len - 1;
+            for i in 0..m {
+                let dc = &col(self.d_in.as_ref(), i)[ntot + t.zoff..][..s];
+                let rc = &col(self.r.as_ref(), i)[t.zoff..][..s];
+                let gc = col_mut(t.gz.as_mut(), i);
+                let dyc = &mut col_mut(self.dy.as_mut(), i)[t.off + 1..][..s];
+                for (((g, dy), &d), &r) in gc.iter_mut().zip(dyc).zip(dc).zip(rc) {
+                    let l = lin_scale * r;
+                    *g = d + l;
+                    *dy -= l;
+                }
+            }
+            let fit = t
+                .fit
+                .as_ref()
+                .expect("NativeEngine::backward before forward");
+            t.dk.fill(0.0);
+            t.dz0.fill(0.0);
+            kd::rollout_backward(
+                fit.k(),
+                &t.y0,
+                self.dec_in.as_ref().subrows(ntot + t.zoff, s).transpose(),
+                t.gz.as_ref().transpose(),
+                t.dk.as_mut(),
+                &mut t.dz0,
+            );
+            for (i, v) in t.dz0.iter().enumerate() {
+                self.dy[(t.off, i)] += v;
+            }
+            let yl = y.subrows(t.off, t.len).transpose();
+            kd::fit_backward_shifted(
+                fit,
+                yl,
+                t.dk.as_ref(),
+                self.dy.as_mut().subrows_mut(t.off, t.len).transpose_mut(),
+            );
+        }
+        self.enc.backward(
+            te,
+            self.x.as_ref(),
+            &mut self.enc_tape,
+            self.dy.as_ref(),
+            ge,
+            None,
+        );
+        let beta2 = 2.0 * self.weights.beta;
+        for r in &self.weight_ranges {
+            for (g, w) in grad[r.clone()].iter_mut().zip(&theta[r.clone()]) {
+                *g += beta2 * w;
+            }
+        }
+    }
+
+    /// [`NativeEngine::forward`] then [`NativeEngine::backward`].
+    ///
+    /// # Errors
+    /// As [`NativeEngine::forward`].
+    pub fn loss_and_grad(
+        &mut self,
+        theta: &[f64],
+        x: MatRef<'_, f64>,
+        grad: &mut [f64],
+    ) -> Result<LossTerms<f64>> {
+        let terms = self.forward(theta, x)?;
+        self.backward(theta, grad);
+        Ok(terms)
+    }
+}
+
+/// `g = scale (a - b)` and the return value `sum (a - b)^2`, with 8 independent partial sums
+/// (combined in a fixed order) so that the reduction is not one serial chain of additions.
+fn residual(a: &[f64], b: &[f64], g: &mut [f64], scale: f64) -> f64 {
+    const L: usize = 8;
+    let n = a.len();
+    assert!(b.len() == n && g.len() == n, "residual: lengths");
+    let mut acc = [0.0; L];
+    let split = n - n % L;
+    for ((ga, aa), ba) in g[..split]
+        .chunks_exact_mut(L)
+        .zip(a[..split].chunks_exact(L))
+        .zip(b[..split].chunks_exact(L))
+    {
+        for k in 0..L {
+            let d = aa[k] - ba[k];
+            acc[k] += d * d;
+            ga[k] = scale * d;
+        }
+    }
+    let mut tail = 0.0;
+    for k in split..n {
+        let d = a[k] - b[k];
+        tail += d * d;
+        g[k] = scale * d;
+    }
+    acc.iter().sum::<f64>() + tail
+}
+
+/// Column `c` of a column-major matrix as a slice.
+fn col(m: MatRef<'_, f64>, c: usize) -> &[f64] {
+    m.col(c)
+        .try_as_col_major()
+        .expect("column-major workspace")
+        .as_slice()
+}
+
+fn col_mut(m: faer::MatMut<'_, f64>, c: usize) -> &mut [f64] {
+    m.col_mut(c)
+        .try_as_col_major_mut()
+        .expect("column-major workspace")
+        .as_slice_mut()
+}
+
+/// The model's parameters as one flat vector (the engine's `theta`), appended to `out` after
+/// clearing it.
+///
+/// # Errors
+/// Candle errors reading the variables.
+pub fn read_theta(model: &Autoencoder, out: &mut Vec<f64>) -> Result<()> {
+    out.clear();
+    for p in model.params() {
+        let (storage, layout) = p.var.as_tensor().storage_and_layout();
+        match (&*storage, layout.contiguous_offsets()) {
+            (candle_core::Storage::Cpu(candle_core::CpuStorage::F64(v)), Some((a, b))) => {
+                out.extend_from_slice(&v[a..b]);
+            }
+            _ => {
+                drop(storage);
+                out.extend(p.var.as_tensor().flatten_all()?.to_vec1::<f64>()?);
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Writes the flat `theta` back into the model's variables.
+///
+/// # Errors
+/// Candle errors setting the variables.
+///
+/// # Panics
+/// If `theta` does not have the model's parameter count (caller bug).
+#[track_caller]
+pub fn write_theta(model: &Autoencoder, theta: &[f64]) -> Result<()> {
+    let total: usize = model.params().iter().map(|p| p.var.elem_count()).sum();
+    assert_eq!(theta.len(), total, "write_theta: theta length");
+    let mut off = 0;
+    for p in model.params() {
+        let n = p.var.elem_count();
+        let t =
+            candle_core::Tensor::from_slice(&theta[off..off + n], p.var.shape(), p.var.device())?;
+        p.var.set(&t)?;
+        off += n;
+    }
+    Ok(())
+}
+
+/// Which implementation computes the loss gradient during training (`RunConfig::engine`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Engine {
+    /// [`NativeEngine`]: loss and exact gradient in one pass on faer (the default).
+    #[default]
+    Native,
+    /// The candle graph ([`crate::batch_loss`] and autograd), the reference.
+    Candle,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::TrainingData;
+    use autoencoder::AutoencoderConfig;
+    use koopman_autodiff::FitMethod;
+
+    /// The protocol's 7 training letters at T = 100 (80 delay states of dimension 42 each), as
+    /// in the benchmark.
+    fn letters() -> TrainingData {
+        let lasa = lasa::Lasa::open_default().expect("LASA dataset (run `cargo xtask fetch-data`)");
+        let shapes = lasa.single_stroke().expect("LASA files");
+        let protocol = protocol::ProtocolParams {
+            subsample: 10,
+            ..Default::default()
+        }
+        .check()
+        .expect("protocol");
+        let letters = protocol.prepare(&shapes).expect("letters");
+        TrainingData::from_letters(&letters, protocol.params().delays).expect("data")
+    }
+
+    /// The candle reference: terms and the flat gradient of `total`.
+    fn candle_reference(
+        model: &Autoencoder,
+        x: &candle_core::Tensor,
+        lengths: &[usize],
+        w: LossConfig,
+        t: TruncationConfig,
+    ) -> (LossTerms<f64>, Vec<f64>) {
+        let l = crate::batch_loss(model, x, lengths, w, t).expect("candle loss");
+        let grads = l.total.backward().expect("backward");
+        let mut g = Vec::new();
+        for p in model.params() {
+            let gp: Vec<f64> = grads
+                .get(p.var.as_tensor())
+                .expect("gradient")
+                .flatten_all()
+                .expect("flatten")
+                .to_vec1()
+                .expect("vec");
+            g.extend(gp);
+        }
+        (l.values().expect("values"), g)
+    }
+
+    fn rel(a: f64, b: f64) -> f64 {
+        (a - b).abs() / b.abs().max(1e-300)
+    }
+
+    #[test]
+    fn native_loss_and_gradient_equal_the_candle_graph() -> Result<()> {
+        let data = letters();
+        assert_eq!(data.lengths(), &[80; 7]);
+        let cfg = AutoencoderConfig::default().check()?;
+        let model = Autoencoder::new(&cfg, 3)?;
+        // Non-zero biases so that every parameter matters.
+        for p in model.params().iter().filter(|p| p.kind == ParamKind::Bias) {
+            let n = p.var.elem_count();
+            let v: Vec<f64> = (0..n).map(|i| 0.05 * (i as f64 * 1.3).sin()).collect();
+            p.var
+                .set(&candle_core::Tensor::from_vec(v, n, model.device())?)?;
+        }
+        let w = LossConfig {
+            alpha: 100.0,
+            beta: 1e-3,
+        };
+        let mut methods = Vec::new();
+        for (t, sigma) in [
+            (TruncationConfig::RelTol(1e-10), 0.05),
+            (TruncationConfig::RelTol(1e-10), 0.0),
+            (TruncationConfig::Rank(12), 0.05),
+            (TruncationConfig::RelTol(1e-3), 0.0),
+            (TruncationConfig::AbsTol(1e-2), 0.05),
+        ] {
+            let xt = data.noisy(sigma, 5, 1, model.device())?;
+            let (want, gwant) = candle_reference(&model, &xt, data.lengths(), w, t);
+            let mut eng = NativeEngine::new(&model, data.lengths(), w, t)?;
+            let mut theta = Vec::new();
+            read_theta(&model, &mut theta)?;
+            let mut xv = Vec::new();
+            data.noisy_into(sigma, 5, 1, &mut xv);
+            let x = MatRef::from_row_major_slice(&xv, data.total_states(), data.state_dim());
+            let mut g = vec![0.0; eng.n_params()];
+            let got = eng.loss_and_grad(&theta, x, &mut g)?;
+            let fits = eng.fits();
+            methods.extend(fits.iter().flatten().copied());
+            for (name, a, b) in [
+                ("lin", got.lin, want.lin),
+                ("pred", got.pred, want.pred),
+                ("recon", got.recon, want.recon),
+                ("weight_norm", got.weight_norm, want.weight_norm),
+                ("total", got.total, want.total),
+            ] {
+                assert!(rel(a, b) < 1e-10, "{t:?}: {name} {a} vs {b}");
+            }
+            let gmax = gwant.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            let diff = g
+                .iter()
+                .zip(&gwant)
+                .fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
+            assert!(
+                diff < 1e-10 * gmax,
+                "{t:?}: gradient differs by {diff} (max {gmax}), fits {fits:?}"
+            );
+            // Per parameter too (small parameters must not hide behind the global max).
+            for (name, r) in eng.param_ranges() {
+                let n: f64 = gwant[r.clone()].iter().map(|v| v * v).sum::<f64>().sqrt();
+                let d: f64 = g[r.clone()]
+                    .iter()
+                    .zip(&gwant[r.clone()])
+                    .map(|(a, b)| (a - b) * (a - b))
+                    .sum::<f64>()
+                    .sqrt();
+                assert!(d <= 1e-10 * n, "{t:?}: {name}: |diff| {d} vs |grad| {n}");
+            }
+        }
+        // The cases exercise every factorisation and truncation (measured: Cholesky, full-rank and
+        // truncated SVD at RelTol(1e-10) / AbsTol(1e-2), GramEigen at Rank(12) / RelTol(1e-3)).
+        assert!(methods.iter().any(|&(r, _)| r < 20), "{methods:?}");
+        for f in [FitMethod::Cholesky, FitMethod::GramEigen, FitMethod::Svd] {
+            assert!(
+                methods.iter().any(|&(_, g)| g == f),
+                "{f:?} not used: {methods:?}"
+            );
+        }
+        assert!(
+            methods.iter().any(|&(r, f)| r < 20 && f == FitMethod::Svd),
+            "no truncated SVD fit: {methods:?}"
+        );
+        Ok(())
+    }
+}

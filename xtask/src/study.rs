@@ -1,0 +1,651 @@
+//! `cargo xtask study`: the generalisation study of aDMD on the letters the encoder never saw.
+//!
+//! One option is changed at a time from the run configuration (the defaults, or `--config`), the
+//! number of training letters held at the protocol's 7, and every variant is scored on the 19
+//! unseen letters (mean and median single and noisy `E_pred`, diverged letters counted apart) and
+//! on the training letters (mean single `E_pred`). Two kinds of option:
+//! - **evaluation options** (no retraining; the base model is trained once, or loaded with
+//!   `--from-checkpoint`): the filter policy (`none`, `drop`, `stabilize`, `stable_fit`), the K fit
+//!   (clean or noise-augmented codes), the number and sigma of the noise-augmented copies, and the
+//!   pseudo-inverse truncation of the evaluation fit;
+//! - **training options** (one retraining each, `--jobs` at a time, each single-threaded): latent
+//!   size `m`, hidden width, training noise sigma, and training length.
+//!
+//! The reference rows are polynomial eDMD of degree 3 and 4 and the per-letter DMP on the same
+//! letters. Outputs: `study.md` (the table) and `study.json` (every row) in the output directory,
+//! plus each retrained model under `models/`.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use koopman_linalg::Truncation;
+use protocol::{Group, LetterResult, Quantity, Stat, Summary};
+use rayon::prelude::*;
+use serde::Serialize;
+use serde_json::json;
+
+use crate::config::{FilterName, ReproduceConfig};
+use crate::reproduce::{admd_run, checked, dmp_run, load_letters, pedmd_run, workspace_root};
+use training::KFit;
+
+/// Options of `cargo xtask study`.
+#[derive(clap::Args, Debug)]
+pub struct StudyArgs {
+    /// Base configuration (TOML, as `reproduce-table --print-config`); default: the defaults.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Output directory (default: target/study).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Evaluate the base model of this checkpoint instead of training it.
+    #[arg(long)]
+    pub from_checkpoint: Option<PathBuf>,
+    /// Only the evaluation options (no retraining).
+    #[arg(long)]
+    pub eval_only: bool,
+    /// Trainings run at the same time (each is single-threaded).
+    #[arg(long, default_value_t = 2)]
+    pub jobs: usize,
+    /// Override the training length of every trained model (base and variants), for a quick look.
+    #[arg(long)]
+    pub epochs: Option<usize>,
+}
+
+/// One row of the study table.
+#[derive(Debug, Clone, Serialize)]
+pub struct StudyRow {
+    /// The option changed (`base` for the unchanged configuration, `reference` for baselines).
+    pub option: String,
+    /// Its value.
+    pub value: String,
+    /// Whether this row needed its own training run.
+    pub retrained: bool,
+    /// Mean single `E_pred` over the training letters.
+    pub train_single_mean: Option<f64>,
+    /// Mean / median single `E_pred` over the unseen letters.
+    pub unseen_single_mean: Option<f64>,
+    /// Median single `E_pred` over the unseen letters.
+    pub unseen_single_median: Option<f64>,
+    /// Mean noisy `E_pred` over the unseen letters.
+    pub unseen_noisy_mean: Option<f64>,
+    /// Median noisy `E_pred` over the unseen letters.
+    pub unseen_noisy_median: Option<f64>,
+    /// Unseen letters whose single or noisy reconstruction diverged (not averaged in).
+    pub unseen_diverged: usize,
+    /// Wall time of this row's training and evaluation, seconds.
+    pub seconds: f64,
+}
+
+fn row(
+    option: &str,
+    value: String,
+    retrained: bool,
+    results: &[LetterResult],
+    seconds: f64,
+) -> StudyRow {
+    let s = |g, q| Summary::of(results, g, q, Stat::Sum);
+    let train = s(Group::Train, Quantity::SinglePred);
+    let single = s(Group::Unseen, Quantity::SinglePred);
+    let noisy = s(Group::Unseen, Quantity::NoisyPred);
+    StudyRow {
+        option: option.to_string(),
+        value,
+        retrained,
+        train_single_mean: train.mean,
+        unseen_single_mean: single.mean,
+        unseen_single_median: single.median,
+        unseen_noisy_mean: noisy.mean,
+        unseen_noisy_median: noisy.median,
+        unseen_diverged: single.diverged.max(noisy.diverged),
+        seconds,
+    }
+}
+
+/// An evaluation-only variant: a changed copy of the configuration and the policy to evaluate.
+struct EvalVariant {
+    option: &'static str,
+    value: String,
+    config: ReproduceConfig,
+    filter: FilterName,
+}
+
+fn eval_variants(base: &ReproduceConfig) -> Vec<EvalVariant> {
+    let mut v = Vec::new();
+    let default_filter = base.evaluation.admd_filter;
+    for filter in [
+        FilterName::None,
+        FilterName::Drop,
+        FilterName::Stabilize,
+        FilterName::StableFit,
+    ] {
+        if filter != default_filter {
+            v.push(EvalVariant {
+                option: "policy",
+                value: filter.as_str().to_string(),
+                config: base.clone(),
+                filter,
+            });
+        }
+    }
+    for (kfit, filter) in [
+        (KFit::Clean, FilterName::None),
+        (KFit::Clean, FilterName::StableFit),
+        (KFit::NoisyCodes, FilterName::None),
+        (KFit::NoisyCodes, FilterName::StableFit),
+    ] {
+        if kfit == base.evaluation.admd_kfit && filter == default_filter {
+            continue;
+        }
+        let mut c = base.clone();
+        c.evaluation.admd_kfit = kfit;
+        v.push(EvalVariant {
+            option: "K fit + policy",
+            value: format!("{kfit:?} + {}", filter.as_str()),
+            config: c,
+            filter,
+        });
+    }
+    for readout in [
+        training::Readout::Linear,
+        training::Readout::DecoderPlusLinear,
+    ] {
+        for filter in [FilterName::None, FilterName::StableFit] {
+            let mut c = base.clone();
+            c.evaluation.admd_readout = readout;
+            v.push(EvalVariant {
+                option: "readout + policy",
+                value: format!("{readout:?} + {}", filter.as_str()),
+                config: c,
+                filter,
+            });
+        }
+    }
+    for draws in [3, 30, 100] {
+        let mut c = base.clone();
+        c.training.eval.noisy_fit_draws = draws;
+        v.push(EvalVariant {
+            option: "noisy-fit copies",
+            value: draws.to_string(),
+            config: c,
+            filter: default_filter,
+        });
+    }
+    for sigma in [0.02, 0.1, 0.2] {
+        let mut c = base.clone();
+        c.training.eval.noisy_fit_sigma = sigma;
+        v.push(EvalVariant {
+            option: "noisy-fit sigma",
+            value: sigma.to_string(),
+            config: c,
+            filter: default_filter,
+        });
+    }
+    for t in [
+        Truncation::RelTol(1e-6),
+        Truncation::RelTol(1e-4),
+        Truncation::RelTol(1e-3),
+        Truncation::RelTol(1e-2),
+    ] {
+        let mut c = base.clone();
+        // Only the evaluation fit changes (the base model is not retrained); the training value is
+        // set alike so the configuration stays consistent.
+        c.protocol.truncation = training::TruncationConfig::from_linalg(t);
+        c.training.truncation = c.protocol.truncation;
+        v.push(EvalVariant {
+            option: "eval pinv truncation",
+            value: format!("{t:?}"),
+            config: c,
+            filter: default_filter,
+        });
+    }
+    v
+}
+
+/// A training variant: a changed copy of the configuration.
+struct TrainVariant {
+    option: &'static str,
+    value: String,
+    config: ReproduceConfig,
+}
+
+fn train_variants(base: &ReproduceConfig) -> Vec<TrainVariant> {
+    let mut v = Vec::new();
+    let m0 = base.training.model.latent_dim;
+    for m in [m0 / 2, m0 + m0 / 2] {
+        let mut c = base.clone();
+        c.training.model.latent_dim = m;
+        v.push(TrainVariant {
+            option: "latent m",
+            value: m.to_string(),
+            config: c,
+        });
+    }
+    let h0 = base.training.model.hidden.clone();
+    {
+        let mut c = base.clone();
+        c.training.model.hidden = h0.iter().map(|w| 2 * w).collect();
+        v.push(TrainVariant {
+            option: "hidden widths",
+            value: format!("{:?}", c.training.model.hidden),
+            config: c,
+        });
+    }
+    let s0 = base.training.noise.sigma;
+    for sigma in [s0 / 2.0, 2.0 * s0] {
+        let mut c = base.clone();
+        c.training.noise.sigma = sigma;
+        c.training.eval.noisy_fit_sigma = sigma;
+        v.push(TrainVariant {
+            option: "training noise sigma (and noisy-fit sigma)",
+            value: sigma.to_string(),
+            config: c,
+        });
+    }
+    for (all_demos, rotations) in [(true, 1), (false, 4), (true, 4)] {
+        let mut c = base.clone();
+        c.augmentation.all_demos = all_demos;
+        c.augmentation.rotations = rotations;
+        v.push(TrainVariant {
+            option: "augmentation (7 training letters)",
+            value: format!("all demos {all_demos}, rotations {rotations}"),
+            config: c,
+        });
+    }
+    let e0 = base.training.epochs;
+    for epochs in [e0 / 3, 2 * e0] {
+        let mut c = base.clone();
+        c.training.epochs = epochs;
+        v.push(TrainVariant {
+            option: "epochs",
+            value: epochs.to_string(),
+            config: c,
+        });
+    }
+    v
+}
+
+fn train_model(
+    config: &ReproduceConfig,
+    lasa: &lasa::Lasa,
+    letters: &[protocol::Letter],
+    dir: &std::path::Path,
+) -> anyhow::Result<training::Trainer> {
+    let (protocol, valid) = checked(config)?;
+    let set = config.augmentation.training_set(&protocol, lasa, letters)?;
+    let data = crate::augment::training_data(&set, protocol.params().delays)?;
+    let mut trainer = training::Trainer::new(&valid, data)?;
+    trainer.run(Some(dir), &mut |_| {})?;
+    Ok(trainer)
+}
+
+/// The linear reference: DMD on each letter's own delay states (`K = X2 pinv(X1)` in `n (d + 1)`
+/// dimensions, no encoder), rolled out from the first delay state (and the protocol's noisy ones),
+/// read through the first `n` rows; `E_lin` is not computed (the delay space is the state space).
+/// With [`KFit::NoisyCodes`] the pairs of noise-augmented copies of the delay states are stacked
+/// beside the clean ones (as aDMD's evaluation does with codes: in effect a ridge regression).
+fn hankel_dmd(
+    protocol: &protocol::Protocol,
+    letters: &[protocol::Letter],
+    config: &ReproduceConfig,
+    kfit: KFit,
+    filter: FilterName,
+) -> anyhow::Result<Vec<LetterResult>> {
+    use rand_distr::{Distribution, StandardNormal};
+    let delays = protocol.params().delays;
+    letters
+        .par_iter()
+        .map(|letter| {
+            let x = letter.traj.as_ref();
+            let n = x.nrows();
+            let xd = delay_coordinates::embed(x, delays)?;
+            let steps = xd.ncols() - 1;
+            let stream = metrics::stream_for_name(&letter.name);
+            let eval = &config.training.eval;
+            let draws = if kfit == KFit::NoisyCodes {
+                eval.noisy_fit_draws
+            } else {
+                0
+            };
+            let (nd, len) = (xd.nrows(), xd.ncols());
+            let mut rng = training::noise_rng(eval.noisy_fit_seed, stream);
+            let mut y1 = faer::Mat::<f64>::zeros(nd, (len - 1) * (draws + 1));
+            let mut y2 = faer::Mat::<f64>::zeros(nd, (len - 1) * (draws + 1));
+            for c in 0..=draws {
+                let copy = faer::Mat::from_fn(nd, len, |i, j| {
+                    let z: f64 = if c == 0 {
+                        0.0
+                    } else {
+                        StandardNormal.sample(&mut rng)
+                    };
+                    xd[(i, j)] + eval.noisy_fit_sigma * z
+                });
+                y1.subcols_mut(c * (len - 1), len - 1)
+                    .copy_from(copy.subcols(0, len - 1));
+                y2.subcols_mut(c * (len - 1), len - 1)
+                    .copy_from(copy.subcols(1, len - 1));
+            }
+            let k = if filter == FilterName::StableFit {
+                koopman_linalg::fit_dmd_stable(
+                    y1.as_ref(),
+                    y2.as_ref(),
+                    config.truncation(),
+                    config.evaluation.stable_rho_max,
+                )?
+                .k
+            } else {
+                koopman_linalg::fit_dmd(y1.as_ref(), y2.as_ref(), config.truncation())?.k
+            };
+            let noisy = protocol.sampler().sample_column(xd.as_ref(), 0, stream)?;
+            let error_of = |z0: Vec<f64>| {
+                let r = koopman_linalg::rollout(k.as_ref(), &z0, steps);
+                let mut acc = metrics::ErrorAccumulator::new();
+                for s in 0..steps {
+                    let pred: Vec<f64> = (0..n).map(|i| r[(i, s)]).collect();
+                    let truth: Vec<f64> = (0..n).map(|i| x[(i, s + 1)]).collect();
+                    acc.push(&pred, &truth);
+                }
+                acc.finish()
+            };
+            let col = |m: &faer::Mat<f64>, j: usize| (0..m.nrows()).map(|i| m[(i, j)]).collect();
+            let single = error_of(col(&xd, 0));
+            let noisy_errors: Vec<metrics::Measured> = (0..noisy.ncols())
+                .map(|j| error_of(col(&noisy, j)))
+                .collect();
+            let noisy = metrics::aggregate_mean(&noisy_errors);
+            Ok(LetterResult {
+                name: letter.name.clone(),
+                train: letter.train,
+                single: protocol::Errors {
+                    pred: single,
+                    lin: single,
+                },
+                noisy: protocol::Errors {
+                    pred: noisy,
+                    lin: noisy,
+                },
+                literature: None,
+                rank: 0,
+                observables: xd.nrows(),
+                n_filtered: 0,
+            })
+        })
+        .collect()
+}
+
+/// The autoencoder's own share of the error: every delay state encoded and decoded (no `K`, no
+/// rollout), scored like a single reconstruction (`x_2 .. x_N`); the noisy columns repeat it.
+fn autoencoder_only(
+    model: &autoencoder::Autoencoder,
+    protocol: &protocol::Protocol,
+    letters: &[protocol::Letter],
+) -> anyhow::Result<Vec<LetterResult>> {
+    let delays = protocol.params().delays;
+    letters
+        .iter()
+        .map(|letter| {
+            let x = letter.traj.as_ref();
+            let xd = delay_coordinates::embed(x, delays)?;
+            let decoded = model.decode_mat(model.encode_mat(xd.as_ref())?.as_ref())?;
+            let mut acc = metrics::ErrorAccumulator::new();
+            for s in 1..xd.ncols() {
+                let pred: Vec<f64> = (0..x.nrows()).map(|i| decoded[(i, s)]).collect();
+                let truth: Vec<f64> = (0..x.nrows()).map(|i| x[(i, s)]).collect();
+                acc.push(&pred, &truth);
+            }
+            let e = acc.finish();
+            Ok(LetterResult {
+                name: letter.name.clone(),
+                train: letter.train,
+                single: protocol::Errors { pred: e, lin: e },
+                noisy: protocol::Errors { pred: e, lin: e },
+                literature: None,
+                rank: 0,
+                observables: model.config().latent_dim,
+                n_filtered: 0,
+            })
+        })
+        .collect()
+}
+
+fn fmt(v: Option<f64>) -> String {
+    v.map_or_else(|| "-".to_string(), |x| format!("{x:.4}"))
+}
+
+/// Runs the study (see the module docs).
+pub fn run(args: StudyArgs) -> anyhow::Result<()> {
+    training::prefer_single_threaded_candle();
+    let started = Instant::now();
+    let mut base = match &args.config {
+        Some(path) => ReproduceConfig::from_file(path)?,
+        None => ReproduceConfig::default(),
+    };
+    if let Some(epochs) = args.epochs {
+        base.training.epochs = epochs;
+    }
+    let (protocol, base_valid) = checked(&base)?;
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| workspace_root().join("target").join("study"));
+    std::fs::create_dir_all(out.join("models"))
+        .with_context(|| format!("cannot create {}", out.display()))?;
+    let say = |what: &str| eprintln!("[{:>6.1} s] {what}", started.elapsed().as_secs_f64());
+    let (lasa, letters) = load_letters(&protocol)?;
+    let mut rows = Vec::new();
+
+    // Reference rows.
+    let policy = base.evaluation.policy(base.evaluation.pedmd_filter);
+    for &degree in &base.evaluation.pedmd_degrees {
+        let t = Instant::now();
+        let run = pedmd_run(&protocol, &letters, degree, policy, &base)?;
+        rows.push(row(
+            "reference",
+            run.method.clone(),
+            false,
+            &run.results,
+            t.elapsed().as_secs_f64(),
+        ));
+    }
+    let t = Instant::now();
+    let dmp = dmp_run(&protocol, &letters, &base)?;
+    rows.push(row(
+        "reference",
+        dmp.method.clone(),
+        false,
+        &dmp.results,
+        t.elapsed().as_secs_f64(),
+    ));
+    for (label, kfit, filter) in [
+        ("Hankel DMD (no encoder)", KFit::Clean, FilterName::None),
+        (
+            "Hankel DMD (no encoder), stable fit",
+            KFit::Clean,
+            FilterName::StableFit,
+        ),
+        (
+            "Hankel DMD (no encoder), noisy-copies fit",
+            KFit::NoisyCodes,
+            FilterName::None,
+        ),
+        (
+            "Hankel DMD (no encoder), noisy-copies stable fit",
+            KFit::NoisyCodes,
+            FilterName::StableFit,
+        ),
+    ] {
+        let t = Instant::now();
+        let results = hankel_dmd(&protocol, &letters, &base, kfit, filter)?;
+        rows.push(row(
+            "reference",
+            label.to_string(),
+            false,
+            &results,
+            t.elapsed().as_secs_f64(),
+        ));
+    }
+    say("baselines evaluated");
+
+    // Base model.
+    let t = Instant::now();
+    let base_model = match &args.from_checkpoint {
+        Some(path) => {
+            let set = base.augmentation.training_set(&protocol, &lasa, &letters)?;
+            let data = crate::augment::training_data(&set, protocol.params().delays)?;
+            training::Trainer::resume(&base_valid, data, path)
+                .with_context(|| format!("cannot load {}", path.display()))?
+        }
+        None => {
+            say(&format!(
+                "training the base model ({} epochs)",
+                base.training.epochs
+            ));
+            train_model(&base, &lasa, &letters, &out.join("models").join("base"))?
+        }
+    };
+    let base_run = admd_run(
+        base_model.model(),
+        &protocol,
+        &letters,
+        &base,
+        base.evaluation.admd_filter,
+    )?;
+    rows.push(row(
+        "base",
+        format!(
+            "m {}, hidden {:?}, sigma {}, {} epochs, {:?} + {}",
+            base.training.model.latent_dim,
+            base.training.model.hidden,
+            base.training.noise.sigma,
+            base_model.epoch(),
+            base.evaluation.admd_kfit,
+            base.evaluation.admd_filter.as_str()
+        ),
+        args.from_checkpoint.is_none(),
+        &base_run.results,
+        t.elapsed().as_secs_f64(),
+    ));
+    let t = Instant::now();
+    let ae = autoencoder_only(base_model.model(), &protocol, &letters)?;
+    rows.push(row(
+        "diagnostic",
+        "base autoencoder alone: h(Psi(Phi(x^(d)_t))) against x_t (no K)".to_string(),
+        false,
+        &ae,
+        t.elapsed().as_secs_f64(),
+    ));
+    say("base model evaluated");
+
+    // Evaluation options on the base model.
+    for variant in eval_variants(&base) {
+        let t = Instant::now();
+        let (p, _) = checked(&variant.config)?;
+        let run = admd_run(
+            base_model.model(),
+            &p,
+            &letters,
+            &variant.config,
+            variant.filter,
+        )?;
+        rows.push(row(
+            variant.option,
+            variant.value,
+            false,
+            &run.results,
+            t.elapsed().as_secs_f64(),
+        ));
+    }
+    say("evaluation options done");
+
+    // Training options, `jobs` at a time.
+    if !args.eval_only {
+        let variants = train_variants(&base);
+        say(&format!(
+            "training {} variants, {} at a time",
+            variants.len(),
+            args.jobs
+        ));
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(args.jobs.max(1))
+            .build()
+            .context("thread pool")?;
+        let trained: Vec<anyhow::Result<StudyRow>> = pool.install(|| {
+            variants
+                .par_iter()
+                .enumerate()
+                .map(|(i, variant)| {
+                    let t = Instant::now();
+                    let dir = out.join("models").join(format!("variant-{i}"));
+                    let trainer = train_model(&variant.config, &lasa, &letters, &dir)
+                        .with_context(|| format!("{} = {}", variant.option, variant.value))?;
+                    let (p, _) = checked(&variant.config)?;
+                    let run = admd_run(
+                        trainer.model(),
+                        &p,
+                        &letters,
+                        &variant.config,
+                        variant.config.evaluation.admd_filter,
+                    )?;
+                    let r = row(
+                        variant.option,
+                        variant.value.clone(),
+                        true,
+                        &run.results,
+                        t.elapsed().as_secs_f64(),
+                    );
+                    say(&format!(
+                        "{} = {}: unseen single {} noisy {}",
+                        r.option,
+                        r.value,
+                        fmt(r.unseen_single_mean),
+                        fmt(r.unseen_noisy_mean)
+                    ));
+                    Ok(r)
+                })
+                .collect()
+        });
+        for r in trained {
+            rows.push(r?);
+        }
+    }
+
+    // Outputs.
+    let mut md = String::from(
+        "# aDMD generalisation study (`cargo xtask study`)\n\n\
+         One option changed at a time from the base configuration; 7 training letters, scored on \
+         the 19 unseen letters (single and noisy `E_pred`, sum over steps, scaled units; mean and \
+         median over finite letters, diverged letters counted apart) and on the 7 training letters \
+         (mean single `E_pred`).\n\n\
+         | option | value | retrained | train single mean | unseen single mean | unseen single median | unseen noisy mean | unseen noisy median | unseen diverged | seconds |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in &rows {
+        md.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.0} |\n",
+            r.option,
+            r.value,
+            if r.retrained { "yes" } else { "no" },
+            fmt(r.train_single_mean),
+            fmt(r.unseen_single_mean),
+            fmt(r.unseen_single_median),
+            fmt(r.unseen_noisy_mean),
+            fmt(r.unseen_noisy_median),
+            r.unseen_diverged,
+            r.seconds
+        ));
+    }
+    std::fs::write(out.join("study.md"), &md)?;
+    std::fs::write(
+        out.join("study.json"),
+        serde_json::to_string_pretty(&json!({
+            "config": serde_json::to_value(&base)?,
+            "rows": rows,
+        }))?,
+    )?;
+    println!("{md}");
+    say(&format!(
+        "study written to {}",
+        out.join("study.md").display()
+    ));
+    Ok(())
+}
