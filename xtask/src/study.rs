@@ -8,8 +8,10 @@
 //!   `--from-checkpoint`): the filter policy (`none`, `drop`, `stabilize`, `stable_fit`), the K fit
 //!   (clean or noise-augmented codes), the number and sigma of the noise-augmented copies, and the
 //!   pseudo-inverse truncation of the evaluation fit;
-//! - **training options** (one retraining each, `--jobs` at a time, each single-threaded): latent
-//!   size `m`, hidden width, training noise sigma, and training length.
+//! - **training options** (one retraining each, `--jobs` at a time, each single-threaded): the
+//!   training seed (the spread any other difference must exceed), latent size `m`, hidden width,
+//!   training noise sigma, training length, and augmentation of the training letters (all their
+//!   demonstrations; rotations about the goal).
 //!
 //! The reference rows are polynomial eDMD of degree 3 and 4 and the per-letter DMP on the same
 //! letters. Outputs: `study.md` (the table) and `study.json` (every row) in the output directory,
@@ -211,6 +213,16 @@ struct TrainVariant {
 
 fn train_variants(base: &ReproduceConfig) -> Vec<TrainVariant> {
     let mut v = Vec::new();
+    // The seed's own spread first: differences between options smaller than it mean little.
+    for seed in [base.training.seed + 1, base.training.seed + 2] {
+        let mut c = base.clone();
+        c.training.seed = seed;
+        v.push(TrainVariant {
+            option: "training seed (spread of the base)",
+            value: seed.to_string(),
+            config: c,
+        });
+    }
     let m0 = base.training.model.latent_dim;
     for m in [m0 / 2, m0 + m0 / 2] {
         let mut c = base.clone();
@@ -242,7 +254,8 @@ fn train_variants(base: &ReproduceConfig) -> Vec<TrainVariant> {
             config: c,
         });
     }
-    for (all_demos, rotations) in [(true, 1), (false, 4), (true, 4)] {
+    // (Both together, 196 trajectories, costs 28 base trainings and is left out.)
+    for (all_demos, rotations) in [(true, 1), (false, 4)] {
         let mut c = base.clone();
         c.augmentation.all_demos = all_demos;
         c.augmentation.rotations = rotations;

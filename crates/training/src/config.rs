@@ -165,7 +165,7 @@ impl Default for EvalConfig {
 /// A complete training run.
 ///
 /// ```toml
-/// epochs = 30000
+/// epochs = 50000
 /// seed = 1
 /// checkpoint_every = 1000
 /// threads = 1
@@ -246,8 +246,11 @@ impl Default for RunConfig {
     }
 }
 
-/// Default epoch budget.
-pub const DEFAULT_EPOCHS: usize = 30_000;
+/// Default epoch budget: 50 000 full-batch steps, about 2.5 minutes on 2 cores with the native
+/// engine at the paper's sizes (7 letters, T = 100). Measured (docs/generalisation.md): 30 000
+/// epochs gave a mean single E_pred of 0.0100 on the training letters and 0.141 on unseen ones,
+/// 60 000 gave 0.0066 and 0.114; the loss is still falling there.
+pub const DEFAULT_EPOCHS: usize = 50_000;
 
 fn invalid(field: &'static str, value: impl std::fmt::Display, reason: &'static str) -> Error {
     Error::InvalidConfig {
@@ -418,7 +421,7 @@ mod tests {
     #[test]
     fn doc_example_parses() {
         let text = r#"
-epochs = 30000
+epochs = 50000
 seed = 1
 checkpoint_every = 1000
 threads = 1
