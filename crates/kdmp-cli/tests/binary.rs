@@ -1,5 +1,5 @@
-//! The real `kdmp` binary on synthetic 7-D joint-space demos: train -> fit -> generate -> eval,
-//! bad input (exit code 2, one line, nothing written), and Ctrl-C during training.
+//! The real `kdmp` binary on synthetic 7-D joint-space demos and on a LASA letter: train -> fit ->
+//! generate -> eval, bad input (exit code 2, one line, nothing written), and Ctrl-C during training.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -124,11 +124,11 @@ fn setup() -> &'static Setup {
     })
 }
 
-fn read_csv(path: &Path) -> Vec<Vec<f64>> {
+fn read_csv(path: &Path, header_start: &str) -> Vec<Vec<f64>> {
     let text = std::fs::read_to_string(path).unwrap();
     let mut lines = text.lines();
     let header = lines.next().unwrap();
-    assert!(header.starts_with("t,q1,"), "{header}");
+    assert!(header.starts_with(header_start), "{header}");
     lines
         .map(|l| l.split(',').map(|c| c.parse::<f64>().unwrap()).collect())
         .collect()
@@ -185,12 +185,12 @@ fn seven_d_train_fit_generate_eval() {
         "--out",
         s(&gen),
     ]));
-    let rows = read_csv(&gen);
+    let rows = read_csv(&gen, "t,q1,");
     assert_eq!(rows.len(), SAMPLES - DELAYS);
     assert!(rows
         .iter()
         .all(|r| r.len() == DIMS + 1 && r.iter().all(|v| v.is_finite())));
-    let demo = read_csv(&st.demo(3));
+    let demo = read_csv(&st.demo(3), "t,q1,");
     let mut sq = 0.0;
     for (g, d) in rows.iter().zip(&demo) {
         for i in 1..=DIMS {
@@ -507,4 +507,84 @@ fn ctrl_c_during_training_leaves_a_checkpoint_and_resume_finishes() {
         &target,
     ]));
     assert!(dir.join("model.safetensors").exists());
+}
+
+/// The real binary on a LASA letter, end to end: train on GShape demo 1 (T = 100, d = 20), fit
+/// demo 2 with the frozen encoder, generate from its own start, evaluate it.
+#[test]
+fn lasa_letter_through_the_binary() {
+    let lasa = lasa::Lasa::open_default().expect("the LASA dataset (fetched on first use)");
+    let mat = lasa.dir().join("GShape.mat");
+    let tmp = tempfile::tempdir().unwrap();
+    let path = |name: &str| tmp.path().join(name);
+    std::fs::write(path("run.toml"), config_toml(300, 100)).unwrap();
+    let model = path("model");
+    ok(&kdmp(&[
+        "train",
+        "--demos",
+        s(&mat),
+        "--demo-index",
+        "1",
+        "--subsample",
+        "10",
+        "--config",
+        s(&path("run.toml")),
+        "--quiet",
+        "--out",
+        s(&model),
+    ]));
+    let k = path("g2.k.json");
+    let out = ok(&kdmp(&[
+        "fit",
+        "--model",
+        s(&model),
+        "--demo",
+        s(&mat),
+        "--demo-index",
+        "2",
+        "--out",
+        s(&k),
+    ]));
+    assert!(out.contains("spectral radius"), "{out}");
+    let gen = path("g2.csv");
+    ok(&kdmp(&[
+        "generate",
+        "--model",
+        s(&model),
+        "--koopman",
+        s(&k),
+        "--out",
+        s(&gen),
+    ]));
+    let text = std::fs::read_to_string(&gen).unwrap();
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 80, "T - d samples");
+    let demo = &lasa.shape("GShape").unwrap().demos[1].pos;
+    let mut sq = 0.0;
+    for (j, r) in rows.iter().enumerate() {
+        sq += (r[1] - demo[(0, 10 * j)]).powi(2) + (r[2] - demo[(1, 10 * j)]).powi(2);
+    }
+    let rms = (sq / (2 * rows.len()) as f64).sqrt();
+    // GShape spans about 40 dataset units; a 300-epoch model generates it to a few units.
+    assert!(rms < 6.0, "rms error {rms} (dataset units)");
+    let json = path("eval.json");
+    ok(&kdmp(&[
+        "eval",
+        "--model",
+        s(&model),
+        "--demos",
+        s(&mat),
+        "--demo-index",
+        "2",
+        "--json",
+        s(&json),
+    ]));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(v["demos"].as_array().unwrap().len(), 1);
+    assert!(v["demos"][0]["single_pred"].as_f64().is_some());
 }
