@@ -20,8 +20,9 @@
 //!    projected-gradient step is below [`STABLE_STEP_TOL`] (relative). The iterate never increases
 //!    the objective, so the result predicts `Y2` from `Y1` at least as well as `K_c`
 //!    ([`StableMethod::EigenvalueLs`]); should rounding make the assembled operator's residual worse,
-//!    `K_c` is returned ([`StableMethod::Clipped`]). Cost: `O(n^3 N)` for the Hessian (one
-//!    `n x n^2 N` by `n^2 N x n` product), negligible iterations.
+//!    `K_c` is returned ([`StableMethod::Clipped`]). Cost: `O(n^2 N)` for the Hessian and
+//!    right-hand side (through `X X^T`, `P^T P` and `P^T Y2 X^T`, `X = P^{-1} Y1`), negligible
+//!    iterations.
 //!
 //! Why not re-fit a full matrix `W` in `K_s = W diag(mu) V^{-1}` (`min_W ||Y2 - W diag(mu) V^{-1} Y1||`)?
 //! When `diag(mu) V^{-1}` is invertible that is just the unconstrained fit re-parametrised
@@ -216,30 +217,7 @@ fn stable_impl(
     }
     let k_c = assemble(&p, &pinv, &blocks, &theta);
 
-    // Basis images G_k = P E_k X, X = P^{-1} Y1, so that P M(theta) P^{-1} Y1 = sum_k theta_k G_k.
-    // Row k of `g` is vec(G_k) (column-major, n * N entries); H = g g^T, rhs = g vec(Y2).
-    let x = matmul(pinv.as_ref(), y1);
-    let ncol = y1.ncols();
-    let mut g = Mat::<f64>::zeros(n, n * ncol);
-    for b in &blocks {
-        for c in 0..ncol {
-            for i in 0..n {
-                match *b {
-                    Block::Real(j) => g[(j, c * n + i)] = p[(i, j)] * x[(j, c)],
-                    Block::Pair(j) => {
-                        let (pi, qi) = (p[(i, j)], p[(i, j + 1)]);
-                        let (xa, xb) = (x[(j, c)], x[(j + 1, c)]);
-                        g[(j, c * n + i)] = pi * xa + qi * xb;
-                        g[(j + 1, c * n + i)] = pi * xb - qi * xa;
-                    }
-                }
-            }
-        }
-    }
-    let y2v = Mat::from_fn(n * ncol, 1, |r, _| y2[(r % n, r / n)]);
-    let h = matmul(g.as_ref(), g.transpose());
-    let rhs_m = matmul(g.as_ref(), y2v.as_ref());
-    let rhs: Vec<f64> = (0..n).map(|k| rhs_m[(k, 0)]).collect();
+    let (h, rhs) = normal_equations(p.as_ref(), pinv.as_ref(), &blocks, y1, y2);
     // f(theta) = theta^T H theta - 2 rhs^T theta (+ ||Y2||^2); grad = 2 (H theta - rhs), Lipschitz
     // constant 2 l_max(H), so the 1/L step is theta - (H theta - rhs) / l_max.
     let l_max = spectral_radius(h.as_ref())?;
@@ -310,6 +288,53 @@ fn stable_impl(
 }
 
 /// Real eigenbasis `P = [.., v_j, .., Re v_j, Im v_j, ..]` (real eigenvector; pair, `+im` member).
+/// The quadratic programme's Hessian `H` and right-hand side: `||Y2 - P M(theta) P^{-1} Y1||^2 =
+/// theta^T H theta - 2 rhs^T theta + ||Y2||^2`.
+fn normal_equations(
+    p: MatRef<'_, f64>,
+    pinv: MatRef<'_, f64>,
+    blocks: &[Block],
+    y1: MatRef<'_, f64>,
+    y2: MatRef<'_, f64>,
+) -> (Mat<f64>, Vec<f64>) {
+    let n = p.nrows();
+    // Basis images G_k = P E_k X, X = P^{-1} Y1, so that P M(theta) P^{-1} Y1 = sum_k theta_k G_k.
+    // Each G_k is a sum of one or two signed outer products p_a x_b^T (p_a: column a of P, x_b: row
+    // b of X): a real eigenvalue j gives G_j = p_j x_j^T; a pair at (j, j + 1) gives
+    // G_j = p_j x_j^T + p_{j+1} x_{j+1}^T and G_{j+1} = p_j x_{j+1}^T - p_{j+1} x_j^T. Then
+    // H_kl = <G_k, G_l> = sum c c' (P^T P)[a, a'] (X X^T)[b, b'] and
+    // rhs_k = <G_k, Y2> = sum c (P^T Y2 X^T)[a, b]: O(n^2 N) work and n x n memory instead of
+    // forming the n x n N matrix of all vec(G_k).
+    let x = matmul(pinv, y1);
+    let xxt = matmul(x.as_ref(), x.transpose());
+    let ptp = matmul(p.transpose(), p);
+    let y2xt = matmul(y2, x.transpose());
+    let w = matmul(p.transpose(), y2xt.as_ref());
+    let mut terms: Vec<Vec<(f64, usize, usize)>> = vec![Vec::new(); n];
+    for b in blocks {
+        match *b {
+            Block::Real(j) => terms[j].push((1.0, j, j)),
+            Block::Pair(j) => {
+                terms[j].extend([(1.0, j, j), (1.0, j + 1, j + 1)]);
+                terms[j + 1].extend([(1.0, j, j + 1), (-1.0, j + 1, j)]);
+            }
+        }
+    }
+    let h = Mat::from_fn(n, n, |k, l| {
+        let mut v = 0.0;
+        for &(c, a, b) in &terms[k] {
+            for &(c2, a2, b2) in &terms[l] {
+                v += c * c2 * ptp[(a, a2)] * xxt[(b, b2)];
+            }
+        }
+        v
+    });
+    let rhs: Vec<f64> = (0..n)
+        .map(|k| terms[k].iter().map(|&(c, a, b)| c * w[(a, b)]).sum())
+        .collect();
+    (h, rhs)
+}
+
 fn real_basis(eig: &crate::eigen::Eigen, blocks: &[Block]) -> Mat<f64> {
     let n = eig.dim();
     let mut p = Mat::<f64>::zeros(n, n);
@@ -386,6 +411,56 @@ mod tests {
     use crate::eigen::eigen;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
+
+    /// The O(n^2 N) normal equations equal the explicit ones built from every vec(G_k).
+    #[test]
+    fn normal_equations_match_the_explicit_construction() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let a = system(&[1.1, 0.5, -0.7], &[(1.05, 0.4), (0.8, 1.3)], &mut rng);
+        let (n, cols) = (7, 40);
+        let y1 = random(n, cols, &mut rng);
+        let y2 = &a * &y1 + random(n, cols, &mut rng) * 1e-2;
+        let eig = eigen(a.as_ref()).unwrap();
+        let blocks = eig.blocks().unwrap();
+        let p = real_basis(&eig, &blocks);
+        let mut pinv = Mat::<f64>::identity(n, n);
+        lu_solve_seq(p.clone(), pinv.as_mut());
+        let (h, rhs) =
+            normal_equations(p.as_ref(), pinv.as_ref(), &blocks, y1.as_ref(), y2.as_ref());
+        // Explicit: row k of g is vec(G_k) (the construction of the first implementation).
+        let x = &pinv * &y1;
+        let mut g = Mat::<f64>::zeros(n, n * cols);
+        for b in &blocks {
+            for c in 0..cols {
+                for i in 0..n {
+                    match *b {
+                        Block::Real(j) => g[(j, c * n + i)] = p[(i, j)] * x[(j, c)],
+                        Block::Pair(j) => {
+                            let (pi, qi) = (p[(i, j)], p[(i, j + 1)]);
+                            let (xa, xb) = (x[(j, c)], x[(j + 1, c)]);
+                            g[(j, c * n + i)] = pi * xa + qi * xb;
+                            g[(j + 1, c * n + i)] = pi * xb - qi * xa;
+                        }
+                    }
+                }
+            }
+        }
+        let y2v = Mat::from_fn(n * cols, 1, |r, _| y2[(r % n, r / n)]);
+        let h_ref = &g * g.transpose();
+        let rhs_ref = &g * &y2v;
+        let scale = h_ref.norm_max();
+        for k in 0..n {
+            assert!((rhs[k] - rhs_ref[(k, 0)]).abs() <= 1e-12 * scale, "rhs {k}");
+            for l in 0..n {
+                assert!(
+                    (h[(k, l)] - h_ref[(k, l)]).abs() <= 1e-12 * scale,
+                    "H[{k}, {l}]: {} vs {}",
+                    h[(k, l)],
+                    h_ref[(k, l)]
+                );
+            }
+        }
+    }
 
     fn random(m: usize, n: usize, rng: &mut ChaCha8Rng) -> Mat<f64> {
         Mat::from_fn(m, n, |_, _| rng.random_range(-1.0..1.0))
