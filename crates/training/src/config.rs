@@ -247,9 +247,10 @@ impl Default for RunConfig {
 }
 
 /// Default epoch budget: 50 000 full-batch steps, about 2.5 minutes on 2 cores with the native
-/// engine at the paper's sizes (7 letters, T = 100). Measured (docs/generalisation.md): 30 000
-/// epochs gave a mean single E_pred of 0.0100 on the training letters and 0.141 on unseen ones,
-/// 60 000 gave 0.0066 and 0.114; the loss is still falling there.
+/// engine at the paper's sizes (7 letters, T = 100). Measured (docs/generalisation.md, seed 1):
+/// 30 000 epochs gave a mean single E_pred of 0.0100 on the training letters and 0.141 on unseen
+/// ones, 50 000 gave 0.0067 and 0.124; 100 000 ended worse (0.27 on the training letters), as
+/// full-batch Adam at a constant rate is not stable that long.
 pub const DEFAULT_EPOCHS: usize = 50_000;
 
 fn invalid(field: &'static str, value: impl std::fmt::Display, reason: &'static str) -> Error {
