@@ -60,6 +60,19 @@ pub fn evaluate_pedmd(
     degree: usize,
     policy: FilterPolicy,
 ) -> Result<Vec<LetterResult>> {
+    per_letter(protocol, letters, degree, |letter, model| {
+        evaluate_pedmd_letter(protocol, letter, model, policy, None)
+    })
+}
+
+/// Fits polynomial eDMD of `degree` to every letter (in parallel) and applies `f` to each fitted
+/// model; errors name the letter.
+fn per_letter<T: Send>(
+    protocol: &Protocol,
+    letters: &[Letter],
+    degree: usize,
+    f: impl Fn(&Letter, &PolyEdmdModel) -> poly_edmd::Result<T> + Sync,
+) -> Result<Vec<T>> {
     let method = PolyEdmdParams::new(degree)
         .truncation(protocol.params().truncation)
         .check()
@@ -75,7 +88,7 @@ pub fn evaluate_pedmd(
                 source,
             };
             let model = method.fit(letter.traj.as_ref()).map_err(pe)?;
-            evaluate_pedmd_letter(protocol, letter, &model, policy, None).map_err(pe)
+            f(letter, &model).map_err(pe)
         })
         .collect()
 }
@@ -111,32 +124,16 @@ pub fn evaluate_pedmd_with_reconstructions(
     degree: usize,
     policy: FilterPolicy,
 ) -> Result<Vec<(LetterResult, PedmdReconstructions)>> {
-    let method = PolyEdmdParams::new(degree)
-        .truncation(protocol.params().truncation)
-        .check()
-        .map_err(|source| Error::PolyEdmd {
-            name: String::new(),
-            source,
-        })?;
-    letters
-        .par_iter()
-        .map(|letter| {
-            let pe = |source| Error::PolyEdmd {
-                name: letter.name.clone(),
-                source,
-            };
-            let model = method.fit(letter.traj.as_ref()).map_err(pe)?;
-            let mut recon = PedmdReconstructions {
-                single: Mat::zeros(0, 0),
-                noisy: Vec::new(),
-                eigenvalues_before: Vec::new(),
-                eigenvalues_after: Vec::new(),
-            };
-            let result = evaluate_pedmd_letter(protocol, letter, &model, policy, Some(&mut recon))
-                .map_err(pe)?;
-            Ok((result, recon))
-        })
-        .collect()
+    per_letter(protocol, letters, degree, |letter, model| {
+        let mut recon = PedmdReconstructions {
+            single: Mat::zeros(0, 0),
+            noisy: Vec::new(),
+            eigenvalues_before: Vec::new(),
+            eigenvalues_after: Vec::new(),
+        };
+        let result = evaluate_pedmd_letter(protocol, letter, model, policy, Some(&mut recon))?;
+        Ok((result, recon))
+    })
 }
 
 fn evaluate_pedmd_letter(
