@@ -152,18 +152,38 @@ pub struct FitArgs {
     /// Keep every K-th sample (default: the model's training subsampling).
     #[arg(long)]
     pub subsample: Option<usize>,
-    /// Codes the pseudo-inverse is fitted from.
+    /// How K is fitted.
+    #[command(flatten)]
+    pub k: FitFlags,
+    /// Input options.
+    #[command(flatten)]
+    pub input: InputArgs,
+}
+
+/// The K-fitting flags shared by `kdmp fit` and `kdmp eval`.
+#[derive(Debug, Args)]
+pub struct FitFlags {
+    /// Codes each demo's K is fitted from.
     #[arg(long, value_enum, default_value_t = KFitName::Noisy)]
     pub kfit: KFitName,
-    /// Eigenmode filter applied to K (modes with |lambda| > 1 + tol).
+    /// Eigenmode filter applied to K (modes with |lambda| > 1 + tol), or the stable fit.
     #[arg(long, value_enum, default_value_t = FilterName::StableFit)]
     pub filter: FilterName,
     /// Filter tolerance (default: the model's eval.filter_tol).
     #[arg(long)]
     pub filter_tol: Option<f64>,
-    /// Input options.
-    #[command(flatten)]
-    pub input: InputArgs,
+}
+
+impl FitFlags {
+    /// As the library's options.
+    #[must_use]
+    pub fn options(&self) -> FitOptions {
+        FitOptions {
+            kfit: self.kfit,
+            filter: self.filter,
+            filter_tol: self.filter_tol,
+        }
+    }
 }
 
 /// `kdmp generate`.
@@ -199,15 +219,9 @@ pub struct EvalArgs {
     /// Keep every K-th sample (default: the model's training subsampling).
     #[arg(long)]
     pub subsample: Option<usize>,
-    /// Codes each demo's K is fitted from.
-    #[arg(long, value_enum, default_value_t = KFitName::Noisy)]
-    pub kfit: KFitName,
-    /// Eigenmode filter.
-    #[arg(long, value_enum, default_value_t = FilterName::StableFit)]
-    pub filter: FilterName,
-    /// Filter tolerance (default: the model's eval.filter_tol).
-    #[arg(long)]
-    pub filter_tol: Option<f64>,
+    /// How K is fitted.
+    #[command(flatten)]
+    pub k: FitFlags,
     /// Also write the results as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
@@ -424,11 +438,7 @@ fn fit(a: &FitArgs) -> Result<()> {
     let model = Model::load(&a.model)?;
     let subsample = a.subsample.unwrap_or(model.meta.subsample);
     let demo = read_demo(&a.demo, &a.input, subsample)?;
-    let options = FitOptions {
-        kfit: a.kfit,
-        filter: a.filter,
-        filter_tol: a.filter_tol,
-    };
+    let options = a.k.options();
     let started = Instant::now();
     let k = fit_demo(&model, &demo, &a.demo, subsample, &options)?;
     let seconds = started.elapsed().as_secs_f64();
@@ -520,11 +530,7 @@ fn eval(a: &EvalArgs) -> Result<()> {
     training::prefer_single_threaded_candle();
     let model = Model::load(&a.model)?;
     let subsample = a.subsample.unwrap_or(model.meta.subsample);
-    let options = FitOptions {
-        kfit: a.kfit,
-        filter: a.filter,
-        filter_tol: a.filter_tol,
-    };
+    let options = a.k.options();
     // Read and check every demo first: an input error writes nothing.
     let demos: Vec<Trajectory> = a
         .demos

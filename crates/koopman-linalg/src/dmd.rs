@@ -5,7 +5,7 @@ use faer::{Accum, Conj, Mat, MatRef, Par};
 
 use crate::avx::clear_upper_avx_state;
 use crate::error::{check_matrix, Error, Result};
-use crate::svd::{thin_svd, Truncation};
+use crate::svd::{thin_svd, ThinSvd, Truncation};
 
 /// A fitted linear operator with what the fit kept.
 #[derive(Debug, Clone)]
@@ -268,39 +268,9 @@ fn finish_qr_fit(rt: Mat<f64>, b: &[f64], n: usize, m2: usize, t: Truncation) ->
     let m1 = rt.nrows();
     // R^T = U diag(s) W^T; Y1 = U diag(s) (Q_1 W)^T.
     let svd = thin_svd(rt.as_ref())?;
-    let rank = svd.kept_rank(t);
-    if rank == 0 {
-        return Err(Error::RankZero {
-            truncation: t,
-            sigma_max: svd.s.first().copied().unwrap_or(0.0),
-        });
-    }
     // C = (Q_1^T Y2^T)^T (m2 x m1); K = (C W_r diag(1/s_r)) U_r^T.
     let c = Mat::from_fn(m2, m1, |i, j| b[i * n + j]);
-    let ws = svd.v_scaled(rank);
-    let mut w = Mat::<f64>::zeros(m2, rank);
-    faer::linalg::matmul::matmul(
-        w.as_mut(),
-        Accum::Replace,
-        c.as_ref(),
-        ws.as_ref(),
-        1.0,
-        Par::Seq,
-    );
-    let mut k = Mat::<f64>::zeros(m2, m1);
-    faer::linalg::matmul::matmul(
-        k.as_mut(),
-        Accum::Replace,
-        w.as_ref(),
-        svd.u.subcols(0, rank).transpose(),
-        1.0,
-        Par::Seq,
-    );
-    Ok(DmdFit {
-        k,
-        rank,
-        singular_values: svd.s,
-    })
+    truncated_solve(svd, c.as_ref(), t)
 }
 
 /// `K Y1 ~= Y2` solved by the chosen [`FitMethod`]. All kernels run with `Par::Seq`; parallelise across
@@ -320,7 +290,13 @@ pub fn fit_dmd_with(y1: MatRef<'_, f64>, y2: MatRef<'_, f64>, method: FitMethod)
 
 fn fit_svd(y1: MatRef<'_, f64>, y2: MatRef<'_, f64>, t: Truncation) -> Result<DmdFit> {
     let t = t.check()?;
-    let svd = thin_svd(y1)?;
+    truncated_solve(thin_svd(y1)?, y2, t)
+}
+
+/// `K = (rhs V_r diag(1/s_r)) U_r^T` from a thin SVD `A = U diag(s) V^T` of the snapshot matrix
+/// (or of a factor with the same `U` and `s`, as the QR route's `R^T`) and the matching right-hand
+/// side (`m2 x` the SVD's columns): `m2 x N x r` then `m2 x r x m1`, never forming the pinv.
+fn truncated_solve(svd: ThinSvd, rhs: MatRef<'_, f64>, t: Truncation) -> Result<DmdFit> {
     let rank = svd.kept_rank(t);
     if rank == 0 {
         return Err(Error::RankZero {
@@ -328,11 +304,10 @@ fn fit_svd(y1: MatRef<'_, f64>, y2: MatRef<'_, f64>, t: Truncation) -> Result<Dm
             sigma_max: svd.s.first().copied().unwrap_or(0.0),
         });
     }
-    // K = (Y2 V_r diag(1/s_r)) U_r^T: m2 x N x r then m2 x r x m1, never forming the N x m1 pinv.
     let vs = svd.v_scaled(rank);
-    let mut w = Mat::<f64>::zeros(y2.nrows(), rank);
-    faer::linalg::matmul::matmul(w.as_mut(), Accum::Replace, y2, vs.as_ref(), 1.0, Par::Seq);
-    let mut k = Mat::<f64>::zeros(y2.nrows(), y1.nrows());
+    let mut w = Mat::<f64>::zeros(rhs.nrows(), rank);
+    faer::linalg::matmul::matmul(w.as_mut(), Accum::Replace, rhs, vs.as_ref(), 1.0, Par::Seq);
+    let mut k = Mat::<f64>::zeros(rhs.nrows(), svd.u.nrows());
     faer::linalg::matmul::matmul(
         k.as_mut(),
         Accum::Replace,

@@ -111,8 +111,8 @@ pub use error::{Error, Result};
 pub use faer::c64;
 pub use filter::{filtered_operator, filtered_rollout, FilterPolicy, FilteredRollout};
 pub use stable::{
-    fit_dmd_stable, fit_dmd_stable_shifted, StableFit, StableMethod, STABLE_MAX_ITER,
-    STABLE_STEP_TOL,
+    fit_dmd_stable, fit_dmd_stable_from, fit_dmd_stable_shifted, StableFit, StableMethod,
+    STABLE_MAX_ITER, STABLE_STEP_TOL,
 };
 pub use svd::{pinv, thin_svd, Pinv, ThinSvd, Truncation};
 #[cfg(test)]

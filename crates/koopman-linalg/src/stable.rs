@@ -67,7 +67,7 @@
 use faer::{Accum, Mat, MatRef, Par};
 
 use crate::avx::clear_upper_avx_state;
-use crate::dmd::{fit_dmd, shifted_pair};
+use crate::dmd::{fit_dmd, shifted_pair, DmdFit};
 use crate::eigen::{eigen, lu_solve_seq, spectral_radius, Block};
 use crate::error::{Error, Result};
 use crate::svd::Truncation;
@@ -119,7 +119,34 @@ pub fn fit_dmd_stable(
     t: Truncation,
     rho_max: f64,
 ) -> Result<StableFit> {
-    let out = stable_impl(y1, y2, t, rho_max);
+    let out = fit_dmd(y1, y2, t).and_then(|fit| stable_impl(&fit, y1, y2, rho_max));
+    clear_upper_avx_state();
+    out
+}
+
+/// [`fit_dmd_stable`] from an unconstrained fit `fit` of the same `Y1`, `Y2` (as [`fit_dmd`] or
+/// [`crate::fit_dmd_qr`] returns it), for callers that need both without fitting twice.
+///
+/// # Errors
+/// As [`fit_dmd_stable`], without the fit's own errors.
+///
+/// # Panics
+/// If `fit.k` is not `Y1.nrows()` square (caller bug: a fit of other snapshots).
+#[track_caller]
+pub fn fit_dmd_stable_from(
+    fit: &DmdFit,
+    y1: MatRef<'_, f64>,
+    y2: MatRef<'_, f64>,
+    rho_max: f64,
+) -> Result<StableFit> {
+    assert!(
+        fit.k.nrows() == y1.nrows() && fit.k.ncols() == y1.nrows(),
+        "fit_dmd_stable_from: K is {} x {} but Y1 has {} rows",
+        fit.k.nrows(),
+        fit.k.ncols(),
+        y1.nrows()
+    );
+    let out = stable_impl(fit, y1, y2, rho_max);
     clear_upper_avx_state();
     out
 }
@@ -138,9 +165,9 @@ pub fn fit_dmd_stable_shifted(
 }
 
 fn stable_impl(
+    fit: &DmdFit,
     y1: MatRef<'_, f64>,
     y2: MatRef<'_, f64>,
-    t: Truncation,
     rho_max: f64,
 ) -> Result<StableFit> {
     if !(rho_max.is_finite() && rho_max > 0.0 && rho_max <= 1.0) {
@@ -159,7 +186,6 @@ fn stable_impl(
             ),
         });
     }
-    let fit = fit_dmd(y1, y2, t)?;
     let eig = eigen(fit.k.as_ref())?;
     let rho_before = eig.spectral_radius();
     let blocks = eig.blocks()?;
@@ -195,7 +221,7 @@ fn stable_impl(
     }
     if n_clipped == 0 {
         return Ok(StableFit {
-            k: fit.k,
+            k: fit.k.clone(),
             rank: fit.rank,
             spectral_radius_before: rho_before,
             spectral_radius: rho_before,
@@ -411,6 +437,22 @@ mod tests {
     use crate::eigen::eigen;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
+
+    /// Starting from a given unconstrained fit gives exactly the one-call result.
+    #[test]
+    fn from_fit_equals_one_call() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let a = system(&[1.08, 0.4], &[(1.03, 0.7)], &mut rng);
+        let y1 = random(4, 30, &mut rng);
+        let y2 = &a * &y1 + random(4, 30, &mut rng) * 1e-3;
+        let t = Truncation::default_rel();
+        let one = fit_dmd_stable(y1.as_ref(), y2.as_ref(), t, 1.0).unwrap();
+        let fit = fit_dmd(y1.as_ref(), y2.as_ref(), t).unwrap();
+        let from = fit_dmd_stable_from(&fit, y1.as_ref(), y2.as_ref(), 1.0).unwrap();
+        assert_eq!(one.k, from.k);
+        assert_eq!(one.n_clipped, from.n_clipped);
+        assert!(one.n_clipped > 0);
+    }
 
     /// The O(n^2 N) normal equations equal the explicit ones built from every vec(G_k).
     #[test]

@@ -147,7 +147,7 @@ pub fn fit_new_demo_stable(
     let pairs = snapshot_pairs(model, traj_delay, kfit, noisy, stream)?;
     let (y1, y2) = (pairs.y1.as_ref(), pairs.y2.as_ref());
     let fit = koopman_linalg::fit_dmd(y1, y2, truncation)?;
-    let stable = koopman_linalg::fit_dmd_stable(y1, y2, truncation, rho_max)?;
+    let stable = koopman_linalg::fit_dmd_stable_from(&fit, y1, y2, rho_max)?;
     Ok((
         DemoFit {
             fit,
