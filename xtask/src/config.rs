@@ -120,14 +120,18 @@ pub struct EvaluationConfig {
     pub filter_tol: f64,
     /// How each letter's aDMD K is fitted: from its clean codes or noise-augmented codes.
     pub admd_kfit: KFit,
-    /// How aDMD codes are mapped back to measurements: `decoder` (the paper's `h(Psi(z))`),
+    /// How aDMD codes are mapped back to measurements: `state_inclusive` (K acts on the codes
+    /// and the current state, read from the state rows), `decoder` (the paper's `h(Psi(z))`),
     /// `linear` (a per-letter least-squares readout of its own codes) or `decoder_plus_linear`.
     pub admd_readout: training::Readout,
+    /// Noise sigma of the noise-augmented copies in each letter's aDMD K fit (scaled units; the
+    /// copies' number and seed are `training.eval`'s).
+    pub admd_noisy_fit_sigma: f64,
     /// Radius bound of the `stable_fit` policy (in `(0, 1]`).
     pub stable_rho_max: f64,
-    /// Further aDMD rows of Table 1: the same model evaluated with these policies (each becomes a
-    /// method `aDMD[policy]`, with its own plots).
-    pub admd_compare: Vec<FilterName>,
+    /// Further aDMD rows of Table 1: the same model evaluated with other settings (each becomes a
+    /// method `aDMD[readout, filter, sigma]`, with its own plots).
+    pub admd_compare: Vec<AdmdVariant>,
     /// Noisy reconstructions drawn in the Table 2 plots per letter (all are evaluated).
     pub plotted_noisy: usize,
     /// Whether to evaluate the DMP baseline (a column of Table 1, E_pred only).
@@ -136,6 +140,30 @@ pub struct EvaluationConfig {
     pub dmp_basis: usize,
     /// DMP forcing-term scaling: `goal_span` (Ijspeert et al.: by g - y0) or `unit`.
     pub dmp_scaling: DmpScaling,
+}
+
+/// One further aDMD evaluation of the trained model (a row of Table 1).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AdmdVariant {
+    /// Readout (as `admd_readout`).
+    pub readout: training::Readout,
+    /// Filter policy or stable fit (as `admd_filter`).
+    pub filter: FilterName,
+    /// Noisy-fit sigma (as `admd_noisy_fit_sigma`).
+    pub noisy_fit_sigma: f64,
+}
+
+impl AdmdVariant {
+    /// The Table-1 method name, `aDMD[readout, filter, sigma s]`.
+    pub fn method(&self) -> String {
+        format!(
+            "aDMD[{}, {}, sigma {}]",
+            self.readout.as_str(),
+            self.filter.as_str(),
+            self.noisy_fit_sigma
+        )
+    }
 }
 
 /// DMP forcing-term scaling in the config.
@@ -153,12 +181,33 @@ impl Default for EvaluationConfig {
         Self {
             pedmd_degrees: vec![3, 4],
             pedmd_filter: FilterName::None,
-            admd_filter: FilterName::StableFit,
+            admd_filter: FilterName::None,
             filter_tol: 1e-6,
             admd_kfit: KFit::NoisyCodes,
-            admd_readout: training::Readout::Decoder,
+            admd_readout: training::Readout::StateInclusive,
+            admd_noisy_fit_sigma: 0.015,
             stable_rho_max: 1.0,
-            admd_compare: vec![FilterName::None],
+            admd_compare: vec![
+                // The state-inclusive observables with a spectral radius of at most 1.
+                AdmdVariant {
+                    readout: training::Readout::StateInclusive,
+                    filter: FilterName::StableFit,
+                    noisy_fit_sigma: 0.015,
+                },
+                // The paper's readout through the decoder, at its best settings (the previous
+                // default) ...
+                AdmdVariant {
+                    readout: training::Readout::Decoder,
+                    filter: FilterName::StableFit,
+                    noisy_fit_sigma: 0.05,
+                },
+                // ... and with the paper's filter.
+                AdmdVariant {
+                    readout: training::Readout::Decoder,
+                    filter: FilterName::Drop,
+                    noisy_fit_sigma: 0.05,
+                },
+            ],
             plotted_noisy: 20,
             dmp: true,
             dmp_basis: dmp::DmpParams::new().n_basis,
@@ -193,20 +242,33 @@ impl EvaluationConfig {
 }
 
 impl EvaluationConfig {
-    /// The aDMD evaluation settings of one policy name.
+    /// The default aDMD evaluation (`admd_readout`, `admd_filter`, `admd_noisy_fit_sigma`).
+    pub fn admd_default(&self) -> AdmdVariant {
+        AdmdVariant {
+            readout: self.admd_readout,
+            filter: self.admd_filter,
+            noisy_fit_sigma: self.admd_noisy_fit_sigma,
+        }
+    }
+
+    /// The aDMD evaluation settings of one variant (`noisy` gives the copies' number and seed).
     pub fn admd_settings(
         &self,
-        name: FilterName,
+        variant: &AdmdVariant,
         truncation: Truncation,
         noisy: training::EvalConfig,
     ) -> training::EvalSettings {
         training::EvalSettings {
             kfit: self.admd_kfit,
-            policy: self.policy(name),
+            policy: self.policy(variant.filter),
             truncation,
-            noisy,
-            stable_rho_max: (name == FilterName::StableFit).then_some(self.stable_rho_max),
-            readout: self.admd_readout,
+            noisy: training::EvalConfig {
+                noisy_fit_sigma: variant.noisy_fit_sigma,
+                ..noisy
+            },
+            stable_rho_max: (variant.filter == FilterName::StableFit)
+                .then_some(self.stable_rho_max),
+            readout: variant.readout,
         }
     }
 
@@ -228,6 +290,18 @@ impl EvaluationConfig {
             "invalid evaluation.stable_rho_max = {}: must be in (0, 1]",
             self.stable_rho_max
         );
+        for (what, sigma) in std::iter::once(("admd_noisy_fit_sigma", self.admd_noisy_fit_sigma))
+            .chain(
+                self.admd_compare
+                    .iter()
+                    .map(|v| ("admd_compare.noisy_fit_sigma", v.noisy_fit_sigma)),
+            )
+        {
+            anyhow::ensure!(
+                sigma.is_finite() && sigma >= 0.0,
+                "invalid evaluation.{what} = {sigma}: must be finite and >= 0"
+            );
+        }
         anyhow::ensure!(
             self.pedmd_filter != FilterName::StableFit,
             "invalid evaluation.pedmd_filter = \"stable_fit\": the stable fit is an aDMD option; \

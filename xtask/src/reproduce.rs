@@ -25,7 +25,7 @@ use koopman_linalg::FilterPolicy;
 use protocol::{Letter, LetterResult, Protocol};
 use serde_json::json;
 
-use crate::config::{FilterName, ReproduceConfig, QUICK_EPOCHS};
+use crate::config::{AdmdVariant, ReproduceConfig, QUICK_EPOCHS};
 use crate::plots::{draw_grid, LetterPlot};
 use crate::report::{method_rows, table1_markdown, LetterErrors, Table1Row};
 use crate::runlog::RunLog;
@@ -244,27 +244,18 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
     phases.say(&format!("aDMD trained ({} epochs)", trainer.epoch()));
 
     // 6. aDMD evaluation: every letter gets its own K from its own codes.
-    let default_filter = config.evaluation.admd_filter;
-    let admd = admd_run(
-        trainer.model(),
-        &protocol,
-        &letters,
-        &config,
-        default_filter,
-    )?;
+    let default = config.evaluation.admd_default();
+    let admd = admd_run(trainer.model(), &protocol, &letters, &config, &default)?;
     phases.say("aDMD evaluated on every letter with the frozen encoder");
     runs.insert(0, admd);
-    let mut compared = vec![default_filter];
-    for &name in &config.evaluation.admd_compare {
-        if compared.contains(&name) {
+    let mut compared = vec![default];
+    for variant in &config.evaluation.admd_compare {
+        if compared.contains(variant) {
             continue;
         }
-        compared.push(name);
-        let run = admd_run(trainer.model(), &protocol, &letters, &config, name)?;
-        phases.say(&format!(
-            "aDMD re-evaluated with the {} policy",
-            name.as_str()
-        ));
+        compared.push(*variant);
+        let run = admd_run(trainer.model(), &protocol, &letters, &config, variant)?;
+        phases.say(&format!("aDMD re-evaluated as {}", variant.method()));
         runs.insert(compared.len() - 1, run);
     }
 
@@ -463,18 +454,18 @@ pub(crate) fn admd_run(
     protocol: &Protocol,
     letters: &[Letter],
     config: &ReproduceConfig,
-    filter: FilterName,
+    variant: &AdmdVariant,
 ) -> anyhow::Result<MethodRun> {
     let settings =
         config
             .evaluation
-            .admd_settings(filter, config.truncation(), config.training.eval);
+            .admd_settings(variant, config.truncation(), config.training.eval);
     let policy = settings.policy;
     let evaluated = training::evaluate_letters(model, protocol, letters, &settings)?;
-    let method = if filter == config.evaluation.admd_filter {
+    let method = if *variant == config.evaluation.admd_default() {
         "aDMD".to_string()
     } else {
-        format!("aDMD[{}]", filter.as_str())
+        variant.method()
     };
     let mut run = MethodRun {
         method,
@@ -505,6 +496,21 @@ pub(crate) fn admd_run(
         });
     }
     Ok(run)
+}
+
+/// A method name as a file-name part: lower case, `-` dropped, every other run of
+/// non-alphanumeric characters one `_` (`aDMD[decoder, drop, sigma 0.05]` ->
+/// `admd_decoder_drop_sigma_0_05`; `pEDMD-3` -> `pedmd3`).
+fn plot_slug(method: &str) -> String {
+    let mut slug = String::new();
+    for c in method.to_lowercase().chars().filter(|&c| c != '-') {
+        if c.is_ascii_alphanumeric() {
+            slug.push(c);
+        } else if !slug.ends_with('_') {
+            slug.push('_');
+        }
+    }
+    slug.trim_end_matches('_').to_string()
 }
 
 fn measured(m: &metrics::Measured) -> Option<f64> {
@@ -806,12 +812,7 @@ fn write_outputs(
                 reconstructions: noisy.iter().map(|m| points(m.as_ref())).collect(),
             });
         }
-        let slug = run
-            .method
-            .to_lowercase()
-            .replace('-', "")
-            .replace('[', "_")
-            .replace(']', "");
+        let slug = plot_slug(&run.method);
         let (png, svg) = draw_grid(
             &out.join(format!("table2_{slug}_single")),
             &format!(

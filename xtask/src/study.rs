@@ -27,7 +27,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 use serde_json::json;
 
-use crate::config::{FilterName, ReproduceConfig};
+use crate::config::{AdmdVariant, FilterName, ReproduceConfig};
 use crate::reproduce::{admd_run, checked, dmp_run, load_letters, pedmd_run, workspace_root};
 use training::KFit;
 
@@ -52,6 +52,12 @@ pub struct StudyArgs {
     /// Override the training length of every trained model (base and variants), for a quick look.
     #[arg(long)]
     pub epochs: Option<usize>,
+    /// Continue from the checkpoints already in the output directory (`models/base`,
+    /// `models/variant-N`) instead of training from scratch: an interrupted study resumes, and a
+    /// finished one is re-evaluated with changed evaluation options without retraining. A
+    /// checkpoint of another configuration is an error.
+    #[arg(long)]
+    pub reuse_models: bool,
 }
 
 /// One row of the study table.
@@ -104,29 +110,30 @@ fn row(
     }
 }
 
-/// An evaluation-only variant: a changed copy of the configuration and the policy to evaluate.
+/// An evaluation-only variant: a changed copy of the configuration and the aDMD evaluation to run.
 struct EvalVariant {
     option: &'static str,
     value: String,
     config: ReproduceConfig,
-    filter: FilterName,
+    variant: AdmdVariant,
 }
 
 fn eval_variants(base: &ReproduceConfig) -> Vec<EvalVariant> {
     let mut v = Vec::new();
-    let default_filter = base.evaluation.admd_filter;
-    for filter in [
+    let default = base.evaluation.admd_default();
+    let filters = [
         FilterName::None,
         FilterName::Drop,
         FilterName::Stabilize,
         FilterName::StableFit,
-    ] {
-        if filter != default_filter {
+    ];
+    for filter in filters {
+        if filter != default.filter {
             v.push(EvalVariant {
                 option: "policy",
                 value: filter.as_str().to_string(),
                 config: base.clone(),
-                filter,
+                variant: AdmdVariant { filter, ..default },
             });
         }
     }
@@ -136,7 +143,7 @@ fn eval_variants(base: &ReproduceConfig) -> Vec<EvalVariant> {
         (KFit::NoisyCodes, FilterName::None),
         (KFit::NoisyCodes, FilterName::StableFit),
     ] {
-        if kfit == base.evaluation.admd_kfit && filter == default_filter {
+        if kfit == base.evaluation.admd_kfit && filter == default.filter {
             continue;
         }
         let mut c = base.clone();
@@ -145,22 +152,36 @@ fn eval_variants(base: &ReproduceConfig) -> Vec<EvalVariant> {
             option: "K fit + policy",
             value: format!("{kfit:?} + {}", filter.as_str()),
             config: c,
-            filter,
+            variant: AdmdVariant { filter, ..default },
         });
     }
     for readout in [
+        training::Readout::StateInclusive,
+        training::Readout::Decoder,
         training::Readout::Linear,
         training::Readout::DecoderPlusLinear,
     ] {
         for filter in [FilterName::None, FilterName::StableFit] {
-            let mut c = base.clone();
-            c.evaluation.admd_readout = readout;
-            v.push(EvalVariant {
-                option: "readout + policy",
-                value: format!("{readout:?} + {}", filter.as_str()),
-                config: c,
-                filter,
-            });
+            for noisy_fit_sigma in [0.015, 0.05] {
+                let variant = AdmdVariant {
+                    readout,
+                    filter,
+                    noisy_fit_sigma,
+                };
+                if variant == default {
+                    continue;
+                }
+                v.push(EvalVariant {
+                    option: "readout + policy + noisy-fit sigma",
+                    value: format!(
+                        "{} + {} + {noisy_fit_sigma}",
+                        readout.as_str(),
+                        filter.as_str()
+                    ),
+                    config: base.clone(),
+                    variant,
+                });
+            }
         }
     }
     for draws in [3, 30, 100] {
@@ -170,17 +191,18 @@ fn eval_variants(base: &ReproduceConfig) -> Vec<EvalVariant> {
             option: "noisy-fit copies",
             value: draws.to_string(),
             config: c,
-            filter: default_filter,
+            variant: default,
         });
     }
-    for sigma in [0.02, 0.1, 0.2] {
-        let mut c = base.clone();
-        c.training.eval.noisy_fit_sigma = sigma;
+    for noisy_fit_sigma in [0.005, 0.01, 0.02, 0.025, 0.1] {
         v.push(EvalVariant {
             option: "noisy-fit sigma",
-            value: sigma.to_string(),
-            config: c,
-            filter: default_filter,
+            value: noisy_fit_sigma.to_string(),
+            config: base.clone(),
+            variant: AdmdVariant {
+                noisy_fit_sigma,
+                ..default
+            },
         });
     }
     for t in [
@@ -198,7 +220,7 @@ fn eval_variants(base: &ReproduceConfig) -> Vec<EvalVariant> {
             option: "eval pinv truncation",
             value: format!("{t:?}"),
             config: c,
-            filter: default_filter,
+            variant: default,
         });
     }
     v
@@ -247,9 +269,8 @@ fn train_variants(base: &ReproduceConfig) -> Vec<TrainVariant> {
     for sigma in [s0 / 2.0, 2.0 * s0] {
         let mut c = base.clone();
         c.training.noise.sigma = sigma;
-        c.training.eval.noisy_fit_sigma = sigma;
         v.push(TrainVariant {
-            option: "training noise sigma (and noisy-fit sigma)",
+            option: "training noise sigma",
             value: sigma.to_string(),
             config: c,
         });
@@ -278,16 +299,25 @@ fn train_variants(base: &ReproduceConfig) -> Vec<TrainVariant> {
     v
 }
 
+/// Trains `config`'s model, checkpointing into `dir`; with `reuse`, continues from the checkpoint
+/// already in `dir` (if any) up to the configured epochs.
 fn train_model(
     config: &ReproduceConfig,
     lasa: &lasa::Lasa,
     letters: &[protocol::Letter],
     dir: &std::path::Path,
+    reuse: bool,
 ) -> anyhow::Result<training::Trainer> {
     let (protocol, valid) = checked(config)?;
     let set = config.augmentation.training_set(&protocol, lasa, letters)?;
     let data = crate::augment::training_data(&set, protocol.params().delays)?;
-    let mut trainer = training::Trainer::new(&valid, data)?;
+    let checkpoint = dir.join(training::CHECKPOINT_FILE);
+    let mut trainer = if reuse && checkpoint.exists() {
+        training::Trainer::resume(&valid, data, &checkpoint)
+            .with_context(|| format!("cannot reuse {}", checkpoint.display()))?
+    } else {
+        training::Trainer::new(&valid, data)?
+    };
     trainer.run(Some(dir), &mut |_| {})?;
     Ok(trainer)
 }
@@ -303,6 +333,7 @@ fn hankel_dmd(
     config: &ReproduceConfig,
     kfit: KFit,
     filter: FilterName,
+    truncation: Truncation,
 ) -> anyhow::Result<Vec<LetterResult>> {
     use rand_distr::{Distribution, StandardNormal};
     let delays = protocol.params().delays;
@@ -342,12 +373,12 @@ fn hankel_dmd(
                 koopman_linalg::fit_dmd_stable(
                     y1.as_ref(),
                     y2.as_ref(),
-                    config.truncation(),
+                    truncation,
                     config.evaluation.stable_rho_max,
                 )?
                 .k
             } else {
-                koopman_linalg::fit_dmd(y1.as_ref(), y2.as_ref(), config.truncation())?.k
+                koopman_linalg::fit_dmd(y1.as_ref(), y2.as_ref(), truncation)?.k
             };
             let noisy = protocol.sampler().sample_column(xd.as_ref(), 0, stream)?;
             let error_of = |z0: Vec<f64>| {
@@ -488,7 +519,7 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
         ),
     ] {
         let t = Instant::now();
-        let results = hankel_dmd(&protocol, &letters, &base, kfit, filter)?;
+        let results = hankel_dmd(&protocol, &letters, &base, kfit, filter, base.truncation())?;
         rows.push(row(
             "reference",
             label.to_string(),
@@ -513,26 +544,29 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
                 "training the base model ({} epochs)",
                 base.training.epochs
             ));
-            train_model(&base, &lasa, &letters, &out.join("models").join("base"))?
+            train_model(
+                &base,
+                &lasa,
+                &letters,
+                &out.join("models").join("base"),
+                args.reuse_models,
+            )?
         }
     };
-    let base_run = admd_run(
-        base_model.model(),
-        &protocol,
-        &letters,
-        &base,
-        base.evaluation.admd_filter,
-    )?;
+    let default = base.evaluation.admd_default();
+    let base_run = admd_run(base_model.model(), &protocol, &letters, &base, &default)?;
     rows.push(row(
         "base",
         format!(
-            "m {}, hidden {:?}, sigma {}, {} epochs, {:?} + {}",
+            "m {}, hidden {:?}, sigma {}, {} epochs, {:?} + {} + {} + noisy-fit sigma {}",
             base.training.model.latent_dim,
             base.training.model.hidden,
             base.training.noise.sigma,
             base_model.epoch(),
             base.evaluation.admd_kfit,
-            base.evaluation.admd_filter.as_str()
+            default.readout.as_str(),
+            default.filter.as_str(),
+            default.noisy_fit_sigma
         ),
         args.from_checkpoint.is_none(),
         &base_run.results,
@@ -547,6 +581,21 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
         &ae,
         t.elapsed().as_secs_f64(),
     ));
+    // Control: what the learnt observables add over random ones.
+    let t = Instant::now();
+    let untrained = {
+        let set = base.augmentation.training_set(&protocol, &lasa, &letters)?;
+        let data = crate::augment::training_data(&set, protocol.params().delays)?;
+        training::Trainer::new(&base_valid, data)?
+    };
+    let run = admd_run(untrained.model(), &protocol, &letters, &base, &default)?;
+    rows.push(row(
+        "diagnostic",
+        "untrained encoder (the seed's initial weights), default evaluation".to_string(),
+        false,
+        &run.results,
+        t.elapsed().as_secs_f64(),
+    ));
     say("base model evaluated");
 
     // Evaluation options on the base model.
@@ -558,7 +607,7 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
             &p,
             &letters,
             &variant.config,
-            variant.filter,
+            &variant.variant,
         )?;
         rows.push(row(
             variant.option,
@@ -589,15 +638,16 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
                 .map(|(i, variant)| {
                     let t = Instant::now();
                     let dir = out.join("models").join(format!("variant-{i}"));
-                    let trainer = train_model(&variant.config, &lasa, &letters, &dir)
-                        .with_context(|| format!("{} = {}", variant.option, variant.value))?;
+                    let trainer =
+                        train_model(&variant.config, &lasa, &letters, &dir, args.reuse_models)
+                            .with_context(|| format!("{} = {}", variant.option, variant.value))?;
                     let (p, _) = checked(&variant.config)?;
                     let run = admd_run(
                         trainer.model(),
                         &p,
                         &letters,
                         &variant.config,
-                        variant.config.evaluation.admd_filter,
+                        &variant.config.evaluation.admd_default(),
                     )?;
                     let r = row(
                         variant.option,

@@ -283,19 +283,49 @@ fn col_mut(m: MatMut<'_, f64>, c: usize) -> &mut [f64] {
 /// reduction is not one serial chain of additions.
 fn col_sum(m: MatRef<'_, f64>, c: usize) -> f64 {
     match m.col(c).try_as_col_major() {
-        Some(s) => {
-            let s = s.as_slice();
-            let mut acc = [0.0; 8];
-            let mut chunks = s.chunks_exact(8);
-            for ch in &mut chunks {
-                for k in 0..8 {
-                    acc[k] += ch[k];
-                }
-            }
-            acc.iter().sum::<f64>() + chunks.remainder().iter().sum::<f64>()
-        }
+        Some(s) => sum8(s.as_slice()),
         None => m.col(c).iter().sum(),
     }
+}
+
+/// `sum s` with 8 partial sums in a fixed order, compiled for the widest vector unit (same bits
+/// on every path).
+fn sum8(s: &[f64]) -> f64 {
+    #[inline(always)]
+    fn kernel(s: &[f64]) -> f64 {
+        let mut acc = [0.0; 8];
+        let mut chunks = s.chunks_exact(8);
+        for ch in &mut chunks {
+            for k in 0..8 {
+                acc[k] += ch[k];
+            }
+        }
+        acc.iter().sum::<f64>() + chunks.remainder().iter().sum::<f64>()
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx512f")]
+        fn avx512(s: &[f64]) -> f64 {
+            kernel(s)
+        }
+        #[target_feature(enable = "avx2")]
+        fn avx2(s: &[f64]) -> f64 {
+            kernel(s)
+        }
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports AVX-512F (checked above).
+            let r = unsafe { avx512(s) };
+            clear_upper_avx_state();
+            return r;
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked above).
+            let r = unsafe { avx2(s) };
+            clear_upper_avx_state();
+            return r;
+        }
+    }
+    kernel(s)
 }
 
 /// `a = f(z)` elementwise.
@@ -326,11 +356,7 @@ pub fn activation_backward(
 ) {
     let it = d.iter_mut().zip(da.iter().zip(z.iter().zip(a)));
     match activation {
-        Activation::Elu { alpha } => {
-            for (d, (&g, (&z, &a))) in it {
-                *d = if z > 0.0 { g } else { g * (a + alpha) };
-            }
-        }
+        Activation::Elu { alpha } => elu_backward(da, z, a, d, alpha),
         Activation::Tanh => {
             for (d, (&g, (_, &a))) in it {
                 *d = g * (1.0 - a * a);
@@ -342,6 +368,42 @@ pub fn activation_backward(
             }
         }
     }
+}
+
+/// ELU's backward `d = da` where `z > 0`, `da (a + alpha)` elsewhere, for the widest vector
+/// unit (elementwise, so every variant gives the same bits).
+fn elu_backward(da: &[f64], z: &[f64], a: &[f64], d: &mut [f64], alpha: f64) {
+    #[inline(always)]
+    fn kernel(da: &[f64], z: &[f64], a: &[f64], d: &mut [f64], alpha: f64) {
+        let it = d.iter_mut().zip(da.iter().zip(z.iter().zip(a)));
+        for (d, (&g, (&z, &a))) in it {
+            *d = if z > 0.0 { g } else { g * (a + alpha) };
+        }
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx512f")]
+        fn avx512(da: &[f64], z: &[f64], a: &[f64], d: &mut [f64], alpha: f64) {
+            kernel(da, z, a, d, alpha)
+        }
+        #[target_feature(enable = "avx2")]
+        fn avx2(da: &[f64], z: &[f64], a: &[f64], d: &mut [f64], alpha: f64) {
+            kernel(da, z, a, d, alpha)
+        }
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports AVX-512F (checked above).
+            unsafe { avx512(da, z, a, d, alpha) };
+            clear_upper_avx_state();
+            return;
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked above).
+            unsafe { avx2(da, z, a, d, alpha) };
+            clear_upper_avx_state();
+            return;
+        }
+    }
+    kernel(da, z, a, d, alpha)
 }
 
 /// ELU: `a = z` for `z > 0`, `alpha (exp(z) - 1)` otherwise (the formula of candle and Flux).

@@ -41,7 +41,8 @@ pub(crate) fn mul(lhs: MatRef<'_, f64>, rhs: MatRef<'_, f64>) -> Mat<f64> {
 /// The factorisation kept from the forward pass for the backward pass.
 #[derive(Debug, Clone)]
 pub(crate) enum Factor {
-    /// Full rank, `q = W^{-1}` from a Cholesky factorisation.
+    /// Full rank, `q = W^{-1}`: from a Cholesky factorisation of `W` ([`FitMethod::Cholesky`]) or
+    /// `R^{-1} R^{-T}` from the QR of `Y1^T` ([`FitMethod::Qr`]); the backward formula is the same.
     Cholesky {
         /// `W^{-1}` (m x m).
         q: Mat<f64>,
@@ -296,8 +297,8 @@ pub(crate) fn forward(
 
     // Tier 1: Cholesky, when the truncation provably keeps all m singular values.
     let may_keep_all = m <= n && !matches!(t, Truncation::Rank(r) if r < m);
-    // Set when tier 1's bounds prove that tier 2 would reject W (see below).
-    let mut skip_eigen = false;
+    // Tier 1's `W^{-1}` when W is positive definite but not certified well conditioned.
+    let mut chol_q = None;
     if matches!(prm.solver, Solver::Auto | Solver::Cholesky) && may_keep_all {
         if let Some(q) = cholesky_inverse(w.as_ref()) {
             // Certified bounds: lam_max <= (sum lam^4)^(1/4) = ||W^2||_F^(1/2) and
@@ -326,6 +327,59 @@ pub(crate) fn forward(
                     why: format!("cannot certify that {t:?} keeps all {m} singular values"),
                 });
             }
+            // Kept for the eigen-skip test below (after the QR tier, which usually succeeds).
+            chol_q = Some(q);
+        } else if prm.solver == Solver::Cholesky {
+            return Err(Error::SolverUnavailable {
+                solver: "Cholesky",
+                why: "Y1 Y1^T is not numerically positive definite".into(),
+            });
+        }
+    } else if prm.solver == Solver::Cholesky {
+        return Err(Error::SolverUnavailable {
+            solver: "Cholesky",
+            why: format!("{t:?} on a {m}x{n} Y1 may discard singular values"),
+        });
+    }
+
+    // Tier 1b: Householder QR of [Y1^T | Y2^T] (no Gram matrix, error ~ eps cond(Y1) like the
+    // SVD), when its certified singular-value bounds prove that the truncation keeps all m.
+    if matches!(prm.solver, Solver::Auto | Solver::Qr) && may_keep_all {
+        if let Some(f) = crate::qr::fit(y1, y2) {
+            let (lo, hi) = (f.sigma_min_lb, f.sigma_max_ub);
+            let keeps_all = lo > 0.0
+                && match t {
+                    Truncation::RelTol(r) => lo > r * hi,
+                    Truncation::AbsTol(a) => lo > a,
+                    Truncation::Rank(_) => true,
+                };
+            if keeps_all {
+                return Ok(FitCache {
+                    k: f.k,
+                    rank: m,
+                    method: FitMethod::Qr,
+                    factor: Factor::Cholesky { q: f.q },
+                    gradient: prm.gradient,
+                });
+            }
+        }
+        if prm.solver == Solver::Qr {
+            return Err(Error::SolverUnavailable {
+                solver: "Qr",
+                why: format!("cannot certify that {t:?} keeps all {m} singular values"),
+            });
+        }
+    } else if prm.solver == Solver::Qr {
+        return Err(Error::SolverUnavailable {
+            solver: "Qr",
+            why: format!("{t:?} on a {m}x{n} Y1 may discard singular values"),
+        });
+    }
+
+    // Eigen skip, with tier 1's factorisation (computed only when the QR tier did not apply).
+    let skip_eigen = match &chol_q {
+        None => false,
+        Some(q) => {
             // Rayleigh quotients bound lam_max from below and lam_min from above
             // (`rayleigh_bounds`: a few power / inverse iterations on m x m matrices). If
             // cond(W) > gram_max_cond^2 even so (with 1% margin over rounding, about
@@ -340,19 +394,9 @@ pub(crate) fn forward(
                 Truncation::Rank(_) => false,
             };
             // (c2 <= 1e10 keeps 1/c2 far above the eigenvalues' rounding floor, ~1e-15 lam_max.)
-            skip_eigen = prm.solver == Solver::Auto && ill && thr_fails && c2 <= 1e10;
-        } else if prm.solver == Solver::Cholesky {
-            return Err(Error::SolverUnavailable {
-                solver: "Cholesky",
-                why: "Y1 Y1^T is not numerically positive definite".into(),
-            });
+            prm.solver == Solver::Auto && ill && thr_fails && c2 <= 1e10
         }
-    } else if prm.solver == Solver::Cholesky {
-        return Err(Error::SolverUnavailable {
-            solver: "Cholesky",
-            why: format!("{t:?} on a {m}x{n} Y1 may discard singular values"),
-        });
-    }
+    };
 
     // Tier 2: eigen-decomposition of the Gram matrix.
     if !skip_eigen && matches!(prm.solver, Solver::Auto | Solver::GramEigen) {

@@ -72,16 +72,23 @@
 //!      values: with the certified bounds `lam_max <= ||W^2||_F^(1/2)` and
 //!      `1/lam_min <= ||W^-2||_F^(1/2)` (each loose by at most `m^(1/4)`), it requires their
 //!      ratio `<= gram_max_cond^2` and the truncation test to pass on the bounds. Normal-equation error is about `eps * cond(Y1)^2`.
-//!   2. else the **symmetric eigen-decomposition of `W`** (faer), if the kept part has
+//!   2. else the **Householder QR of `[Y1^T | Y2^T]`** (hand-written, `6 m^2 N` flops; `K = (Y2 Q)
+//!      R^{-T}`, backward with `W^{-1} = R^{-1} R^{-T}`), when its certified bounds
+//!      `sigma_max <= ||R||_F + delta`, `sigma_min >= 1/||R^{-1}||_F - delta` (`delta` the
+//!      Householder backward-error bound) prove that the truncation keeps all m values. Accurate
+//!      to about `eps * cond(Y1)` like the SVD (no Gram matrix), so no `gram_max_cond` limit
+//!      applies. This is the usual tier for trained codes (cond(Y1) ~ 5e3 on the LASA letters).
+//!   3. else the **symmetric eigen-decomposition of `W`** (faer), if the kept part has
 //!      `sigma_1/sigma_r <= gram_max_cond` and a tolerance threshold lies above the eigenvalue
 //!      noise floor (`RelTol(tol)` needs `tol >= 1/gram_max_cond`), so the kept/discarded
 //!      decision is reliable.
-//!   3. else the **SVD of Y1** (faer; `K = (Y2 V_r) S_r^-1 U_r^T`, backward uses `V` explicitly),
+//!   4. else the **SVD of Y1** (faer; `K = (Y2 V_r) S_r^-1 U_r^T`, backward uses `V` explicitly),
 //!      accurate to `eps * cond(Y1)`.
 //!
 //!   [`KoopmanFitParams::gram_max_cond`] defaults to `1e3` ([`DEFAULT_GRAM_MAX_COND`]): worst-case
-//!   relative error of K about `2e-10` on the Gram paths. The tests check that the three paths
-//!   agree within `1e-14 cond^2`, and every path against finite differences.
+//!   relative error of K about `2e-10` on the Gram paths. The tests check that the paths agree
+//!   with a least-squares reference (within `1e-14 cond^2` on the Gram paths, `1e-14 cond` for
+//!   QR and SVD), and every path against finite differences.
 //! * The op object stores the forward factorisation (a few m x m matrices; plus `V` for the SVD
 //!   path) for its backward; `Y1`, `Y2` are read from the graph, strided views (e.g. `narrow`)
 //!   are used in place without copies.
@@ -128,6 +135,7 @@ mod error;
 mod fit;
 mod ops;
 mod params;
+mod qr;
 mod rollout;
 
 pub use error::{Error, Result};

@@ -8,13 +8,18 @@ use crate::Truncation;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Solver {
     /// Cholesky of the Gram matrix when full rank is certified and it is well conditioned, else the
-    /// eigen-decomposition of the Gram matrix when that is accurate enough, else the thin SVD of Y1.
+    /// Householder QR of `Y1^T` when full rank is certified, else the eigen-decomposition of the
+    /// Gram matrix when that is accurate enough, else the thin SVD of Y1.
     /// See the crate docs for the exact tests.
     #[default]
     Auto,
     /// Always Cholesky of the m x m Gram matrix `W = Y1 Y1^T` (normal equations). Fails unless the
     /// truncation provably keeps every singular value.
     Cholesky,
+    /// Always the Householder QR of `[Y1^T | Y2^T]` (backward stable, no Gram matrix). Fails
+    /// unless the QR's certified singular-value bounds prove that the truncation keeps every
+    /// singular value.
+    Qr,
     /// Always the symmetric eigen-decomposition of the Gram matrix (no accuracy check).
     GramEigen,
     /// Always the SVD of Y1 (most accurate, slowest).
@@ -26,6 +31,8 @@ pub enum Solver {
 pub enum FitMethod {
     /// Cholesky of the Gram matrix (full rank).
     Cholesky,
+    /// Householder QR of `Y1^T` (full rank).
+    Qr,
     /// Symmetric eigen-decomposition of the Gram matrix.
     GramEigen,
     /// SVD of Y1.

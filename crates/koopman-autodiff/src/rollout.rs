@@ -71,8 +71,21 @@ multiversion!(backward_fast, backward_kernel, (ktc: &[f64], m: usize, a: &mut [f
 
 /// `z[s] = K z[s-1]` (`z[-1] = z0`), all column-major contiguous, `kc` = K column-major. Four
 /// partial sums over the columns of K (combined in a fixed order) shorten the dependency chain.
+/// For m <= 32 the state is padded to a multiple of 8 rows in fixed-size arrays (registers);
+/// the summation order is the same, so both variants give the same bits.
 #[inline(always)]
 fn forward_kernel(kc: &[f64], m: usize, z0: &[f64], z: &mut [f64]) {
+    match m.div_ceil(8) * 8 {
+        8 => forward_padded::<1>(kc, m, z0, z),
+        16 => forward_padded::<2>(kc, m, z0, z),
+        24 => forward_padded::<3>(kc, m, z0, z),
+        32 => forward_padded::<4>(kc, m, z0, z),
+        _ => forward_general(kc, m, z0, z),
+    }
+}
+
+#[inline(always)]
+fn forward_general(kc: &[f64], m: usize, z0: &[f64], z: &mut [f64]) {
     let steps = z.len() / m;
     let mut acc = vec![0.0; 4 * m];
     for s in 0..steps {
@@ -108,6 +121,64 @@ fn matvec4(a: &[f64], m: usize, v: &[f64], acc: &mut [f64], out: &mut [f64]) {
     }
 }
 
+/// `a` (m x m, column-major) padded to `8 G` rows with zeros, column-major `8 G x m`.
+#[inline(always)]
+fn pad<const G: usize>(a: &[f64], m: usize) -> Vec<[[f64; 8]; G]> {
+    let mut out = vec![[[0.0; 8]; G]; m];
+    for (j, o) in out.iter_mut().enumerate() {
+        o.as_flattened_mut()[..m].copy_from_slice(&a[j * m..(j + 1) * m]);
+    }
+    out
+}
+
+/// [`matvec4`] on the padded matrix `a` (one `[[f64; 8]; G]` per column) and a padded vector, in
+/// the same summation order; fixed-size lanes so that it compiles to whole-register operations.
+#[inline(always)]
+fn matvec_padded<const G: usize>(a: &[[[f64; 8]; G]], v: &[[f64; 8]; G], out: &mut [[f64; 8]; G]) {
+    let m = a.len();
+    let v = v.as_flattened();
+    let mut p = [[[0.0f64; 8]; G]; 4];
+    let mut j = 0;
+    while j + 4 <= m {
+        for (q, pq) in p.iter_mut().enumerate() {
+            let x = v[j + q];
+            for (pg, cg) in pq.iter_mut().zip(&a[j + q]) {
+                for l in 0..8 {
+                    pg[l] += x * cg[l];
+                }
+            }
+        }
+        j += 4;
+    }
+    while j < m {
+        let x = v[j];
+        for (pg, cg) in p[0].iter_mut().zip(&a[j]) {
+            for l in 0..8 {
+                pg[l] += x * cg[l];
+            }
+        }
+        j += 1;
+    }
+    for g in 0..G {
+        for l in 0..8 {
+            out[g][l] = (p[0][g][l] + p[1][g][l]) + (p[2][g][l] + p[3][g][l]);
+        }
+    }
+}
+
+#[inline(always)]
+fn forward_padded<const G: usize>(kc: &[f64], m: usize, z0: &[f64], z: &mut [f64]) {
+    let kp = pad::<G>(kc, m);
+    let mut cur = [[0.0; 8]; G];
+    cur.as_flattened_mut()[..m].copy_from_slice(z0);
+    let mut next = [[0.0; 8]; G];
+    for zs in z.chunks_exact_mut(m) {
+        matvec_padded::<G>(&kp, &cur, &mut next);
+        zs.copy_from_slice(&next.as_flattened()[..m]);
+        cur = next;
+    }
+}
+
 /// [`forward`] into `z` (m x steps, any strides; overwritten).
 pub(crate) fn forward_into(k: MatRef<'_, f64>, z0: &[f64], mut z: MatMut<'_, f64>) {
     let m = k.nrows();
@@ -119,9 +190,21 @@ pub(crate) fn forward_into(k: MatRef<'_, f64>, z0: &[f64], mut z: MatMut<'_, f64
 }
 
 /// `a[s] = g[s] + K^T a[s+1]` backwards from `a[steps-1] = g[steps-1]`, then `dz0 = K^T a[0]`;
-/// `ktc` = K^T column-major, `a` holds `g` on entry.
+/// `ktc` = K^T column-major, `a` holds `g` on entry. Padded for m <= 32 like [`forward_kernel`]
+/// (same bits).
 #[inline(always)]
 fn backward_kernel(ktc: &[f64], m: usize, a: &mut [f64], dz0: &mut [f64]) {
+    match m.div_ceil(8) * 8 {
+        8 => backward_padded::<1>(ktc, m, a, dz0),
+        16 => backward_padded::<2>(ktc, m, a, dz0),
+        24 => backward_padded::<3>(ktc, m, a, dz0),
+        32 => backward_padded::<4>(ktc, m, a, dz0),
+        _ => backward_general(ktc, m, a, dz0),
+    }
+}
+
+#[inline(always)]
+fn backward_general(ktc: &[f64], m: usize, a: &mut [f64], dz0: &mut [f64]) {
     let steps = a.len() / m;
     let mut acc = vec![0.0; 4 * m];
     let mut kv = vec![0.0; m];
@@ -134,6 +217,29 @@ fn backward_kernel(ktc: &[f64], m: usize, a: &mut [f64], dz0: &mut [f64]) {
     }
     matvec4(ktc, m, &a[..m], &mut acc, &mut kv);
     for (d, k) in dz0.iter_mut().zip(&kv) {
+        *d += k;
+    }
+}
+
+#[inline(always)]
+fn backward_padded<const G: usize>(ktc: &[f64], m: usize, a: &mut [f64], dz0: &mut [f64]) {
+    let kp = pad::<G>(ktc, m);
+    let steps = a.len() / m;
+    let mut cur = [[0.0; 8]; G];
+    let mut kv = [[0.0; 8]; G];
+    if steps > 0 {
+        cur.as_flattened_mut()[..m].copy_from_slice(&a[(steps - 1) * m..]);
+    }
+    for s in (0..steps.saturating_sub(1)).rev() {
+        matvec_padded::<G>(&kp, &cur, &mut kv);
+        let c = &mut a[s * m..(s + 1) * m];
+        for (c, k) in c.iter_mut().zip(kv.as_flattened()) {
+            *c += k;
+        }
+        cur.as_flattened_mut()[..m].copy_from_slice(c);
+    }
+    matvec_padded::<G>(&kp, &cur, &mut kv);
+    for (d, k) in dz0.iter_mut().zip(kv.as_flattened()) {
         *d += k;
     }
 }

@@ -186,6 +186,7 @@ fn random_full_rank_all_solvers_match_fd() -> R<()> {
     for s in [
         Solver::Auto,
         Solver::Cholesky,
+        Solver::Qr,
         Solver::GramEigen,
         Solver::Svd,
     ] {
@@ -207,11 +208,15 @@ fn forward_agrees_across_solvers_and_with_least_squares() -> R<()> {
     // Reference: K^T = lstsq(Y1^T, Y2^T) by Householder QR (faer), independent of our code.
     let kt = y1.transpose().qr().solve_lstsq(y2.transpose());
     let kref = kt.transpose().to_owned();
-    for s in [Solver::Cholesky, Solver::GramEigen, Solver::Svd] {
+    for s in [Solver::Cholesky, Solver::Qr, Solver::GramEigen, Solver::Svd] {
         let f = fit::forward(y1.as_ref(), y2.as_ref(), &cfg(Truncation::RelTol(1e-10), s))?;
         let err = (&f.k - &kref).norm_max() / kref.norm_max();
-        // normal equations: error ~ eps * cond^2
-        let tol = 1e-14 * cond(y1.as_ref()).powi(2);
+        // normal equations: error ~ eps * cond^2; QR and SVD: ~ eps * cond
+        let c = cond(y1.as_ref());
+        let tol = match s {
+            Solver::Qr | Solver::Svd => 1e-14 * c,
+            _ => 1e-14 * c * c,
+        };
         assert!(err < tol, "{s:?}: rel err {err:e} > {tol:e}");
         assert_eq!(f.rank, 20);
     }
@@ -234,11 +239,12 @@ fn spiral_latent_shifted_fit_matches_fd() -> R<()> {
             &[
                 Solver::Auto,
                 Solver::Cholesky,
+                Solver::Qr,
                 Solver::GramEigen,
                 Solver::Svd,
             ]
         } else {
-            &[Solver::Auto, Solver::Svd]
+            &[Solver::Auto, Solver::Qr, Solver::Svd]
         };
         for &s in solvers {
             let c = cfg(Truncation::RelTol(1e-10), s);
@@ -575,26 +581,48 @@ fn rank_is_reported() -> R<()> {
 
 #[test]
 fn auto_picks_the_tier_by_conditioning_and_the_eigen_skip_changes_nothing() -> R<()> {
-    // cond(Y1) = 1e2 (< gram_max_cond = 1e3): Cholesky. cond(Y1) = 1e4: the Cholesky tier's
-    // Rayleigh bounds prove cond(W) = 1e8 > 1e6, the eigen tier is skipped, and the result is the
-    // SVD solver's, bit for bit. cond(Y1) = 2e3, just above the limit: whether or not the bounds
-    // prove it, the eigen tier rejects W and the result is again the SVD solver's.
+    // cond(Y1) = 1e2 (< gram_max_cond = 1e3): Cholesky. cond(Y1) = 2e3 and 1e4 at RelTol(1e-10):
+    // the QR's bounds (||R||_F ||R^-1||_F <= sqrt(m) cond) certify full rank: QR, equal to the
+    // SVD solver's K to eps cond. Last case: singular values 10 x 1 and 10 x 1e-4 at
+    // RelTol(2e-5): all are kept, but the QR bound (cond_F = 1e5) cannot certify it; the
+    // Cholesky tier's Rayleigh bounds prove cond(W) = 1e8 > 1e6, the eigen tier is skipped, and
+    // the result is the SVD solver's, bit for bit.
     let mut r = rng(41);
-    for (cond, want) in [
-        (1e2f64, FitMethod::Cholesky),
-        (1e4, FitMethod::Svd),
-        (2e3, FitMethod::Svd),
+    let geometric =
+        |cond: f64| -> Vec<f64> { (0..20).map(|i| cond.powf(-(i as f64) / 19.0)).collect() };
+    let two_level: Vec<f64> = (0..20).map(|i| if i < 10 { 1.0 } else { 1e-4 }).collect();
+    for (s, t, want) in [
+        (
+            geometric(1e2),
+            Truncation::RelTol(1e-10),
+            FitMethod::Cholesky,
+        ),
+        (geometric(2e3), Truncation::RelTol(1e-10), FitMethod::Qr),
+        (geometric(1e4), Truncation::RelTol(1e-10), FitMethod::Qr),
+        (two_level, Truncation::RelTol(2e-5), FitMethod::Svd),
     ] {
-        let s: Vec<f64> = (0..20).map(|i| cond.powf(-(i as f64) / 19.0)).collect();
         let y1 = with_singular_values(&mut r, 20, 79, &s);
         let y2 = rand_mat(&mut r, 20, 79);
-        let t = Truncation::RelTol(1e-10);
+        let c = s[0] / s[19];
         let auto = fit::forward(y1.as_ref(), y2.as_ref(), &cfg(t, Solver::Auto))?;
-        assert_eq!(auto.method, want, "cond {cond}");
-        if want == FitMethod::Svd {
-            let svd = fit::forward(y1.as_ref(), y2.as_ref(), &cfg(t, Solver::Svd))?;
-            assert_eq!(auto.k, svd.k, "cond {cond}");
+        assert_eq!((auto.method, auto.rank), (want, 20), "cond {c:e}");
+        let svd = fit::forward(y1.as_ref(), y2.as_ref(), &cfg(t, Solver::Svd))?;
+        match want {
+            FitMethod::Svd => assert_eq!(auto.k, svd.k, "cond {c:e}"),
+            FitMethod::Qr => {
+                let err = (&auto.k - &svd.k).norm_max() / svd.k.norm_max();
+                assert!(err < 1e-14 * c, "cond {c:e}: QR vs SVD {err:e}");
+            }
+            _ => {}
         }
     }
+    // Forced QR refuses what it cannot certify.
+    let (y1, y2) = gapped(12, 1e-2, 42);
+    assert!(fit::forward(
+        y1.as_ref(),
+        y2.as_ref(),
+        &cfg(Truncation::RelTol(0.05), Solver::Qr)
+    )
+    .is_err());
     Ok(())
 }

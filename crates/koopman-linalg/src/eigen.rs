@@ -236,6 +236,46 @@ pub fn eigen(k: MatRef<'_, f64>) -> Result<Eigen> {
     Ok(Eigen { eigenvalues, modes })
 }
 
+/// The eigenvalues of a real square `K` without eigenvectors (cheaper than [`eigen`]), in
+/// [`eigen`]'s order: descending `|lambda|`, ties by descending real part, then descending
+/// imaginary part; a conjugate pair adjacent, positive imaginary part first. They are computed
+/// without accumulating the Schur vectors, so they may differ from `eigen(k).eigenvalues` by
+/// rounding (`O(eps ||K||)` for well-conditioned eigenvalues).
+///
+/// # Errors
+/// As [`eigen`].
+pub fn eigenvalues(k: MatRef<'_, f64>) -> Result<Vec<c64>> {
+    let (re, im, _) = evd(k, false)?;
+    let n = re.len();
+    let mut units: Vec<(c64, bool)> = Vec::with_capacity(n);
+    let mut j = 0;
+    while j < n {
+        if im[j] == 0.0 {
+            units.push((c64::new(re[j], 0.0), false));
+            j += 1;
+        } else {
+            // faer: a pair re[j] +- i im[j] at j, j + 1.
+            units.push((c64::new(re[j], im[j].abs()), true));
+            j += 2;
+        }
+    }
+    units.sort_by(|a, b| {
+        let key = |l: &c64| (l.norm(), l.re, l.im.abs());
+        let (ka, kb) = (key(&a.0), key(&b.0));
+        kb.0.total_cmp(&ka.0)
+            .then(kb.1.total_cmp(&ka.1))
+            .then(kb.2.total_cmp(&ka.2))
+    });
+    let mut out = Vec::with_capacity(n);
+    for (l, pair) in units {
+        out.push(l);
+        if pair {
+            out.push(l.conj());
+        }
+    }
+    Ok(out)
+}
+
 /// Spectral radius `max |lambda_j(K)|` (eigenvalues only, no eigenvectors).
 ///
 /// # Errors

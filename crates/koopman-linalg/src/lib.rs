@@ -106,7 +106,7 @@ pub use avx::clear_upper_avx_state;
 pub use dmd::{
     fit_dmd, fit_dmd_qr, fit_dmd_qr_shifted, fit_dmd_shifted, fit_dmd_with, DmdFit, FitMethod,
 };
-pub use eigen::{eigen, rollout, rollout_modal, spectral_radius, Eigen};
+pub use eigen::{eigen, eigenvalues, rollout, rollout_modal, spectral_radius, Eigen};
 pub use error::{Error, Result};
 pub use faer::c64;
 pub use filter::{filtered_operator, filtered_rollout, FilterPolicy, FilteredRollout};

@@ -613,3 +613,39 @@ fn filtered_operator_reproduces_k_and_stabilized_rollout() {
     assert!(diff(via.as_ref(), stab.trajectory.as_ref()) <= 1e-10);
     assert!(spectral_radius(ks.as_ref()).unwrap() <= 1.0 + 1e-10);
 }
+
+#[test]
+fn eigenvalues_only_match_eigen() {
+    // Random 20 x 20 (complex pairs and real eigenvalues) and a rotation-plus-decay block
+    // diagonal with known eigenvalues 0.9 e^{+-0.3i}, 0.5, -0.2.
+    for seed in [1u64, 2, 3] {
+        let k = random(20, 20, seed);
+        let want = eigen(k.as_ref()).unwrap().eigenvalues;
+        let got = eigenvalues(k.as_ref()).unwrap();
+        assert_eq!(got.len(), 20);
+        let scale = want[0].norm();
+        for (a, b) in got.iter().zip(&want) {
+            assert!((a - b).norm() <= 1e3 * EPS * scale, "{a} vs {b}");
+            assert_eq!(a.im == 0.0, b.im == 0.0);
+        }
+    }
+    let (c, s) = (0.9 * 0.3f64.cos(), 0.9 * 0.3f64.sin());
+    let k = Mat::from_fn(4, 4, |i, j| match (i, j) {
+        (0, 0) | (1, 1) => c,
+        (0, 1) => -s,
+        (1, 0) => s,
+        (2, 2) => -0.2,
+        (3, 3) => 0.5,
+        _ => 0.0,
+    });
+    let got = eigenvalues(k.as_ref()).unwrap();
+    let want = [
+        c64::new(c, s),
+        c64::new(c, -s),
+        c64::new(0.5, 0.0),
+        c64::new(-0.2, 0.0),
+    ];
+    for (a, b) in got.iter().zip(&want) {
+        assert!((a - b).norm() <= 10.0 * EPS, "{a} vs {b}");
+    }
+}

@@ -15,7 +15,10 @@
 //! [`PolyEdmd::fit`] -> [`PolyEdmdModel`]. Degree 1 is plain DMD on `[1; x]`.
 //! [`PolyEdmdModel::rollout_batch`] propagates many initial conditions with one matrix product
 //! per step (used by the noisy-reconstruction evaluation); [`PolyEdmdModel::rollout_batch_errors`]
-//! also returns each step's squared errors against a lifted truth, computed in the product kernel.
+//! also returns each step's squared errors against a lifted truth, computed in the product kernel,
+//! and [`PolyEdmdModel::rollout_lifted_batch_errors`] does the same from vectors already in the
+//! lifted space (e.g. the mean and centred factor of an ensemble, as the protocol's noisy
+//! evaluation uses).
 //! The fit takes the QR route (`koopman_linalg::fit_dmd_qr`) unless it is ill conditioned
 //! ([`QR_FIT_MAX_COND`]), where the reference SVD of `Y1` is used.
 //!

@@ -219,7 +219,9 @@ impl PolyEdmdModel {
         steps: usize,
         mut visit: impl FnMut(usize, MatRef<'_, f64>),
     ) -> Result<()> {
-        self.rollout_core(x0, steps, None, |m, z, _, _| visit(m, z))
+        let lifted = self.dictionary.lift(x0)?;
+        self.rollout_core(lifted.as_ref(), steps, None, |m, z, _, _| visit(m, z));
+        Ok(())
     }
 
     /// [`rollout_batch`](Self::rollout_batch) with the squared errors of every step against a
@@ -246,17 +248,44 @@ impl PolyEdmdModel {
                 got: truth.nrows(),
             });
         }
-        self.rollout_core(x0, truth.ncols(), Some(truth), visit)
+        let lifted = self.dictionary.lift(x0)?;
+        self.rollout_core(lifted.as_ref(), truth.ncols(), Some(truth), visit);
+        Ok(())
     }
 
+    /// [`rollout_batch_errors`](Self::rollout_batch_errors) from initial states that are already
+    /// in the lifted space: column `b` of `z0` (`k x B`) is the lifted state `z_b`, any vector of
+    /// monomial space (not necessarily `g` of a point, e.g. a mean or a difference of lifted
+    /// states), and row `b` of `Z_m` is `(K^m z_b)^T`. Same kernel, same operations per row: a
+    /// column `g(x0_b)` gives bit-identical rows and squared errors to `rollout_batch_errors`
+    /// from `x0_b`, whatever the other columns.
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`] if `z0.nrows() != k` or `truth.nrows() != k`.
+    pub fn rollout_lifted_batch_errors(
+        &self,
+        z0: MatRef<'_, f64>,
+        truth: MatRef<'_, f64>,
+        visit: impl FnMut(usize, MatRef<'_, f64>, &[f64], &[f64]),
+    ) -> Result<()> {
+        let k = self.dictionary.len();
+        for got in [z0.nrows(), truth.nrows()] {
+            if got != k {
+                return Err(Error::DimensionMismatch { expected: k, got });
+            }
+        }
+        self.rollout_core(z0, truth.ncols(), Some(truth), visit);
+        Ok(())
+    }
+
+    /// The rollout of the lifted initial states `lifted` (`k x B`, one per column).
     fn rollout_core(
         &self,
-        x0: MatRef<'_, f64>,
+        lifted: MatRef<'_, f64>,
         steps: usize,
         truth: Option<MatRef<'_, f64>>,
         mut visit: impl FnMut(usize, MatRef<'_, f64>, &[f64], &[f64]),
-    ) -> Result<()> {
-        let lifted = self.dictionary.lift(x0)?;
+    ) {
         let (kk, batch) = (lifted.nrows(), lifted.ncols());
         // Column-major `ld x k` buffers, the batch padded with zero rows to a multiple of the
         // kernel's row block (zero rows stay zero and are never shown to `visit`).
@@ -311,7 +340,6 @@ impl PolyEdmdModel {
                 sl,
             );
         }
-        Ok(())
     }
 }
 
@@ -785,6 +813,57 @@ mod tests {
                     Mat::<f64>::zeros(k + 1, 3).as_ref(),
                     |_, _, _, _| {}
                 )
+                .is_err());
+        }
+    }
+
+    #[test]
+    fn lifted_rollout_matches_the_point_rollout() {
+        // Columns g(x0_b) followed by arbitrary lifted vectors (a mean and a difference of lifted
+        // states): the first rows are bit-identical to the rollout from the points, the others
+        // follow K^m z by linearity (to rounding).
+        let x = spiral(30);
+        for degree in [3, 4] {
+            let model = PolyEdmdParams::new(degree)
+                .check()
+                .unwrap()
+                .fit(x.as_ref())
+                .unwrap();
+            let k = model.dictionary.len();
+            let truth = model.dictionary.lift(x.subcols(1, 29)).unwrap();
+            let x0 = Mat::from_fn(2, 5, |i, j| x[(i, 0)] + 0.01 * (i + 2 * j) as f64);
+            let g = model.dictionary.lift(x0.as_ref()).unwrap();
+            let z0 = Mat::from_fn(k, 7, |i, b| match b {
+                0..5 => g[(i, b)],
+                5 => (0..5).map(|c| g[(i, c)]).sum::<f64>() / 5.0,
+                _ => g[(i, 1)] - g[(i, 0)],
+            });
+            let mut want = Vec::new();
+            model
+                .rollout_batch_errors(x0.as_ref(), truth.as_ref(), |_, z, sa, sl| {
+                    want.push((z.to_owned(), sa.to_vec(), sl.to_vec()));
+                })
+                .unwrap();
+            let mut steps = 0;
+            model
+                .rollout_lifted_batch_errors(z0.as_ref(), truth.as_ref(), |m, z, sa, sl| {
+                    steps += 1;
+                    let (wz, wa, wl) = &want[m - 1];
+                    assert_eq!(z.subrows(0, 5), wz.as_ref());
+                    assert_eq!((&sa[..5], &sl[..5]), (&wa[..], &wl[..]));
+                    let scale = z.norm_max().max(1.0);
+                    for j in 0..k {
+                        let mean = (0..5).map(|b| z[(b, j)]).sum::<f64>() / 5.0;
+                        assert!((z[(5, j)] - mean).abs() <= 1e-12 * scale);
+                        let diff = z[(1, j)] - z[(0, j)];
+                        assert!((z[(6, j)] - diff).abs() <= 1e-12 * scale);
+                    }
+                })
+                .unwrap();
+            assert_eq!(steps, 29);
+            let bad = Mat::<f64>::zeros(k + 1, 2);
+            assert!(model
+                .rollout_lifted_batch_errors(bad.as_ref(), truth.as_ref(), |_, _, _, _| {})
                 .is_err());
         }
     }

@@ -54,7 +54,7 @@ pub mod summary;
 pub use error::{Error, Result};
 pub use evaluate::{
     evaluate_pedmd, evaluate_pedmd_with_reconstructions, literature_metrics, Errors, LetterResult,
-    PedmdReconstructions,
+    PedmdReconstructions, CENTRED_MAX_COND,
 };
 pub use params::{Letter, Protocol, ProtocolParams, DEFAULT_SEED, DEFAULT_TRUNCATION};
 pub use summary::{diverged_letters, Group, Quantity, Stat, Summary};

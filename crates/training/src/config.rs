@@ -149,6 +149,15 @@ pub struct EvalConfig {
     pub noisy_fit_seed: u64,
     /// Tolerance of the eigenmode filters: modes with `|lambda| > 1 + tol` are dropped/stabilised.
     pub filter_tol: f64,
+    /// Noisy-codes column budget for long letters (`None`, the default: always
+    /// `noisy_fit_draws` copies). With `Some(b)`, a letter of `N` delay states draws
+    /// `k = crate::eval::noisy_copies(N, noisy_fit_draws, Some(b))` = `ceil(b / N)` copies
+    /// (clamped to `1..=noisy_fit_draws`) and weights each copy's pairs by `noisy_fit_draws / k`,
+    /// so the noisy pairs keep the total weight of `noisy_fit_draws` copies (same expected Gram
+    /// matrices, fewer Monte-Carlo samples). `k = noisy_fit_draws` (e.g. 80 states with
+    /// `b = 800`) is exactly the unbudgeted fit. The `kdmp` tool sets 800.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noisy_fit_column_budget: Option<usize>,
 }
 
 impl Default for EvalConfig {
@@ -158,6 +167,7 @@ impl Default for EvalConfig {
             noisy_fit_sigma: 0.05,
             noisy_fit_seed: 7,
             filter_tol: 1e-6,
+            noisy_fit_column_budget: None,
         }
     }
 }
@@ -168,7 +178,7 @@ impl Default for EvalConfig {
 /// epochs = 50000
 /// seed = 1
 /// checkpoint_every = 1000
-/// threads = 1
+/// threads = 2
 /// engine = "native"
 /// truncation = { rel_tol = 1e-10 }
 /// [model]
@@ -213,9 +223,9 @@ pub struct RunConfig {
     pub checkpoint_every: usize,
     /// Truncation of the differentiable `K = Y2 pinv(Y1)` in the loss.
     pub truncation: TruncationConfig,
-    /// Threads of the training loop. Only 1 is accepted: the MLPs run batched over all trajectories
-    /// on the calling thread, and candle's gemm is slower multi-threaded at these sizes (the field
-    /// is kept so that a run file states it).
+    /// Threads of the native engine (1 or 2; capped at the machine's cores): the trajectories are
+    /// split into two fixed groups whatever the count, so 1 and 2 give bit-identical results
+    /// (`NativeEngine::with_threads`). The candle engine always runs on the calling thread.
     pub threads: usize,
     /// Evaluation settings (used after training).
     pub eval: EvalConfig,
@@ -239,7 +249,7 @@ impl Default for RunConfig {
             seed: 1,
             checkpoint_every: 1000,
             truncation: TruncationConfig::default(),
-            threads: 1,
+            threads: 2,
             eval: EvalConfig::default(),
             engine: Engine::Native,
         }
@@ -276,7 +286,7 @@ impl RunConfig {
     ///
     /// # Errors
     /// [`Error::InvalidConfig`] naming the field (for example `optimizer.lr` must be finite and > 0,
-    /// `noise.sigma` finite and >= 0, `threads` == 1), or the model's own check.
+    /// `noise.sigma` finite and >= 0, `threads` 1 or 2), or the model's own check.
     pub fn check(&self) -> Result<ValidRunConfig> {
         let model = self.model.check()?;
         let pos = |v: f64| v.is_finite() && v > 0.0;
@@ -350,15 +360,22 @@ impl RunConfig {
             }
             _ => {}
         }
-        if self.threads != 1 {
+        if !(1..=2).contains(&self.threads) {
             return Err(invalid(
                 "threads",
                 self.threads,
-                "only 1 is supported: the loss runs batched on the calling thread (see the crate docs)",
+                "must be 1 or 2: the native engine splits the trajectories into two fixed groups",
             ));
         }
         if self.eval.noisy_fit_draws == 0 {
             return Err(invalid("eval.noisy_fit_draws", 0, "must be >= 1"));
+        }
+        if self.eval.noisy_fit_column_budget == Some(0) {
+            return Err(invalid(
+                "eval.noisy_fit_column_budget",
+                0,
+                "must be >= 1 (omit it for no budget)",
+            ));
         }
         if !nonneg(self.eval.noisy_fit_sigma) {
             return Err(invalid(
@@ -425,7 +442,7 @@ mod tests {
 epochs = 50000
 seed = 1
 checkpoint_every = 1000
-threads = 1
+threads = 2
 truncation = { rel_tol = 1e-10 }
 [model]
 input_dim = 42

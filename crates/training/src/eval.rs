@@ -8,18 +8,40 @@
 //!    pairs stacked side by side ([`KFit::NoisyCodes`]);
 //!    Or, with [`EvalSettings::stable_rho_max`] set, the *stable* fit of the same snapshot pairs
 //!    (`koopman_linalg::fit_dmd_stable`: eigenvalues clipped to the radius and re-fitted by
-//!    constrained least squares, so `rho(K) <= rho_max` by construction);
+//!    constrained least squares, so `rho(K) <= rho_max` by construction; when the plain `K`
+//!    already has `rho <= rho_max` it is returned at once, decided from its eigenvalues alone).
+//!    The stacked pairs are never formed when they need not be: `G = sum_c w_c Y1_c Y1_c^T` and
+//!    `C = sum_c w_c Y2_c Y1_c^T` are accumulated block by block and the fit runs on the
+//!    equivalent `m x m` pair `(L, C L^{-T})`, `G = L L^T`, whenever the computed conditioning
+//!    certifies it ([`GRAM_MIN_RCOND`]); otherwise the truncated SVD of the stack (the reference
+//!    algorithm, [`FitRoute::Stack`]). The clean states and all copies are encoded in two
+//!    encoder calls run concurrently ([`FIT_THREADS`]); the noise stream is drawn copy by copy,
+//!    state by state, component by component, so the codes are deterministic and independent of
+//!    the threads;
+//!    With `EvalConfig::noisy_fit_column_budget` (default none; the `kdmp` tool sets
+//!    [`DEFAULT_NOISY_COLUMN_BUDGET`]) a letter of `N` states draws only
+//!    `k = `[`noisy_copies`]`(N, draws, budget)` copies, each weighted `w_c = draws / k` (the
+//!    clean block has weight 1), so the noisy pairs keep the weight of `draws` copies; without a
+//!    budget, or when `k = draws` (the protocol at T = 100), `w_c = 1` and exactly `draws` copies;
+//!    With [`Readout::StateInclusive`] the observables are the codes plus the current state,
+//!    `z = [Phi(x^(d)); x]` (the first `n` rows of the delay state appended to its code, clean or
+//!    noisy alike), and every step above runs on them unchanged (`K` is `(m + n) x (m + n)`);
 //! 2. optionally the eigenmode filter (`FilterPolicy`), applied to `K` once
 //!    (`koopman_linalg::filtered_operator`, so every initial condition shares it);
 //! 3. `z_m = K^m Phi(x^(d)_1)`, `m = 1..N-1`, and the measurement-space prediction
-//!    `h(Psi(z_m))` = the first `n` rows of `Psi(z_m)`;
+//!    `h(Psi(z_m))` = the first `n` rows of `Psi(z_m)` (or the [`Readout`]'s map; for
+//!    [`Readout::StateInclusive`] the state rows of `z_m`, no decoder);
 //! 4. `E_pred = sum_m mse(h(Psi(z_m)), x_{m+1})` and `E_lin = sum_m mse(z_m, Phi(x^(d)_{m+1}))`
 //!    (metrics crate); the noisy versions average over the protocol's noisy initial conditions
 //!    (every component of `x^(d)_1` perturbed, stream `metrics::stream_for_name(name)`).
 
 use autoencoder::Autoencoder;
 use candle_core::Tensor;
-use faer::{Mat, MatRef};
+use faer::linalg::matmul::matmul;
+use faer::linalg::triangular_solve::{
+    solve_lower_triangular_in_place, solve_upper_triangular_in_place,
+};
+use faer::{Accum, Mat, MatRef, Par, Side};
 use koopman_linalg::{DmdFit, FilterPolicy, StableFit, Truncation};
 use metrics::{ErrorAccumulator, Measured};
 use protocol::{Errors, Letter, LetterResult, Protocol};
@@ -53,6 +75,36 @@ pub enum Readout {
     /// The decoder plus a per-demo linear correction of its residual:
     /// `x ~= h(Psi(z)) + C [z; 1]`, `C = (X - h(Psi(Y))) pinv([Y; 1])`.
     DecoderPlusLinear,
+    /// State-inclusive observables: `K` is fitted on and rolls out `z = [Phi(x^(d)); x]`, the
+    /// codes with the current state `x` (the delay state's first `n` rows) appended, and `x` is
+    /// read from those rows of `K^m z` (no decoder, no extra fit). The dictionary of polynomial
+    /// eDMD likewise contains the state itself (Williams et al. 2015, whose reconstruction reads
+    /// the linear monomials); here the learnt codes supply the nonlinear observables.
+    StateInclusive,
+}
+
+impl Readout {
+    /// The name as written in configurations (`snake_case`).
+    #[must_use]
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Readout::Decoder => "decoder",
+            Readout::Linear => "linear",
+            Readout::DecoderPlusLinear => "decoder_plus_linear",
+            Readout::StateInclusive => "state_inclusive",
+        }
+    }
+
+    /// Rows of the delay state appended to the codes as observables: the state dimension `n`
+    /// for [`Readout::StateInclusive`], else 0.
+    #[must_use]
+    pub fn state_rows(self, n: usize) -> usize {
+        if self == Readout::StateInclusive {
+            n
+        } else {
+            0
+        }
+    }
 }
 
 /// Everything the evaluation of one letter needs besides the model and the protocol.
@@ -105,8 +157,17 @@ pub fn fit_new_demo(
 /// [`fit_new_demo`] with a K-fitting setting; for [`KFit::NoisyCodes`] the noise is drawn from
 /// `ChaCha8(noisy.noisy_fit_seed)` on stream `stream`, copy by copy, state by state.
 ///
+/// `K` solves the same least-squares problem over the stacked clean and noisy snapshot pairs as
+/// `Y2 pinv(Y1)` of the stack, but through the Gram matrices accumulated copy by copy when their
+/// conditioning certifies it ([`GRAM_MIN_RCOND`]); otherwise by the truncated SVD of the stack.
+/// [`DmdFit::singular_values`] are those of the stacked `Y1` either way.
+///
 /// # Errors
-/// As [`fit_new_demo`].
+/// As [`fit_new_demo`]; [`Error::InvalidConfig`] for a non-finite or negative
+/// `noisy.noisy_fit_sigma` with noisy codes.
+///
+/// # Panics
+/// If `traj_delay` does not have the encoder's input dimension as rows (caller bug).
 #[track_caller]
 pub fn fit_new_demo_with(
     model: &Autoencoder,
@@ -116,14 +177,19 @@ pub fn fit_new_demo_with(
     noisy: &EvalConfig,
     stream: u64,
 ) -> Result<DemoFit> {
-    if kfit == KFit::Clean {
-        return fit_new_demo(model, traj_delay, truncation);
-    }
-    let pairs = snapshot_pairs(model, traj_delay, kfit, noisy, stream)?;
-    let fit = koopman_linalg::fit_dmd(pairs.y1.as_ref(), pairs.y2.as_ref(), truncation)?;
+    let p = fit_pairs(
+        model,
+        traj_delay,
+        kfit,
+        truncation,
+        noisy,
+        stream,
+        FitRoute::Gram,
+        0,
+    )?;
     Ok(DemoFit {
-        fit,
-        codes: pairs.codes,
+        fit: p.fit,
+        codes: p.codes,
     })
 }
 
@@ -131,9 +197,14 @@ pub fn fit_new_demo_with(
 /// snapshot pairs: [`StableFit::k`] has spectral radius at most `rho_max` by construction (an
 /// already stable fit is returned unchanged), and the [`StableFit`] reports the radius before and
 /// after and the clipped count. The [`DemoFit`] holds the plain fit `Y2 pinv(Y1)` and the codes.
+/// On the Gram route the stable fit's quadratic programme is built from the equivalent `m x m`
+/// pair (same Gram matrices, see [`GRAM_MIN_RCOND`]), so it is the stack's in exact arithmetic.
 ///
 /// # Errors
-/// As [`fit_new_demo`]; `rho_max` outside `(0, 1]`; a defective fitted `K` (singular modes).
+/// As [`fit_new_demo_with`]; `rho_max` outside `(0, 1]`; a defective fitted `K` (singular modes).
+///
+/// # Panics
+/// If `traj_delay` does not have the encoder's input dimension as rows (caller bug).
 #[track_caller]
 pub fn fit_new_demo_stable(
     model: &Autoencoder,
@@ -144,36 +215,516 @@ pub fn fit_new_demo_stable(
     stream: u64,
     rho_max: f64,
 ) -> Result<(DemoFit, StableFit)> {
-    let pairs = snapshot_pairs(model, traj_delay, kfit, noisy, stream)?;
-    let (y1, y2) = (pairs.y1.as_ref(), pairs.y2.as_ref());
-    let fit = koopman_linalg::fit_dmd(y1, y2, truncation)?;
-    let stable = koopman_linalg::fit_dmd_stable_from(&fit, y1, y2, rho_max)?;
-    Ok((
-        DemoFit {
-            fit,
-            codes: pairs.codes,
-        },
-        stable,
-    ))
+    let f = fit_new_demo_stable_by(
+        model,
+        traj_delay,
+        kfit,
+        truncation,
+        noisy,
+        stream,
+        rho_max,
+        FitRoute::Gram,
+    )?;
+    Ok((f.demo, f.stable))
 }
 
-/// A letter's clean codes and the snapshot pairs `K` is fitted from.
-struct SnapshotPairs {
-    codes: Mat<f64>,
-    y1: Mat<f64>,
-    y2: Mat<f64>,
+/// [`fit_new_demo_stable_by`]'s result.
+#[derive(Debug, Clone)]
+pub struct StableDemoFit {
+    /// The plain fit `Y2 pinv(Y1)` and the clean codes.
+    pub demo: DemoFit,
+    /// The stable fit.
+    pub stable: StableFit,
+    /// The eigenvalues of the plain `demo.fit.k` (`koopman_linalg::eigenvalues`, in
+    /// `koopman_linalg::eigen`'s order).
+    pub eigenvalues: Vec<koopman_linalg::c64>,
+    /// The route used.
+    pub route: FitRoute,
 }
 
-/// The clean shifted pairs, then (for [`KFit::NoisyCodes`]) those of `draws` noise-augmented copies
-/// side by side.
+/// [`fit_new_demo_stable`] by the requested `route` (`FitRoute::Stack`: always the reference
+/// algorithm), also returning the plain `K`'s eigenvalues and the route used.
+///
+/// The eigenvalues (values only) decide the stable fit: every `|lambda| <= rho_max` gives
+/// `StableMethod::Unchanged` at once (the plain `K`, as `koopman_linalg::fit_dmd_stable_from`
+/// returns it, whose own eigendecomposition is skipped; the eigenvalues without eigenvectors may
+/// differ from those by rounding, which only matters for a modulus within rounding of
+/// `rho_max`); otherwise `fit_dmd_stable_from` runs.
+///
+/// # Errors
+/// As [`fit_new_demo_stable`].
+///
+/// # Panics
+/// As [`fit_new_demo_stable`].
+#[allow(clippy::too_many_arguments)]
 #[track_caller]
-fn snapshot_pairs(
+pub fn fit_new_demo_stable_by(
     model: &Autoencoder,
     traj_delay: MatRef<'_, f64>,
     kfit: KFit,
+    truncation: Truncation,
     noisy: &EvalConfig,
     stream: u64,
-) -> Result<SnapshotPairs> {
+    rho_max: f64,
+    route: FitRoute,
+) -> Result<StableDemoFit> {
+    stable_fit_by(
+        model, traj_delay, kfit, truncation, noisy, stream, rho_max, route, 0,
+    )
+}
+
+/// The observables of delay states (`n_d x N`, columns = delay states): their codes `Phi(x^(d))`
+/// (`m x N`) with the first `state_rows` rows of each delay state appended below
+/// (`(m + state_rows) x N`; `state_rows = 0`: the codes alone). [`Readout::StateInclusive`] uses
+/// `state_rows = n`, the state dimension ([`Readout::state_rows`]).
+///
+/// # Errors
+/// Encoder errors (non-finite input).
+///
+/// # Panics
+/// If `delay_states` does not have the encoder's input dimension as rows, or `state_rows`
+/// exceeds it (caller bug).
+#[track_caller]
+pub fn observables(
+    model: &Autoencoder,
+    delay_states: MatRef<'_, f64>,
+    state_rows: usize,
+) -> Result<Mat<f64>> {
+    assert!(
+        state_rows <= delay_states.nrows(),
+        "observables: {state_rows} state rows asked of {}-dimensional delay states",
+        delay_states.nrows()
+    );
+    let codes = model.encode_mat(delay_states)?;
+    let m = codes.nrows();
+    Ok(Mat::from_fn(
+        m + state_rows,
+        delay_states.ncols(),
+        |i, j| {
+            if i < m {
+                codes[(i, j)]
+            } else {
+                delay_states[(i - m, j)]
+            }
+        },
+    ))
+}
+
+/// [`fit_new_demo_with`] on the [`observables`] with `state_rows` rows of the delay state
+/// appended (`state_rows = n` for [`Readout::StateInclusive`]); [`DemoFit::codes`] holds those
+/// observables of the clean delay states, and `K` is `(m + state_rows)` square.
+///
+/// # Errors
+/// As [`fit_new_demo_with`].
+///
+/// # Panics
+/// As [`fit_new_demo_with`]; `state_rows` above the delay-state dimension.
+#[track_caller]
+pub fn fit_new_demo_observables(
+    model: &Autoencoder,
+    traj_delay: MatRef<'_, f64>,
+    state_rows: usize,
+    kfit: KFit,
+    truncation: Truncation,
+    noisy: &EvalConfig,
+    stream: u64,
+) -> Result<DemoFit> {
+    let p = fit_pairs(
+        model,
+        traj_delay,
+        kfit,
+        truncation,
+        noisy,
+        stream,
+        FitRoute::Gram,
+        state_rows,
+    )?;
+    Ok(DemoFit {
+        fit: p.fit,
+        codes: p.codes,
+    })
+}
+
+/// [`fit_new_demo_stable_by`] on the [`observables`] with `state_rows` rows of the delay state
+/// appended (see [`fit_new_demo_observables`]).
+///
+/// # Errors
+/// As [`fit_new_demo_stable_by`].
+///
+/// # Panics
+/// As [`fit_new_demo_stable_by`]; `state_rows` above the delay-state dimension.
+#[allow(clippy::too_many_arguments)]
+#[track_caller]
+pub fn fit_new_demo_stable_observables(
+    model: &Autoencoder,
+    traj_delay: MatRef<'_, f64>,
+    state_rows: usize,
+    kfit: KFit,
+    truncation: Truncation,
+    noisy: &EvalConfig,
+    stream: u64,
+    rho_max: f64,
+    route: FitRoute,
+) -> Result<StableDemoFit> {
+    stable_fit_by(
+        model, traj_delay, kfit, truncation, noisy, stream, rho_max, route, state_rows,
+    )
+}
+
+/// [`fit_new_demo_stable_by`] on the codes with `state_rows` rows of the delay state appended
+/// (see [`Readout::state_rows`]).
+#[allow(clippy::too_many_arguments)]
+#[track_caller]
+fn stable_fit_by(
+    model: &Autoencoder,
+    traj_delay: MatRef<'_, f64>,
+    kfit: KFit,
+    truncation: Truncation,
+    noisy: &EvalConfig,
+    stream: u64,
+    rho_max: f64,
+    route: FitRoute,
+    state_rows: usize,
+) -> Result<StableDemoFit> {
+    if !(rho_max.is_finite() && rho_max > 0.0 && rho_max <= 1.0) {
+        // koopman-linalg's own error for the same parameter.
+        return Err(koopman_linalg::Error::InvalidParameter {
+            what: "rho_max",
+            value: rho_max,
+            why: "must be finite and in (0, 1]",
+        }
+        .into());
+    }
+    let p = fit_pairs(
+        model, traj_delay, kfit, truncation, noisy, stream, route, state_rows,
+    )?;
+    let eigenvalues = koopman_linalg::eigenvalues(p.fit.k.as_ref())?;
+    let rho = eigenvalues.iter().map(|l| l.norm()).fold(0.0, f64::max);
+    let stable = if rho <= rho_max {
+        StableFit {
+            k: p.fit.k.clone(),
+            rank: p.fit.rank,
+            spectral_radius_before: rho,
+            spectral_radius: rho,
+            n_clipped: 0,
+            method: koopman_linalg::StableMethod::Unchanged,
+        }
+    } else {
+        koopman_linalg::fit_dmd_stable_from(&p.fit, p.y1.as_ref(), p.y2.as_ref(), rho_max)?
+    };
+    Ok(StableDemoFit {
+        demo: DemoFit {
+            fit: p.fit,
+            codes: p.codes,
+        },
+        stable,
+        eigenvalues,
+        route: p.route,
+    })
+}
+
+/// Smallest reciprocal condition number `sigma_min / sigma_max` of the stacked `Y1` (computed
+/// as the singular values of its Gram factor `L`) for which the fit keeps the Gram route.
+///
+/// The Gram route forms `G = Y1 Y1^T` and `C = Y2 Y1^T` block by block (the clean codes, then
+/// each noisy copy; never the stacked `m x (copies + 1)(N - 1)` pairs), factors `G = L L^T`
+/// (Cholesky) and uses the *equivalent* `m x m` pair `Y1~ = L`, `Y2~ = C L^{-T}`
+/// (`Y1~ Y1~^T = G`, `Y2~ Y1~^T = C`): `K = C G^{-1}`, the singular values of `Y1` (= those of
+/// `L`) and the stable fit's quadratic programme (which depends on the data only through `G` and
+/// `C`; its residual comparison drops the constant `||Y2 (I - P_Y1)||^2`, so its ordering is
+/// unchanged) are the stack's in exact arithmetic. Squaring the data costs accuracy: `K`
+/// differs from the stack's SVD fit by about `eps / rcond^2` relative, `<= ~1e-8` at this
+/// threshold. Measured: trained LASA codes (10 copies at T = 100, 1 copy at T = 1000) have
+/// `rcond` 5e-4 .. 2e-3 and `K` agrees to 1e-11 .. 1e-10; E_pred of the protocol evaluation to
+/// <= 1e-11 relative, up to 1e-7 where the stable fit clips (its iterative solver amplifies the
+/// difference within its tolerance). Below the threshold (clean codes are often at 1e-5), if
+/// the Cholesky factorisation fails, or if the truncation would cut a singular value (rank
+/// `< m`), the fit is the truncated SVD of the stacked pairs, exactly the algorithm before the
+/// Gram route.
+pub const GRAM_MIN_RCOND: f64 = 1e-4;
+
+/// Default column budget of [`noisy_copies`] used by the `kdmp` tool (`--noisy-columns`;
+/// `EvalConfig::noisy_fit_column_budget`): the protocol's 10 noisy copies of 80 delay states
+/// (LASA at T = 100, d = 20).
+pub const DEFAULT_NOISY_COLUMN_BUDGET: usize = 800;
+
+/// The number of noise-augmented copies for a demo of `states` delay states: `max_copies` without
+/// a budget; with `Some(budget)`, the fewest copies whose noisy columns reach the budget,
+/// `ceil(budget / states)`, clamped to `1..=max_copies` (`max_copies` itself if it is 0).
+///
+/// With the default budget [`DEFAULT_NOISY_COLUMN_BUDGET`] and `max_copies = 10`: 80 states (the
+/// protocol) keep 10 copies, 400 states get 2, 980 (a 1000-sample demo, d = 20) get 1.
+#[must_use]
+pub fn noisy_copies(states: usize, max_copies: usize, column_budget: Option<usize>) -> usize {
+    match column_budget {
+        Some(budget) if max_copies > 0 => budget.div_ceil(states.max(1)).clamp(1, max_copies),
+        _ => max_copies,
+    }
+}
+
+/// Which algorithm fits a demo's `K` from its snapshot pairs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FitRoute {
+    /// Requested: the Gram route when [`GRAM_MIN_RCOND`] certifies it, else [`FitRoute::Stack`];
+    /// reported: the Gram route was used.
+    Gram,
+    /// The truncated SVD of the stacked snapshot pairs (the reference algorithm).
+    Stack,
+}
+
+/// A letter's codes, the clean ones and those of the noise-augmented copies.
+struct Codes {
+    /// Column-major `m x n`: the clean codes.
+    clean: Vec<f64>,
+    /// Column-major `m x (draws n)`: copy `c`'s codes in columns `c n .. (c + 1) n`.
+    noisy: Vec<f64>,
+    m: usize,
+    n: usize,
+    /// `copies + 1`.
+    blocks: usize,
+    /// Weight of each noisy copy's pairs (`draws / copies`, exactly 1 without a budget).
+    weight: f64,
+    /// `(Y1 Y1^T, Y2 Y1^T)` of the clean block.
+    clean_grams: (Mat<f64>, Mat<f64>),
+    /// The same summed over the copies (unweighted, copy by copy).
+    noisy_grams: (Mat<f64>, Mat<f64>),
+}
+
+impl Codes {
+    /// Block 0: the clean codes; block `c >= 1`: those of copy `c`.
+    fn block(&self, b: usize) -> MatRef<'_, f64> {
+        let len = self.m * self.n;
+        let slice = if b == 0 {
+            &self.clean[..]
+        } else {
+            &self.noisy[(b - 1) * len..b * len]
+        };
+        MatRef::from_column_major_slice(slice, self.m, self.n)
+    }
+
+    /// The stacked snapshot pairs `[Y1_0 .. Y1_draws]`, `[Y2_0 .. Y2_draws]` (the stack route).
+    fn stacked_pairs(&self) -> (Mat<f64>, Mat<f64>) {
+        let (m, n) = (self.m, self.n);
+        let mut y1 = Mat::<f64>::zeros(m, (n - 1) * self.blocks);
+        let mut y2 = Mat::<f64>::zeros(m, (n - 1) * self.blocks);
+        for b in 0..self.blocks {
+            let y = self.block(b);
+            y1.subcols_mut(b * (n - 1), n - 1)
+                .copy_from(y.subcols(0, n - 1));
+            y2.subcols_mut(b * (n - 1), n - 1)
+                .copy_from(y.subcols(1, n - 1));
+        }
+        if self.weight != 1.0 {
+            // Weight w on a pair's squared residual = its columns scaled by sqrt(w).
+            let r = self.weight.sqrt();
+            let noisy = (n - 1) * (self.blocks - 1);
+            for y in [&mut y1, &mut y2] {
+                for col in y.subcols_mut(n - 1, noisy).col_iter_mut() {
+                    for v in col.iter_mut() {
+                        *v *= r;
+                    }
+                }
+            }
+        }
+        (y1, y2)
+    }
+
+    /// `G = Y1_0 Y1_0^T + w sum_c Y1_c Y1_c^T` and `C = Y2_0 Y1_0^T + w sum_c Y2_c Y1_c^T`
+    /// (`w` = [`Codes::weight`]; each sum accumulated copy by copy).
+    fn grams(&self) -> (Mat<f64>, Mat<f64>) {
+        let ((g0, c0), (gn, cn)) = (&self.clean_grams, &self.noisy_grams);
+        let w = self.weight;
+        let g = Mat::from_fn(self.m, self.m, |i, j| g0[(i, j)] + w * gn[(i, j)]);
+        let c = Mat::from_fn(self.m, self.m, |i, j| c0[(i, j)] + w * cn[(i, j)]);
+        (g, c)
+    }
+}
+
+/// `(sum_c Y1_c Y1_c^T, sum_c Y2_c Y1_c^T)` over the code blocks `codes` (column-major
+/// `m x (blocks n)`, block `c` in columns `c n .. (c + 1) n`), in block order.
+fn block_grams(codes: &[f64], m: usize, n: usize) -> (Mat<f64>, Mat<f64>) {
+    let mut g = Mat::<f64>::zeros(m, m);
+    let mut c = Mat::<f64>::zeros(m, m);
+    for block in codes.chunks_exact(m * n) {
+        let y = MatRef::from_column_major_slice(block, m, n);
+        let (y1, y2) = (y.subcols(0, n - 1), y.subcols(1, n - 1));
+        matmul(g.as_mut(), Accum::Add, y1, y1.transpose(), 1.0, Par::Seq);
+        matmul(c.as_mut(), Accum::Add, y2, y1.transpose(), 1.0, Par::Seq);
+    }
+    koopman_linalg::clear_upper_avx_state();
+    (g, c)
+}
+
+/// Codes (column-major `m x states`) and their [`block_grams`].
+type EncodedBlocks = (Vec<f64>, (Mat<f64>, Mat<f64>));
+
+/// Encodes states given as rows (`rows.len() / nd` states of `nd` values, blocks of `n` states):
+/// the encoder's output, row-major `states x m`, which is the column-major `m x states` code
+/// matrix, and its [`block_grams`]. With `state_rows > 0` each state's first `state_rows` values
+/// are appended to its code (`m + state_rows` observables).
+fn encode_rows(
+    model: &Autoencoder,
+    rows: Vec<f64>,
+    nd: usize,
+    n: usize,
+    state_rows: usize,
+) -> Result<EncodedBlocks> {
+    let states = rows.len() / nd;
+    let heads: Vec<f64> = if state_rows > 0 {
+        rows.chunks_exact(nd)
+            .flat_map(|r| r[..state_rows].iter().copied())
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let t = Tensor::from_vec(rows, (states, nd), model.device())?;
+    let mut codes: Vec<f64> = model.encode(&t)?.flatten_all()?.to_vec1()?;
+    if state_rows > 0 {
+        let m = codes.len() / states;
+        codes = codes
+            .chunks_exact(m)
+            .zip(heads.chunks_exact(state_rows))
+            .flat_map(|(c, h)| c.iter().chain(h).copied())
+            .collect();
+    }
+    let m = codes.len() / states;
+    let grams = block_grams(&codes, m, n);
+    Ok((codes, grams))
+}
+
+/// Encodes the clean delay states and `copies` noisy copies (`x + sigma z`, `z ~ N(0, 1)` from
+/// `ChaCha8(noisy.noisy_fit_seed)` on `stream`, copy by copy, state by state, component by
+/// component), written straight into the encoder's row layout: the clean states in one encoder
+/// call and, concurrently (`rayon::join`), the noise draws and all copies in a second call; each
+/// side then forms its Gram partials. Each call sees the same input whatever the threads, so
+/// the codes and Gram matrices are deterministic.
+fn encode_blocks(
+    model: &Autoencoder,
+    traj_delay: MatRef<'_, f64>,
+    draws: usize,
+    noisy: &EvalConfig,
+    stream: u64,
+    weight: f64,
+    state_rows: usize,
+) -> Result<Codes> {
+    let (nd, n) = (traj_delay.nrows(), traj_delay.ncols());
+    assert_eq!(
+        nd,
+        model.config().get().input_dim,
+        "fit: the delay states have {nd} rows, the encoder takes {}",
+        model.config().get().input_dim
+    );
+    let sigma = noisy.noisy_fit_sigma;
+    if draws > 0 && !(sigma.is_finite() && sigma >= 0.0) {
+        return Err(Error::InvalidConfig {
+            field: "eval.noisy_fit_sigma",
+            value: sigma.to_string(),
+            reason: "must be finite and >= 0",
+        });
+    }
+    let mut clean = Vec::with_capacity(n * nd);
+    for j in 0..n {
+        clean.extend(traj_delay.col(j).iter().copied());
+    }
+    if !clean.iter().all(|v| v.is_finite()) {
+        return Err(autoencoder::Error::NonFinite {
+            what: "input matrix",
+        }
+        .into());
+    }
+    let noisy_rows = || -> Vec<f64> {
+        let mut rng = noise_rng(noisy.noisy_fit_seed, stream);
+        let mut rows = Vec::with_capacity(draws * n * nd);
+        for _ in 0..draws {
+            rows.extend(clean.iter().map(|&x| {
+                let z: f64 = StandardNormal.sample(&mut rng);
+                x + sigma * z
+            }));
+        }
+        rows
+    };
+    let ((clean_codes, clean_grams), (noisy_codes, noisy_grams)) = if draws == 0 {
+        let clean = encode_rows(model, clean, nd, n, state_rows)?;
+        let m = clean.0.len() / n;
+        (clean, (Vec::new(), (Mat::zeros(m, m), Mat::zeros(m, m))))
+    } else {
+        let (a, b) = join2(
+            || encode_rows(model, clean.clone(), nd, n, state_rows),
+            || encode_rows(model, noisy_rows(), nd, n, state_rows),
+        );
+        (a?, b?)
+    };
+    let m = clean_codes.len() / n;
+    Ok(Codes {
+        clean: clean_codes,
+        noisy: noisy_codes,
+        m,
+        n,
+        blocks: draws + 1,
+        weight,
+        clean_grams,
+        noisy_grams,
+    })
+}
+
+/// Threads of the dedicated pool that encodes the clean states and the noisy copies concurrently
+/// when the caller's rayon pool has only one thread (programs that call
+/// `prefer_single_threaded_candle`, such as `kdmp`); with two or more, the caller's pool is used.
+/// The codes do not depend on the threads.
+pub const FIT_THREADS: usize = 2;
+
+/// `rayon::join(a, b)` on the current pool if it has at least two threads, else on a dedicated
+/// pool of [`FIT_THREADS`] threads (built once per process; sequential if it cannot be built).
+/// The results do not depend on where the closures run.
+fn join2<A, B, RA, RB>(a: A, b: B) -> (RA, RB)
+where
+    A: FnOnce() -> RA + Send,
+    B: FnOnce() -> RB + Send,
+    RA: Send,
+    RB: Send,
+{
+    static POOL: std::sync::OnceLock<Option<rayon::ThreadPool>> = std::sync::OnceLock::new();
+    if rayon::current_num_threads() >= 2 {
+        return rayon::join(a, b);
+    }
+    let pool = POOL.get_or_init(|| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(FIT_THREADS)
+            .thread_name(|i| format!("kdmp-fit-{i}"))
+            .build()
+            .ok()
+    });
+    match pool {
+        Some(p) => p.join(a, b),
+        None => (a(), b()),
+    }
+}
+
+/// The unconstrained fit, the pair it was fitted on (for the stable fit) and the clean codes.
+struct PairFit {
+    fit: DmdFit,
+    y1: Mat<f64>,
+    y2: Mat<f64>,
+    codes: Mat<f64>,
+    route: FitRoute,
+}
+
+/// `K Y1 ~= Y2` over the clean and (for [`KFit::NoisyCodes`]) noise-augmented snapshot pairs, by
+/// the Gram route when `route` allows and [`GRAM_MIN_RCOND`] certifies it, else by the truncated
+/// SVD of the stacked pairs; the observables are the codes plus `state_rows` rows of the delay
+/// state ([`Readout::state_rows`]).
+#[allow(clippy::too_many_arguments)]
+#[track_caller]
+fn fit_pairs(
+    model: &Autoencoder,
+    traj_delay: MatRef<'_, f64>,
+    kfit: KFit,
+    truncation: Truncation,
+    noisy: &EvalConfig,
+    stream: u64,
+    route: FitRoute,
+    state_rows: usize,
+) -> Result<PairFit> {
     let (nd, n) = (traj_delay.nrows(), traj_delay.ncols());
     if n < 2 {
         // The same error the plain shifted fit gives.
@@ -184,45 +735,77 @@ fn snapshot_pairs(
         }
         .into());
     }
-    let codes = model.encode_mat(traj_delay)?;
-    let draws = match kfit {
-        KFit::Clean => 0,
-        KFit::NoisyCodes => noisy.noisy_fit_draws,
+    let (copies, weight) = match kfit {
+        KFit::Clean => (0, 1.0),
+        KFit::NoisyCodes => {
+            let draws = noisy.noisy_fit_draws;
+            let copies = noisy_copies(n, draws, noisy.noisy_fit_column_budget);
+            let weight = if copies == draws {
+                1.0
+            } else {
+                draws as f64 / copies as f64
+            };
+            (copies, weight)
+        }
     };
-    let mut rng = noise_rng(noisy.noisy_fit_seed, stream);
-    // All noisy copies side by side, encoded in one call.
-    let mut copies = Mat::<f64>::zeros(nd, n * draws);
-    for c in 0..draws {
-        for j in 0..n {
-            for i in 0..nd {
-                let z: f64 = StandardNormal.sample(&mut rng);
-                copies[(i, c * n + j)] = traj_delay[(i, j)] + noisy.noisy_fit_sigma * z;
-            }
+    assert!(
+        state_rows <= nd,
+        "fit: {state_rows} state rows asked of {nd}-dimensional delay states"
+    );
+    let codes = encode_blocks(model, traj_delay, copies, noisy, stream, weight, state_rows)?;
+    let clean = codes.block(0).to_owned();
+    if route == FitRoute::Gram {
+        if let Some((fit, y1, y2)) = gram_fit(&codes, truncation) {
+            return Ok(PairFit {
+                fit,
+                y1,
+                y2,
+                codes: clean,
+                route: FitRoute::Gram,
+            });
         }
     }
-    let noisy_codes = if draws > 0 {
-        model.encode_mat(copies.as_ref())?
-    } else {
-        Mat::zeros(codes.nrows(), 0)
-    };
-    let m = codes.nrows();
-    let pairs = (n - 1) * (draws + 1);
-    let mut y1 = Mat::<f64>::zeros(m, pairs);
-    let mut y2 = Mat::<f64>::zeros(m, pairs);
-    for c in 0..=draws {
-        let (src, base) = if c == 0 {
-            (codes.as_ref(), 0)
-        } else {
-            (noisy_codes.as_ref(), (c - 1) * n)
-        };
-        for j in 0..n - 1 {
-            for i in 0..m {
-                y1[(i, c * (n - 1) + j)] = src[(i, base + j)];
-                y2[(i, c * (n - 1) + j)] = src[(i, base + j + 1)];
-            }
-        }
+    let (y1, y2) = codes.stacked_pairs();
+    let fit = koopman_linalg::fit_dmd(y1.as_ref(), y2.as_ref(), truncation)?;
+    Ok(PairFit {
+        fit,
+        y1,
+        y2,
+        codes: clean,
+        route: FitRoute::Stack,
+    })
+}
+
+/// The Gram route (see [`GRAM_MIN_RCOND`]): the fit and the equivalent pair `(L, C L^{-T})`, or
+/// `None` when it does not apply.
+///
+/// `G = L L^T` (Cholesky), `W = L^{-1} C^T` (so `Y2~ = W^T`), the singular values of `L` (those
+/// of the stacked `Y1`), and with every one kept and `rcond >= GRAM_MIN_RCOND`,
+/// `K = C G^{-1}`, i.e. `K^T = L^{-T} W` (the full-rank truncated fit `Y2 pinv(Y1)`).
+fn gram_fit(codes: &Codes, truncation: Truncation) -> Option<(DmdFit, Mat<f64>, Mat<f64>)> {
+    let m = codes.m;
+    let truncation = truncation.check().ok()?;
+    let (g, c) = codes.grams();
+    let l = g.llt(Side::Lower).ok()?.L().to_owned();
+    let mut w = c.transpose().to_owned();
+    solve_lower_triangular_in_place(l.as_ref(), w.as_mut(), Par::Seq);
+    let s = l.singular_values().ok()?;
+    let rcond = s.last().copied().unwrap_or(0.0) / s.first().copied().unwrap_or(0.0);
+    // A NaN ratio (non-finite codes) falls back too.
+    let certified = rcond.is_finite() && rcond >= GRAM_MIN_RCOND;
+    if truncation.kept_rank(&s) < m || !certified {
+        koopman_linalg::clear_upper_avx_state();
+        return None;
     }
-    Ok(SnapshotPairs { codes, y1, y2 })
+    let y2 = w.transpose().to_owned();
+    solve_upper_triangular_in_place(l.transpose(), w.as_mut(), Par::Seq);
+    koopman_linalg::clear_upper_avx_state();
+    let fit = DmdFit {
+        k: w.transpose().to_owned(),
+        rank: m,
+        singular_values: s,
+    };
+    Some((fit, l, y2))
 }
 
 /// Decodes columns (any values, divergent ones included) without the finiteness check of
@@ -282,25 +865,34 @@ pub fn evaluate_letter(
     let nd_states = xd.ncols();
     let steps = nd_states - 1;
     let stream = metrics::stream_for_name(&letter.name);
+    let state_rows = settings.readout.state_rows(n);
     // `k_fit`: the operator the rollouts use before any filter.
     let (fit, k_fit, spectral_radius, clipped, unconstrained_k) = match settings.stable_rho_max {
         None => {
-            let fit = fit_new_demo_with(
+            let p = fit_pairs(
                 model,
                 xd.as_ref(),
                 settings.kfit,
                 settings.truncation,
                 &settings.noisy,
                 stream,
+                FitRoute::Gram,
+                state_rows,
             )
             .map_err(ev)?;
+            let fit = DemoFit {
+                fit: p.fit,
+                codes: p.codes,
+            };
             let rho =
                 koopman_linalg::spectral_radius(fit.fit.k.as_ref()).map_err(|e| ev(e.into()))?;
             let k = fit.fit.k.clone();
             (fit, k, rho, 0, None)
         }
         Some(rho_max) => {
-            let (fit, stable) = fit_new_demo_stable(
+            let StableDemoFit {
+                demo: fit, stable, ..
+            } = stable_fit_by(
                 model,
                 xd.as_ref(),
                 settings.kfit,
@@ -308,6 +900,8 @@ pub fn evaluate_letter(
                 &settings.noisy,
                 stream,
                 rho_max,
+                FitRoute::Gram,
+                state_rows,
             )
             .map_err(ev)?;
             let plain = fit.fit.k.clone();
@@ -342,7 +936,16 @@ pub fn evaluate_letter(
             noisy_ics[(i, j - 1)]
         }
     });
-    let z0 = model.encode_mat(ics.as_ref()).map_err(|e| ev(e.into()))?;
+    let codes0 = model.encode_mat(ics.as_ref()).map_err(|e| ev(e.into()))?;
+    let m_codes = codes0.nrows();
+    // The observables of every initial condition: its code, then (state-inclusive) its state.
+    let z0 = Mat::from_fn(m_codes + state_rows, count + 1, |i, j| {
+        if i < m_codes {
+            codes0[(i, j)]
+        } else {
+            ics[(i - m_codes, j)]
+        }
+    });
     let m = z0.nrows();
     let b = count + 1;
     // Rollout of every initial condition: z_s = K^s z_0, stored step-major (column s * b + ic).
@@ -353,10 +956,13 @@ pub fn evaluate_letter(
         z_all.subcols_mut(s * b, b).copy_from(&cur);
     }
     koopman_linalg::clear_upper_avx_state();
-    let decoded = decode_cols(model, z_all.as_ref()).map_err(ev)?;
+    let decoded = match settings.readout {
+        Readout::StateInclusive => Mat::zeros(0, 0),
+        _ => decode_cols(model, z_all.as_ref()).map_err(ev)?,
+    };
     // The per-demo linear readout (or residual correction), fitted on the clean codes.
     let readout = match settings.readout {
-        Readout::Decoder => None,
+        Readout::Decoder | Readout::StateInclusive => None,
         r => {
             let codes = fit.codes.as_ref();
             let cols = codes.ncols();
@@ -375,6 +981,7 @@ pub fn evaluate_letter(
     };
     let read = |col: usize| -> Vec<f64> {
         match &readout {
+            None if state_rows > 0 => (0..n).map(|i| z_all[(m_codes + i, col)]).collect(),
             None => (0..n).map(|i| decoded[(i, col)]).collect(),
             Some((c, plus_decoder)) => (0..n)
                 .map(|i| {
@@ -485,4 +1092,310 @@ pub fn evaluate_letters(
         .par_iter()
         .map(|l| evaluate_letter(model, protocol, l, settings))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use autoencoder::AutoencoderConfig;
+
+    fn model() -> Autoencoder {
+        let config = AutoencoderConfig::default().check().expect("valid");
+        Autoencoder::new(&config, 3).expect("model")
+    }
+
+    /// A planar spiral of `t` samples, delay-embedded with the default 20 delays (`42 x (t - 20)`).
+    fn spiral(t: usize) -> Mat<f64> {
+        let x = Mat::from_fn(2, t, |i, j| {
+            let u = j as f64 / (t - 1) as f64;
+            let r = 1.0 - 0.8 * u;
+            if i == 0 {
+                r * (6.0 * u).cos()
+            } else {
+                r * (6.0 * u).sin()
+            }
+        });
+        delay_coordinates::embed(x.as_ref(), 20).expect("embeds")
+    }
+
+    /// `max |a - b| / max |b|`.
+    fn rel_diff(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> f64 {
+        let (mut d, mut s) = (0.0f64, 0.0f64);
+        for j in 0..a.ncols() {
+            for i in 0..a.nrows() {
+                d = d.max((a[(i, j)] - b[(i, j)]).abs());
+                s = s.max(b[(i, j)].abs());
+            }
+        }
+        d / s
+    }
+
+    fn run(
+        xd: MatRef<'_, f64>,
+        kfit: KFit,
+        noisy: &EvalConfig,
+        route: FitRoute,
+    ) -> (DemoFit, StableFit, FitRoute) {
+        let model = model();
+        let f = fit_new_demo_stable_by(
+            &model,
+            xd,
+            kfit,
+            Truncation::default_rel(),
+            noisy,
+            11,
+            1.0,
+            route,
+        )
+        .expect("fits");
+        (f.demo, f.stable, f.route)
+    }
+
+    #[test]
+    fn observables_are_the_codes_then_the_state_rows() {
+        let model = model();
+        let xd = spiral(60);
+        let codes = model.encode_mat(xd.as_ref()).expect("encodes");
+        let z = observables(&model, xd.as_ref(), 2).expect("observables");
+        assert_eq!(z.shape(), (codes.nrows() + 2, xd.ncols()));
+        assert_eq!(z.subrows(0, codes.nrows()), codes);
+        assert_eq!(z.subrows(codes.nrows(), 2), xd.subrows(0, 2));
+        assert_eq!(observables(&model, xd.as_ref(), 0).expect("codes"), codes);
+    }
+
+    #[test]
+    fn state_inclusive_fit_predicts_a_linear_system_exactly() {
+        // x_{t+1} = A x_t (a damped rotation): the state rows of Y2 are A times those of Y1, so the
+        // least-squares K on [codes; x] (Y1 of full row rank: 22 x 79) predicts the state part
+        // with zero residual in exact arithmetic, whatever the (random) codes. Reference: the
+        // normal equations' unique solution has state rows [0 A].
+        let (c, s) = (0.05f64.cos(), 0.05f64.sin());
+        let a = [[0.995 * c, -0.995 * s], [0.995 * s, 0.995 * c]];
+        let mut x = Mat::<f64>::zeros(2, 100);
+        x[(0, 0)] = 1.0;
+        for j in 1..100 {
+            for i in 0..2 {
+                x[(i, j)] = a[i][0] * x[(0, j - 1)] + a[i][1] * x[(1, j - 1)];
+            }
+        }
+        let xd = delay_coordinates::embed(x.as_ref(), 20).expect("embeds");
+        let model = model();
+        let fit = fit_new_demo_observables(
+            &model,
+            xd.as_ref(),
+            2,
+            KFit::Clean,
+            Truncation::default_rel(),
+            &EvalConfig::default(),
+            1,
+        )
+        .expect("fits");
+        let dim = model.config().get().latent_dim + 2;
+        assert_eq!(fit.fit.k.shape(), (dim, dim));
+        assert_eq!(fit.codes.nrows(), dim);
+        let z = &fit.codes;
+        let next = &fit.fit.k * z.subcols(0, z.ncols() - 1);
+        let mut worst = 0.0f64;
+        for j in 0..next.ncols() {
+            for i in 0..2 {
+                worst = worst.max((next[(dim - 2 + i, j)] - x[(i, j + 1)]).abs());
+            }
+        }
+        assert!(worst < 1e-8, "one-step state residual {worst}");
+        // The codes' own rows are only approximated: not exact (the encoder is random).
+        let mut code_res = 0.0f64;
+        for j in 0..next.ncols() {
+            code_res = code_res.max((next[(0, j)] - z[(0, j + 1)]).abs());
+        }
+        assert!(code_res > worst, "codes {code_res} vs state {worst}");
+    }
+
+    #[test]
+    fn gram_route_agrees_with_the_stacked_svd() {
+        // The protocol's shape (80 delay states, 10 copies), a long demo with a budget (3 copies of
+        // weight 10/3), and a clean fit: whenever the Gram route is certified, K, the stable K and
+        // the singular values match the stack's truncated SVD to the bound of the squared
+        // conditioning, eps / rcond^2 (the normal equations' first-order error).
+        let cases = [
+            (100, KFit::NoisyCodes, None),
+            (300, KFit::NoisyCodes, Some(800)),
+            (100, KFit::Clean, None),
+        ];
+        let mut gram_used = 0;
+        for (t, kfit, budget) in cases {
+            let xd = spiral(t);
+            let noisy = EvalConfig {
+                noisy_fit_column_budget: budget,
+                ..EvalConfig::default()
+            };
+            let (fa, sa, route) = run(xd.as_ref(), kfit, &noisy, FitRoute::Gram);
+            let (fb, sb, stack) = run(xd.as_ref(), kfit, &noisy, FitRoute::Stack);
+            assert_eq!(stack, FitRoute::Stack);
+            let s = &fb.fit.singular_values;
+            let rcond = s[s.len() - 1] / s[0];
+            assert_eq!(
+                route == FitRoute::Gram,
+                rcond >= GRAM_MIN_RCOND * (1.0 + 1e-6)
+            );
+            if route == FitRoute::Stack {
+                assert_eq!(fa.fit.k, fb.fit.k, "the fallback is the stack route");
+                continue;
+            }
+            gram_used += 1;
+            let tol = 100.0 * f64::EPSILON / (rcond * rcond);
+            let dk = rel_diff(fa.fit.k.as_ref(), fb.fit.k.as_ref());
+            assert!(dk <= tol, "T = {t} {kfit:?}: K differs by {dk:e} > {tol:e}");
+            let ds = rel_diff(sa.k.as_ref(), sb.k.as_ref());
+            assert!(ds <= 10.0 * tol, "stable K differs by {ds:e}");
+            assert_eq!((sa.n_clipped, sa.method), (sb.n_clipped, sb.method));
+            assert_eq!(fa.fit.rank, fb.fit.rank);
+            for (a, b) in fa.fit.singular_values.iter().zip(s) {
+                assert!((a - b).abs() <= tol * s[0], "singular value {a} vs {b}");
+            }
+            assert_eq!(fa.codes, fb.codes);
+        }
+        assert!(gram_used >= 2, "the noisy cases must take the Gram route");
+    }
+
+    #[test]
+    fn rank_deficient_codes_fall_back_to_the_stack() {
+        // A constant demo: every code column is the same, G has rank 1, so the Gram route is not
+        // certified and the result is exactly the stack's rank-1 truncated fit.
+        let xd = Mat::from_fn(42, 30, |i, _| 0.01 * i as f64);
+        let noisy = EvalConfig::default();
+        let (fa, sa, route) = run(xd.as_ref(), KFit::Clean, &noisy, FitRoute::Gram);
+        let (fb, sb, _) = run(xd.as_ref(), KFit::Clean, &noisy, FitRoute::Stack);
+        assert_eq!(route, FitRoute::Stack);
+        assert_eq!(fa.fit.rank, 1);
+        assert_eq!(fa.fit.k, fb.fit.k);
+        assert_eq!(fa.fit.singular_values, fb.fit.singular_values);
+        assert_eq!(sa.k, sb.k);
+    }
+
+    #[test]
+    fn codes_and_noise_stream_are_the_pre_gram_ones() {
+        // Reference: the previous construction (copy by copy, state by state, component by
+        // component from ChaCha8(seed, stream); all copies in one `encode_mat` call).
+        let model = model();
+        let xd = spiral(40);
+        let (nd, n) = (xd.nrows(), xd.ncols());
+        let noisy = EvalConfig {
+            noisy_fit_draws: 3,
+            ..EvalConfig::default()
+        };
+        let mut rng = noise_rng(noisy.noisy_fit_seed, 5);
+        let mut copies = Mat::<f64>::zeros(nd, 3 * n);
+        for c in 0..3 {
+            for j in 0..n {
+                for i in 0..nd {
+                    let z: f64 = StandardNormal.sample(&mut rng);
+                    copies[(i, c * n + j)] = xd[(i, j)] + noisy.noisy_fit_sigma * z;
+                }
+            }
+        }
+        let want_clean = model.encode_mat(xd.as_ref()).expect("encodes");
+        let want_noisy = model.encode_mat(copies.as_ref()).expect("encodes");
+        let codes = encode_blocks(&model, xd.as_ref(), 3, &noisy, 5, 1.0, 0).expect("encodes");
+        assert_eq!(codes.block(0).to_owned(), want_clean);
+        for c in 0..3 {
+            assert_eq!(
+                codes.block(c + 1).to_owned(),
+                want_noisy.as_ref().subcols(c * n, n).to_owned()
+            );
+        }
+    }
+
+    #[test]
+    fn a_budget_that_keeps_every_copy_changes_nothing() {
+        // The protocol: 80 states, budget 800 -> exactly 10 copies of weight 1, bit for bit.
+        let xd = spiral(100);
+        assert_eq!(xd.ncols(), 80);
+        let budget = EvalConfig {
+            noisy_fit_column_budget: Some(DEFAULT_NOISY_COLUMN_BUDGET),
+            ..EvalConfig::default()
+        };
+        let (fa, sa, _) = run(xd.as_ref(), KFit::NoisyCodes, &budget, FitRoute::Gram);
+        let none = EvalConfig::default();
+        let (fb, sb, _) = run(xd.as_ref(), KFit::NoisyCodes, &none, FitRoute::Gram);
+        assert_eq!(fa.fit.k, fb.fit.k);
+        assert_eq!(sa.k, sb.k);
+    }
+
+    #[test]
+    fn unchanged_shortcut_is_the_stable_fit() {
+        // With every |lambda| <= rho_max the shortcut returns what `fit_dmd_stable_from` returns
+        // (the plain K, unchanged), up to the rounding of the eigenvalue-only spectral radius;
+        // with a small rho_max the clipping path runs and bounds the radius.
+        let model = model();
+        let xd = spiral(100);
+        let noisy = EvalConfig::default();
+        let fit = |rho_max: f64| {
+            fit_new_demo_stable_by(
+                &model,
+                xd.as_ref(),
+                KFit::NoisyCodes,
+                Truncation::default_rel(),
+                &noisy,
+                11,
+                rho_max,
+                FitRoute::Gram,
+            )
+            .expect("fits")
+        };
+        // Just above the radius, so rounding cannot make either path clip.
+        let rho = fit(1.0).eigenvalues[0].norm() * (1.0 + 1e-9);
+        let p = fit_pairs(
+            &model,
+            xd.as_ref(),
+            KFit::NoisyCodes,
+            Truncation::default_rel(),
+            &noisy,
+            11,
+            FitRoute::Gram,
+            0,
+        )
+        .expect("fits");
+        let reference =
+            koopman_linalg::fit_dmd_stable_from(&p.fit, p.y1.as_ref(), p.y2.as_ref(), rho)
+                .expect("stable fit");
+        let shortcut = fit(rho);
+        assert_eq!(
+            shortcut.stable.method,
+            koopman_linalg::StableMethod::Unchanged
+        );
+        assert_eq!(shortcut.stable.k, reference.k);
+        assert_eq!(shortcut.stable.n_clipped, reference.n_clipped);
+        assert!((shortcut.stable.spectral_radius - reference.spectral_radius).abs() <= 1e-12);
+        let clipped = fit(0.5 * rho);
+        assert!(clipped.stable.n_clipped > 0);
+        assert!(clipped.stable.spectral_radius <= 0.5 * rho * (1.0 + 1e-9));
+        assert!(matches!(
+            fit_new_demo_stable_by(
+                &model,
+                xd.as_ref(),
+                KFit::NoisyCodes,
+                Truncation::default_rel(),
+                &noisy,
+                11,
+                1.5,
+                FitRoute::Gram,
+            ),
+            Err(Error::Linalg(
+                koopman_linalg::Error::InvalidParameter { .. }
+            ))
+        ));
+    }
+
+    #[test]
+    fn noisy_copies_rule() {
+        assert_eq!(noisy_copies(80, 10, Some(800)), 10);
+        assert_eq!(noisy_copies(79, 10, Some(800)), 10); // ceil(10.1) capped
+        assert_eq!(noisy_copies(90, 10, Some(800)), 9);
+        assert_eq!(noisy_copies(400, 10, Some(800)), 2);
+        assert_eq!(noisy_copies(980, 10, Some(800)), 1);
+        assert_eq!(noisy_copies(5000, 10, Some(800)), 1);
+        assert_eq!(noisy_copies(80, 3, Some(800)), 3);
+        assert_eq!(noisy_copies(980, 10, None), 10);
+        assert_eq!(noisy_copies(980, 0, Some(800)), 0);
+    }
 }

@@ -17,8 +17,8 @@
 //! - [`RunConfig`] (TOML, `deny_unknown_fields`) states every value; [`RunConfig::check`] gives a
 //!   [`ValidRunConfig`]; [`Trainer`] only accepts the latter.
 //! - Reproducibility: one seed. Weights come from `ChaCha8(seed)` stream 0, the noise of epoch `e`
-//!   from stream `1 + e`. Everything runs on one thread in a fixed order, so the same seed and
-//!   config give bit-identical weights and losses, and a resumed run equals the uninterrupted one
+//!   from stream `1 + e`. Every sum runs in a fixed order whatever the threads, so the same seed
+//!   and config give bit-identical weights and losses, and a resumed run equals the uninterrupted one
 //!   bit for bit ([`checkpoint`] stores weights, both Adam moments, the step and the epoch; the
 //!   noise needs no state).
 //! - Adam is implemented here ([`adam`]) because candle's `AdamW` keeps its moments private.
@@ -37,10 +37,12 @@
 //!   autograd). Tests check that both give the same loss terms and gradient to ~1e-13 relative on
 //!   the benchmark's letters (every factorisation, truncated and full rank) and the same training
 //!   run to 1e-9.
-//! - Threads: one. candle's gemm is slower on 2 threads at these sizes (call
-//!   [`prefer_single_threaded_candle`] at program start), the MLPs already run batched over all
-//!   trajectories, and the engine runs the trajectories one after the other (deterministic order).
-//!   The evaluation runs letters in parallel on rayon's current pool.
+//! - Threads: the native engine splits the trajectories into two fixed groups (the first
+//!   `ceil(L/2)`, then the rest), each running its whole pipeline on its own buffers, on a pool of
+//!   [`RunConfig::threads`] (1 or 2) threads; the groups' sums are added in group order, so one
+//!   and two threads give bit-identical results. candle's own gemm is slower on 2 threads at these
+//!   sizes (call [`prefer_single_threaded_candle`] at program start: it does not limit the
+//!   engine's pool). The evaluation runs letters in parallel on rayon's current pool.
 //! - Speed: each MLP runs once forward and once backward per epoch on all trajectories stacked;
 //!   on the candle path as one fused op per MLP (autoencoder crate).
 //!
@@ -83,8 +85,9 @@ pub use data::{noise_rng, TrainingData};
 pub use engine::{Engine, NativeEngine};
 pub use error::{Error, Result};
 pub use eval::{
-    evaluate_letter, evaluate_letters, fit_new_demo, fit_new_demo_stable, fit_new_demo_with,
-    DemoFit, EvalSettings, KFit, Readout, Reconstruction,
+    evaluate_letter, evaluate_letters, fit_new_demo, fit_new_demo_observables, fit_new_demo_stable,
+    fit_new_demo_stable_observables, fit_new_demo_with, observables, DemoFit, EvalSettings, KFit,
+    Readout, Reconstruction,
 };
 pub use loss::{batch_loss, LossTerms};
 pub use trainer::{

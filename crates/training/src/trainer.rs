@@ -31,8 +31,9 @@ pub struct EpochReport {
 ///
 /// candle's CPU matmul (gemm) splits work over `RAYON_NUM_THREADS` threads (default: all cores) and
 /// at these sizes 2 threads are slower than 1 (a 20 x 20 product: 0.8 us vs 16 us, see the
-/// workspace's dependency notes). Call it at program start, before any rayon pool exists; this
-/// crate's own parallelism uses a dedicated pool of `threads` threads.
+/// workspace's dependency notes). Call it at program start, before any rayon pool exists; the
+/// native engine uses its own pool of `RunConfig::threads` threads (at most the cores;
+/// [`NativeEngine::with_threads`]).
 pub fn prefer_single_threaded_candle() {
     if std::env::var_os("RAYON_NUM_THREADS").is_none() {
         std::env::set_var("RAYON_NUM_THREADS", "1");
@@ -58,6 +59,9 @@ struct NativeState {
     theta: Vec<f64>,
     grad: Vec<f64>,
     x: Vec<f64>,
+    /// The noisy states of epoch `next_epoch`, drawn during the previous step.
+    next_x: Vec<f64>,
+    next_epoch: Option<usize>,
 }
 
 impl std::fmt::Debug for Trainer {
@@ -169,18 +173,21 @@ impl Trainer {
         }
     }
 
-    /// [`Trainer::step`] on the native engine: noise into a reused buffer, the parameters read
-    /// from the model, loss and gradient in one pass, checks, Adam on flat slices, parameters
-    /// written back.
+    /// [`Trainer::step`] on the native engine: noise into a reused buffer (drawn during the
+    /// previous step when that step succeeded), the parameters read from the model, loss and
+    /// gradient in one pass (the next epoch's noise drawn concurrently on the engine's pool),
+    /// checks, Adam on flat slices, parameters written back.
     fn step_native(&mut self) -> Result<EpochReport> {
         let epoch = self.epoch + 1;
         if self.native.is_none() {
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
             let engine = NativeEngine::new(
                 &self.model,
                 self.data.lengths(),
                 self.config.loss,
                 self.config.truncation,
-            )?;
+            )?
+            .with_threads(self.config.threads.min(cores))?;
             let n = engine.n_params();
             self.native = Some(Box::new(NativeState {
                 ranges: engine
@@ -192,6 +199,8 @@ impl Trainer {
                 theta: Vec::with_capacity(n),
                 grad: vec![0.0; n],
                 x: Vec::new(),
+                next_x: Vec::new(),
+                next_epoch: None,
             }));
         }
         let Self {
@@ -203,22 +212,47 @@ impl Trainer {
             ..
         } = self;
         let st = native.as_deref_mut().expect("native state was just built");
-        data.noisy_into(cfg.noise.sigma, cfg.seed, epoch, &mut st.x);
-        read_theta(model, &mut st.theta)?;
-        let x = faer::MatRef::from_row_major_slice(&st.x, data.total_states(), data.state_dim());
-        let terms = st.engine.forward(&st.theta, x).map_err(|e| match e {
-            // A non-finite code matrix makes the fit fail inside the loss; name the term.
-            Error::Autodiff(koopman_autodiff::Error::NonFinite { .. }) => Error::NonFiniteLoss {
-                epoch,
-                term: "L_lin (K fit)",
-                value: f64::NAN,
-            },
-            e => e,
-        })?;
-        if let Some((term, value)) = terms.first_non_finite() {
-            return Err(Error::NonFiniteLoss { epoch, term, value });
+        let (sigma, seed) = (cfg.noise.sigma, cfg.seed);
+        if st.next_epoch.take() == Some(epoch) {
+            std::mem::swap(&mut st.x, &mut st.next_x);
+        } else {
+            data.noisy_into(sigma, seed, epoch, &mut st.x);
         }
-        st.engine.backward(&st.theta, &mut st.grad);
+        read_theta(model, &mut st.theta)?;
+        let NativeState {
+            engine,
+            theta,
+            grad,
+            x,
+            next_x,
+            ..
+        } = st;
+        let xm = faer::MatRef::from_row_major_slice(x, data.total_states(), data.state_dim());
+        // Loss and gradient, and concurrently the next epoch's noise (it depends only on the seed
+        // and the epoch, so drawing it early changes nothing).
+        let (res, ()) = engine.join_with(
+            |e| -> Result<LossTerms<f64>> {
+                let terms = e.forward(theta, xm).map_err(|err| match err {
+                    // A non-finite code matrix makes the fit fail inside the loss; name the term.
+                    Error::Autodiff(koopman_autodiff::Error::NonFinite { .. }) => {
+                        Error::NonFiniteLoss {
+                            epoch,
+                            term: "L_lin (K fit)",
+                            value: f64::NAN,
+                        }
+                    }
+                    err => err,
+                })?;
+                if let Some((term, value)) = terms.first_non_finite() {
+                    return Err(Error::NonFiniteLoss { epoch, term, value });
+                }
+                e.backward(theta, grad);
+                Ok(terms)
+            },
+            || data.noisy_into(sigma, seed, epoch + 1, next_x),
+        );
+        st.next_epoch = Some(epoch + 1);
+        let terms = res?;
         for (name, r) in st.engine.param_ranges() {
             if st.grad[r.clone()].iter().any(|g| !g.is_finite()) {
                 return Err(Error::NonFiniteGradient {
