@@ -1,5 +1,6 @@
 //! `cargo xtask train`: train aDMD on the protocol's training letters, checkpoint, and report the
-//! paper's errors for the training and unseen letters under every K-fit setting and filter.
+//! paper's errors for the training and unseen letters under every K-fit setting and filter with the
+//! decoder readout, and with the state-inclusive observables (no filter; stable fit).
 //!
 //! Files written to `--out` (default `target/train`): `config.toml` (the exact run configuration),
 //! `checkpoint.safetensors` (every `checkpoint_every` epochs and at the end; weights, Adam state,
@@ -42,6 +43,11 @@ pub struct TrainArgs {
     /// Print the effective configuration as TOML and exit.
     #[arg(long)]
     pub print_config: bool,
+    /// Noisy-fit sigma of the two state-inclusive evaluation columns (`state`, `state+sf`); the
+    /// eight decoder columns use the config's `eval.noisy_fit_sigma`. 0.015 is reproduce-table's
+    /// default (docs/generalisation.md).
+    #[arg(long, default_value_t = 0.015)]
+    pub state_fit_sigma: f64,
 }
 
 /// Runs the task.
@@ -190,6 +196,26 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                 },
             )
         })
+        .chain(
+            [("noisyK/state", None), ("noisyK/state+sf", Some(1.0))].map(
+                |(label, stable_rho_max)| {
+                    (
+                        label.to_string(),
+                        EvalSettings {
+                            kfit: KFit::NoisyCodes,
+                            policy: FilterPolicy::None,
+                            truncation: protocol.params().truncation,
+                            noisy: training::EvalConfig {
+                                noisy_fit_sigma: args.state_fit_sigma,
+                                ..config.eval
+                            },
+                            stable_rho_max,
+                            readout: training::Readout::StateInclusive,
+                        },
+                    )
+                },
+            ),
+        )
         .collect();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(2)
