@@ -15,6 +15,7 @@ use crate::model::{
 };
 use crate::motion::{
     evaluate_demo, fit_demo, generate, DemoEval, FilterName, FitOptions, KFile, KFitName,
+    ReadoutName,
 };
 use crate::output::{write_atomic, write_trajectory};
 use crate::{Error, Result};
@@ -50,10 +51,17 @@ pub enum Command {
     Train(TrainArgs),
     /// Fit one demonstration's own Koopman matrix with the frozen encoder (one pseudo-inverse).
     #[command(
-        after_help = "Example:\n  kdmp fit --model model/ --demo c.csv --out c.k.json --filter stabilize"
+        after_help = "Example:\n  kdmp fit --model model/ --demo c.csv --out c.k.json\n  \
+        kdmp fit --model model/ --demo c.csv --out c_dec.k.json --readout decoder --filter stabilize\n\n\
+        Readouts (recorded in the K file, used by `kdmp generate`): state-inclusive (default) fits K \
+        on [Phi(x^(d)); x], m + n observables, and reads the state from the last n rows, no decoder; \
+        its noisy-fit sigma defaults to 0.015. decoder fits K on the m codes and decodes with Psi; \
+        its sigma defaults to the model's eval.noisy_fit_sigma (0.05). Each default is the sigma that \
+        readout measured best at on LASA's unseen letters; the stable fit (spectral radius <= 1) is \
+        the default for both, so generating past the demo's length stays bounded."
     )]
     Fit(FitArgs),
-    /// Roll out a fitted Koopman matrix and decode a trajectory.
+    /// Roll out a fitted Koopman matrix and read the trajectory back (the K file's readout).
     #[command(
         after_help = "Example:\n  kdmp generate --model model/ --koopman c.k.json --out c_gen.csv\n  \
         kdmp generate --model model/ --koopman c.k.json --start 0.5,-0.2 --steps 300 --out new.mcap\n\n\
@@ -63,7 +71,8 @@ pub enum Command {
     Generate(GenerateArgs),
     /// The protocol's error metrics for each demonstration, as a table and JSON.
     #[command(
-        after_help = "Example:\n  kdmp eval --model model/ --demos a.csv c.csv --json eval.json"
+        after_help = "Example:\n  kdmp eval --model model/ --demos a.csv c.csv --json eval.json\n  \
+        kdmp eval --model model/ --demos a.csv c.csv --readout decoder"
     )]
     Eval(EvalArgs),
 }
@@ -163,6 +172,19 @@ pub struct FitArgs {
 /// The K-fitting flags shared by `kdmp fit` and `kdmp eval`.
 #[derive(Debug, Args)]
 pub struct FitFlags {
+    /// Observables and readout. state-inclusive: K is fitted on the codes with the current state
+    /// appended, z = [Phi(x^(d)); x] (m + n observables), and the state is read from the last n
+    /// rows of K^s z (no decoder); it generalises to demos unlike the training ones. decoder: K on
+    /// the m codes, the state decoded by Psi (the paper's readout). Recorded in the K file.
+    #[arg(long, value_enum, default_value_t = ReadoutName::StateInclusive)]
+    pub readout: ReadoutName,
+    /// Standard deviation of the noise-augmented copies of --kfit noisy (scaled units, on every
+    /// delay-state component). Default: 0.015 for state-inclusive, the model's
+    /// eval.noisy_fit_sigma (0.05 = the training sigma unless the config says otherwise) for
+    /// decoder: the values each readout measured best at on LASA's unseen letters at T = 100.
+    /// On full-rate LASA (T = 1000) state-inclusive did better at 0.005.
+    #[arg(long)]
+    pub noisy_sigma: Option<f64>,
     /// Codes each demo's K is fitted from.
     #[arg(long, value_enum, default_value_t = KFitName::Noisy)]
     pub kfit: KFitName,
@@ -172,6 +194,13 @@ pub struct FitFlags {
     /// Filter tolerance (default: the model's eval.filter_tol).
     #[arg(long)]
     pub filter_tol: Option<f64>,
+    /// Noisy-codes column budget: a demo of N delay states draws k = ceil(BUDGET / N) noisy
+    /// copies (clamped to 1..=D, D = the model's eval.noisy_fit_draws, default 10), each weighted
+    /// D / k so the noisy pairs keep the weight of D copies. Default 800 = the protocol's 10
+    /// copies x 80 states: exactly D copies at T = 100, one copy of weight 10 at T = 1000 (d = 20).
+    /// 0: always D copies.
+    #[arg(long, default_value_t = training::eval::DEFAULT_NOISY_COLUMN_BUDGET)]
+    pub noisy_columns: usize,
 }
 
 impl FitFlags {
@@ -179,9 +208,12 @@ impl FitFlags {
     #[must_use]
     pub fn options(&self) -> FitOptions {
         FitOptions {
+            readout: self.readout,
+            noisy_sigma: self.noisy_sigma,
             kfit: self.kfit,
             filter: self.filter,
             filter_tol: self.filter_tol,
+            noisy_columns: (self.noisy_columns > 0).then_some(self.noisy_columns),
         }
     }
 }
@@ -444,16 +476,36 @@ fn fit(a: &FitArgs) -> Result<()> {
     let seconds = started.elapsed().as_secs_f64();
     write_atomic(&a.out, k.to_json().as_bytes())?;
     let mut out = std::io::stdout().lock();
-    let m = k.latent_dim;
+    let m = k.observables();
+    let copies = match k.noisy_copies {
+        0 => String::new(),
+        c => format!(
+            " ({c} noisy cop{} of weight {}, sigma {})",
+            if c == 1 { "y" } else { "ies" },
+            model.config.eval.noisy_fit_draws as f64 / c as f64,
+            k.noisy_sigma.unwrap_or(f64::NAN)
+        ),
+    };
+    let observables = match k.readout {
+        ReadoutName::StateInclusive => format!(
+            "state-inclusive observables [Phi(x^(d)); x], m + n = {} + {} = {m}; the state is \
+             read from the last {} rows (no decoder)",
+            k.latent_dim, k.state_dim, k.state_dim
+        ),
+        ReadoutName::Decoder => {
+            format!("decoder: observables the m = {m} codes Phi(x^(d)), the state decoded by Psi")
+        }
+    };
     let _ = writeln!(
         out,
-        "{}: {} samples (subsample {subsample}, dt {}), K {m} x {m} from {} codes in {:.3} ms",
+        "{}: {} samples (subsample {subsample}, dt {}), K {m} x {m} from {} codes{copies} in {:.3} ms",
         k.demo,
         k.samples,
         k.dt,
         k.kfit,
         1e3 * seconds
     );
+    let _ = writeln!(out, "readout: {observables}");
     let _ = writeln!(
         out,
         "kept rank {} of {m} (truncation {:?}); singular values {:.3e} .. {:.3e}",
@@ -569,16 +621,22 @@ fn eval(a: &EvalArgs) -> Result<()> {
     }
     println!(
         "E_pred / E_lin: the protocol's sums over steps of the per-step MSE (scaled units, \
-         x / {:.6}); E_pred_ns: mean over {} noisy starts; DTW, final_err in your units",
+         x / {:.6}); E_pred_ns: mean over {} noisy starts; DTW, final_err in your units; \
+         readout {}, noisy-fit sigma {}",
         model.meta.scale_factor,
-        protocol::ProtocolParams::default().noisy_ics
+        protocol::ProtocolParams::default().noisy_ics,
+        options.readout.as_str(),
+        options.noisy_sigma(&model)
     );
     if let Some(path) = &a.json {
         let v = serde_json::json!({
             "model": model.dir.display().to_string(),
             "subsample": subsample,
+            "readout": options.readout,
+            "noisy_sigma": options.noisy_sigma(&model),
             "kfit": format!("{:?}", options.kfit).to_lowercase(),
             "filter": options.filter,
+            "noisy_columns": options.noisy_columns,
             "demos": results,
         });
         write_atomic(

@@ -68,48 +68,147 @@ impl KFitName {
     }
 }
 
+/// Noisy-fit sigma of [`ReadoutName::StateInclusive`] when `--noisy-sigma` is not given
+/// (scaled units, every delay-state component). Measured by the lead on LASA's 19 unseen letters
+/// (protocol T = 100): the state-inclusive observables are best at this smaller sigma, while the
+/// decoder readout is best at the training sigma 0.05.
+pub const STATE_INCLUSIVE_NOISY_SIGMA: f64 = 0.015;
+
+/// How a rolled-out `K` is read back as a state (`--readout`; recorded in the [`KFile`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ReadoutName {
+    /// State-inclusive observables `z = [Phi(x^(d)); x]` (the codes with the current state `x`,
+    /// the delay state's first `n` rows, appended): `K` is `(m + n)` square and the state is read
+    /// from the last `n` rows of `K^s z_0`, no decoder (`training::Readout::StateInclusive`).
+    /// Generalises to demos unlike the training ones (LASA, 19 unseen letters: mean single
+    /// `E_pred` 0.0246 against 0.124 with the decoder, stable fit).
+    #[default]
+    StateInclusive,
+    /// The paper's readout: `K` (`m` square) rolls out the codes and the decoder maps them back,
+    /// the first `n` rows of `Psi(z_s)`. K files written before this option existed are of this
+    /// kind.
+    Decoder,
+}
+
+impl ReadoutName {
+    /// As the training crate's type.
+    #[must_use]
+    pub fn readout(self) -> training::Readout {
+        match self {
+            ReadoutName::StateInclusive => training::Readout::StateInclusive,
+            ReadoutName::Decoder => training::Readout::Decoder,
+        }
+    }
+
+    /// The name on the command line (`state-inclusive`, `decoder`).
+    #[must_use]
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ReadoutName::StateInclusive => "state-inclusive",
+            ReadoutName::Decoder => "decoder",
+        }
+    }
+
+    /// Observables besides the `m` codes: the state dimension `n` for state-inclusive, else 0.
+    #[must_use]
+    pub fn state_rows(self, n: usize) -> usize {
+        self.readout().state_rows(n)
+    }
+
+    /// The noisy-fit sigma when none is given: [`STATE_INCLUSIVE_NOISY_SIGMA`] for
+    /// state-inclusive, the model's `eval.noisy_fit_sigma` (default 0.05, the training sigma) for
+    /// the decoder.
+    #[must_use]
+    pub fn default_noisy_sigma(self, model: &Model) -> f64 {
+        match self {
+            ReadoutName::StateInclusive => STATE_INCLUSIVE_NOISY_SIGMA,
+            ReadoutName::Decoder => model.config.eval.noisy_fit_sigma,
+        }
+    }
+}
+
 /// How a demonstration's `K` is fitted and filtered.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FitOptions {
+    /// Observables and readout.
+    pub readout: ReadoutName,
+    /// Standard deviation of the noise-augmented copies (`--noisy-sigma`, scaled units; `None`:
+    /// [`ReadoutName::default_noisy_sigma`]).
+    pub noisy_sigma: Option<f64>,
     /// Codes used for the fit.
     pub kfit: KFitName,
     /// Eigenmode filter.
     pub filter: FilterName,
     /// Filter tolerance (`None`: the model's `eval.filter_tol`).
     pub filter_tol: Option<f64>,
+    /// Noisy-codes column budget (`--noisy-columns`, `EvalConfig::noisy_fit_column_budget`): a
+    /// demo of `N` delay states draws `k = training::eval::noisy_copies(N, D, noisy_columns)` =
+    /// `ceil(budget / N)` noisy copies (clamped to `1..=D`, `D = eval.noisy_fit_draws`), each
+    /// weighted `D / k`; `None`: always `D` copies of weight 1 (the model's own
+    /// `eval.noisy_fit_column_budget` is ignored). Default
+    /// [`training::eval::DEFAULT_NOISY_COLUMN_BUDGET`] (800, the protocol's 10 copies x 80
+    /// states: exactly the protocol's fit at LASA's T = 100, one copy of weight 10 at T = 1000).
+    pub noisy_columns: Option<usize>,
 }
 
 impl Default for FitOptions {
-    /// Noisy codes, the stable fit, the model's tolerance.
+    /// State-inclusive observables, noisy codes with the readout's sigma and the default column
+    /// budget, the stable fit, the model's tolerance.
     fn default() -> Self {
         Self {
+            readout: ReadoutName::StateInclusive,
+            noisy_sigma: None,
             kfit: KFitName::Noisy,
             filter: FilterName::StableFit,
             filter_tol: None,
+            noisy_columns: Some(training::eval::DEFAULT_NOISY_COLUMN_BUDGET),
         }
     }
 }
 
 impl FitOptions {
-    /// The evaluation settings for `model`.
+    /// The evaluation settings for `model` (the model's `eval` config with this column budget).
     ///
     /// # Errors
-    /// [`Error::Usage`] for a negative or non-finite tolerance.
+    /// [`Error::Usage`] for a negative or non-finite tolerance or sigma, or a zero column budget.
     pub fn settings(&self, model: &Model) -> Result<EvalSettings> {
         let tol = self.filter_tol.unwrap_or(model.config.eval.filter_tol);
         let policy =
             self.filter.policy(tol).check().map_err(|_| {
                 Error::usage(format!("--filter-tol {tol}: must be finite and >= 0"))
             })?;
+        if self.noisy_columns == Some(0) {
+            return Err(Error::usage(
+                "noisy-columns budget 0: must be >= 1 (`--noisy-columns 0` means no budget)",
+            ));
+        }
+        let sigma = self.noisy_sigma(model);
+        if !(sigma.is_finite() && sigma >= 0.0) {
+            return Err(Error::usage(format!(
+                "--noisy-sigma {sigma}: must be finite and >= 0"
+            )));
+        }
+        let noisy = training::EvalConfig {
+            noisy_fit_column_budget: self.noisy_columns,
+            noisy_fit_sigma: sigma,
+            ..model.config.eval
+        };
         Ok(EvalSettings {
             kfit: self.kfit.kfit(),
             policy,
             truncation: model.config.truncation.linalg(),
-            noisy: model.config.eval,
+            noisy,
             stable_rho_max: (self.filter == FilterName::StableFit).then_some(1.0),
-            // The paper's decoder readout, as `generate` uses.
-            readout: training::Readout::Decoder,
+            readout: self.readout.readout(),
         })
+    }
+
+    /// The noisy-fit sigma used: `--noisy-sigma`, else the readout's default.
+    #[must_use]
+    pub fn noisy_sigma(&self, model: &Model) -> f64 {
+        self.noisy_sigma
+            .unwrap_or_else(|| self.readout.default_noisy_sigma(model))
     }
 }
 
@@ -125,15 +224,30 @@ pub struct Eigenvalue {
 }
 
 fn eigenvalues(k: MatRef<'_, f64>) -> Result<Vec<Eigenvalue>> {
-    Ok(koopman_linalg::eigen(k)?
-        .eigenvalues
-        .iter()
+    Ok(to_eigenvalues(&koopman_linalg::eigenvalues(k)?))
+}
+
+fn to_eigenvalues(l: &[koopman_linalg::c64]) -> Vec<Eigenvalue> {
+    l.iter()
         .map(|l| Eigenvalue {
             re: l.re,
             im: l.im,
             abs: l.norm(),
         })
-        .collect())
+        .collect()
+}
+
+/// The delay embedding of the column-major `n x T` samples `x` as a zero-copy view: state `j`
+/// (`n (d + 1)` values, oldest first, as `delay_coordinates::embed`) is the contiguous run
+/// `x[j n .. (j + d + 1) n]`, so the states are columns of stride `n`.
+fn delay_view(x: &[f64], n: usize, d: usize) -> MatRef<'_, f64> {
+    let states = x.len() / n - d;
+    MatRef::from_column_major_slice_with_stride(
+        &x[..(states - 1) * n + n * (d + 1)],
+        n * (d + 1),
+        states,
+        n,
+    )
 }
 
 /// The filter applied by `fit`.
@@ -163,8 +277,13 @@ pub struct KFile {
     pub state_dim: usize,
     /// The model's delays `d`.
     pub delays: usize,
-    /// The model's latent dimension `m` (`k` is `m x m`).
+    /// The model's latent dimension `m` (`k` is `p x p`, `p` = [`KFile::observables`]).
     pub latent_dim: usize,
+    /// The observables and readout `k` was fitted for: `state_inclusive` (`p = m + n`: the codes,
+    /// then the state) or `decoder` (`p = m`: the codes). Absent in files written before this
+    /// field existed: read as `decoder`, which is what they are.
+    #[serde(default = "decoder_readout")]
+    pub readout: ReadoutName,
     /// The model's scale divisor.
     pub scale_factor: f64,
     /// Sampling step of the demo after subsampling.
@@ -179,9 +298,9 @@ pub struct KFile {
     pub columns: Vec<String>,
     /// The demo's first delay window, `d + 1` samples of `n` values, user units, oldest first.
     pub window: Vec<Vec<f64>>,
-    /// The fitted `K = Y2 pinv(Y1)`, `m x m`, row-major.
+    /// The fitted `K = Y2 pinv(Y1)` on the observables, `p x p`, row-major.
     pub k: Vec<f64>,
-    /// The operator `generate` uses (`k` after the filter), `m x m`, row-major.
+    /// The operator `generate` uses (`k` after the filter), `p x p`, row-major.
     pub k_used: Vec<f64>,
     /// Kept rank of the pseudo-inverse.
     pub rank: usize,
@@ -195,8 +314,21 @@ pub struct KFile {
     pub filter: FilterRecord,
     /// `clean` or `noisy_codes`.
     pub kfit: String,
+    /// Noise-augmented copies fitted besides the clean codes, each weighted
+    /// `eval.noisy_fit_draws / noisy_copies` (0 for `clean`; absent in files written before this
+    /// field existed: read as 0).
+    #[serde(default)]
+    pub noisy_copies: usize,
+    /// Standard deviation of those copies (scaled units; `None` for `clean`, and in files written
+    /// before this field existed).
+    #[serde(default)]
+    pub noisy_sigma: Option<f64>,
     /// The pseudo-inverse truncation (the model's `truncation`).
     pub truncation: TruncationConfig,
+}
+
+fn decoder_readout() -> ReadoutName {
+    ReadoutName::Decoder
 }
 
 fn row_major(m: MatRef<'_, f64>) -> Vec<f64> {
@@ -206,18 +338,25 @@ fn row_major(m: MatRef<'_, f64>) -> Vec<f64> {
 }
 
 impl KFile {
+    /// The number of observables `p`, the size of `k`: `latent_dim + state_dim` for
+    /// state-inclusive, `latent_dim` for the decoder readout.
+    #[must_use]
+    pub fn observables(&self) -> usize {
+        self.latent_dim + self.readout.state_rows(self.state_dim)
+    }
+
     /// `k_used` as a matrix.
     #[must_use]
     pub fn k_used_mat(&self) -> Mat<f64> {
-        let m = self.latent_dim;
-        Mat::from_fn(m, m, |i, j| self.k_used[i * m + j])
+        let p = self.observables();
+        Mat::from_fn(p, p, |i, j| self.k_used[i * p + j])
     }
 
     /// `k` as a matrix.
     #[must_use]
     pub fn k_mat(&self) -> Mat<f64> {
-        let m = self.latent_dim;
-        Mat::from_fn(m, m, |i, j| self.k[i * m + j])
+        let p = self.observables();
+        Mat::from_fn(p, p, |i, j| self.k[i * p + j])
     }
 
     /// Parses a K file and checks its internal consistency.
@@ -239,13 +378,27 @@ impl KFile {
         }
         let k: KFile =
             serde_json::from_value(raw).map_err(|e| bad(format!("invalid field: {e}")))?;
-        let m = k.latent_dim;
-        if k.k.len() != m * m || k.k_used.len() != m * m {
+        let (m, p) = (k.latent_dim, k.observables());
+        if k.k.len() != p * p || k.k_used.len() != p * p {
+            let why = match k.readout {
+                ReadoutName::StateInclusive => format!(
+                    "readout `state_inclusive` with latent_dim {m} and state_dim {} needs \
+                     (m + n)^2 = {}",
+                    k.state_dim,
+                    p * p
+                ),
+                ReadoutName::Decoder => {
+                    format!(
+                        "readout `decoder` with latent_dim {m} needs m^2 = {}",
+                        p * p
+                    )
+                }
+            };
             return Err(bad(format!(
-                "fields `k`/`k_used` have {}/{} entries, latent_dim {m} needs {}",
+                "fields `k`/`k_used` have {}/{} entries, but {why}: the file's size does not \
+                 match its readout",
                 k.k.len(),
                 k.k_used.len(),
-                m * m
             )));
         }
         if k.window.len() != k.delays + 1 || k.window.iter().any(|w| w.len() != k.state_dim) {
@@ -333,35 +486,45 @@ pub fn fit_demo(
     let d = model.meta.delays;
     let n = model.meta.state_dim;
     let scaling = model.meta.scaling()?;
-    let xd = delay_coordinates::embed(scaling.apply(demo.x.as_ref()).as_ref(), d)?;
+    let scaled = scaling.apply(demo.x.as_ref());
+    // The scaled samples, column-major and contiguous, viewed as delay states.
+    let mut samples = Vec::with_capacity(n * demo.len());
+    for j in 0..demo.len() {
+        samples.extend(scaled.col(j).iter().copied());
+    }
+    let xd = delay_view(&samples, n, d);
     let stream = metrics::stream_for_name(&demo.name);
-    let (fit, stable) = match settings.stable_rho_max {
+    let state_rows = options.readout.state_rows(n);
+    let (fit, stable, eigs) = match settings.stable_rho_max {
         Some(rho_max) => {
-            let (fit, stable) = training::fit_new_demo_stable(
+            let f = training::fit_new_demo_stable_observables(
                 &model.autoencoder,
-                xd.as_ref(),
+                xd,
+                state_rows,
                 settings.kfit,
                 settings.truncation,
                 &settings.noisy,
                 stream,
                 rho_max,
+                training::eval::FitRoute::Gram,
             )?;
-            (fit, Some(stable))
+            (f.demo, Some(f.stable), to_eigenvalues(&f.eigenvalues))
         }
-        None => (
-            training::fit_new_demo_with(
+        None => {
+            let fit = training::fit_new_demo_observables(
                 &model.autoencoder,
-                xd.as_ref(),
+                xd,
+                state_rows,
                 settings.kfit,
                 settings.truncation,
                 &settings.noisy,
                 stream,
-            )?,
-            None,
-        ),
+            )?;
+            let eigs = eigenvalues(fit.fit.k.as_ref())?;
+            (fit, None, eigs)
+        }
     };
     let k = fit.fit.k;
-    let eigs = eigenvalues(k.as_ref())?;
     let spectral_radius = eigs.iter().map(|e| e.abs).fold(0.0, f64::max);
     let (k_used, n_filtered) = match (stable, settings.policy) {
         (Some(stable), _) => (stable.k, stable.n_clipped),
@@ -383,7 +546,8 @@ pub fn fit_demo(
         demo: demo.name.clone(),
         state_dim: n,
         delays: d,
-        latent_dim: k.nrows(),
+        latent_dim: k.nrows() - state_rows,
+        readout: options.readout,
         scale_factor: model.meta.scale_factor,
         dt: demo.dt,
         t0: demo.t[0],
@@ -410,6 +574,18 @@ pub fn fit_demo(
             KFit::Clean => "clean".into(),
             KFit::NoisyCodes => "noisy_codes".into(),
         },
+        noisy_copies: match settings.kfit {
+            KFit::Clean => 0,
+            KFit::NoisyCodes => training::eval::noisy_copies(
+                xd.ncols(),
+                settings.noisy.noisy_fit_draws,
+                settings.noisy.noisy_fit_column_budget,
+            ),
+        },
+        noisy_sigma: match settings.kfit {
+            KFit::Clean => None,
+            KFit::NoisyCodes => Some(settings.noisy.noisy_fit_sigma),
+        },
         truncation: model.config.truncation,
     })
 }
@@ -418,8 +594,11 @@ pub fn fit_demo(
 ///
 /// The initial delay state is `kfile.window` (the demo's first `d + 1` samples); with `start`,
 /// that window translated so its first sample is `start` (every sample shifted by
-/// `start - window[0]`). Then `z_0 = Phi(window / c)`, `z_s = K_used^s z_0`, and sample `s` is
-/// `c` times the first `n` entries of `Psi(z_s)` (`c` = the model's scale factor).
+/// `start - window[0]`). Then `z_0` = the observables of `window / c` (`training::observables`:
+/// `Phi(window / c)`, with the window's first sample appended for
+/// [`ReadoutName::StateInclusive`]), `z_s = K_used^s z_0`, and sample `s` is `c` times the state
+/// read from `z_s`: its last `n` entries (state-inclusive), or the first `n` entries of
+/// `Psi(z_s)` (decoder); `c` = the model's scale factor.
 ///
 /// # Errors
 /// [`Error::KFile`] if the K file belongs to another model, [`Error::Usage`] for a `start` of the
@@ -459,7 +638,8 @@ pub fn generate(
         let (j, i) = (r / n, r % n);
         (kfile.window[j][i] + offset[i]) / c
     });
-    let z0 = model.autoencoder.encode_mat(state.as_ref())?;
+    let state_rows = kfile.readout.state_rows(n);
+    let z0 = training::observables(&model.autoencoder, state.as_ref(), state_rows)?;
     let z0: Vec<f64> = (0..z0.nrows()).map(|i| z0[(i, 0)]).collect();
     let k = kfile.k_used_mat();
     let steps = samples - 1;
@@ -470,7 +650,15 @@ pub fn generate(
         // Exactly the start when given (w_0 + (s - w_0) can differ from s by an ulp).
         x[(i, 0)] = start.map_or(kfile.window[0][i], |s| s[i]);
     }
-    if steps > 0 {
+    if steps > 0 && state_rows > 0 {
+        // State-inclusive: the state rows of z_s, no decoder.
+        let m = kfile.latent_dim;
+        for s in 0..steps {
+            for i in 0..n {
+                x[(i, s + 1)] = c * z[(m + i, s)];
+            }
+        }
+    } else if steps > 0 {
         let m = z.nrows();
         let mut v = Vec::with_capacity(m * steps);
         for s in 0..steps {
@@ -610,4 +798,22 @@ pub fn evaluate_demo(
         velocity_rmse: lit(&|| metrics::velocity_rmse(a.as_ref(), b, demo.dt)),
         final_point_error: lit(&|| metrics::final_point_error(a.as_ref(), b)),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn delay_view_is_the_delay_embedding() {
+        let x = Mat::from_fn(3, 12, |i, j| (10 * j + i) as f64 + 0.5);
+        let flat: Vec<f64> = (0..12)
+            .flat_map(|j| (0..3).map(move |i| (10 * j + i) as f64 + 0.5))
+            .collect();
+        for d in [0, 1, 4, 10] {
+            let want = delay_coordinates::embed(x.as_ref(), d).expect("embeds");
+            let got = delay_view(&flat, 3, d);
+            assert_eq!(got.to_owned(), want, "d = {d}");
+        }
+    }
 }

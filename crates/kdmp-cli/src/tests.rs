@@ -37,9 +37,13 @@ fn spiral_csv(samples: usize, phi: f64, dims: usize) -> String {
 }
 
 fn small_config(epochs: usize) -> String {
+    small_config_latent(epochs, 6)
+}
+
+fn small_config_latent(epochs: usize, latent_dim: usize) -> String {
     let mut c = training::RunConfig::default();
     c.model.hidden = vec![12, 12];
-    c.model.latent_dim = 6;
+    c.model.latent_dim = latent_dim;
     c.epochs = epochs;
     c.checkpoint_every = 5;
     c.eval.noisy_fit_draws = 2;
@@ -389,4 +393,162 @@ fn interrupted_training_leaves_a_checkpoint_and_resumes() {
     resume.push("--resume");
     run(&resume).unwrap();
     assert!(Model::load(&dir).is_ok());
+}
+
+/// A K file is used only with its model and readout: model A (6 codes, n = 2) and model B (8
+/// codes) make K files of the same size 8 x 8 (A state-inclusive, B decoder), each refused by the
+/// other model naming `latent_dim`; an old K file without `readout` reads as decoder.
+#[test]
+fn k_files_of_each_readout_only_work_with_their_model() {
+    let f = fixture();
+    let tmp = tempfile::tempdir().unwrap();
+    let b_model = tmp.path().join("model_b");
+    let toml = tmp.path().join("b.toml");
+    std::fs::write(&toml, small_config_latent(10, 8)).unwrap();
+    run(&[
+        "train",
+        "--demos",
+        s(&f.path("a.csv")),
+        "--config",
+        s(&toml),
+        "--delays",
+        "3",
+        "--quiet",
+        "--out",
+        s(&b_model),
+    ])
+    .unwrap();
+    let fit = |model: &Path, readout: &str, out: &Path| {
+        run(&[
+            "fit",
+            "--model",
+            s(model),
+            "--demo",
+            s(&f.path("b.csv")),
+            "--readout",
+            readout,
+            "--out",
+            s(out),
+        ])
+    };
+    let a_si = tmp.path().join("a_si.k.json");
+    let b_dec = tmp.path().join("b_dec.k.json");
+    fit(&f.model(), "state-inclusive", &a_si).unwrap();
+    fit(&b_model, "decoder", &b_dec).unwrap();
+    let (ka, kb) = (
+        crate::KFile::read(&a_si).unwrap(),
+        crate::KFile::read(&b_dec).unwrap(),
+    );
+    assert_eq!(
+        (ka.readout, ka.latent_dim, ka.observables()),
+        (crate::ReadoutName::StateInclusive, 6, 8)
+    );
+    assert_eq!(
+        (kb.readout, kb.latent_dim, kb.observables()),
+        (crate::ReadoutName::Decoder, 8, 8)
+    );
+    assert_eq!(ka.k.len(), kb.k.len());
+    let out = tmp.path().join("gen.csv");
+    for (model, k, mine, theirs) in [(&b_model, &a_si, 6, 8), (&f.model(), &b_dec, 8, 6)] {
+        let e = run(&[
+            "generate",
+            "--model",
+            s(model),
+            "--koopman",
+            s(k),
+            "--out",
+            s(&out),
+        ])
+        .unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.contains(&format!("field `latent_dim` = {mine}, the model"))
+                && msg.contains(&format!("has {theirs}"))
+                && !msg.contains('\n'),
+            "{msg}"
+        );
+        assert_eq!(e.exit_code(), 2);
+        assert!(!out.exists());
+    }
+    // Each works with its own model; the state-inclusive start is the window's first sample.
+    for (model, k) in [(&f.model(), &a_si), (&b_model, &b_dec)] {
+        run(&[
+            "generate",
+            "--model",
+            s(model),
+            "--koopman",
+            s(k),
+            "--out",
+            s(&out),
+        ])
+        .unwrap();
+    }
+    // A K file written before `readout` and `noisy_sigma` existed is a decoder K file.
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&b_dec).unwrap()).unwrap();
+    let obj = v.as_object_mut().unwrap();
+    obj.remove("readout");
+    obj.remove("noisy_sigma");
+    let old = tmp.path().join("old.k.json");
+    std::fs::write(&old, v.to_string()).unwrap();
+    let k_old = crate::KFile::read(&old).unwrap();
+    assert_eq!(k_old.readout, crate::ReadoutName::Decoder);
+    assert_eq!(k_old.noisy_sigma, None);
+    let model = Model::load(&b_model).unwrap();
+    let g_old = crate::generate(&model, &k_old, &old, None, 10).unwrap();
+    let g_new = crate::generate(&model, &kb, &b_dec, None, 10).unwrap();
+    assert_eq!(g_old.x, g_new.x);
+}
+
+/// The state-inclusive readout of the start window reproduces the window's first sample
+/// exactly, and every later sample is the state rows of `K^s z_0`; the noisy-fit sigma defaults
+/// per readout and `--noisy-sigma` overrides it.
+#[test]
+fn state_inclusive_generation_reads_the_state_rows() {
+    let f = fixture();
+    let model = Model::load(&f.model()).unwrap();
+    let demo = crate::read_trajectory(&f.path("a.csv"), &crate::InputOptions::default()).unwrap();
+    let opts = crate::FitOptions::default();
+    assert_eq!(opts.readout, crate::ReadoutName::StateInclusive);
+    assert_eq!(opts.noisy_sigma(&model), crate::STATE_INCLUSIVE_NOISY_SIGMA);
+    let dec = crate::FitOptions {
+        readout: crate::ReadoutName::Decoder,
+        ..opts
+    };
+    assert_eq!(dec.noisy_sigma(&model), model.config.eval.noisy_fit_sigma);
+    let given = crate::FitOptions {
+        noisy_sigma: Some(0.2),
+        ..dec
+    };
+    assert_eq!(given.settings(&model).unwrap().noisy.noisy_fit_sigma, 0.2);
+    let bad = crate::FitOptions {
+        noisy_sigma: Some(-1.0),
+        ..opts
+    };
+    let e = bad.settings(&model).unwrap_err();
+    assert!(e.to_string().contains("--noisy-sigma -1"), "{e}");
+    assert_eq!(e.exit_code(), 2);
+    let path = f.path("a.csv");
+    let k = crate::fit_demo(&model, &demo, &path, 1, &opts).unwrap();
+    assert_eq!(k.noisy_sigma, Some(crate::STATE_INCLUSIVE_NOISY_SIGMA));
+    let g = crate::generate(&model, &k, &path, None, 7).unwrap();
+    // Rolled out by hand: z_0 = [Phi(w / c); w_0 / c], x_s = c (K^s z_0)[6..8].
+    let c = model.meta.scale_factor;
+    let w = faer::Mat::from_fn(8, 1, |r, _| k.window[r / 2][r % 2] / c);
+    let mut z = training::observables(&model.autoencoder, w.as_ref(), 2).unwrap();
+    assert_eq!(z.nrows(), 8);
+    let kk = k.k_used_mat();
+    for s in 0..7 {
+        for i in 0..2 {
+            let want = c * z[(6 + i, 0)];
+            let got = g.x[(i, s)];
+            // Sample 0 is copied; later ones differ from this product only by summation order.
+            assert!(
+                (got - want).abs() <= 1e-9 * (1.0 + want.abs()),
+                "sample {s}, row {i}: {got} vs {want}"
+            );
+        }
+        z = &kk * &z;
+    }
+    assert_eq!((g.x[(0, 0)], g.x[(1, 0)]), (demo.x[(0, 0)], demo.x[(1, 0)]));
 }

@@ -171,8 +171,11 @@ fn seven_d_train_fit_generate_eval() {
     }
     let kf: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&k).unwrap()).unwrap();
-    assert_eq!(kf["k"].as_array().unwrap().len(), 16 * 16);
-    assert_eq!(kf["eigenvalues"].as_array().unwrap().len(), 16);
+    // The default readout is state-inclusive: 16 codes + the 7 joint values.
+    assert_eq!(kf["readout"], "state_inclusive");
+    assert_eq!(kf["k"].as_array().unwrap().len(), 23 * 23);
+    assert_eq!(kf["eigenvalues"].as_array().unwrap().len(), 23);
+    assert!(out.contains("m + n = 16 + 7 = 23"), "{out}");
 
     // generate from the demo's own start: T - d samples, close to the demo.
     let gen = st.path("reach3_gen.csv");
@@ -187,19 +190,10 @@ fn seven_d_train_fit_generate_eval() {
     ]));
     let rows = read_csv(&gen, "t,q1,");
     assert_eq!(rows.len(), SAMPLES - DELAYS);
-    assert!(rows
-        .iter()
-        .all(|r| r.len() == DIMS + 1 && r.iter().all(|v| v.is_finite())));
-    let demo = read_csv(&st.demo(3), "t,q1,");
-    let mut sq = 0.0;
-    for (g, d) in rows.iter().zip(&demo) {
-        for i in 1..=DIMS {
-            sq += (g[i] - d[i]).powi(2);
-        }
-    }
-    let rms = (sq / (rows.len() * DIMS) as f64).sqrt();
+    let (rms, _) = rms_vs_demo(&rows, &st.demo(3));
     eprintln!("rms error of the generated motion: {rms}");
-    // The joints span about 2.6 rad; measured rms 0.058 after 400 epochs (seed 1).
+    // The joints span about 2.6 rad; measured rms 0.058 after 400 epochs (seed 1) with the
+    // decoder readout, 0.0069 with the default state-inclusive one.
     assert!(rms < 0.25, "rms error of the generated motion {rms}");
 
     // generate from a new start as MCAP: the first sample is the start.
@@ -274,6 +268,150 @@ fn seven_d_train_fit_generate_eval() {
         assert!(d["dtw"].as_f64().is_some());
         assert!(d["swept_error_area"].is_null(), "7-D: no planar metric");
     }
+}
+
+/// The rms error (radians) of generated rows (`t,q1..q7`) against the demo's first samples, and
+/// that of the trivial motion that stays at the demo's first sample.
+fn rms_vs_demo(rows: &[Vec<f64>], demo: &Path) -> (f64, f64) {
+    assert!(rows
+        .iter()
+        .all(|r| r.len() == DIMS + 1 && r.iter().all(|v| v.is_finite())));
+    let demo = read_csv(demo, "t,q1,");
+    assert!(rows.len() <= demo.len());
+    let (mut sq, mut sq0) = (0.0, 0.0);
+    for (g, d) in rows.iter().zip(&demo) {
+        for i in 1..=DIMS {
+            sq += (g[i] - d[i]).powi(2);
+            sq0 += (demo[0][i] - d[i]).powi(2);
+        }
+    }
+    let count = (rows.len() * DIMS) as f64;
+    ((sq / count).sqrt(), (sq0 / count).sqrt())
+}
+
+/// fit -> generate with each readout, on a training demo and the held-out one.
+#[test]
+fn both_readouts_round_trip() {
+    let st = setup();
+    for readout in ["state-inclusive", "decoder"] {
+        for demo in [0, 3] {
+            let k = st.path(&format!("rt_{readout}_{demo}.k.json"));
+            let out = ok(&kdmp(&[
+                "fit",
+                "--model",
+                s(&st.model()),
+                "--demo",
+                s(&st.demo(demo)),
+                "--readout",
+                readout,
+                "--out",
+                s(&k),
+            ]));
+            let kf: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(&k).unwrap()).unwrap();
+            let (p, sigma) = if readout == "decoder" {
+                assert!(
+                    out.contains("readout: decoder: observables the m = 16 codes"),
+                    "{out}"
+                );
+                (16, 0.05)
+            } else {
+                assert!(out.contains("state-inclusive observables"), "{out}");
+                (23, 0.015)
+            };
+            assert_eq!(kf["readout"], readout.replace('-', "_"));
+            assert_eq!(kf["k"].as_array().unwrap().len(), p * p);
+            assert_eq!(kf["noisy_sigma"].as_f64(), Some(sigma));
+            assert!(out.contains(&format!("sigma {sigma}")), "{out}");
+            let gen = st.path(&format!("rt_{readout}_{demo}.csv"));
+            ok(&kdmp(&[
+                "generate",
+                "--model",
+                s(&st.model()),
+                "--koopman",
+                s(&k),
+                "--out",
+                s(&gen),
+            ]));
+            let rows = read_csv(&gen, "t,q1,");
+            assert_eq!(rows.len(), SAMPLES - DELAYS);
+            let (rms, still) = rms_vs_demo(&rows, &st.demo(demo));
+            eprintln!("{readout} demo {demo}: rms {rms:.4} (staying at the start: {still:.4})");
+            // Measured after 400 epochs (seed 1): state-inclusive 0.027 (demo 0) and 0.0069
+            // (held-out demo 3), decoder 0.029 and 0.058; staying at the start 0.57 and 0.83.
+            // Bounds: under 0.1 rad (4% of the ~2.6 rad joint span, 1.7x the worst measured) and
+            // at least 5x better than the motionless baseline; the held-out demo with the
+            // state-inclusive readout, the case it is the default for, under 0.03 (4x measured).
+            assert!(
+                rms < 0.1 && rms < still / 5.0,
+                "{readout} demo {demo}: rms {rms}"
+            );
+            if readout == "state-inclusive" && demo == 3 {
+                assert!(rms < 0.03, "held-out demo, state-inclusive: rms {rms}");
+            }
+        }
+    }
+}
+
+/// A K file whose size does not match its readout, or a K file used with another model: exit 2,
+/// one line naming the field.
+#[test]
+fn k_file_of_the_wrong_size_exits_2() {
+    let st = setup();
+    let k = st.path("size.k.json");
+    ok(&kdmp(&[
+        "fit",
+        "--model",
+        s(&st.model()),
+        "--demo",
+        s(&st.demo(1)),
+        "--out",
+        s(&k),
+    ]));
+    let text = std::fs::read_to_string(&k).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(v["readout"], "state_inclusive");
+    let gen = st.path("size.csv");
+    let generate = |kfile: &Path| {
+        kdmp(&[
+            "generate",
+            "--model",
+            s(&st.model()),
+            "--koopman",
+            s(kfile),
+            "--out",
+            s(&gen),
+        ])
+    };
+    // The 23 x 23 state-inclusive K relabelled as a decoder K (which needs 16 x 16).
+    v["readout"] = serde_json::json!("decoder");
+    let relabelled = st.path("relabelled.k.json");
+    std::fs::write(&relabelled, v.to_string()).unwrap();
+    let err = fails_with_2(&generate(&relabelled));
+    assert!(
+        err.contains("relabelled.k.json")
+            && err.contains("529/529 entries")
+            && err.contains("m^2 = 256"),
+        "{err}"
+    );
+    // Without the field (a file from before it existed) it reads as decoder: the same error.
+    v.as_object_mut().unwrap().remove("readout");
+    let old = st.path("old_layout.k.json");
+    std::fs::write(&old, v.to_string()).unwrap();
+    let err = fails_with_2(&generate(&old));
+    assert!(err.contains("readout `decoder`"), "{err}");
+    // Consistent in itself, but of another model: a decoder K of 23 codes.
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["latent_dim"] = serde_json::json!(23);
+    v["readout"] = serde_json::json!("decoder");
+    let other = st.path("other_model.k.json");
+    std::fs::write(&other, v.to_string()).unwrap();
+    let err = fails_with_2(&generate(&other));
+    assert!(
+        err.contains("`latent_dim` = 23") && err.contains("has 16"),
+        "{err}"
+    );
+    assert!(!gen.exists());
 }
 
 #[test]
