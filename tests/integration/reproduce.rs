@@ -60,10 +60,20 @@ fn same_seed_gives_identical_table1_and_a_readable_mcap() {
     let results: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(a.join("results.json")).unwrap()).unwrap();
     let rows = results["table1"].as_array().unwrap();
-    // aDMD (stable fit, the default), aDMD[none] and pEDMD-3/4: 3 letter groups x 2 reconstructions x 2 metrics; DMP:
-    // E_pred only.
-    assert_eq!(rows.len(), 4 * 12 + 6);
-    assert!(rows.iter().any(|r| r["method"] == "aDMD[none]"));
+    // aDMD (the default), its three `admd_compare` variants and pEDMD-3/4: 3 letter groups x 2
+    // reconstructions x 2 metrics; DMP: E_pred only.
+    assert_eq!(rows.len(), 6 * 12 + 6);
+    for method in [
+        "aDMD",
+        "aDMD[state_inclusive, stable_fit, sigma 0.015]",
+        "aDMD[decoder, stable_fit, sigma 0.05]",
+        "aDMD[decoder, drop, sigma 0.05]",
+    ] {
+        assert!(
+            rows.iter().any(|r| r["method"] == method),
+            "results.json lacks {method}"
+        );
+    }
     assert!(rows.iter().any(|r| r["method"] == "DMP"));
     for key in [
         "method",
@@ -83,11 +93,11 @@ fn same_seed_gives_identical_table1_and_a_readable_mcap() {
     let counts = xtask::runlog::message_counts(&a.join("run.mcap")).unwrap();
     assert_eq!(counts["/config"], 1);
     assert_eq!(counts["/train/loss"], 30);
-    // Per method (aDMD, aDMD[none], pEDMD-3, pEDMD-4, DMP) and letter: original + single +
-    // 3 plotted noisy.
-    assert_eq!(counts["/letters/trajectory"], 5 * 5 * (1 + 1 + 3));
+    // Per method (4 aDMD rows, pEDMD-3, pEDMD-4, DMP) and letter: original + single + 3 plotted
+    // noisy.
+    assert_eq!(counts["/letters/trajectory"], 7 * 5 * (1 + 1 + 3));
     // Per Koopman method and letter: eigenvalues before and after filtering (or the stable fit).
-    assert_eq!(counts["/koopman/eigenvalues"], 4 * 5 * 2);
+    assert_eq!(counts["/koopman/eigenvalues"], 6 * 5 * 2);
     assert_eq!(counts["/tables/table1"], 1);
     assert_eq!(counts["/tables/metrics"], 1);
     let bytes = std::fs::read(a.join("run.mcap")).unwrap();
@@ -100,13 +110,15 @@ fn same_seed_gives_identical_table1_and_a_readable_mcap() {
             continue;
         }
         let v: serde_json::Value = serde_json::from_slice(&message.data).unwrap();
-        if v["method"] == "aDMD" && v["stage"] == "after" {
+        let method = v["method"].as_str().unwrap();
+        if method.starts_with("aDMD[") && method.contains("stable_fit") && v["stage"] == "after" {
             let rho = v["spectral_radius"].as_f64().unwrap();
             assert!(rho <= 1.0 + 1e-9, "{}: stable fit rho {rho}", v["letter"]);
             stable_after += 1;
         }
     }
-    assert_eq!(stable_after, 5);
+    // Two stable-fit rows (state-inclusive and decoder) x 5 letters.
+    assert_eq!(stable_after, 2 * 5);
     let summary = mcap::Summary::read(&bytes)
         .unwrap()
         .expect("a finished log has a summary");

@@ -312,28 +312,72 @@ fn train_model(
     let set = config.augmentation.training_set(&protocol, lasa, letters)?;
     let data = crate::augment::training_data(&set, protocol.params().delays)?;
     let checkpoint = dir.join(training::CHECKPOINT_FILE);
+    let stamp = dir.join(TRAINED_BY_FILE);
+    let trained_by = training_fingerprint(config)?;
     let mut trainer = if reuse && checkpoint.exists() {
-        training::Trainer::resume(&valid, data, &checkpoint)
-            .with_context(|| format!("cannot reuse {}", checkpoint.display()))?
+        // The checkpoint itself checks the model, loss, optimiser, noise, seed and truncation;
+        // the stamp covers the rest of what shapes training (letters, delays, augmentation,
+        // epochs).
+        match std::fs::read_to_string(&stamp) {
+            Ok(saved) => anyhow::ensure!(
+                saved == trained_by,
+                "cannot reuse {}: it was trained with another configuration (see {}); remove \
+                 the directory or drop --reuse-models",
+                checkpoint.display(),
+                stamp.display()
+            ),
+            Err(_) => eprintln!(
+                "warning: {} has no {TRAINED_BY_FILE}: only the settings stored in the checkpoint \
+                 were checked",
+                dir.display()
+            ),
+        }
+        let trainer = training::Trainer::resume(&valid, data, &checkpoint)
+            .with_context(|| format!("cannot reuse {}", checkpoint.display()))?;
+        anyhow::ensure!(
+            trainer.epoch() <= config.training.epochs,
+            "cannot reuse {}: it is at epoch {}, past this run's {} epochs",
+            checkpoint.display(),
+            trainer.epoch(),
+            config.training.epochs
+        );
+        trainer
     } else {
         training::Trainer::new(&valid, data)?
     };
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    std::fs::write(&stamp, &trained_by)
+        .with_context(|| format!("cannot write {}", stamp.display()))?;
     trainer.run(Some(dir), &mut |_| {})?;
     Ok(trainer)
+}
+
+/// File beside each study checkpoint: the configuration that trained it
+/// ([`training_fingerprint`]), checked by `--reuse-models`.
+const TRAINED_BY_FILE: &str = "trained-by.toml";
+
+/// Everything of a configuration that shapes a trained model, as TOML: the whole configuration
+/// with the evaluation-only parts (`[evaluation]`, `training.eval`) at their defaults.
+fn training_fingerprint(config: &ReproduceConfig) -> anyhow::Result<String> {
+    let mut c = config.clone();
+    c.evaluation = Default::default();
+    c.training.eval = Default::default();
+    c.to_toml()
 }
 
 /// The linear reference: DMD on each letter's own delay states (`K = X2 pinv(X1)` in `n (d + 1)`
 /// dimensions, no encoder), rolled out from the first delay state (and the protocol's noisy ones),
 /// read through the first `n` rows; `E_lin` is not computed (the delay space is the state space).
-/// With [`KFit::NoisyCodes`] the pairs of noise-augmented copies of the delay states are stacked
-/// beside the clean ones (as aDMD's evaluation does with codes: in effect a ridge regression).
+/// With [`KFit::NoisyCodes`] the pairs of noise-augmented copies (sigma `sigma`; their number and
+/// seed from `training.eval`) of the delay states are stacked beside the clean ones (as aDMD's
+/// evaluation does with codes: in effect a ridge regression).
 fn hankel_dmd(
     protocol: &protocol::Protocol,
     letters: &[protocol::Letter],
     config: &ReproduceConfig,
     kfit: KFit,
     filter: FilterName,
-    truncation: Truncation,
+    sigma: f64,
 ) -> anyhow::Result<Vec<LetterResult>> {
     use rand_distr::{Distribution, StandardNormal};
     let delays = protocol.params().delays;
@@ -362,7 +406,7 @@ fn hankel_dmd(
                     } else {
                         StandardNormal.sample(&mut rng)
                     };
-                    xd[(i, j)] + eval.noisy_fit_sigma * z
+                    xd[(i, j)] + sigma * z
                 });
                 y1.subcols_mut(c * (len - 1), len - 1)
                     .copy_from(copy.subcols(0, len - 1));
@@ -373,12 +417,12 @@ fn hankel_dmd(
                 koopman_linalg::fit_dmd_stable(
                     y1.as_ref(),
                     y2.as_ref(),
-                    truncation,
+                    config.truncation(),
                     config.evaluation.stable_rho_max,
                 )?
                 .k
             } else {
-                koopman_linalg::fit_dmd(y1.as_ref(), y2.as_ref(), truncation)?.k
+                koopman_linalg::fit_dmd(y1.as_ref(), y2.as_ref(), config.truncation())?.k
             };
             let noisy = protocol.sampler().sample_column(xd.as_ref(), 0, stream)?;
             let error_of = |z0: Vec<f64>| {
@@ -500,29 +544,27 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
         &dmp.results,
         t.elapsed().as_secs_f64(),
     ));
-    for (label, kfit, filter) in [
-        ("Hankel DMD (no encoder)", KFit::Clean, FilterName::None),
-        (
-            "Hankel DMD (no encoder), stable fit",
-            KFit::Clean,
-            FilterName::StableFit,
-        ),
-        (
-            "Hankel DMD (no encoder), noisy-copies fit",
-            KFit::NoisyCodes,
-            FilterName::None,
-        ),
-        (
-            "Hankel DMD (no encoder), noisy-copies stable fit",
-            KFit::NoisyCodes,
-            FilterName::StableFit,
-        ),
+    let sigma = base.evaluation.admd_noisy_fit_sigma;
+    for (kfit, filter, sigma) in [
+        (KFit::Clean, FilterName::None, 0.0),
+        (KFit::Clean, FilterName::StableFit, 0.0),
+        (KFit::NoisyCodes, FilterName::None, 0.05),
+        (KFit::NoisyCodes, FilterName::StableFit, 0.05),
+        (KFit::NoisyCodes, FilterName::None, sigma),
+        (KFit::NoisyCodes, FilterName::StableFit, sigma),
     ] {
         let t = Instant::now();
-        let results = hankel_dmd(&protocol, &letters, &base, kfit, filter, base.truncation())?;
+        let results = hankel_dmd(&protocol, &letters, &base, kfit, filter, sigma)?;
+        let mut label = String::from("Hankel DMD (no encoder)");
+        if kfit == KFit::NoisyCodes {
+            label.push_str(&format!(", noisy-copies fit (sigma {sigma})"));
+        }
+        if filter == FilterName::StableFit {
+            label.push_str(", stable fit");
+        }
         rows.push(row(
             "reference",
-            label.to_string(),
+            label,
             false,
             &results,
             t.elapsed().as_secs_f64(),

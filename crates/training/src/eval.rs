@@ -598,6 +598,7 @@ fn encode_rows(
 /// call and, concurrently (`rayon::join`), the noise draws and all copies in a second call; each
 /// side then forms its Gram partials. Each call sees the same input whatever the threads, so
 /// the codes and Gram matrices are deterministic.
+#[track_caller]
 fn encode_blocks(
     model: &Autoencoder,
     traj_delay: MatRef<'_, f64>,
@@ -754,7 +755,8 @@ fn fit_pairs(
     );
     let codes = encode_blocks(model, traj_delay, copies, noisy, stream, weight, state_rows)?;
     let clean = codes.block(0).to_owned();
-    if route == FitRoute::Gram {
+    // One clean block has no stack to avoid: keep the SVD's eps * cond accuracy for it.
+    if route == FitRoute::Gram && copies > 0 {
         if let Some((fit, y1, y2)) = gram_fit(&codes, truncation) {
             return Ok(PairFit {
                 fit,
@@ -936,17 +938,10 @@ pub fn evaluate_letter(
             noisy_ics[(i, j - 1)]
         }
     });
-    let codes0 = model.encode_mat(ics.as_ref()).map_err(|e| ev(e.into()))?;
-    let m_codes = codes0.nrows();
     // The observables of every initial condition: its code, then (state-inclusive) its state.
-    let z0 = Mat::from_fn(m_codes + state_rows, count + 1, |i, j| {
-        if i < m_codes {
-            codes0[(i, j)]
-        } else {
-            ics[(i - m_codes, j)]
-        }
-    });
+    let z0 = observables(model, ics.as_ref(), state_rows).map_err(ev)?;
     let m = z0.nrows();
+    let m_codes = m - state_rows;
     let b = count + 1;
     // Rollout of every initial condition: z_s = K^s z_0, stored step-major (column s * b + ic).
     let mut z_all = Mat::<f64>::zeros(m, steps * b);

@@ -26,10 +26,14 @@
 //!   [`Error::NonFiniteGradient`] (epoch and term), before the step, so the last checkpoint on disk
 //!   is the last good state.
 //! - Evaluation ([`eval`]): each letter gets its own `K` from one pseudo-inverse of its own codes
-//!   ([`fit_new_demo`]), clean or noise-augmented ([`KFit`]), with an optional eigenmode filter.
+//!   ([`fit_new_demo`]), clean or noise-augmented ([`KFit`]; the noisy copies' pairs enter through
+//!   their Gram matrices when well conditioned), plain or stable, with an optional eigenmode
+//!   filter; the observables are the codes or, with [`Readout::StateInclusive`], the codes plus the
+//!   current state ([`observables`]), read out through the decoder, a linear map or the state rows.
 //! - Engines ([`RunConfig::engine`]): by default the [`NativeEngine`] ([`engine`]) computes the
 //!   loss **and** its exact gradient with respect to the flat parameter vector in one pass on faer
-//!   (encoder on all stacked states, per-trajectory fit and rollout with their adjoints from
+//!   (encoder on the stacked states of each of two fixed trajectory groups, per-trajectory fit and
+//!   rollout with their adjoints from
 //!   `koopman_autodiff::dense`, decoder, MLP backward from `autoencoder::dense`), with workspaces
 //!   reused across epochs and Adam on flat slices ([`adam::Adam::step_flat`]); the parameters are
 //!   read from and written back to the candle model every epoch, so the model stays the single
@@ -43,8 +47,9 @@
 //!   and two threads give bit-identical results. candle's own gemm is slower on 2 threads at these
 //!   sizes (call [`prefer_single_threaded_candle`] at program start: it does not limit the
 //!   engine's pool). The evaluation runs letters in parallel on rayon's current pool.
-//! - Speed: each MLP runs once forward and once backward per epoch on all trajectories stacked;
-//!   on the candle path as one fused op per MLP (autoencoder crate).
+//! - Speed: on the native path each MLP runs once forward and once backward per epoch and group
+//!   on that group's trajectories stacked; on the candle path once on all trajectories, as one
+//!   fused op per MLP (autoencoder crate).
 //!
 //! # Example
 //! ```
