@@ -177,20 +177,7 @@ pub fn fit_new_demo_with(
     noisy: &EvalConfig,
     stream: u64,
 ) -> Result<DemoFit> {
-    let p = fit_pairs(
-        model,
-        traj_delay,
-        kfit,
-        truncation,
-        noisy,
-        stream,
-        FitRoute::Gram,
-        0,
-    )?;
-    Ok(DemoFit {
-        fit: p.fit,
-        codes: p.codes,
-    })
+    fit_new_demo_observables(model, traj_delay, 0, kfit, truncation, noisy, stream)
 }
 
 /// [`fit_new_demo_with`] plus the stable fit (`koopman_linalg::fit_dmd_stable`) of the same
@@ -268,8 +255,8 @@ pub fn fit_new_demo_stable_by(
     rho_max: f64,
     route: FitRoute,
 ) -> Result<StableDemoFit> {
-    stable_fit_by(
-        model, traj_delay, kfit, truncation, noisy, stream, rho_max, route, 0,
+    fit_new_demo_stable_observables(
+        model, traj_delay, 0, kfit, truncation, noisy, stream, rho_max, route,
     )
 }
 
@@ -365,26 +352,6 @@ pub fn fit_new_demo_stable_observables(
     stream: u64,
     rho_max: f64,
     route: FitRoute,
-) -> Result<StableDemoFit> {
-    stable_fit_by(
-        model, traj_delay, kfit, truncation, noisy, stream, rho_max, route, state_rows,
-    )
-}
-
-/// [`fit_new_demo_stable_by`] on the codes with `state_rows` rows of the delay state appended
-/// (see [`Readout::state_rows`]).
-#[allow(clippy::too_many_arguments)]
-#[track_caller]
-fn stable_fit_by(
-    model: &Autoencoder,
-    traj_delay: MatRef<'_, f64>,
-    kfit: KFit,
-    truncation: Truncation,
-    noisy: &EvalConfig,
-    stream: u64,
-    rho_max: f64,
-    route: FitRoute,
-    state_rows: usize,
 ) -> Result<StableDemoFit> {
     if !(rho_max.is_finite() && rho_max > 0.0 && rho_max <= 1.0) {
         // koopman-linalg's own error for the same parameter.
@@ -871,21 +838,16 @@ pub fn evaluate_letter(
     // `k_fit`: the operator the rollouts use before any filter.
     let (fit, k_fit, spectral_radius, clipped, unconstrained_k) = match settings.stable_rho_max {
         None => {
-            let p = fit_pairs(
+            let fit = fit_new_demo_observables(
                 model,
                 xd.as_ref(),
+                state_rows,
                 settings.kfit,
                 settings.truncation,
                 &settings.noisy,
                 stream,
-                FitRoute::Gram,
-                state_rows,
             )
             .map_err(ev)?;
-            let fit = DemoFit {
-                fit: p.fit,
-                codes: p.codes,
-            };
             let rho =
                 koopman_linalg::spectral_radius(fit.fit.k.as_ref()).map_err(|e| ev(e.into()))?;
             let k = fit.fit.k.clone();
@@ -894,16 +856,16 @@ pub fn evaluate_letter(
         Some(rho_max) => {
             let StableDemoFit {
                 demo: fit, stable, ..
-            } = stable_fit_by(
+            } = fit_new_demo_stable_observables(
                 model,
                 xd.as_ref(),
+                state_rows,
                 settings.kfit,
                 settings.truncation,
                 &settings.noisy,
                 stream,
                 rho_max,
                 FitRoute::Gram,
-                state_rows,
             )
             .map_err(ev)?;
             let plain = fit.fit.k.clone();
