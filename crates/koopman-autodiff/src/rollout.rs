@@ -266,3 +266,82 @@ pub(crate) fn backward(
     mm(dk.as_mut(), Accum::Replace, a, zprev.transpose(), 1.0);
     (dk, dz0)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A deterministic `m x m` matrix with spectral radius below 1 and a start vector.
+    fn system(m: usize) -> (Vec<f64>, Vec<f64>) {
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        // Entries in [-0.5, 0.5) / m: row sums below 1/2, so ||K||_inf < 1.
+        let kc: Vec<f64> = (0..m * m).map(|_| next() / m as f64).collect();
+        let z0: Vec<f64> = (0..m).map(|_| next()).collect();
+        (kc, z0)
+    }
+
+    // Sizes on every padded width (G = 1..4, full and partial lanes) and past it (general path).
+    const SIZES: [usize; 9] = [1, 5, 8, 13, 16, 20, 32, 33, 40];
+
+    #[test]
+    fn padded_and_general_kernels_give_the_same_bits() {
+        for m in SIZES {
+            let (kc, z0) = system(m);
+            let steps = 7;
+            let (mut general, mut kernel, mut fast) = (
+                vec![0.0; m * steps],
+                vec![0.0; m * steps],
+                vec![0.0; m * steps],
+            );
+            forward_general(&kc, m, &z0, &mut general);
+            forward_kernel(&kc, m, &z0, &mut kernel);
+            forward_fast(&kc, m, &z0, &mut fast);
+            assert_eq!(general, kernel, "forward m = {m}");
+            assert_eq!(general, fast, "forward (dispatched) m = {m}");
+
+            let g: Vec<f64> = general.iter().map(|v| 0.5 - v).collect();
+            let (mut a_general, mut a_kernel, mut a_fast) = (g.clone(), g.clone(), g.clone());
+            let (mut d_general, mut d_kernel, mut d_fast) =
+                (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
+            backward_general(&kc, m, &mut a_general, &mut d_general);
+            backward_kernel(&kc, m, &mut a_kernel, &mut d_kernel);
+            backward_fast(&kc, m, &mut a_fast, &mut d_fast);
+            assert_eq!(a_general, a_kernel, "backward adjoints m = {m}");
+            assert_eq!(d_general, d_kernel, "backward dz0 m = {m}");
+            assert_eq!(a_general, a_fast, "backward adjoints (dispatched) m = {m}");
+            assert_eq!(d_general, d_fast, "backward dz0 (dispatched) m = {m}");
+        }
+    }
+
+    #[test]
+    fn forward_matches_repeated_products() {
+        // Reference: z_s = K z_{s-1} by a plain triple loop (no partial sums). Both are backward
+        // stable, so they agree to a few ulps of ||K|| ||z|| per step.
+        for m in SIZES {
+            let (kc, z0) = system(m);
+            let steps = 12;
+            let k = MatRef::from_column_major_slice(&kc, m, m);
+            let z = forward(k, &z0, steps);
+            let mut prev = z0.clone();
+            for s in 0..steps {
+                let cur: Vec<f64> = (0..m)
+                    .map(|i| (0..m).map(|j| k[(i, j)] * prev[j]).sum())
+                    .collect();
+                for i in 0..m {
+                    let err = (z[(i, s)] - cur[i]).abs();
+                    assert!(
+                        err <= 64.0 * f64::EPSILON * m as f64,
+                        "m = {m}, step {s}, row {i}: {err}"
+                    );
+                }
+                prev = cur;
+            }
+        }
+    }
+}

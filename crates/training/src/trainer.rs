@@ -181,13 +181,19 @@ impl Trainer {
         let epoch = self.epoch + 1;
         if self.native.is_none() {
             let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let wanted = self.config.threads.min(cores);
             let engine = NativeEngine::new(
                 &self.model,
                 self.data.lengths(),
                 self.config.loss,
                 self.config.truncation,
-            )?
-            .with_threads(self.config.threads.min(cores))?;
+            )?;
+            // `new` already runs on min(2, cores) threads; only another count needs a new pool.
+            let engine = if engine.threads() == wanted {
+                engine
+            } else {
+                engine.with_threads(wanted)?
+            };
             let n = engine.n_params();
             self.native = Some(Box::new(NativeState {
                 ranges: engine
