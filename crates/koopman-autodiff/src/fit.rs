@@ -41,12 +41,14 @@ pub(crate) fn mul(lhs: MatRef<'_, f64>, rhs: MatRef<'_, f64>) -> Mat<f64> {
 /// The factorisation kept from the forward pass for the backward pass.
 #[derive(Debug, Clone)]
 pub(crate) enum Factor {
-    /// Full rank, `q = W^{-1}`: from a Cholesky factorisation of `W` ([`FitMethod::Cholesky`]) or
-    /// `R^{-1} R^{-T}` from the QR of `Y1^T` ([`FitMethod::Qr`]); the backward formula is the same.
+    /// Full rank, `q = W^{-1}` from a Cholesky factorisation of `W` ([`FitMethod::Cholesky`]).
     Cholesky {
         /// `W^{-1}` (m x m).
         q: Mat<f64>,
     },
+    /// Full rank, the orthonormal factors of the Householder QR of `[Y1^T | Y2^T]`
+    /// ([`FitMethod::Qr`]; backward in `crate::qr`).
+    Qr(crate::qr::QrFactor),
     /// Spectral factorisation (Gram eigen-decomposition or SVD of Y1).
     Spectral(Spectral),
 }
@@ -358,7 +360,7 @@ pub(crate) fn forward(
                     k: f.k,
                     rank: m,
                     method: FitMethod::Qr,
-                    factor: Factor::Cholesky { q: f.q },
+                    factor: Factor::Qr(f.factor),
                     gradient: prm.gradient,
                 });
             }
@@ -526,6 +528,10 @@ pub(crate) enum Rhs {
     Y2,
     /// `V_k^T` (k x N), the first k right singular vectors of the SVD path.
     Vt(usize),
+    /// The first p rows of the N x N identity: the term adds `coef` (m x p) to columns `0..p`.
+    Top(usize),
+    /// The Householder vectors `V^T` (p x N) of the QR path.
+    Ht,
 }
 
 /// The gradients as sums of small-coefficient products:
@@ -555,6 +561,19 @@ pub(crate) fn accumulate(
                 }) => v.as_ref().subcols(0, k).transpose(),
                 _ => unreachable!("Rhs::Vt is only produced by the SVD path"),
             },
+            Rhs::Ht => match &cache.factor {
+                Factor::Qr(f) => f.vt(),
+                _ => unreachable!("Rhs::Ht is only produced by the QR path"),
+            },
+            Rhs::Top(p) => {
+                let mut top = dst.as_mut().subcols_mut(0, p);
+                for j in 0..p {
+                    for i in 0..coef.nrows() {
+                        top[(i, j)] += coef[(i, j)];
+                    }
+                }
+                continue;
+            }
         };
         mm(dst.as_mut(), Accum::Add, coef.as_ref(), r, 1.0);
     }
@@ -596,6 +615,7 @@ pub(crate) fn grad_terms(cache: &FitCache, g: MatRef<'_, f64>) -> GradTerms {
                 dy2: vec![(gq, Rhs::Y1)],
             }
         }
+        Factor::Qr(f) => f.grad_terms(k, g),
         Factor::Spectral(sp) => grad_terms_spectral(sp, cache.rank, cache.gradient, k, g),
     }
 }

@@ -72,12 +72,22 @@
 //!      values: with the certified bounds `lam_max <= ||W^2||_F^(1/2)` and
 //!      `1/lam_min <= ||W^-2||_F^(1/2)` (each loose by at most `m^(1/4)`), it requires their
 //!      ratio `<= gram_max_cond^2` and the truncation test to pass on the bounds. Normal-equation error is about `eps * cond(Y1)^2`.
-//!   2. else the **Householder QR of `[Y1^T | Y2^T]`** (hand-written, `6 m^2 N` flops; `K = (Y2 Q)
-//!      R^{-T}`, backward with `W^{-1} = R^{-1} R^{-T}`), when its certified bounds
+//!   2. else the **Householder QR of `[Y1^T | Y2^T]`** (hand-written, about `8 m^2 N` flops, all
+//!      `min(2m, N)` columns reduced; `K = (Y2 Q1) R11^{-T}`, backward on the orthonormal factors:
+//!      `dL/dY2 = (G R11^{-1}) Q1^T`, `dL/dY1 = (-K^T G R11^{-1}) Q1^T + (R11^{-1} R11^{-T} G^T
+//!      R22^T) Q2^T`, the residual being exactly `E = R22^T Q2^T`, with `Q^T` applied in compact WY
+//!      form), when its certified bounds
 //!      `sigma_max <= ||R||_F + delta`, `sigma_min >= 1/||R^{-1}||_F - delta` (`delta` the
 //!      Householder backward-error bound) prove that the truncation keeps all m values. Accurate
 //!      to about `eps * cond(Y1)` like the SVD (no Gram matrix), so no `gram_max_cond` limit
-//!      applies. This is the usual tier for trained codes (cond(Y1) ~ 5e3 on the LASA letters).
+//!      applies. This is the usual tier for trained codes (cond(Y1) ~ 1e3 to 1e5 on the LASA
+//!      letters). Its backward must not be the normal-equation form of the Cholesky tier
+//!      (`W^{-1} G^T (Y2 - K Y1) - K^T G W^{-1} Y1`): there the m x m coefficients, of norm
+//!      `||G|| / sigma_min^2`, multiply `Y1` and `Y2` themselves, so rounding is amplified by
+//!      `cond(Y1)^2`, and after the chain rule's cancellations the encoder gradient on the real
+//!      letters was 1e-4 to 1e-1 off (issue 12; the training crate's finite-difference test on the
+//!      7 LASA training letters guards it). The Cholesky and Gram-eigen tiers keep the `W`-based
+//!      form: they only run where `cond(Y1) <= gram_max_cond`, where it is accurate.
 //!   3. else the **symmetric eigen-decomposition of `W`** (faer), if the kept part has
 //!      `sigma_1/sigma_r <= gram_max_cond` and a tolerance threshold lies above the eigenvalue
 //!      noise floor (`RelTol(tol)` needs `tol >= 1/gram_max_cond`), so the kept/discarded

@@ -6,6 +6,25 @@
 //! matrix `W = Y1 Y1^T` is never formed, so nothing is squared). The backward pass needs
 //! `W^{-1} = R^{-1} R^{-T}`, whose relative error is also about `eps cond(Y1)`.
 //!
+//! The factorisation is continued over the `Y2^T` columns (`min(2m, N)` reflectors in all), so that
+//! `[Y1^T | Y2^T] = Q [[R11, R12], [0, R22]]` with `Q = [Q1 Q2 ...]` orthonormal. Then
+//! `pinv(Y1)^T = R11^{-1} Q1^T` and the fit residual is `E = Y2 - K Y1 = R22^T Q2^T` exactly, and
+//! the backward pass is written on those orthonormal factors ([`QrFactor::grad_terms`]):
+//!
+//! ```text
+//! dL/dY2 = G pinv(Y1)^T = (G R11^{-1}) Q1^T
+//! dL/dY1 = -K^T G pinv(Y1)^T + W^{-1} G^T E = (-K^T G R11^{-1}) Q1^T + (R11^{-1} R11^{-T} G^T R22^T) Q2^T
+//! ```
+//!
+//! Why not the normal-equation form `Q G^T (Y2 - K Y1) - K^T G Q Y1` with `Q = W^{-1}`: its m x m
+//! coefficients have norm `||G|| / sigma_min^2` and multiply `Y1` and `Y2` themselves, so their
+//! rounding (of relative size `eps`, but spread over every direction of the data) is amplified by
+//! `cond(Y1)^2`; on the real LASA training codes (`cond(Y1)` ~ 1e5) the encoder gradient came out
+//! 1e-4 to 1e-1 off (issue 12). Here the large coefficients multiply orthonormal rows and the
+//! residual never comes from a difference of large terms. `Q^T` is applied in compact WY form,
+//! `H_0 ... H_{p-1} = I - V T V^T` (Schreiber & Van Loan 1989), so the O(N) work is three
+//! matrix products: `V^T V` (for T) and `M^T V^T` for each gradient.
+//!
 //! Certified full rank: `sigma_max(R) <= ||R||_F` and `sigma_min(R) >= 1/||R^{-1}||_F`, and the R
 //! of the computed factorisation is the exact R of `Y1 + E` with `||E||_F <= c m N eps ||Y1||_F`
 //! (Higham, *Accuracy and Stability of Numerical Algorithms*, 2nd ed., Thm. 19.4), so the singular
@@ -17,16 +36,96 @@
 
 use faer::{Mat, MatMut, MatRef};
 
-/// `K`, `W^{-1} = R^{-1} R^{-T}` and the certified singular-value bounds of `Y1`.
+/// `K`, the orthonormal factorisation for the backward pass, and the certified singular-value
+/// bounds of `Y1`.
 pub(crate) struct QrFit {
     /// `K = (Y2 Q) R^{-T}` (m x m).
     pub k: Mat<f64>,
-    /// `W^{-1} = R^{-1} R^{-T}` (m x m).
-    pub q: Mat<f64>,
+    /// What the backward pass needs.
+    pub factor: QrFactor,
     /// Lower bound of `sigma_min(Y1)` (may be <= 0: nothing certified).
     pub sigma_min_lb: f64,
     /// Upper bound of `sigma_max(Y1)`.
     pub sigma_max_ub: f64,
+}
+
+/// The Householder factorisation of `[Y1^T | Y2^T]` kept for the backward pass.
+#[derive(Debug, Clone)]
+pub(crate) struct QrFactor {
+    /// The Householder vectors `v_k` as columns (N x p, `p = min(2m, N)`), unit diagonal and zeros
+    /// above it written out, so that `H_k = I - tau_k v_k v_k^T`.
+    v: Mat<f64>,
+    /// The compact-WY factor (p x p, upper triangular): `H_0 H_1 ... H_{p-1} = I - V T V^T`.
+    t: Mat<f64>,
+    /// `R11^{-1}` (m x m, upper triangular).
+    ri: Mat<f64>,
+    /// `R22` ((p - m) x m, upper trapezoidal): `E^T = Q2 R22`.
+    r22: Mat<f64>,
+}
+
+impl QrFactor {
+    /// `W^{-1} = R11^{-1} R11^{-T}` (m x m).
+    #[cfg(test)]
+    pub(crate) fn w_inv(&self) -> Mat<f64> {
+        crate::fit::mul(self.ri.as_ref(), self.ri.as_ref().transpose())
+    }
+
+    /// The gradient terms for `G = dL/dK` (see the module docs), as `coef * rhs` products with the
+    /// identity rows `I[0..p, :]` and `V^T`: `(Q B)^T = B^T - (T V^T B)^T V^T`, where
+    /// `B = [[C1, D1], [C2, 0], [0, 0]]` (N x 2m, zero below row p) holds the coefficients of
+    /// `dL/dY1^T = Q [C1; C2]` and `dL/dY2^T = Q [D1; 0]`, so `V^T B = V[0..p, :]^T B[0..p, :]`
+    /// is a p x p x 2m product.
+    pub(crate) fn grad_terms(
+        &self,
+        k: MatRef<'_, f64>,
+        g: MatRef<'_, f64>,
+    ) -> crate::fit::GradTerms {
+        use crate::fit::{mm, mul, Rhs};
+        let m = k.nrows();
+        let p = self.v.ncols();
+        let ri = self.ri.as_ref();
+        // D1 = R11^{-T} G^T, C1 = -D1 K, C2 = R22 (G R11^{-1}) R11^{-T} = R22 D1^T R11^{-T}.
+        let d1 = mul(ri.transpose(), g.transpose());
+        let mut c1 = Mat::<f64>::zeros(m, m);
+        mm(c1.as_mut(), faer::Accum::Replace, d1.as_ref(), k, -1.0);
+        let gw = mul(d1.transpose(), ri.transpose());
+        let c2 = mul(self.r22.as_ref(), gw.as_ref());
+        // B[0..p, :] (p x 2m).
+        let mut b = Mat::<f64>::zeros(p, 2 * m);
+        b.as_mut().submatrix_mut(0, 0, m, m).copy_from(c1.as_ref());
+        b.as_mut()
+            .submatrix_mut(m, 0, p - m, m)
+            .copy_from(c2.as_ref());
+        b.as_mut().submatrix_mut(0, m, m, m).copy_from(d1.as_ref());
+        crate::clear_upper_avx_state();
+        // M = T (V[0..p, :]^T B[0..p, :]) (p x 2m).
+        let vtb = mul(self.v.as_ref().subrows(0, p).transpose(), b.as_ref());
+        let mmat = mul(self.t.as_ref(), vtb.as_ref());
+        let neg = |a: MatRef<'_, f64>| -> Mat<f64> {
+            let mut out = a.transpose().to_owned();
+            for j in 0..out.ncols() {
+                for i in 0..out.nrows() {
+                    out[(i, j)] = -out[(i, j)];
+                }
+            }
+            out
+        };
+        crate::fit::GradTerms {
+            dy1: vec![
+                (b.as_ref().subcols(0, m).transpose().to_owned(), Rhs::Top(p)),
+                (neg(mmat.as_ref().subcols(0, m)), Rhs::Ht),
+            ],
+            dy2: vec![
+                (b.as_ref().subcols(m, m).transpose().to_owned(), Rhs::Top(p)),
+                (neg(mmat.as_ref().subcols(m, m)), Rhs::Ht),
+            ],
+        }
+    }
+
+    /// `V^T` (p x N), the right-hand factor of [`crate::fit::Rhs::Ht`].
+    pub(crate) fn vt(&self) -> MatRef<'_, f64> {
+        self.v.as_ref().transpose()
+    }
 }
 
 /// Backward-error constant of the certified bounds: `delta = QR_ERR_C m N eps ||R||_F`.
@@ -60,7 +159,11 @@ pub(crate) fn fit(y1: MatRef<'_, f64>, y2: MatRef<'_, f64>) -> Option<QrFit> {
             crate::clear_upper_avx_state();
         }
     }
-    householder_fast(&mut a, n, w, m);
+    // All min(2m, N) reflectors: the first m reduce Y1^T (and give R11, R12 = (Y2 Q1)^T), the
+    // rest reduce the residual block to R22.
+    let p = w.min(n);
+    let mut taus = vec![0.0; p];
+    householder_fast(&mut a, n, w, p, &mut taus);
     // R (upper, m x m) and its inverse, column-major m x m.
     let mut r = vec![0.0; m * m];
     for j in 0..m {
@@ -93,20 +196,52 @@ pub(crate) fn fit(y1: MatRef<'_, f64>, y2: MatRef<'_, f64>) -> Option<QrFit> {
     } else {
         0.0
     };
-    let ri = MatRef::from_column_major_slice(&ri, m, m);
-    // (Q^T Y2^T)_{1:m} = (Y2 Q)^T, m x m, rows 0..m of the last m columns.
-    let qtb = MatRef::from_column_major_slice(&a, n, w)
-        .subcols(m, m)
-        .subrows(0, m);
+    let ri = MatRef::from_column_major_slice(&ri, m, m).to_owned();
+    let af = MatRef::from_column_major_slice(&a, n, w);
+    // (Q^T Y2^T)_{1:m} = (Y2 Q)^T, m x m, rows 0..m of the last m columns (the reflectors after
+    // the first m do not touch rows 0..m).
+    let qtb = af.subcols(m, m).subrows(0, m);
     // K = (Y2 Q) R^{-T} = qtb^T ri^T.
-    let k = crate::fit::mul(qtb.transpose(), ri.transpose());
-    let q = crate::fit::mul(ri, ri.transpose());
+    let k = crate::fit::mul(qtb.transpose(), ri.as_ref().transpose());
+    // R22: rows m..p of the last m columns, upper trapezoidal.
+    let r22 = Mat::from_fn(
+        p - m,
+        m,
+        |i, j| if i <= j { af[(m + i, m + j)] } else { 0.0 },
+    );
+    // V (N x p): unit diagonal, zeros above, the stored vectors below.
+    let v = Mat::from_fn(n, p, |i, j| match i.cmp(&j) {
+        std::cmp::Ordering::Less => 0.0,
+        std::cmp::Ordering::Equal => 1.0,
+        std::cmp::Ordering::Greater => af[(i, j)],
+    });
+    let t = compact_wy(v.as_ref(), &taus);
     Some(QrFit {
         k,
-        q,
+        factor: QrFactor { v, t, ri, r22 },
         sigma_min_lb,
         sigma_max_ub: rn + delta,
     })
+}
+
+/// The upper-triangular `T` of `H_0 H_1 ... H_{p-1} = I - V T V^T` (Schreiber & Van Loan 1989):
+/// `T[k, k] = tau_k`, `T[0..k, k] = -tau_k T[0..k, 0..k] (V[:, 0..k]^T v_k)`.
+fn compact_wy(v: MatRef<'_, f64>, taus: &[f64]) -> Mat<f64> {
+    let p = taus.len();
+    let s = crate::fit::mul(v.transpose(), v);
+    let mut t = Mat::<f64>::zeros(p, p);
+    for k in 0..p {
+        t[(k, k)] = taus[k];
+        // y = T[0..k, 0..k] s[0..k, k] (upper triangular times a vector).
+        for i in 0..k {
+            let mut y = 0.0;
+            for l in i..k {
+                y += t[(i, l)] * s[(l, k)];
+            }
+            t[(i, k)] = -taus[k] * y;
+        }
+    }
+    t
 }
 
 /// `sum x_i y_i` with 8 partial sums (element i into sum `i % 8`) combined in a fixed order,
@@ -199,12 +334,13 @@ fn axpy_neg_avx512(y: &mut [f64], f: f64, x: &[f64]) {
 }
 
 /// Householder QR (LAPACK `dgeqr2` conventions) of the first `m` columns of `a` (n x w,
-/// column-major, contiguous), the reflectors applied to all `w` columns. On return the upper
-/// triangle of `a[0..m, 0..m]` is R and `a[0..m, m..w]` is `(Q^T a[:, m..w])_{1:m}`. `dot` and
+/// column-major, contiguous, `m <= min(n, w)`), the reflectors applied to all `w` columns, `tau_k`
+/// into `taus[k]` and `v_k` (unit first entry implicit) below the diagonal of column k. On return
+/// the upper triangle of `a[0..m, 0..m]` is R and `a[0..m, m..w]` is `(Q^T a[:, m..w])_{1:m}`. `dot` and
 /// `axpy` are [`dot`] / [`axpy_neg`] or their AVX-512 twins (same bits).
 macro_rules! householder {
-    ($a:expr, $n:expr, $w:expr, $m:expr, $dot:expr, $axpy:expr) => {{
-        let (a, n, w, m) = ($a, $n, $w, $m);
+    ($a:expr, $n:expr, $w:expr, $m:expr, $taus:expr, $dot:expr, $axpy:expr) => {{
+        let (a, n, w, m, taus) = ($a, $n, $w, $m, $taus);
         for k in 0..m {
             let (left, right) = a.split_at_mut((k + 1) * n);
             let col = &mut left[k * n + k..];
@@ -212,11 +348,13 @@ macro_rules! householder {
             let sigma = $dot(&col[1..], &col[1..]);
             if sigma == 0.0 {
                 // H = I (tau = 0): the column is already reduced.
+                taus[k] = 0.0;
                 continue;
             }
             let norm = (x0 * x0 + sigma).sqrt();
             let beta = if x0 >= 0.0 { -norm } else { norm };
             let tau = (beta - x0) / beta;
+            taus[k] = tau;
             let scale = 1.0 / (x0 - beta);
             col[0] = beta;
             for v in &mut col[1..] {
@@ -234,38 +372,38 @@ macro_rules! householder {
 }
 
 #[inline(always)]
-fn householder_kernel(a: &mut [f64], n: usize, w: usize, m: usize) {
-    householder!(a, n, w, m, dot, axpy_neg)
+fn householder_kernel(a: &mut [f64], n: usize, w: usize, m: usize, taus: &mut [f64]) {
+    householder!(a, n, w, m, taus, dot, axpy_neg)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-fn householder_avx512(a: &mut [f64], n: usize, w: usize, m: usize) {
-    householder!(a, n, w, m, dot_avx512, axpy_neg_avx512)
+fn householder_avx512(a: &mut [f64], n: usize, w: usize, m: usize, taus: &mut [f64]) {
+    householder!(a, n, w, m, taus, dot_avx512, axpy_neg_avx512)
 }
 
 /// [`householder_kernel`] for the widest available vector unit (same bits on every path).
-fn householder_fast(a: &mut [f64], n: usize, w: usize, m: usize) {
+fn householder_fast(a: &mut [f64], n: usize, w: usize, m: usize, taus: &mut [f64]) {
     #[cfg(target_arch = "x86_64")]
     {
         #[target_feature(enable = "avx2")]
-        fn avx2(a: &mut [f64], n: usize, w: usize, m: usize) {
-            householder_kernel(a, n, w, m)
+        fn avx2(a: &mut [f64], n: usize, w: usize, m: usize, taus: &mut [f64]) {
+            householder_kernel(a, n, w, m, taus)
         }
         if std::arch::is_x86_feature_detected!("avx512f") {
             // SAFETY: the CPU supports AVX-512F (checked above).
-            unsafe { householder_avx512(a, n, w, m) };
+            unsafe { householder_avx512(a, n, w, m, taus) };
             crate::clear_upper_avx_state();
             return;
         }
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked above).
-            unsafe { avx2(a, n, w, m) };
+            unsafe { avx2(a, n, w, m, taus) };
             crate::clear_upper_avx_state();
             return;
         }
     }
-    householder_kernel(a, n, w, m)
+    householder_kernel(a, n, w, m, taus)
 }
 
 #[cfg(test)]
@@ -283,10 +421,13 @@ mod tests {
         for (n, m) in [(79, 20), (980, 20), (13, 5), (8, 8)] {
             let a0 = data(n, 2 * m);
             let (mut a, mut b) = (a0.clone(), a0);
-            householder_kernel(&mut a, n, 2 * m, m);
-            householder_fast(&mut b, n, 2 * m, m);
+            let p = (2 * m).min(n);
+            let (mut ta, mut tb) = (vec![0.0; p], vec![0.0; p]);
+            householder_kernel(&mut a, n, 2 * m, p, &mut ta);
+            householder_fast(&mut b, n, 2 * m, p, &mut tb);
             assert!(
-                a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()),
+                a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits())
+                    && ta.iter().zip(&tb).all(|(x, y)| x.to_bits() == y.to_bits()),
                 "n {n} m {m}"
             );
         }
@@ -311,7 +452,7 @@ mod tests {
         assert!(err < 1e-12, "K differs from least squares by {err:e}");
         // q = (Y1 Y1^T)^{-1}
         let w = &y1 * y1.transpose();
-        let eye = &w * &f.q;
+        let eye = &w * &f.factor.w_inv();
         let e = (&eye - Mat::<f64>::identity(m, m)).norm_max();
         assert!(e < 1e-12, "W q - I = {e:e}");
         let s = y1.singular_values().expect("svd");

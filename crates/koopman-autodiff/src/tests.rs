@@ -626,3 +626,78 @@ fn auto_picks_the_tier_by_conditioning_and_the_eigen_skip_changes_nothing() -> R
     .is_err());
     Ok(())
 }
+
+/// Issue 12's case: an ill-conditioned `Y1` (cond 1e5, like the LASA training codes) with a fit
+/// residual `Y2 - K Y1` far from zero and a large, unstructured `dL/dK`. The QR tier's backward
+/// must agree with the SVD tier's (the two compute the same derivative; the SVD's works on
+/// orthonormal factors) to `eps cond(Y1)`-level accuracy. The normal-equation form
+/// `W^{-1} G^T (Y2 - K Y1) - K^T G W^{-1} Y1` that the QR tier used before missed by ~1e-6 here
+/// (and by 1e-4 to 1e-1 on the real letters' encoder gradient, where the chain rule cancels).
+#[test]
+fn qr_backward_is_accurate_on_ill_conditioned_codes_with_a_large_residual() -> R<()> {
+    let mut r = rng(12);
+    let (m, n) = (20, 79);
+    let s: Vec<f64> = (0..m)
+        .map(|i| 14.0 * (1e-5f64).powf(i as f64 / (m - 1) as f64))
+        .collect();
+    let y1 = with_singular_values(&mut r, m, n, &s);
+    let y2 = rand_mat(&mut r, m, n);
+    let g = &rand_mat(&mut r, m, m) * faer::Scale(5e5);
+    let run = |solver: Solver| -> R<(Mat<f64>, Mat<f64>)> {
+        let st = dense::fit_forward(
+            y1.as_ref(),
+            y2.as_ref(),
+            &cfg(Truncation::RelTol(1e-12), solver),
+        )?;
+        assert_eq!(st.rank(), m);
+        let (mut d1, mut d2) = (Mat::zeros(m, n), Mat::zeros(m, n));
+        dense::fit_backward(
+            &st,
+            y1.as_ref(),
+            y2.as_ref(),
+            g.as_ref(),
+            d1.as_mut(),
+            d2.as_mut(),
+        );
+        Ok((d1, d2))
+    };
+    let (q1, q2) = run(Solver::Qr)?;
+    let (s1, s2) = run(Solver::Svd)?;
+    let e1 = (&q1 - &s1).norm_l2() / s1.norm_l2();
+    let e2 = (&q2 - &s2).norm_l2() / s2.norm_l2();
+    // eps * cond(Y1) = 2e-11; allow 50x.
+    assert!(
+        e1 < 1e-9 && e2 < 1e-9,
+        "QR vs SVD backward: dY1 {e1:e}, dY2 {e2:e}"
+    );
+    // And a direction of the data: <dL/dY, D> against central differences of <G, K(Y)> on the
+    // SVD forward (the oracle), fourth-order stencil.
+    let (dir1, dir2) = (rand_mat(&mut r, m, n), rand_mat(&mut r, m, n));
+    let an: f64 = (0..n)
+        .map(|j| {
+            (0..m)
+                .map(|i| q1[(i, j)] * dir1[(i, j)] + q2[(i, j)] * dir2[(i, j)])
+                .sum::<f64>()
+        })
+        .sum();
+    let f = |c: f64| -> R<f64> {
+        let a = &y1 + &dir1 * faer::Scale(c);
+        let b = &y2 + &dir2 * faer::Scale(c);
+        let st = dense::fit_forward(
+            a.as_ref(),
+            b.as_ref(),
+            &cfg(Truncation::RelTol(1e-12), Solver::Svd),
+        )?;
+        let k = st.k();
+        Ok((0..m)
+            .map(|j| (0..m).map(|i| g[(i, j)] * k[(i, j)]).sum::<f64>())
+            .sum())
+    };
+    let h = 1e-9;
+    let fd = (f(-2.0 * h)? - 8.0 * f(-h)? + 8.0 * f(h)? - f(2.0 * h)?) / (12.0 * h);
+    assert!(
+        (an - fd).abs() <= 1e-4 * an.abs(),
+        "directional derivative {an:e} vs fd {fd:e}"
+    );
+    Ok(())
+}

@@ -922,3 +922,7 @@ mod tests {
         Ok(())
     }
 }
+
+#[cfg(test)]
+#[path = "engine_fd_tests.rs"]
+mod fd_tests;
