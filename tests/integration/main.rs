@@ -3,10 +3,15 @@
 //! One test binary, one module per area (the ripgrep layout):
 //! - `lasa`: every file parses, shapes and reference values from the files themselves;
 //! - `pedmd`: polynomial eDMD on all 26 letters under the default protocol.
+//! - `primitive`: the movement primitive's guarantees (arrival, starts, goal, tau, push) on all 26.
 //! - `reproduce`: the main job on a small configuration (determinism, MCAP read-back).
 //! - `cli`: the `kdmp` command line on a LASA letter, train -> fit -> generate -> eval.
+//! - `mocap`: every DeepMimic clip parses, joint space is continuous and round-trips, the
+//!   archive routes fill a cache, and the rhythmic DMP keeps walking on the walking cycles.
 
 mod cli;
 mod lasa;
+mod mocap;
 mod pedmd;
+mod primitive;
 mod reproduce;

@@ -10,6 +10,7 @@ pub mod augment;
 pub mod config;
 pub mod pedmd_table;
 pub mod plots;
+pub mod primitives;
 pub mod report;
 pub mod reproduce;
 pub mod runlog;

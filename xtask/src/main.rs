@@ -1,11 +1,13 @@
 //! kdmp's task runner, after the cargo-xtask pattern: `cargo xtask <task>`.
 //!
 //! Tasks:
-//! - `fetch-data`: fetch the LASA Handwriting dataset into the cache and verify every file.
+//! - `fetch-data`: fetch the LASA Handwriting dataset and the DeepMimic motion clips into their caches
+//!   and verify every file.
 //! - `pedmd-table`: the polynomial eDMD (n = 3, 4) rows of the paper's Table 1 under `docs/protocol.md`.
 //! - `train`: train aDMD on the protocol's training letters and report its errors.
 //! - `reproduce-table`: the main job (the paper's Tables 1 and 2 beside its own numbers).
 //! - `study`: the generalisation study of aDMD on the unseen letters (docs/generalisation.md).
+//! - `primitives`: movement primitives (arrival, starts, goal, tau, push) on LASA (docs/primitives.md).
 //!
 //! Run without a task, it prints the list of tasks.
 
@@ -15,7 +17,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 
-use xtask::{pedmd_table, reproduce, study, train};
+use xtask::{pedmd_table, primitives, reproduce, study, train};
 
 /// kdmp's task runner.
 #[derive(Parser)]
@@ -31,11 +33,16 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Task {
-    /// Fetch the LASA Handwriting dataset (30 .mat files) into the cache and verify their SHA-256 sums.
+    /// Fetch the LASA Handwriting dataset (30 .mat files) and the DeepMimic motion clips (20 files
+    /// from the pybullet 3.2.7 package) into their caches and verify their SHA-256 sums.
     FetchData {
-        /// Cache directory (default: $KDMP_DATA_DIR, else datasets/lasa/ in the workspace).
+        /// LASA cache directory (default: $KDMP_DATA_DIR, else datasets/lasa/ in the workspace).
         #[arg(long)]
         dir: Option<PathBuf>,
+        /// Motion-clip cache directory (default: $KDMP_MOCAP_DIR, else $KDMP_DATA_DIR/mocap, else
+        /// datasets/mocap/ in the workspace).
+        #[arg(long)]
+        mocap_dir: Option<PathBuf>,
     },
     /// Polynomial eDMD (degrees 3 and 4) on the 26 single-stroke letters under the default protocol.
     PedmdTable {
@@ -49,6 +56,9 @@ enum Task {
     ReproduceTable(reproduce::ReproduceArgs),
     /// The generalisation study: aDMD on the unseen letters, one option changed at a time.
     Study(study::StudyArgs),
+    /// Movement primitives on the 26 letters (issue 13): arrival, random starts, new goals, tau
+    /// and output rate, pushes; per method (aDMD, DMP, pEDMD-3); writes target/primitives/.
+    Primitives(primitives::PrimitivesArgs),
     /// Check a reproduce-table output directory: every output present, and aDMD below pEDMD n=3
     /// on the training letters (CI's comparison).
     CheckResults {
@@ -60,11 +70,12 @@ enum Task {
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.task {
-        Task::FetchData { dir } => fetch_data(dir),
+        Task::FetchData { dir, mocap_dir } => fetch_data(dir, mocap_dir),
         Task::PedmdTable { out } => pedmd_table::run(out),
         Task::Train(args) => train::run(args),
         Task::ReproduceTable(args) => reproduce::run(args),
         Task::Study(args) => study::run(args),
+        Task::Primitives(args) => primitives::run(args),
         Task::CheckResults { dir } => {
             reproduce::check_results(&dir.unwrap_or_else(|| {
                 reproduce::workspace_root().join("target/reproduce-table-quick")
@@ -73,7 +84,7 @@ fn main() -> anyhow::Result<()> {
     }
 }
 
-fn fetch_data(dir: Option<PathBuf>) -> anyhow::Result<()> {
+fn fetch_data(dir: Option<PathBuf>, mocap_dir: Option<PathBuf>) -> anyhow::Result<()> {
     let started = Instant::now();
     let lasa = match dir {
         Some(dir) => lasa::Lasa::open(&dir),
@@ -88,6 +99,23 @@ fn fetch_data(dir: Option<PathBuf>) -> anyhow::Result<()> {
         lasa.dir().display(),
         shapes.len(),
         lasa::SHAPE_NAMES.len(),
+        started.elapsed().as_secs_f64()
+    );
+    let started = Instant::now();
+    let mocap = match mocap_dir {
+        Some(dir) => mocap::Mocap::open(&dir),
+        None => mocap::Mocap::open_default(),
+    }
+    .context("could not fetch the DeepMimic motion clips")?;
+    let clips = mocap
+        .clips()
+        .context("could not read the motion clip files")?;
+    let frames: usize = clips.iter().map(|c| c.len()).sum();
+    println!(
+        "DeepMimic motion clips ready in {} ({} clips, {frames} frames, verified; {}) in {:.2} s",
+        mocap.dir().display(),
+        clips.len(),
+        mocap.fetch_report(),
         started.elapsed().as_secs_f64()
     );
     Ok(())

@@ -37,6 +37,12 @@ pub enum Error {
     /// The sample period is not a finite positive number.
     #[error("sample period dt = {0} must be finite and > 0")]
     InvalidDt(f64),
+    /// [`crate::rhythmic::Period::Detect`] found no period in the demo.
+    #[error("no period detected: {reason}")]
+    PeriodNotFound {
+        /// Why, with the best candidate found.
+        reason: String,
+    },
     /// The weight fit produced non-finite weights (an ill-posed regression).
     #[error("the forcing-term fit failed for dimension {dim}: {reason}")]
     FitFailed {

@@ -1,4 +1,4 @@
-//! Discrete dynamic movement primitives (Ijspeert et al. 2013): the DMP baseline.
+//! Dynamic movement primitives (Ijspeert et al. 2013), discrete and rhythmic: the DMP baselines.
 //!
 //! # The model
 //!
@@ -105,12 +105,64 @@
 //! Hence `n_basis = 50` (25 is twice as bad, 10 is 180x; more gains nothing). The
 //! regularisation is harmless up to 1e-6 (3.1e-5) and hurts from 1e-4 (2.1e-3).
 //!
+//! # Rhythmic DMPs ([`Rhythmic`], module [`rhythmic`])
+//!
+//! The limit-cycle form of Ijspeert et al. 2013 (section 2.2), per dimension, with the phase
+//! `phi` in radians (one cycle per `2 pi`):
+//!
+//! ```text
+//! tau dz/dt   = alpha_z (beta_z (g - y) - z) + f(phi)
+//! tau dy/dt   = z
+//! tau dphi/dt = 1
+//! f(phi)      = r (sum_i psi_i(phi) w_i / sum_i psi_i(phi)),   psi_i(phi) = exp(h (cos(phi - c_i) - 1))
+//! ```
+//!
+//! `g` is the cycle centre, `r` the amplitude, `N` von Mises basis functions at
+//! `c_i = 2 pi i / N` with width `h = 1 / (1 - cos(2 pi / N))` by default (each has fallen to
+//! `e^-1` at the next centre). The period is `2 pi tau` seconds.
+//!
+//! **Fitting** ([`Rhythmic::fit`]) uses ONE period of the demo: `P` samples `dt` apart
+//! ([`Period::Samples`], or [`Period::Detect`] below), so `tau = P dt / (2 pi)`. The centre is
+//! the mean of the `P` samples and `r` half their peak-to-peak range (1 for a constant
+//! dimension). The period is represented by its trigonometric interpolant (the discrete
+//! Fourier series of the `P` samples, exact at them; for even `P` the Nyquist term is
+//! `a cos(P phi / 2)`), whose phase derivatives are exact, so no finite-difference error enters:
+//! since `dy/dphi = z` and `dz/dphi = alpha_z (beta_z (g - y) - z) + f`, the target is
+//!
+//! ```text
+//! f_target(phi) = y''(phi) - alpha_z (beta_z (g - y(phi)) - y'(phi))      (' = d/dphi)
+//! ```
+//!
+//! independent of `tau`, evaluated at `fit_points` (default 512) evenly spaced phases, divided
+//! by `r` and regressed on the normalised basis by ridge least squares (relative ridge
+//! `1e-8`, the discrete DMP's rule).
+//!
+//! **Period detection** (YIN-style, de Cheveigne & Kawahara 2002): the mean squared
+//! difference `d(L)` between the demo and itself shifted by `L` samples (summed over
+//! dimensions, averaged over the overlap), normalised as `d'(L) = d(L) L / sum_{j<=L} d(j)`;
+//! the period is the first lag in `MIN_PERIOD_SAMPLES..=T/2` with `d'(L) < detect_threshold`
+//! (default 0.1), moved to the local minimum that follows. The demo must hold at least two
+//! periods; a period is a whole number of samples (a clip with a fractional period is fitted
+//! with the nearest whole one). Clips whose last frame repeats the first should pass
+//! `Period::Samples(T - 1)`.
+//!
+//! **Rollout** ([`Rhythmic::rollout`]`(length, tau, amplitude)`, or
+//! [`Rhythmic::rollout_with`]): RK4 on `(y, z)` with `substeps` (default 4) steps per `dt`,
+//! the phase `phi(t) = phi_0 + t / tau` exact at every stage; output n x steps, `dt` apart,
+//! column 0 = the start. [`Length::Cycles`]`(c)` gives `round(c 2 pi tau / dt) + 1` samples.
+//! In phase the equations do not contain `tau`, so a new `tau` only changes the speed; the
+//! forcing term scaled by `a` (`amplitude`) and a new centre `g'` give the limit cycle
+//! `g' + a (y_demo - g)` (the system is linear in `(y - g, z, f)`). The default start is on
+//! that cycle at `phi_0`; any other start converges onto it, critically damped at rate
+//! `alpha_z / 2` per radian of phase (a factor `e^(-alpha_z pi)` per cycle).
+//!
 //! # References
 //!
 //! A. J. Ijspeert, J. Nakanishi, H. Hoffmann, P. Pastor, S. Schaal, "Dynamical Movement
 //! Primitives: Learning Attractor Models for Motor Behaviors", Neural Computation 25(2):
 //! 328-373, 2013. T. Flash, N. Hogan, "The coordination of arm movements", J. Neurosci. 5(7),
-//! 1985 (the minimum-jerk test demo).
+//! 1985 (the minimum-jerk test demo). A. de Cheveigne, H. Kawahara, "YIN, a fundamental
+//! frequency estimator for speech and music", JASA 111(4), 2002 (the period detector).
 //!
 //! # Example
 //!
@@ -141,10 +193,12 @@
 mod dmp;
 pub mod error;
 pub mod params;
+pub mod rhythmic;
 
 pub use crate::dmp::{Dmp, MIN_SAMPLES};
 pub use crate::error::{Error, Result};
 pub use crate::params::{DmpParams, FitMethod, ForcingScaling, ValidDmpParams};
+pub use crate::rhythmic::{Length, Period, Rhythmic, RhythmicParams, RolloutOptions};
 
 #[cfg(test)]
 mod tests;

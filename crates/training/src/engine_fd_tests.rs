@@ -328,8 +328,8 @@ fn check_point(
     );
 }
 
-#[test]
-fn gradient_matches_finite_differences_on_the_lasa_training_letters() {
+/// Trains to each of `points` (epochs) and checks the gradient there; panics with every failure.
+fn check_training_run(points: &[(&str, usize)]) {
     let data = letters();
     assert_eq!(data.lengths(), &[80; 7]);
     let mut cfg = RunConfig {
@@ -338,12 +338,12 @@ fn gradient_matches_finite_differences_on_the_lasa_training_letters() {
         threads: 1,
         ..Default::default()
     };
-    cfg.epochs = 6_000;
+    cfg.epochs = points.iter().map(|p| p.1).max().unwrap_or(0);
     cfg.checkpoint_every = 0;
     let valid = cfg.check().expect("config");
     let mut trainer = Trainer::new(&valid, data.clone()).expect("trainer");
     let mut tally = Tally::default();
-    for (label, epochs) in [("init", 0), ("epoch 1000", 1_000), ("epoch 6000", 6_000)] {
+    for &(label, epochs) in points {
         while trainer.epoch() < epochs {
             trainer.step().expect("epoch");
         }
@@ -371,4 +371,17 @@ fn gradient_matches_finite_differences_on_the_lasa_training_letters() {
     ] {
         assert!(tally.methods.contains(&f), "{f:?} never ran");
     }
+}
+
+#[test]
+fn gradient_matches_finite_differences_on_the_lasa_training_letters() {
+    check_training_run(&[("init", 0), ("epoch 1000", 1_000), ("epoch 6000", 6_000)]);
+}
+
+/// The same at the default budget's trained model (50 000 epochs, about two minutes of training:
+/// run with `cargo test -p training --lib fd_tests -- --ignored`).
+#[test]
+#[ignore = "trains the default 50 000 epochs; run by hand"]
+fn gradient_matches_finite_differences_at_the_trained_model() {
+    check_training_run(&[("epoch 50000", crate::config::DEFAULT_EPOCHS)]);
 }

@@ -1,0 +1,114 @@
+//! The keyword options of `kdmp.eval`: the flags of `kdmp eval`
+//! (`kdmp_cli::FitOptions`), with the same names (`_` for `-`) and defaults.
+
+use clap::ValueEnum;
+use kdmp_cli::{FilterName, FitOptions, KFitName, ReadoutName};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::errors::{type_err, value};
+
+/// The K-fit options every fit takes (`kdmp fit`'s flags).
+pub(crate) const FIT_KEYS: [&str; 7] = [
+    "subsample",
+    "readout",
+    "kfit",
+    "filter",
+    "filter_tol",
+    "noisy_sigma",
+    "noisy_columns",
+];
+
+/// A parsed set of `kdmp eval` options plus the demo-reading ones (`names`, `dt`).
+#[derive(Debug, Clone)]
+pub(crate) struct FitRequest {
+    /// `names=`: one name per demo (`eval`).
+    pub(crate) names: Option<Vec<String>>,
+    /// `dt=`: sampling step of plain arrays.
+    pub(crate) dt: Option<f64>,
+    /// `subsample=` (default: the model's training subsampling).
+    pub(crate) subsample: Option<usize>,
+    /// The K fit.
+    pub(crate) options: FitOptions,
+}
+
+fn parse_enum<T: ValueEnum>(key: &str, v: &Bound<'_, PyAny>) -> PyResult<T> {
+    let s: String = v
+        .extract()
+        .map_err(|_| type_err(format!("{key}: expected a string")))?;
+    T::from_str(&s.replace('_', "-"), true).map_err(|_| {
+        let names: Vec<String> = T::value_variants()
+            .iter()
+            .filter_map(|x| x.to_possible_value().map(|p| format!("'{}'", p.get_name())))
+            .collect();
+        value(format!(
+            "{key} = '{s}': expected one of {}",
+            names.join(", ")
+        ))
+    })
+}
+
+fn extract<'py, T: FromPyObjectOwned<'py>>(
+    key: &str,
+    v: &Bound<'py, PyAny>,
+    what: &str,
+) -> PyResult<T> {
+    v.extract()
+        .map_err(|_| type_err(format!("{key}: expected {what}")))
+}
+
+impl FitRequest {
+    /// Parses `**kwargs`: [`FIT_KEYS`] plus `extra` (some of `names`, `dt`); `None`
+    /// values mean the default. Unknown keys are a `TypeError` listing the known ones.
+    pub(crate) fn from_kwargs(
+        kwargs: Option<&Bound<'_, PyDict>>,
+        extra: &[&str],
+    ) -> PyResult<Self> {
+        let mut r = Self {
+            names: None,
+            dt: None,
+            subsample: None,
+            options: FitOptions::default(),
+        };
+        let Some(kwargs) = kwargs else {
+            return Ok(r);
+        };
+        for (k, v) in kwargs.iter() {
+            let key: String = k.extract()?;
+            if !(FIT_KEYS.contains(&key.as_str()) || extra.contains(&key.as_str())) {
+                let mut known: Vec<&str> = extra.to_vec();
+                known.extend(FIT_KEYS);
+                return Err(type_err(format!(
+                    "unexpected option `{key}`; the options are {}",
+                    known.join(", ")
+                )));
+            }
+            if v.is_none() {
+                continue;
+            }
+            let o = &mut r.options;
+            match key.as_str() {
+                "names" => r.names = Some(extract(&key, &v, "a list of strings")?),
+                "dt" => r.dt = Some(crate::arrays::check_dt(extract(&key, &v, "a number")?)?),
+                "subsample" => {
+                    let s: usize = extract(&key, &v, "an integer >= 1")?;
+                    if s == 0 {
+                        return Err(value("subsample = 0: must be >= 1"));
+                    }
+                    r.subsample = Some(s);
+                }
+                "readout" => o.readout = parse_enum::<ReadoutName>(&key, &v)?,
+                "kfit" => o.kfit = parse_enum::<KFitName>(&key, &v)?,
+                "filter" => o.filter = parse_enum::<FilterName>(&key, &v)?,
+                "filter_tol" => o.filter_tol = Some(extract(&key, &v, "a number")?),
+                "noisy_sigma" => o.noisy_sigma = Some(extract(&key, &v, "a number")?),
+                "noisy_columns" => {
+                    let c: usize = extract(&key, &v, "an integer >= 0")?;
+                    o.noisy_columns = (c > 0).then_some(c);
+                }
+                _ => return Err(type_err(format!("option `{key}` is not accepted here"))),
+            }
+        }
+        Ok(r)
+    }
+}

@@ -1,0 +1,473 @@
+//! `kdmp.Primitive`: issue 13's movement primitive (`crates/primitive`) fitted from one demo with
+//! a model's frozen encoder: generation with a new start and goal, `tau` and output rate, and
+//! closed-loop stepping.
+//!
+//! This is the one layer that knows how a primitive is fitted and run. `Model.fit`'s options are
+//! the fields of `primitive::PrimitiveParams` (read through serde, so a new field is an option
+//! with no change here), except `scale_factor` (the model's) and `noise_stream` (by default
+//! `metrics::stream_for_name(name)`, as the LASA runner seeds each demo).
+
+use std::sync::{Arc, Mutex};
+
+use kdmp_cli::Trajectory;
+use numpy::{Complex64, IntoPyArray, PyArray1, PyArray2};
+use primitive::{GenerateOptions, PrimitiveParams, Stepper};
+use pyo3::prelude::*;
+use pyo3::types::{PyBool, PyDict, PyFloat, PyInt};
+
+use crate::arrays::{square, state, to_numpy};
+use crate::errors::{guard, type_err, value, KdmpError};
+use crate::model::ModelInner;
+
+/// A `primitive::Error` as a Python exception: the caller's input (`ValueError`), a diverged
+/// output (`FloatingPointError`), or a failure of the fit ([`KdmpError`]).
+pub(crate) fn prim_to_py(e: &primitive::Error) -> PyErr {
+    use primitive::Error as E;
+    let msg = e.to_string();
+    match e {
+        E::InvalidParameter { .. }
+        | E::DimMismatch { .. }
+        | E::WrongLength { .. }
+        | E::TooShort { .. }
+        | E::NonFinite { .. }
+        | E::DegenerateDemo { .. }
+        | E::DegenerateStartGoal { .. } => value(msg),
+        E::Diverged { .. } => pyo3::exceptions::PyFloatingPointError::new_err(msg),
+        _ => KdmpError::new_err(msg),
+    }
+}
+
+/// Options of `Model.fit` that are not `PrimitiveParams` fields.
+pub(crate) struct FitArgs {
+    /// The demo's name (seeds its noise stream); default `"demo"`.
+    pub(crate) name: String,
+    /// Sampling step of a plain array.
+    pub(crate) dt: Option<f64>,
+    /// Keep every k-th sample (default: the model's training subsampling).
+    pub(crate) subsample: Option<usize>,
+    /// The checked parameters, `scale_factor` still to be set from the model.
+    pub(crate) params: PrimitiveParams,
+    /// Whether `noise_stream` was given (else it comes from the name).
+    pub(crate) stream_given: bool,
+}
+
+/// One keyword value as TOML (which, unlike JSON, has infinities: `relift_tolerance=math.inf`).
+fn toml_value(key: &str, v: &Bound<'_, PyAny>) -> PyResult<toml::Value> {
+    if v.cast::<PyBool>().is_ok() {
+        return Ok(toml::Value::Boolean(v.extract()?));
+    }
+    if v.cast::<PyInt>().is_ok() {
+        let i: i64 = v
+            .extract()
+            .map_err(|_| value(format!("{key} = {v}: out of range")))?;
+        return Ok(toml::Value::Integer(i));
+    }
+    if v.cast::<PyFloat>().is_ok() {
+        return Ok(toml::Value::Float(v.extract()?));
+    }
+    Err(type_err(format!(
+        "{key}: expected a number, got {}",
+        v.get_type()
+            .name()
+            .map_or_else(|_| "?".into(), |n| n.to_string())
+    )))
+}
+
+impl FitArgs {
+    /// Parses `Model.fit`'s `**options`.
+    pub(crate) fn from_kwargs(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        let mut r = Self {
+            name: "demo".into(),
+            dt: None,
+            subsample: None,
+            params: PrimitiveParams::default(),
+            stream_given: false,
+        };
+        let Some(kwargs) = kwargs else {
+            return Ok(r);
+        };
+        let mut table = toml::Table::new();
+        let mut no_budget = false;
+        let (mut seed, mut stream) = (None, None);
+        for (k, v) in kwargs.iter() {
+            let key: String = k.extract()?;
+            match key.as_str() {
+                "name" => {
+                    r.name = v
+                        .extract()
+                        .map_err(|_| type_err("name: expected a string"))?
+                }
+                "dt" if !v.is_none() => {
+                    let dt: f64 = v.extract().map_err(|_| type_err("dt: expected a number"))?;
+                    r.dt = Some(crate::arrays::check_dt(dt)?);
+                }
+                "subsample" if !v.is_none() => {
+                    let s: usize = v
+                        .extract()
+                        .map_err(|_| type_err("subsample: expected an integer >= 1"))?;
+                    if s == 0 {
+                        return Err(value("subsample = 0: must be >= 1"));
+                    }
+                    r.subsample = Some(s);
+                }
+                "dt" | "subsample" => {}
+                "scale_factor" => {
+                    return Err(value(
+                        "scale_factor is the model's (Model.scale_factor), not an option",
+                    ))
+                }
+                // `None`: the field's default.
+                _ if v.is_none() => {}
+                // 0: no budget, always `noisy_copies` copies (the CLI's `--noisy-columns 0`).
+                "noisy_column_budget" if v.extract::<i64>().ok() == Some(0) => no_budget = true,
+                // u64 fields (TOML integers are i64).
+                "noise_seed" | "noise_stream" => {
+                    let u: u64 = v
+                        .extract()
+                        .map_err(|_| type_err(format!("{key}: expected an integer in 0..2**64")))?;
+                    if key == "noise_seed" {
+                        seed = Some(u);
+                    } else {
+                        r.stream_given = true;
+                        stream = Some(u);
+                    }
+                }
+                _ => {
+                    let mut one = toml::Table::new();
+                    one.insert(key.clone(), toml_value(&key, &v)?);
+                    // Field by field, so a type error names its field.
+                    toml::Value::Table(one.clone())
+                        .try_into::<PrimitiveParams>()
+                        .map_err(|e| {
+                            let e = e.to_string();
+                            let e = e.trim().lines().last().unwrap_or("").trim().to_string();
+                            if e.contains("unknown field") {
+                                type_err(format!(
+                                    "unexpected option `{key}`: {e}; and name, dt, subsample"
+                                ))
+                            } else {
+                                value(format!("{key} = {v}: {e}"))
+                            }
+                        })?;
+                    table.extend(one);
+                }
+            }
+        }
+        let mut params: PrimitiveParams = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e| value(e.to_string()))?;
+        if no_budget {
+            params.noisy_column_budget = None;
+        }
+        if let Some(s) = seed {
+            params.noise_seed = s;
+        }
+        if let Some(s) = stream {
+            params.noise_stream = s;
+        }
+        r.params = params;
+        Ok(r)
+    }
+}
+
+/// A movement primitive fitted from one demonstration (issue 13): it converges to its goal from
+/// any start, can be sent to a new start and goal, played faster or slower at any output rate,
+/// and stepped in closed loop.
+#[pyclass(module = "kdmp", frozen)]
+pub struct Primitive {
+    p: primitive::Primitive,
+    /// The closed-loop stepper of `step` (created by `reset`, or at the first `step`).
+    stepper: Mutex<Option<Stepper>>,
+}
+
+impl Primitive {
+    /// Fits `demo` (user units, not yet subsampled) with `model`'s frozen encoder.
+    pub(crate) fn fit(model: Arc<ModelInner>, demo: &Trajectory, args: &FitArgs) -> PyResult<Self> {
+        let meta = &model.model.meta;
+        if demo.dim() != meta.state_dim {
+            return Err(value(format!(
+                "demo: state dimension {}, but the model has {}",
+                demo.dim(),
+                meta.state_dim
+            )));
+        }
+        let subsample = args.subsample.unwrap_or(meta.subsample);
+        let demo = demo
+            .subsampled(subsample)
+            .map_err(|e| crate::errors::to_py(&e))?;
+        let mut params = args.params.clone();
+        params.scale_factor = meta.scale_factor;
+        if !args.stream_given {
+            params.noise_stream = metrics::stream_for_name(&args.name);
+        }
+        let params = params.check().map_err(|e| prim_to_py(&e))?;
+        let p =
+            primitive::Primitive::fit(&model.model.autoencoder, demo.x.as_ref(), demo.dt, &params)
+                .map_err(|e| match e {
+                    primitive::Error::TooShort { samples, min } => value(format!(
+                    "demo: {samples} samples (after subsample {subsample}), need at least {min}"
+                )),
+                    e => prim_to_py(&e),
+                })?;
+        Ok(Self {
+            p,
+            stepper: Mutex::new(None),
+        })
+    }
+
+    fn options(
+        &self,
+        start: Option<&Bound<'_, PyAny>>,
+        goal: Option<&Bound<'_, PyAny>>,
+        tau: f64,
+        dt: Option<f64>,
+        samples: usize,
+    ) -> PyResult<GenerateOptions> {
+        let n = self.p.state_dim();
+        Ok(GenerateOptions {
+            start: start.map(|s| state(s, n, "start")).transpose()?,
+            goal: goal.map(|g| state(g, n, "goal")).transpose()?,
+            tau,
+            dt,
+            samples,
+        })
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Option<Stepper>> {
+        self.stepper
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+}
+
+#[pymethods]
+impl Primitive {
+    /// A motion of `steps` samples, shape `(steps, n)`, user units: sample `k` at time
+    /// `k * dt` (default `dt`: the demo's), the motion taking `tau` times the demo's duration;
+    /// it starts exactly at `start` and converges to `goal` (defaults: the demo's own), the demo's
+    /// shape mapped by a similarity transform. Default `steps`: the demo's duration at this rate,
+    /// `round((T - 1) tau dt_demo / dt) + 1` (`T` with the defaults).
+    #[pyo3(signature = (start = None, goal = None, tau = 1.0, dt = None, steps = None))]
+    fn generate<'py>(
+        &self,
+        py: Python<'py>,
+        start: Option<&Bound<'py, PyAny>>,
+        goal: Option<&Bound<'py, PyAny>>,
+        tau: f64,
+        dt: Option<f64>,
+        steps: Option<usize>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let samples = match steps {
+            Some(0) => return Err(value("steps = 0: must be >= 1")),
+            Some(s) => s,
+            None => {
+                let rate = dt.unwrap_or(self.p.dt());
+                let span = (self.p.samples() - 1) as f64 * tau * self.p.dt() / rate;
+                if !(0.0..1e9).contains(&span) {
+                    return Err(value(format!(
+                        "tau = {tau}, dt = {rate}: no finite default length; pass steps"
+                    )));
+                }
+                span.round() as usize + 1
+            }
+        };
+        let opts = self.options(start, goal, tau, dt, samples)?;
+        let x = guard(|| self.p.generate(&opts).map_err(|e| prim_to_py(&e)))?;
+        Ok(to_numpy(py, &x))
+    }
+
+    /// Closed loop: takes the state actually measured (n values) and returns the next commanded
+    /// state, shape `(n,)`. The first call starts the loop with `reset()`'s options (default:
+    /// the demo's start and goal, `tau = 1`, the demo's rate); a measured state far from the
+    /// expected one (a push) re-lifts the measured delay window, so the motion continues from
+    /// where the robot is and still arrives.
+    fn step<'py>(
+        &self,
+        py: Python<'py>,
+        observed: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let x = state(observed, self.p.state_dim(), "observed")?;
+        let mut guard_ = self.lock();
+        if guard_.is_none() {
+            let s = self
+                .p
+                .stepper(&GenerateOptions::new(0))
+                .map_err(|e| prim_to_py(&e))?;
+            *guard_ = Some(s);
+        }
+        let out = match guard_.as_mut() {
+            Some(s) => guard(|| s.step(&x).map_err(|e| prim_to_py(&e)))?,
+            None => return Err(KdmpError::new_err("no stepper")),
+        };
+        Ok(PyArray1::from_vec(py, out))
+    }
+
+    /// (Re)starts the closed loop of `step` for a new start and goal, `tau` and control period
+    /// `dt` (the loop's window starts at rest at the start).
+    #[pyo3(signature = (start = None, goal = None, tau = 1.0, dt = None))]
+    fn reset(
+        &self,
+        start: Option<&Bound<'_, PyAny>>,
+        goal: Option<&Bound<'_, PyAny>>,
+        tau: f64,
+        dt: Option<f64>,
+    ) -> PyResult<()> {
+        let opts = self.options(start, goal, tau, dt, 0)?;
+        let s = guard(|| self.p.stepper(&opts).map_err(|e| prim_to_py(&e)))?;
+        *self.lock() = Some(s);
+        Ok(())
+    }
+
+    /// Eigenvalues of `K` (complex, by descending modulus).
+    #[getter]
+    fn eigenvalues<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<Complex64>> {
+        self.p
+            .eigenvalues()
+            .iter()
+            .map(|e| Complex64::new(e[0], e[1]))
+            .collect::<Vec<_>>()
+            .into_pyarray(py)
+    }
+
+    /// `K`, shape `(m + n, m + n)`, acting on the goal-relative observables
+    /// `z = [Phi(w) - Phi(w_g); x - g]`.
+    #[getter(K)]
+    fn k_matrix<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let k = self.p.k();
+        let r = k.nrows();
+        let flat: Vec<f64> = (0..r * r).map(|q| k[(q / r, q % r)]).collect();
+        square(py, &flat, r)
+    }
+
+    /// Spectral radius of `K` (`< 1`: every rollout converges to the goal).
+    #[getter]
+    fn spectral_radius(&self) -> f64 {
+        self.p.spectral_radius()
+    }
+
+    /// Number of observables `m + n`.
+    #[getter]
+    fn observables(&self) -> usize {
+        self.p.observables()
+    }
+
+    /// State dimension `n`.
+    #[getter]
+    fn state_dim(&self) -> usize {
+        self.p.state_dim()
+    }
+
+    /// The demo's sampling step (after subsampling).
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.p.dt()
+    }
+
+    /// The demo's samples `T` (after subsampling).
+    #[getter]
+    fn samples(&self) -> usize {
+        self.p.samples()
+    }
+
+    /// The demo's start, shape `(n,)`.
+    #[getter]
+    fn start<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.p.start())
+    }
+
+    /// The demo's goal (its last sample), shape `(n,)`.
+    #[getter]
+    fn goal<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.p.goal())
+    }
+
+    /// What the fit did (rank, route, unconstrained spectral radius, cap, clipped eigenvalues,
+    /// noisy copies), as a dict.
+    #[getter]
+    fn report<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let text = serde_json::to_string(self.p.report())
+            .map_err(|e| KdmpError::new_err(e.to_string()))?;
+        py.import("json")?.call_method1("loads", (text,))
+    }
+
+    /// The parameters it was fitted with, as a dict.
+    #[getter]
+    fn params<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let text = serde_json::to_string(self.p.params())
+            .map_err(|e| KdmpError::new_err(e.to_string()))?;
+        py.import("json")?.call_method1("loads", (text,))
+    }
+
+    /// The primitive as JSON (self-contained: it holds a frozen copy of the encoder).
+    fn to_json(&self) -> PyResult<String> {
+        serde_json::to_string(&self.p).map_err(|e| KdmpError::new_err(e.to_string()))
+    }
+
+    /// A primitive from `to_json()`'s text (parsed by Python's `json`, whose floats are exact,
+    /// so the round trip is bit-identical).
+    #[staticmethod]
+    fn from_json(py: Python<'_>, text: &str) -> PyResult<Self> {
+        let obj = py
+            .import("json")?
+            .call_method1("loads", (text,))
+            .map_err(|e| value(format!("not a kdmp primitive: {e}")))?;
+        let v = crate::arrays::json_value(&obj)?;
+        let p: primitive::Primitive =
+            serde_json::from_value(v).map_err(|e| value(format!("not a kdmp primitive: {e}")))?;
+        Ok(Self {
+            p,
+            stepper: Mutex::new(None),
+        })
+    }
+
+    /// Pickling (and so `multiprocessing`): through `to_json`.
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        let cls = py.get_type::<Primitive>().getattr("from_json")?;
+        Ok((cls, (self.to_json()?,)))
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "kdmp.Primitive(state_dim={}, samples={}, observables={}, spectral_radius={:.6})",
+            self.p.state_dim(),
+            self.p.samples(),
+            self.p.observables(),
+            self.p.spectral_radius()
+        )
+    }
+}
+
+/// The Rust side of `bench/generate.py`: `reps` calls of `Primitive::generate` (`steps`
+/// samples, the demo's start and goal) timed inside Rust, with no Python crossing and no numpy
+/// array; returns the seconds of each call.
+#[pyfunction]
+pub(crate) fn _time_generate(prim: &Primitive, steps: usize, reps: usize) -> PyResult<Vec<f64>> {
+    let opts = GenerateOptions::new(steps.max(1));
+    (0..reps)
+        .map(|_| {
+            let t = std::time::Instant::now();
+            let x = prim.p.generate(&opts).map_err(|e| prim_to_py(&e))?;
+            let s = t.elapsed().as_secs_f64();
+            std::hint::black_box(x);
+            Ok(s)
+        })
+        .collect()
+}
+
+/// The Rust side of `bench/generate.py` for `step`: `reps` closed-loop steps fed back their own
+/// command, timed inside Rust; returns the seconds of each step.
+#[pyfunction]
+pub(crate) fn _time_step(prim: &Primitive, reps: usize) -> PyResult<Vec<f64>> {
+    let mut s = prim
+        .p
+        .stepper(&GenerateOptions::new(0))
+        .map_err(|e| prim_to_py(&e))?;
+    let mut x = prim.p.start().to_vec();
+    (0..reps)
+        .map(|_| {
+            let t = std::time::Instant::now();
+            x = s.step(&x).map_err(|e| prim_to_py(&e))?;
+            Ok(t.elapsed().as_secs_f64())
+        })
+        .collect()
+}

@@ -1,0 +1,86 @@
+"""Issue 13's Primitive through Python: arrival, new goal, tau and rate, closed loop, pickling."""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+
+import kdmp
+
+
+@pytest.fixture(scope="module")
+def prim(model2, demos2):
+    return model2.fit(demos2[0], dt=0.01)
+
+
+def test_reconstruction_covers_the_demo_and_arrives(prim, demos2):
+    x = demos2[0]
+    y = prim.generate()
+    assert y.shape == x.shape
+    np.testing.assert_array_equal(y[0], x[0])
+    np.testing.assert_array_equal(prim.start, x[0])
+    np.testing.assert_array_equal(prim.goal, x[-1])
+    far = prim.generate(steps=20 * len(x))
+    np.testing.assert_allclose(far[-1], x[-1], atol=1e-8)
+    assert prim.report["rank"] >= 1 and prim.params["scale_factor"] > 0
+
+
+def test_new_start_and_goal(prim, demos2):
+    x = demos2[0]
+    start, goal = x[0] + [0.3, -0.2], x[-1] + [0.5, 0.5]
+    y = prim.generate(start=start, goal=goal, steps=40 * len(x))
+    np.testing.assert_array_equal(y[0], start)
+    np.testing.assert_allclose(y[-1], goal, atol=1e-6)
+
+
+def test_tau_and_output_rate(prim, demos2):
+    x = demos2[0]
+    slow = prim.generate(tau=2.0)
+    assert slow.shape == (2 * (len(x) - 1) + 1, 2)
+    fine = prim.generate(dt=0.001)
+    assert fine.shape == (10 * (len(x) - 1) + 1, 2)
+    base = prim.generate()
+    # Every 10th sample at a 10x rate is (to interpolation error) the demo-rate motion.
+    np.testing.assert_allclose(fine[::10], base, atol=1e-6 * np.abs(x).max() + 1e-9)
+    np.testing.assert_allclose(slow[::2], base, atol=1e-6 * np.abs(x).max() + 1e-9)
+
+
+def test_closed_loop_follows_and_recovers_from_a_push(prim, demos2):
+    x = demos2[0]
+    prim.reset()
+    state = x[0].copy()
+    path = [state]
+    for k in range(20 * len(x)):
+        if k == 20:
+            state = state + [0.2, -0.2]  # a push
+        state = prim.step(state)
+        path.append(state)
+    path = np.array(path)
+    np.testing.assert_allclose(path[-1], x[-1], atol=1e-4)
+    # reset() restarts the loop: the first command is the same again.
+    prim.reset()
+    a = prim.step(x[0])
+    prim.reset()
+    np.testing.assert_array_equal(prim.step(x[0]), a)
+
+
+def test_pickle_and_json_round_trip(prim):
+    back = pickle.loads(pickle.dumps(prim))
+    np.testing.assert_array_equal(back.K, prim.K)
+    np.testing.assert_array_equal(back.generate(steps=50), prim.generate(steps=50))
+    again = kdmp.Primitive.from_json(prim.to_json())
+    np.testing.assert_array_equal(again.eigenvalues, prim.eigenvalues)
+
+
+def test_fit_is_deterministic_and_named_noise(model2, demos2):
+    noisy = dict(dt=0.01, noise_sigma=0.015, noisy_copies=4)
+    a = model2.fit(demos2[1], name="reach", **noisy)
+    b = model2.fit(demos2[1], name="reach", **noisy)
+    c = model2.fit(demos2[1], name="other", **noisy)
+    assert a.report["copies"] == 4 and a.params["noise_sigma"] == 0.015
+    np.testing.assert_array_equal(a.K, b.K)
+    assert not np.array_equal(a.K, c.K)  # the name seeds the noisy copies
+    d = model2.fit(demos2[1], name="other", noise_stream=a.params["noise_stream"], **noisy)
+    np.testing.assert_array_equal(a.K, d.K)

@@ -1,0 +1,352 @@
+//! The fit: padded demo -> delay windows -> goal-relative observables (clean and noisy) ->
+//! `K` by least squares with a spectral-radius cap.
+
+use autoencoder::dense::Tape;
+use autoencoder::Autoencoder;
+use faer::linalg::matmul::matmul;
+use faer::linalg::triangular_solve::{
+    solve_lower_triangular_in_place, solve_upper_triangular_in_place,
+};
+use faer::{Accum, Mat, MatRef, Par, Side};
+use koopman_linalg::{DmdFit, StableMethod, Truncation};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use crate::encoder::FrozenEncoder;
+use crate::error::check_finite;
+use crate::params::{NoiseTargets, ValidPrimitiveParams};
+use crate::primitive::{Modal, Primitive};
+use crate::similarity::norm;
+use crate::{Error, Result};
+
+/// Fewest demo samples [`Primitive::fit`] accepts (two snapshot pairs).
+pub const MIN_SAMPLES: usize = 3;
+
+/// Smallest reciprocal condition number `sigma_min / sigma_max` of the stacked `Y1` for which
+/// `K` is solved through the Gram matrices (Cholesky of `G = Y1 Y1^T`, the `r x r` equivalent
+/// pair `(L, C L^{-T})`); below it, the truncated SVD of the stacked pairs. Squaring costs
+/// `~eps / rcond^2` relative accuracy, `<= ~1e-8` at this threshold (as in the training crate).
+pub const GRAM_MIN_RCOND: f64 = 1e-4;
+
+/// How `K` was solved.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FitRoute {
+    /// Cholesky of the Gram matrix (certified by [`GRAM_MIN_RCOND`]).
+    Gram,
+    /// Truncated SVD of the stacked snapshot pairs.
+    Stack,
+}
+
+/// What the fit did.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FitReport {
+    /// Rank kept by the pseudo-inverse.
+    pub rank: usize,
+    /// Route used.
+    pub route: FitRoute,
+    /// Spectral radius of the unconstrained least-squares `K`.
+    pub spectral_radius_unconstrained: f64,
+    /// The cap `rho_max` ([`crate::PrimitiveParams::rho_max`]).
+    pub rho_max: f64,
+    /// Eigenvalues clipped by the stable fit (a pair counts 2).
+    pub n_clipped: usize,
+    /// `unchanged`, `clipped` or `eigenvalue_ls` (koopman-linalg's stable-fit path).
+    pub stable_method: String,
+    /// Noisy copies drawn and their weight.
+    pub copies: usize,
+    /// Weight of each noisy copy's pairs.
+    pub copy_weight: f64,
+    /// Windows per block (`T + goal_padding`).
+    pub windows: usize,
+}
+
+/// Windows of the padded demo as rows, `N x n (d + 1)` row-major: window `j` holds padded
+/// samples `j..=j + d`, oldest first; the padded demo is `d` copies of `x_0`, the demo, then
+/// `pad` copies of its last sample.
+pub(crate) fn padded_windows(xs: MatRef<'_, f64>, d: usize, pad: usize) -> (Vec<f64>, usize) {
+    let (n, t) = (xs.nrows(), xs.ncols());
+    let len = d + t + pad;
+    let sample = |p: usize| -> usize { p.saturating_sub(d).min(t - 1) };
+    let windows = t + pad;
+    let mut rows = Vec::with_capacity(windows * n * (d + 1));
+    for j in 0..windows {
+        debug_assert!(j + d < len);
+        for p in j..=j + d {
+            let c = sample(p);
+            rows.extend((0..n).map(|i| xs[(i, c)]));
+        }
+    }
+    (rows, windows)
+}
+
+impl Primitive {
+    /// Fits the primitive of one demonstration (`n x T`, columns = samples at period `dt`, in
+    /// user units) with the frozen encoder of `model` (see the crate docs for the maths).
+    ///
+    /// # Errors
+    /// [`Error::DimMismatch`] if `n` does not divide the encoder's input dimension;
+    /// [`Error::TooShort`] below [`MIN_SAMPLES`]; [`Error::NonFinite`] for NaN/inf samples or
+    /// `dt`; [`Error::InvalidParameter`] for `dt <= 0`; [`Error::DegenerateDemo`] for a constant
+    /// demo; [`Error::NotContracting`] if the fitted `K` is not contracting; linear-algebra
+    /// errors.
+    pub fn fit(
+        model: &Autoencoder,
+        demo: MatRef<'_, f64>,
+        dt: f64,
+        params: &ValidPrimitiveParams,
+    ) -> Result<Primitive> {
+        let encoder = FrozenEncoder::from_model(model)?;
+        Self::fit_frozen(encoder, demo, dt, params)
+    }
+
+    /// [`Primitive::fit`] with an already frozen encoder (no candle).
+    ///
+    /// # Errors
+    /// As [`Primitive::fit`].
+    pub fn fit_frozen(
+        encoder: FrozenEncoder,
+        demo: MatRef<'_, f64>,
+        dt: f64,
+        params: &ValidPrimitiveParams,
+    ) -> Result<Primitive> {
+        let p = params.get();
+        let (n, t) = (demo.nrows(), demo.ncols());
+        let input_dim = encoder.input_dim();
+        if n == 0 || !input_dim.is_multiple_of(n) {
+            return Err(Error::DimMismatch {
+                state_dim: n,
+                input_dim,
+            });
+        }
+        let d = input_dim / n - 1;
+        if t < MIN_SAMPLES {
+            return Err(Error::TooShort {
+                samples: t,
+                min: MIN_SAMPLES,
+            });
+        }
+        if !dt.is_finite() {
+            return Err(Error::NonFinite {
+                what: "dt",
+                index: 0,
+            });
+        }
+        if dt <= 0.0 {
+            return Err(Error::InvalidParameter {
+                field: "dt",
+                value: dt.to_string(),
+                reason: "must be > 0",
+            });
+        }
+        for j in 0..t {
+            for i in 0..n {
+                if !demo[(i, j)].is_finite() {
+                    return Err(Error::NonFinite {
+                        what: "demo",
+                        index: j * n + i,
+                    });
+                }
+            }
+        }
+        let c = p.scale_factor;
+        let xs = Mat::from_fn(n, t, |i, j| demo[(i, j)] / c);
+        let start: Vec<f64> = (0..n).map(|i| demo[(i, 0)]).collect();
+        let goal: Vec<f64> = (0..n).map(|i| demo[(i, t - 1)]).collect();
+        let gs: Vec<f64> = (0..n).map(|i| xs[(i, t - 1)]).collect();
+        let extent = (0..t)
+            .map(|j| norm(&(0..n).map(|i| demo[(i, j)] - goal[i]).collect::<Vec<_>>()))
+            .fold(0.0, f64::max);
+        if extent == 0.0 {
+            return Err(Error::DegenerateDemo {
+                distance: 0.0,
+                min_span: p.min_span,
+            });
+        }
+        let pad = p.goal_padding.unwrap_or(d);
+        let (clean, windows) = padded_windows(xs.as_ref(), d, pad);
+        let (copies, weight) = p.copies(windows);
+        // Noise: copy by copy, window by window, component by component.
+        let mut rows = clean.clone();
+        if copies > 0 {
+            let mut rng = ChaCha8Rng::seed_from_u64(p.noise_seed);
+            rng.set_stream(p.noise_stream);
+            rows.reserve(copies * clean.len());
+            for _ in 0..copies {
+                for &x in &clean {
+                    let z: f64 = StandardNormal.sample(&mut rng);
+                    rows.push(x + p.noise_sigma * z);
+                }
+            }
+        }
+        // The window resting at the goal, last.
+        for _ in 0..=d {
+            rows.extend_from_slice(&gs);
+        }
+        let total = rows.len() / input_dim;
+        let mut tape = Tape::new();
+        let codes = encoder.encode_rows(
+            MatRef::from_row_major_slice(&rows, total, input_dim),
+            &mut tape,
+        );
+        koopman_linalg::clear_upper_avx_state();
+        let m = codes.ncols();
+        let r = m + n;
+        let goal_code: Vec<f64> = (0..m).map(|i| codes[(total - 1, i)]).collect();
+        check_finite("encoder output", &goal_code)?;
+        // Observables of row `q` (a window): [Phi(w) - Phi(w_g); newest(w) - g].
+        let z_of = |q: usize, i: usize| -> f64 {
+            if i < m {
+                codes[(q, i)] - goal_code[i]
+            } else {
+                rows[q * input_dim + n * d + (i - m)] - gs[i - m]
+            }
+        };
+        let blocks = copies + 1;
+        let pairs = windows - 1;
+        let mut y1 = Mat::<f64>::zeros(r, blocks * pairs);
+        let mut y2 = Mat::<f64>::zeros(r, blocks * pairs);
+        for b in 0..blocks {
+            let s = if b == 0 { 1.0 } else { weight.sqrt() };
+            for j in 0..pairs {
+                let q = b * windows + j;
+                for i in 0..r {
+                    y1[(i, b * pairs + j)] = s * z_of(q, i);
+                    let target = match p.noise_targets {
+                        NoiseTargets::Both => q + 1,
+                        NoiseTargets::Input => j + 1,
+                    };
+                    y2[(i, b * pairs + j)] = s * z_of(target, i);
+                }
+            }
+        }
+        check_finite(
+            "observables",
+            &(0..r).map(|i| y1[(i, 0)]).collect::<Vec<_>>(),
+        )?;
+        let z0: Vec<f64> = (0..r).map(|i| z_of(0, i)).collect();
+        let truncation = Truncation::RelTol(p.rel_tol);
+        let (fit, ey1, ey2, route) = match gram_fit(y1.as_ref(), y2.as_ref(), truncation) {
+            Some((fit, l, w)) => (fit, l, w, FitRoute::Gram),
+            None => {
+                let fit = koopman_linalg::fit_dmd(y1.as_ref(), y2.as_ref(), truncation)?;
+                (fit, y1, y2, FitRoute::Stack)
+            }
+        };
+        let rho_max = p.rho_max(t);
+        let rho_plain = koopman_linalg::spectral_radius(fit.k.as_ref())?;
+        let (k, n_clipped, method) = if rho_plain <= rho_max {
+            (fit.k.clone(), 0, StableMethod::Unchanged)
+        } else {
+            let s = koopman_linalg::fit_dmd_stable_from(&fit, ey1.as_ref(), ey2.as_ref(), rho_max)?;
+            (s.k, s.n_clipped, s.method)
+        };
+        let report = FitReport {
+            rank: fit.rank,
+            route,
+            spectral_radius_unconstrained: rho_plain,
+            rho_max,
+            n_clipped,
+            stable_method: match method {
+                StableMethod::Unchanged => "unchanged",
+                StableMethod::Clipped => "clipped",
+                StableMethod::EigenvalueLs => "eigenvalue_ls",
+            }
+            .into(),
+            copies,
+            copy_weight: weight,
+            windows,
+        };
+        let modal = Modal::new(k.as_ref(), &z0, m, n, p.max_mode_condition)?;
+        let rho = modal.spectral_radius;
+        if rho.is_nan() || rho >= 1.0 {
+            return Err(Error::NotContracting { rho, bound: 1.0 });
+        }
+        let start_distance = norm(&(0..n).map(|i| start[i] - goal[i]).collect::<Vec<_>>());
+        Ok(Primitive {
+            params: p.clone(),
+            encoder,
+            state_dim: n,
+            delays: d,
+            dt,
+            samples: t,
+            start,
+            goal,
+            goal_scaled: gs,
+            goal_code,
+            k: (0..r * r).map(|q| k[(q / r, q % r)]).collect(),
+            z0,
+            extent,
+            start_distance,
+            report,
+            modal,
+        })
+    }
+}
+
+/// The Gram route: `(fit, L, C L^{-T})` or `None` when not certified (see [`GRAM_MIN_RCOND`]).
+fn gram_fit(
+    y1: MatRef<'_, f64>,
+    y2: MatRef<'_, f64>,
+    truncation: Truncation,
+) -> Option<(DmdFit, Mat<f64>, Mat<f64>)> {
+    let r = y1.nrows();
+    let mut g = Mat::<f64>::zeros(r, r);
+    let mut c = Mat::<f64>::zeros(r, r);
+    matmul(
+        g.as_mut(),
+        Accum::Replace,
+        y1,
+        y1.transpose(),
+        1.0,
+        Par::Seq,
+    );
+    matmul(
+        c.as_mut(),
+        Accum::Replace,
+        y2,
+        y1.transpose(),
+        1.0,
+        Par::Seq,
+    );
+    let out = (|| {
+        let l = g.llt(Side::Lower).ok()?.L().to_owned();
+        let mut w = c.transpose().to_owned();
+        solve_lower_triangular_in_place(l.as_ref(), w.as_mut(), Par::Seq);
+        let s = l.singular_values().ok()?;
+        let rcond = s.last().copied().unwrap_or(0.0) / s.first().copied().unwrap_or(0.0);
+        if truncation.kept_rank(&s) < r || !(rcond.is_finite() && rcond >= GRAM_MIN_RCOND) {
+            return None;
+        }
+        let y2e = w.transpose().to_owned();
+        solve_upper_triangular_in_place(l.transpose(), w.as_mut(), Par::Seq);
+        let fit = DmdFit {
+            k: w.transpose().to_owned(),
+            rank: r,
+            singular_values: s,
+        };
+        Some((fit, l, y2e))
+    })();
+    koopman_linalg::clear_upper_avx_state();
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn windows_start_at_rest_and_end_at_the_goal() {
+        // n = 1, d = 2, demo [1, 2, 3], pad 2: padded [1 1 1 2 3 3 3]; windows [1 1 1], [1 1 2],
+        // [1 2 3], [2 3 3], [3 3 3].
+        let x = Mat::from_fn(1, 3, |_, j| (j + 1) as f64);
+        let (rows, w) = padded_windows(x.as_ref(), 2, 2);
+        assert_eq!(w, 5);
+        assert_eq!(
+            rows,
+            vec![1., 1., 1., 1., 1., 2., 1., 2., 3., 2., 3., 3., 3., 3., 3.]
+        );
+    }
+}

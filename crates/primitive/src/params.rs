@@ -1,0 +1,280 @@
+//! The fit's parameters: unchecked [`PrimitiveParams`] -> [`PrimitiveParams::check`] ->
+//! [`ValidPrimitiveParams`].
+
+use serde::{Deserialize, Serialize};
+
+use crate::{Error, Result};
+
+/// Which side of a noisy snapshot pair is perturbed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NoiseTargets {
+    /// Both: pair `(z(w_j + e_j), z(w_{j+1} + e_{j+1}))`, noisy copies of whole trajectories
+    /// (the protocol's augmentation).
+    Both,
+    /// The input only: `(z(w_j + e_j), z(w_{j+1}))`, so `K` learns to map a perturbed state back
+    /// onto the demo's next one (denoising).
+    Input,
+}
+
+/// Every numerical choice of [`crate::Primitive::fit`], with its default (`Default`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PrimitiveParams {
+    /// Relative truncation of the pseudo-inverse (`koopman_linalg::Truncation::RelTol`):
+    /// singular values of the stacked `Y1` below `rel_tol * sigma_max` are cut. Default `1e-10`
+    /// (the protocol's, `docs/protocol.md`).
+    pub rel_tol: f64,
+    /// Noise-augmented copies of the demo's delay windows whose snapshot pairs are stacked with
+    /// the clean pairs (errors-in-variables regularisation of `K`). Default 10 (the protocol's).
+    pub noisy_copies: usize,
+    /// Standard deviation of the augmentation, in the encoder's (scaled) units, on every
+    /// component of every window. Default 0: with the goal-relative observables every sigma
+    /// measured (0.002 .. 0.05) over-damped `K` and cost demo-time accuracy (LASA, trained
+    /// encoder, `docs/primitives.md`); robustness off the demo comes from the contraction and
+    /// closed-loop re-lifting instead. The protocol's 0.015 remains a documented setting.
+    pub noise_sigma: f64,
+    /// Which side of each noisy snapshot pair carries the noise (see [`NoiseTargets`]).
+    /// Default [`NoiseTargets::Both`] (measured, `docs/primitives.md`).
+    pub noise_targets: NoiseTargets,
+    /// Seed of the augmentation noise (`ChaCha8Rng::seed_from_u64`). Default 7 (the protocol's
+    /// `noisy_fit_seed`).
+    pub noise_seed: u64,
+    /// Stream of the augmentation noise (`ChaCha8Rng::set_stream`); a caller fitting many demos
+    /// gives each its own (the LASA runner uses `metrics::stream_for_name`). Default 0.
+    pub noise_stream: u64,
+    /// Column budget of the augmentation: a demo of `N` windows draws
+    /// `clamp(ceil(budget / N), 1, noisy_copies)` copies, each weighted `noisy_copies / copies`,
+    /// so long demos stay cheap. `None`: always `noisy_copies`. Default `Some(1200)` (LASA's
+    /// padded T = 100 demo, 120 windows, keeps all 10 copies).
+    pub noisy_column_budget: Option<usize>,
+    /// Samples of the goal appended after the demo (`None`: `d`, so the last window is the
+    /// window resting at the goal, `w_g`): pairs that teach `K` the approach to rest.
+    pub goal_padding: Option<usize>,
+    /// Settling horizon, in demo durations `(T - 1) dt`: the per-step spectral radius is capped
+    /// at `rho_max = settle_residual^(1 / (settle_durations (T - 1)))`, so every mode has decayed
+    /// by `settle_residual` after this horizon. Default 5 (measured on LASA, `docs/primitives.md`).
+    pub settle_durations: f64,
+    /// Residual factor of the settling horizon (see `settle_durations`), in `(0, 1)`. Default
+    /// `1e-3`.
+    pub settle_residual: f64,
+    /// Scale factor of the encoder's units: the demo (user units) is divided by it before
+    /// encoding, and every output multiplied back. Default 1 (the demo is already in the
+    /// encoder's units).
+    pub scale_factor: f64,
+    /// Largest condition number of the eigenvector matrix for which fractional powers `K^h`
+    /// are taken through the eigendecomposition; above it (nearly defective `K`), fractional
+    /// steps interpolate the integer-step rollout instead (see the crate docs). Default `1e8`.
+    pub max_mode_condition: f64,
+    /// Closed-loop re-lifting threshold, relative to the demo's extent (in the demo's frame):
+    /// [`crate::Stepper::step`] re-lifts the measured delay window (re-encodes it) when the
+    /// measured state is farther than this from the state it expected; otherwise it keeps its
+    /// lifted state and only replaces its state rows by the measurement (see the crate docs).
+    /// `0`: re-lift at every step (no convergence guarantee in closed loop); infinity: never.
+    /// Default `1e-3`.
+    pub relift_tolerance: f64,
+    /// Relative size below which a start-goal distance counts as zero (a degenerate demo or a
+    /// new start equal to the new goal), relative to the demo's extent. Default `1e-9`.
+    pub min_span: f64,
+}
+
+impl Default for PrimitiveParams {
+    fn default() -> Self {
+        Self {
+            rel_tol: 1e-10,
+            noisy_copies: 10,
+            noise_sigma: 0.0,
+            noise_targets: NoiseTargets::Both,
+            noise_seed: 7,
+            noise_stream: 0,
+            noisy_column_budget: Some(1200),
+            goal_padding: None,
+            settle_durations: 5.0,
+            settle_residual: 1e-3,
+            scale_factor: 1.0,
+            max_mode_condition: 1e8,
+            min_span: 1e-9,
+            relift_tolerance: 1e-3,
+        }
+    }
+}
+
+/// [`PrimitiveParams`] that passed [`PrimitiveParams::check`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ValidPrimitiveParams(PrimitiveParams);
+
+impl ValidPrimitiveParams {
+    /// The checked parameters.
+    #[must_use]
+    pub fn get(&self) -> &PrimitiveParams {
+        &self.0
+    }
+}
+
+fn bad(field: &'static str, value: impl ToString, reason: &'static str) -> Error {
+    Error::InvalidParameter {
+        field,
+        value: value.to_string(),
+        reason,
+    }
+}
+
+impl PrimitiveParams {
+    /// Validates every field.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming the first bad field.
+    pub fn check(&self) -> Result<ValidPrimitiveParams> {
+        let p = self;
+        if !(p.rel_tol.is_finite() && p.rel_tol >= 0.0 && p.rel_tol < 1.0) {
+            return Err(bad("rel_tol", p.rel_tol, "must be finite and in [0, 1)"));
+        }
+        if !(p.noise_sigma.is_finite() && p.noise_sigma >= 0.0) {
+            return Err(bad("noise_sigma", p.noise_sigma, "must be finite and >= 0"));
+        }
+        if p.noisy_column_budget == Some(0) {
+            return Err(bad("noisy_column_budget", 0, "must be >= 1 (or none)"));
+        }
+        if !(p.settle_durations.is_finite() && p.settle_durations > 0.0) {
+            return Err(bad(
+                "settle_durations",
+                p.settle_durations,
+                "must be finite and > 0",
+            ));
+        }
+        if !(p.settle_residual > 0.0 && p.settle_residual < 1.0) {
+            return Err(bad(
+                "settle_residual",
+                p.settle_residual,
+                "must be in (0, 1)",
+            ));
+        }
+        if !(p.scale_factor.is_finite() && p.scale_factor > 0.0) {
+            return Err(bad(
+                "scale_factor",
+                p.scale_factor,
+                "must be finite and > 0",
+            ));
+        }
+        if p.max_mode_condition.is_nan() || p.max_mode_condition < 1.0 {
+            return Err(bad(
+                "max_mode_condition",
+                p.max_mode_condition,
+                "must be >= 1 (infinity allowed)",
+            ));
+        }
+        if !(p.min_span.is_finite() && p.min_span >= 0.0 && p.min_span < 1.0) {
+            return Err(bad("min_span", p.min_span, "must be finite and in [0, 1)"));
+        }
+        if p.relift_tolerance.is_nan() || p.relift_tolerance < 0.0 {
+            return Err(bad(
+                "relift_tolerance",
+                p.relift_tolerance,
+                "must be >= 0 (infinity allowed)",
+            ));
+        }
+        Ok(ValidPrimitiveParams(p.clone()))
+    }
+
+    /// The per-step spectral-radius cap for a demo of `samples` samples:
+    /// `settle_residual^(1 / (settle_durations (samples - 1)))`.
+    #[must_use]
+    pub fn rho_max(&self, samples: usize) -> f64 {
+        let steps = self.settle_durations * (samples.max(2) - 1) as f64;
+        self.settle_residual.powf(1.0 / steps)
+    }
+
+    /// The number of noisy copies and their weight for `windows` windows (see
+    /// [`PrimitiveParams::noisy_column_budget`]).
+    #[must_use]
+    pub fn copies(&self, windows: usize) -> (usize, f64) {
+        let draws = self.noisy_copies;
+        if draws == 0 || self.noise_sigma == 0.0 {
+            return (0, 1.0);
+        }
+        let copies = match self.noisy_column_budget {
+            Some(b) => b.div_ceil(windows.max(1)).clamp(1, draws),
+            None => draws,
+        };
+        let w = if copies == draws {
+            1.0
+        } else {
+            draws as f64 / copies as f64
+        };
+        (copies, w)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_check_and_bad_values_name_the_field() {
+        assert!(PrimitiveParams::default().check().is_ok());
+        let cases: Vec<(PrimitiveParams, &str)> = vec![
+            (
+                PrimitiveParams {
+                    noise_sigma: -1.0,
+                    ..Default::default()
+                },
+                "noise_sigma",
+            ),
+            (
+                PrimitiveParams {
+                    settle_residual: 1.0,
+                    ..Default::default()
+                },
+                "settle_residual",
+            ),
+            (
+                PrimitiveParams {
+                    settle_durations: f64::NAN,
+                    ..Default::default()
+                },
+                "settle_durations",
+            ),
+            (
+                PrimitiveParams {
+                    scale_factor: 0.0,
+                    ..Default::default()
+                },
+                "scale_factor",
+            ),
+            (
+                PrimitiveParams {
+                    noisy_column_budget: Some(0),
+                    ..Default::default()
+                },
+                "noisy_column_budget",
+            ),
+        ];
+        for (p, field) in cases {
+            match p.check() {
+                Err(Error::InvalidParameter { field: f, .. }) => assert_eq!(f, field),
+                other => panic!("{field}: {other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn rho_max_settles_by_the_residual_over_the_horizon() {
+        let p = PrimitiveParams::default();
+        let r = p.rho_max(100);
+        let horizon = (p.settle_durations * 99.0).round() as i32;
+        assert!((r.powi(horizon) - p.settle_residual).abs() < 1e-12);
+        assert!(r < 1.0 && r > 0.9);
+    }
+
+    #[test]
+    fn copies_follow_the_budget() {
+        let p = PrimitiveParams {
+            noise_sigma: 0.015,
+            ..Default::default()
+        };
+        assert_eq!(p.copies(120), (10, 1.0));
+        assert_eq!(p.copies(600), (2, 5.0));
+        assert_eq!(p.copies(5000), (1, 10.0));
+        assert_eq!(PrimitiveParams::default().copies(120), (0, 1.0));
+    }
+}

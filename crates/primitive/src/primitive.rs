@@ -1,0 +1,734 @@
+//! The fitted [`Primitive`]: generation ([`Primitive::generate`]) and closed-loop stepping
+//! ([`Primitive::stepper`], [`Stepper::step`]).
+
+use std::collections::VecDeque;
+
+use autoencoder::dense::{DenseMlp, Tape};
+use faer::{Mat, MatRef};
+use serde::{Deserialize, Serialize};
+
+use crate::encoder::FrozenEncoder;
+use crate::error::check_finite;
+use crate::fit::FitReport;
+use crate::params::PrimitiveParams;
+use crate::similarity::{norm, Similarity};
+use crate::{Error, Result};
+
+/// A movement primitive fitted from one demonstration (see the crate docs).
+///
+/// Self-contained and serialisable: it holds a frozen copy of the encoder, so it can be stored
+/// (the `kdmp` K file, Python) and run without the model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Primitive {
+    pub(crate) params: PrimitiveParams,
+    pub(crate) encoder: FrozenEncoder,
+    pub(crate) state_dim: usize,
+    pub(crate) delays: usize,
+    pub(crate) dt: f64,
+    pub(crate) samples: usize,
+    /// Demo start `x_0` (user units).
+    pub(crate) start: Vec<f64>,
+    /// Demo goal `g` (user units).
+    pub(crate) goal: Vec<f64>,
+    /// `g / scale_factor`.
+    pub(crate) goal_scaled: Vec<f64>,
+    /// `Phi(w_g)`.
+    pub(crate) goal_code: Vec<f64>,
+    /// `K`, row-major `(m + n) x (m + n)`.
+    pub(crate) k: Vec<f64>,
+    /// The lifted start window `z_0` (observables of `[x_0 .. x_0]`).
+    pub(crate) z0: Vec<f64>,
+    /// `max_t |x_t - g|` (user units).
+    pub(crate) extent: f64,
+    /// `|x_0 - g|` (user units).
+    pub(crate) start_distance: f64,
+    pub(crate) report: FitReport,
+    pub(crate) modal: Modal,
+}
+
+/// The eigendecomposition of `K` as generation uses it: per mode (a real eigenvalue, or the
+/// positive-imaginary member of a conjugate pair, weight 2), `lambda_j` and the state rows of
+/// `a_j v_j` for the lifted start `z_0` (`V a = z_0`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Modal {
+    /// Every eigenvalue `[re, im]`, descending modulus (koopman-linalg's order).
+    pub eigenvalues: Vec<[f64; 2]>,
+    /// Spectral radius of `K`.
+    pub spectral_radius: f64,
+    /// Condition number of the real eigenvector basis (`inf` if the decomposition failed).
+    pub condition: f64,
+    /// Whether fractional powers go through the modes (`condition <= max_mode_condition`).
+    pub usable: bool,
+    /// Per kept mode: `lambda`, weight (1 or 2), then `n` complex coefficients.
+    modes: Vec<([f64; 2], f64, Vec<[f64; 2]>)>,
+}
+
+fn cmul(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
+    [a[0] * b[0] - a[1] * b[1], a[0] * b[1] + a[1] * b[0]]
+}
+
+/// `lambda^h`, principal branch (`lambda = 0`: 0).
+fn cpow(l: [f64; 2], h: f64) -> [f64; 2] {
+    let r = l[0].hypot(l[1]);
+    if r == 0.0 {
+        return [0.0, 0.0];
+    }
+    let th = l[1].atan2(l[0]) * h;
+    let rh = r.powf(h);
+    [rh * th.cos(), rh * th.sin()]
+}
+
+impl Modal {
+    pub(crate) fn new(
+        k: MatRef<'_, f64>,
+        z0: &[f64],
+        m: usize,
+        n: usize,
+        max_condition: f64,
+    ) -> Result<Self> {
+        let rho = koopman_linalg::spectral_radius(k)?;
+        let unusable = |eigenvalues: Vec<[f64; 2]>| Modal {
+            eigenvalues,
+            spectral_radius: rho,
+            condition: f64::INFINITY,
+            usable: false,
+            modes: Vec::new(),
+        };
+        let Ok(eig) = koopman_linalg::eigen(k) else {
+            let ev = koopman_linalg::eigenvalues(k)?;
+            return Ok(unusable(ev.iter().map(|l| [l.re, l.im]).collect()));
+        };
+        let eigenvalues: Vec<[f64; 2]> = eig.eigenvalues.iter().map(|l| [l.re, l.im]).collect();
+        let r = eig.dim();
+        let w = Mat::from_fn(r, r, |i, j| {
+            let l = eig.eigenvalues[j];
+            if l.im < 0.0 {
+                eig.modes[(i, j - 1)].im
+            } else {
+                eig.modes[(i, j)].re
+            }
+        });
+        let s = koopman_linalg::thin_svd(w.as_ref())?.s;
+        let condition = match (s.first(), s.last()) {
+            (Some(&a), Some(&b)) if b > 0.0 => a / b,
+            _ => f64::INFINITY,
+        };
+        if condition.is_nan() || condition > max_condition {
+            let mut u = unusable(eigenvalues);
+            u.condition = condition;
+            return Ok(u);
+        }
+        let Ok(a) = eig.amplitudes(z0) else {
+            let mut u = unusable(eigenvalues);
+            u.condition = condition;
+            return Ok(u);
+        };
+        let mut modes = Vec::new();
+        for (j, (l, aj)) in eig.eigenvalues.iter().zip(&a).enumerate() {
+            let l = *l;
+            if l.im < 0.0 {
+                continue;
+            }
+            let weight = if l.im > 0.0 { 2.0 } else { 1.0 };
+            let coef = (0..n)
+                .map(|i| {
+                    let v = eig.modes[(m + i, j)];
+                    cmul([aj.re, aj.im], [v.re, v.im])
+                })
+                .collect();
+            modes.push(([l.re, l.im], weight, coef));
+        }
+        Ok(Modal {
+            eigenvalues,
+            spectral_radius: rho,
+            condition,
+            usable: true,
+            modes,
+        })
+    }
+}
+
+/// What to generate: a new start and goal (default: the demo's), the time scale `tau`
+/// (0.5 = twice as fast) and the output period `dt` (default: the demo's), and how many samples.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GenerateOptions {
+    /// New start (user units); `None`: the demo's.
+    pub start: Option<Vec<f64>>,
+    /// New goal (user units); `None`: the demo's.
+    pub goal: Option<Vec<f64>>,
+    /// Time scale: the motion takes `tau` times the demo's duration. Default 1.
+    pub tau: f64,
+    /// Output sample period; `None`: the demo's `dt`.
+    pub dt: Option<f64>,
+    /// Output samples, column 0 = the start (ignored by [`Primitive::stepper`]).
+    pub samples: usize,
+}
+
+impl GenerateOptions {
+    /// The demo's own start and goal, `tau = 1`, the demo's rate, `samples` samples.
+    #[must_use]
+    pub fn new(samples: usize) -> Self {
+        Self {
+            start: None,
+            goal: None,
+            tau: 1.0,
+            dt: None,
+            samples,
+        }
+    }
+}
+
+impl Primitive {
+    /// State dimension `n`.
+    #[must_use]
+    pub fn state_dim(&self) -> usize {
+        self.state_dim
+    }
+
+    /// Delays `d` (windows of `d + 1` samples).
+    #[must_use]
+    pub fn delays(&self) -> usize {
+        self.delays
+    }
+
+    /// The demo's sample period.
+    #[must_use]
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// The demo's samples `T`.
+    #[must_use]
+    pub fn samples(&self) -> usize {
+        self.samples
+    }
+
+    /// The demo's start (user units).
+    #[must_use]
+    pub fn start(&self) -> &[f64] {
+        &self.start
+    }
+
+    /// The demo's goal (user units).
+    #[must_use]
+    pub fn goal(&self) -> &[f64] {
+        &self.goal
+    }
+
+    /// `max_t |x_t - g|`, the demo's extent about its goal (user units).
+    #[must_use]
+    pub fn extent(&self) -> f64 {
+        self.extent
+    }
+
+    /// The frozen encoder it lifts windows with.
+    #[must_use]
+    pub fn frozen_encoder(&self) -> &FrozenEncoder {
+        &self.encoder
+    }
+
+    /// The parameters it was fitted with.
+    #[must_use]
+    pub fn params(&self) -> &PrimitiveParams {
+        &self.params
+    }
+
+    /// What the fit did.
+    #[must_use]
+    pub fn report(&self) -> &FitReport {
+        &self.report
+    }
+
+    /// Number of observables `m + n` (codes, then the goal-relative state).
+    #[must_use]
+    pub fn observables(&self) -> usize {
+        self.encoder.latent_dim() + self.state_dim
+    }
+
+    /// `K` (`(m + n)` square) acting on `z = [Phi(w) - Phi(w_g); x - g]`.
+    #[must_use]
+    pub fn k(&self) -> Mat<f64> {
+        let r = self.observables();
+        Mat::from_fn(r, r, |i, j| self.k[i * r + j])
+    }
+
+    /// Eigenvalues of `K` as `[re, im]`, descending modulus.
+    #[must_use]
+    pub fn eigenvalues(&self) -> &[[f64; 2]] {
+        &self.modal.eigenvalues
+    }
+
+    /// Spectral radius of `K` (`< 1`, the convergence guarantee).
+    #[must_use]
+    pub fn spectral_radius(&self) -> f64 {
+        self.modal.spectral_radius
+    }
+
+    /// The modal data (condition number, whether fractional powers are modal).
+    #[must_use]
+    pub fn modal(&self) -> &Modal {
+        &self.modal
+    }
+
+    /// The lifted start `z_0` (observables of the resting start window).
+    #[must_use]
+    pub fn lifted_start(&self) -> &[f64] {
+        &self.z0
+    }
+
+    /// The goal-relative observables of a window (`n (d + 1)` values, oldest sample first, user
+    /// units, in the demo's frame): `[Phi(w / c) - Phi(w_g / c); x_newest / c - g / c]`.
+    ///
+    /// # Errors
+    /// [`Error::WrongLength`], [`Error::NonFinite`].
+    pub fn lift(&self, window: &[f64]) -> Result<Vec<f64>> {
+        let nd = self.encoder.input_dim();
+        if window.len() != nd {
+            return Err(Error::WrongLength {
+                what: "window",
+                got: window.len(),
+                expected: nd,
+            });
+        }
+        check_finite("window", window)?;
+        let c = self.params.scale_factor;
+        let w: Vec<f64> = window.iter().map(|x| x / c).collect();
+        let mut z = vec![0.0; self.observables()];
+        let mut tape = Tape::new();
+        lift_into(self, &self.encoder.mlp(), &w, &mut tape, &mut z);
+        Ok(z)
+    }
+
+    /// The similarity transform for `start`/`goal` (the demo's when `None`).
+    fn similarity(&self, start: Option<&[f64]>, goal: Option<&[f64]>) -> Result<Similarity> {
+        let n = self.state_dim;
+        for (what, v) in [("start", start), ("goal", goal)] {
+            if let Some(v) = v {
+                if v.len() != n {
+                    return Err(Error::WrongLength {
+                        what,
+                        got: v.len(),
+                        expected: n,
+                    });
+                }
+                check_finite(what, v)?;
+            }
+        }
+        let s = start.unwrap_or(&self.start);
+        let g = goal.unwrap_or(&self.goal);
+        if s == self.start.as_slice() && g == self.goal.as_slice() {
+            return Ok(Similarity::identity(&self.goal));
+        }
+        let tol = self.params.min_span * self.extent;
+        if self.start_distance <= tol {
+            return Err(Error::DegenerateDemo {
+                distance: self.start_distance,
+                min_span: self.params.min_span,
+            });
+        }
+        let dist = norm(&(0..n).map(|i| s[i] - g[i]).collect::<Vec<_>>());
+        if dist <= tol {
+            return Err(Error::DegenerateStartGoal { distance: dist });
+        }
+        Ok(Similarity::new(&self.start, &self.goal, s, g))
+    }
+
+    /// Demo samples per output sample, `h = dt_out / (tau dt)`.
+    fn step_ratio(&self, tau: f64, dt: Option<f64>) -> Result<f64> {
+        if !(tau.is_finite() && tau > 0.0) {
+            return Err(Error::InvalidParameter {
+                field: "tau",
+                value: tau.to_string(),
+                reason: "must be finite and > 0",
+            });
+        }
+        let dt_out = dt.unwrap_or(self.dt);
+        if !(dt_out.is_finite() && dt_out > 0.0) {
+            return Err(Error::InvalidParameter {
+                field: "dt",
+                value: dt_out.to_string(),
+                reason: "must be finite and > 0",
+            });
+        }
+        let h = dt_out / (tau * self.dt);
+        if !(h.is_finite() && h > 0.0) {
+            return Err(Error::InvalidParameter {
+                field: "dt / (tau * demo dt)",
+                value: h.to_string(),
+                reason: "must be finite and > 0",
+            });
+        }
+        Ok(h)
+    }
+
+    /// Generates `opts.samples` samples (column 0 = the start; sample `k` at time
+    /// `k dt_out`, i.e. demo time `s_k = k h`, `h = dt_out / (tau dt)` demo samples), in user
+    /// units: the demo-frame rollout `x(s) = g + c C z(s)`, `z(s) = K^s z_0`, mapped by the
+    /// similarity transform of the new start and goal (see the crate docs).
+    ///
+    /// # Errors
+    /// [`Error::WrongLength`] / [`Error::NonFinite`] for a bad start or goal;
+    /// [`Error::InvalidParameter`] for `samples == 0`, `tau` or `dt` not finite and positive;
+    /// [`Error::DegenerateDemo`] / [`Error::DegenerateStartGoal`] (see [`Error`]);
+    /// [`Error::Diverged`] if a value is not finite.
+    pub fn generate(&self, opts: &GenerateOptions) -> Result<Mat<f64>> {
+        if opts.samples == 0 {
+            return Err(Error::InvalidParameter {
+                field: "samples",
+                value: "0".into(),
+                reason: "must be >= 1",
+            });
+        }
+        let h = self.step_ratio(opts.tau, opts.dt)?;
+        let sim = self.similarity(opts.start.as_deref(), opts.goal.as_deref())?;
+        let n = self.state_dim;
+        let c = self.params.scale_factor;
+        let mut demo_frame = Mat::<f64>::zeros(n, opts.samples);
+        for i in 0..n {
+            demo_frame[(i, 0)] = self.start[i];
+        }
+        if self.modal.usable {
+            let mut pw: Vec<[f64; 2]> = vec![[1.0, 0.0]; self.modal.modes.len()];
+            let mu: Vec<[f64; 2]> = self
+                .modal
+                .modes
+                .iter()
+                .map(|(l, _, _)| cpow(*l, h))
+                .collect();
+            for k in 1..opts.samples {
+                for (p, m) in pw.iter_mut().zip(&mu) {
+                    *p = cmul(*p, *m);
+                }
+                for i in 0..n {
+                    let mut v = 0.0;
+                    for ((_, wt, coef), p) in self.modal.modes.iter().zip(&pw) {
+                        let q = cmul(coef[i], *p);
+                        v += wt * q[0];
+                    }
+                    demo_frame[(i, k)] = self.goal[i] + c * v;
+                }
+            }
+        } else {
+            // Integer-step rollout, linearly interpolated in demo time (see the crate docs).
+            let last = ((opts.samples - 1) as f64 * h).ceil() as usize + 1;
+            let k = self.k();
+            let r = self.observables();
+            let m = r - n;
+            let mut states = Mat::<f64>::zeros(n, last + 1);
+            let mut z = Mat::from_fn(r, 1, |i, _| self.z0[i]);
+            for s in 0..=last {
+                for i in 0..n {
+                    states[(i, s)] = z[(m + i, 0)];
+                }
+                z = &k * &z;
+            }
+            koopman_linalg::clear_upper_avx_state();
+            for kk in 1..opts.samples {
+                let s = kk as f64 * h;
+                let lo = (s.floor() as usize).min(last);
+                let hi = (lo + 1).min(last);
+                let f = s - lo as f64;
+                for i in 0..n {
+                    let v = (1.0 - f) * states[(i, lo)] + f * states[(i, hi)];
+                    demo_frame[(i, kk)] = self.goal[i] + c * v;
+                }
+            }
+        }
+        let mut out = Mat::<f64>::zeros(n, opts.samples);
+        let mut x = vec![0.0; n];
+        let mut y = vec![0.0; n];
+        for k in 0..opts.samples {
+            for i in 0..n {
+                x[i] = demo_frame[(i, k)];
+            }
+            sim.apply(&x, &mut y);
+            for i in 0..n {
+                if !y[i].is_finite() {
+                    return Err(Error::Diverged {
+                        what: "generated motion",
+                        sample: k,
+                    });
+                }
+                out[(i, k)] = y[i];
+            }
+        }
+        let s0 = opts.start.as_deref().unwrap_or(&self.start);
+        for i in 0..n {
+            out[(i, 0)] = s0[i];
+        }
+        Ok(out)
+    }
+
+    /// The one-step operator `A_h` of output period `h` demo samples: `K^h` by repeated
+    /// products for integer `h`; otherwise `Re(V diag(lambda^h) V^{-1})` when the modes are
+    /// usable, else the blend `(1 - f) K^p + f K^(p+1)`, `p = floor(h)`, `f = h - p`.
+    pub(crate) fn step_operator(&self, h: f64) -> Result<Mat<f64>> {
+        let k = self.k();
+        let r = k.nrows();
+        let power = |p: usize| -> Mat<f64> {
+            let mut a = Mat::<f64>::identity(r, r);
+            for _ in 0..p {
+                a = &k * &a;
+            }
+            a
+        };
+        let rounded = h.round();
+        let out = if (h - rounded).abs() <= 1e-12 * h && rounded >= 1.0 {
+            power(rounded as usize)
+        } else if self.modal.usable {
+            let eig = koopman_linalg::eigen(k.as_ref())?;
+            let mu: Vec<[f64; 2]> = eig
+                .eigenvalues
+                .iter()
+                .map(|l| cpow([l.re, l.im], h))
+                .collect();
+            let mut a = Mat::<f64>::zeros(r, r);
+            for col in 0..r {
+                let e: Vec<f64> = (0..r).map(|i| if i == col { 1.0 } else { 0.0 }).collect();
+                let amp = eig.amplitudes(&e)?;
+                for j in 0..r {
+                    let l = eig.eigenvalues[j];
+                    if l.im < 0.0 {
+                        continue;
+                    }
+                    let wt = if l.im > 0.0 { 2.0 } else { 1.0 };
+                    let q = cmul([amp[j].re, amp[j].im], mu[j]);
+                    for i in 0..r {
+                        let v = eig.modes[(i, j)];
+                        a[(i, col)] += wt * cmul(q, [v.re, v.im])[0];
+                    }
+                }
+            }
+            a
+        } else {
+            let p = h.floor() as usize;
+            let f = h - p as f64;
+            let a = power(p);
+            let b = &k * &a;
+            Mat::from_fn(r, r, |i, j| (1.0 - f) * a[(i, j)] + f * b[(i, j)])
+        };
+        koopman_linalg::clear_upper_avx_state();
+        Ok(out)
+    }
+
+    /// A closed-loop stepper for a new start/goal, `tau` and control period `opts.dt`
+    /// (`opts.samples` is ignored). Its window starts at rest at the start.
+    ///
+    /// # Errors
+    /// As [`Primitive::generate`] (except `samples`); linear-algebra errors of `A_h`.
+    pub fn stepper(&self, opts: &GenerateOptions) -> Result<Stepper> {
+        let h = self.step_ratio(opts.tau, opts.dt)?;
+        let sim = self.similarity(opts.start.as_deref(), opts.goal.as_deref())?;
+        let a = self.step_operator(h)?;
+        let r = a.nrows();
+        let n = self.state_dim;
+        let c = self.params.scale_factor;
+        let x0: Vec<f64> = self.start.iter().map(|v| v / c).collect();
+        let mut history = VecDeque::new();
+        history.push_back((0.0, x0));
+        Ok(Stepper {
+            prim: self.clone(),
+            mlp: self.encoder.mlp(),
+            tape: Tape::new(),
+            a: (0..r * r).map(|q| a[(q / r, q % r)]).collect(),
+            sim,
+            h,
+            steps: 0,
+            history,
+            window: vec![0.0; n * (self.delays + 1)],
+            z: vec![0.0; r],
+            x: vec![0.0; n],
+            started: false,
+            started_lift: false,
+            relifts: 0,
+        })
+    }
+}
+
+/// Observables of a scaled window `w` into `z` (length `m + n`).
+fn lift_into(p: &Primitive, mlp: &DenseMlp, w: &[f64], tape: &mut Tape, z: &mut [f64]) {
+    let (m, n, d) = (p.encoder.latent_dim(), p.state_dim, p.delays);
+    p.encoder.encode_one(mlp, w, tape, &mut z[..m]);
+    for (zi, gi) in z[..m].iter_mut().zip(&p.goal_code) {
+        *zi -= gi;
+    }
+    for i in 0..n {
+        z[m + i] = w[n * d + i] - p.goal_scaled[i];
+    }
+}
+
+/// Closed-loop execution of a [`Primitive`]: each [`Stepper::step`] takes the state actually
+/// measured, re-lifts the measured delay window and returns the next commanded state.
+#[derive(Debug, Clone)]
+pub struct Stepper {
+    prim: Primitive,
+    mlp: DenseMlp,
+    tape: Tape,
+    /// `A_h`, row-major.
+    a: Vec<f64>,
+    sim: Similarity,
+    h: f64,
+    steps: usize,
+    /// `(demo time, scaled demo-frame state)` of past observations, oldest first.
+    history: VecDeque<(f64, Vec<f64>)>,
+    window: Vec<f64>,
+    z: Vec<f64>,
+    x: Vec<f64>,
+    started: bool,
+    started_lift: bool,
+    relifts: usize,
+}
+
+/// The newest entry of the history.
+fn xs_now(history: &VecDeque<(f64, Vec<f64>)>) -> &[f64] {
+    &history[history.len() - 1].1
+}
+
+impl Stepper {
+    /// Demo samples per control step, `h`.
+    #[must_use]
+    pub fn step_ratio(&self) -> f64 {
+        self.h
+    }
+
+    /// How many steps re-lifted the measured window (the first step always does).
+    #[must_use]
+    pub fn relifts(&self) -> usize {
+        self.relifts
+    }
+
+    /// Steps taken so far.
+    #[must_use]
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// [`Stepper::step_into`] returning a new vector.
+    ///
+    /// # Errors
+    /// As [`Stepper::step_into`].
+    pub fn step(&mut self, observed: &[f64]) -> Result<Vec<f64>> {
+        let mut out = vec![0.0; self.prim.state_dim];
+        self.step_into(observed, &mut out)?;
+        Ok(out)
+    }
+
+    /// Takes the measured state (user units, the new frame) at the current control step and
+    /// writes the next commanded state into `out` (crate docs, "Closed loop"): the measured
+    /// state is mapped into the demo frame (`S^{-1}`) and appended to the history; if it is
+    /// farther than `relift_tolerance * extent` from the expected state (or at the first
+    /// step), the delay window at demo spacing is rebuilt from the history and re-lifted,
+    /// otherwise only the state rows of the carried lifted state are replaced; then one step
+    /// of `A_h`, read out and mapped back (`S`).
+    ///
+    /// # Errors
+    /// [`Error::WrongLength`], [`Error::NonFinite`] for a bad observation; [`Error::Diverged`].
+    ///
+    /// # Panics
+    /// If `out` is not `n` long (caller bug).
+    #[track_caller]
+    pub fn step_into(&mut self, observed: &[f64], out: &mut [f64]) -> Result<()> {
+        let p = &self.prim;
+        let (n, d) = (p.state_dim, p.delays);
+        assert_eq!(out.len(), n, "Stepper::step_into: out has the wrong length");
+        if observed.len() != n {
+            return Err(Error::WrongLength {
+                what: "observed state",
+                got: observed.len(),
+                expected: n,
+            });
+        }
+        check_finite("observed state", observed)?;
+        let c = p.params.scale_factor;
+        self.sim.invert(observed, &mut self.x);
+        let xs: Vec<f64> = self.x.iter().map(|v| v / c).collect();
+        let now = self.steps as f64 * self.h;
+        if self.started {
+            self.history.push_back((now, xs));
+        } else {
+            // The first observation replaces the resting start: the window is at rest there.
+            self.history.clear();
+            self.history.push_back((now, xs));
+            self.started = true;
+        }
+        // Keep one entry at or before the window's oldest time.
+        let oldest = now - d as f64;
+        while self.history.len() >= 2 && self.history[1].0 <= oldest {
+            self.history.pop_front();
+        }
+        for j in 0..=d {
+            let t = now - (d - j) as f64;
+            let dst = &mut self.window[j * n..(j + 1) * n];
+            interpolate(&self.history, t, dst);
+        }
+        let m = p.encoder.latent_dim();
+        let r = m + n;
+        // Expected state: the state rows of the lifted state carried from the last step.
+        let gap = (0..n)
+            .map(|i| (self.z[m + i] + p.goal_scaled[i] - xs_now(&self.history)[i]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let tol = p.params.relift_tolerance * p.extent / c;
+        if !self.started_lift || gap > tol {
+            lift_into(p, &self.mlp, &self.window, &mut self.tape, &mut self.z);
+            self.relifts += 1;
+            self.started_lift = true;
+        } else {
+            let x = xs_now(&self.history);
+            for ((zi, xi), gi) in self.z[m..].iter_mut().zip(x).zip(&p.goal_scaled) {
+                *zi = xi - gi;
+            }
+        }
+        let mut next = vec![0.0; r];
+        for (i, v) in next.iter_mut().enumerate() {
+            let row = &self.a[i * r..(i + 1) * r];
+            *v = row.iter().zip(&self.z).map(|(a, z)| a * z).sum();
+        }
+        self.z.copy_from_slice(&next);
+        for i in 0..n {
+            self.x[i] = c * (p.goal_scaled[i] + self.z[m + i]);
+        }
+        self.sim.apply(&self.x, out);
+        self.steps += 1;
+        if let Some(i) = out.iter().position(|v| !v.is_finite()) {
+            let _ = i;
+            return Err(Error::Diverged {
+                what: "commanded state",
+                sample: self.steps,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The history's state at time `t` (linear in time; clamped to its first and last entries).
+fn interpolate(history: &VecDeque<(f64, Vec<f64>)>, t: f64, dst: &mut [f64]) {
+    let first = &history[0];
+    if t <= first.0 || history.len() == 1 {
+        dst.copy_from_slice(&first.1);
+        return;
+    }
+    for w in 1..history.len() {
+        let (t1, x1) = (&history[w].0, &history[w].1);
+        if t <= *t1 {
+            let (t0, x0) = (&history[w - 1].0, &history[w - 1].1);
+            let f = (t - t0) / (t1 - t0);
+            if f >= 1.0 {
+                dst.copy_from_slice(x1);
+            } else if f <= 0.0 {
+                dst.copy_from_slice(x0);
+            } else {
+                for i in 0..dst.len() {
+                    dst[i] = (1.0 - f) * x0[i] + f * x1[i];
+                }
+            }
+            return;
+        }
+    }
+    dst.copy_from_slice(&history[history.len() - 1].1);
+}
+
+#[cfg(test)]
+pub(crate) fn cpow_for_tests(l: [f64; 2], h: f64) -> [f64; 2] {
+    cpow(l, h)
+}

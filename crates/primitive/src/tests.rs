@@ -1,0 +1,366 @@
+//! Unit tests of the whole pipeline on synthetic demos and random encoders.
+
+use autoencoder::{Autoencoder, AutoencoderConfig};
+use faer::Mat;
+
+use crate::{Error, GenerateOptions, Primitive, PrimitiveParams};
+
+/// A random encoder for `n`-D windows of `d` delays.
+fn model(n: usize, d: usize) -> Autoencoder {
+    let config = AutoencoderConfig {
+        input_dim: n * (d + 1),
+        latent_dim: 8,
+        hidden: vec![12],
+        ..Default::default()
+    }
+    .check()
+    .expect("valid");
+    Autoencoder::new(&config, 3).expect("model")
+}
+
+/// A planar spiral of `t` samples from (1, 0) to (0, 0), at rest at both ends.
+fn spiral(t: usize) -> Mat<f64> {
+    Mat::from_fn(2, t, |i, j| {
+        let u = j as f64 / (t - 1) as f64;
+        let s = u * u * (3.0 - 2.0 * u); // smoothstep: zero velocity at both ends
+        let r = 1.0 - s;
+        if i == 0 {
+            r * (4.0 * s).cos()
+        } else {
+            r * (4.0 * s).sin()
+        }
+    })
+}
+
+fn fit(demo: &Mat<f64>, d: usize) -> Primitive {
+    let params = PrimitiveParams::default().check().expect("params");
+    Primitive::fit(&model(demo.nrows(), d), demo.as_ref(), 0.01, &params).expect("fit")
+}
+
+fn dist(x: &Mat<f64>, j: usize, g: &[f64]) -> f64 {
+    (0..g.len())
+        .map(|i| (x[(i, j)] - g[i]).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+#[test]
+fn reconstruction_covers_the_demo_and_arrives() {
+    // No noise augmentation: a random encoder's codes are noise-sensitive (a trained one's are
+    // what the augmentation is for; see the LASA integration test).
+    let demo = spiral(80);
+    let params = PrimitiveParams {
+        noise_sigma: 0.0,
+        ..Default::default()
+    }
+    .check()
+    .expect("params");
+    let p = Primitive::fit(&model(2, 5), demo.as_ref(), 0.01, &params).expect("fit");
+    assert!(p.spectral_radius() < 1.0);
+    assert!(p.spectral_radius() <= p.report().rho_max * (1.0 + 1e-9));
+    let x = p
+        .generate(&GenerateOptions::new(80 * 10))
+        .expect("generate");
+    // Column 0 is the start exactly; the rollout tracks the whole demo (a random encoder on a
+    // smooth demo: the state rows alone are nearly linear, so the fit is close).
+    assert_eq!((x[(0, 0)], x[(1, 0)]), (demo[(0, 0)], demo[(1, 0)]));
+    let worst = (0..80)
+        .map(|j| {
+            let g: Vec<f64> = (0..2).map(|i| demo[(i, j)]).collect();
+            dist(&x, j, &g)
+        })
+        .fold(0.0, f64::max);
+    assert!(worst < 0.02, "worst deviation from the demo {worst}");
+    // After 10 durations: at the goal.
+    assert!(
+        dist(&x, 799, &[0.0, 0.0]) < 1e-3,
+        "{}",
+        dist(&x, 799, &[0.0, 0.0])
+    );
+}
+
+#[test]
+fn the_goal_is_an_equilibrium_and_any_start_converges() {
+    let demo = spiral(60);
+    let p = fit(&demo, 4);
+    // The window resting at the goal lifts to exactly 0.
+    let wg = vec![0.0; 2 * 5];
+    let z = p.lift(&wg).expect("lift");
+    assert!(z.iter().all(|v| *v == 0.0), "{z:?}");
+    // Stepping from far-off starts (closed loop, robot follows the commands) converges.
+    for start in [[3.0, -2.0], [-1.0, 4.0], [0.01, 0.0]] {
+        let mut s = p.stepper(&GenerateOptions::new(0)).expect("stepper");
+        let mut x = start.to_vec();
+        for _ in 0..60 * 20 {
+            x = s.step(&x).expect("step");
+        }
+        let d = (x[0] * x[0] + x[1] * x[1]).sqrt();
+        assert!(d < 1e-6, "start {start:?}: {d}");
+    }
+}
+
+#[test]
+fn new_start_and_goal_preserve_the_shape() {
+    let demo = spiral(60);
+    let p = fit(&demo, 4);
+    let base = p.generate(&GenerateOptions::new(600)).expect("base");
+    // Rotate by 90 degrees and scale by 0.5 about a new goal.
+    let opts = GenerateOptions {
+        start: Some(vec![2.0, 1.5]),
+        goal: Some(vec![2.0, 1.0]),
+        ..GenerateOptions::new(600)
+    };
+    let x = p.generate(&opts).expect("moved");
+    assert_eq!((x[(0, 0)], x[(1, 0)]), (2.0, 1.5));
+    for j in 0..600 {
+        // S(x) = g' + 0.5 R90 (x - g), R90 (a, b) = (-b, a).
+        let want = [2.0 - 0.5 * base[(1, j)], 1.0 + 0.5 * base[(0, j)]];
+        assert!(dist(&x, j, &want) < 1e-12, "sample {j}");
+    }
+    assert!(dist(&x, 599, &[2.0, 1.0]) < 1e-4);
+    // A goal close to the start: the whole motion shrinks (no mirroring, no overshoot beyond
+    // the scaled demo's).
+    let near = GenerateOptions {
+        goal: Some(vec![0.99, 0.0]),
+        ..GenerateOptions::new(600)
+    };
+    let y = p.generate(&near).expect("near");
+    let max_dev = (0..600)
+        .map(|j| dist(&y, j, &[0.99, 0.0]))
+        .fold(0.0, f64::max);
+    let base_dev = (0..600)
+        .map(|j| dist(&base, j, &[0.0, 0.0]))
+        .fold(0.0, f64::max);
+    assert!(
+        (max_dev - 0.01 * base_dev).abs() < 1e-9,
+        "{max_dev} vs {base_dev}"
+    );
+    // Degenerate: start == goal.
+    let same = GenerateOptions {
+        start: Some(vec![1.0, 1.0]),
+        goal: Some(vec![1.0, 1.0]),
+        ..GenerateOptions::new(10)
+    };
+    assert!(matches!(
+        p.generate(&same),
+        Err(Error::DegenerateStartGoal { .. })
+    ));
+    // Wrong length.
+    let bad = GenerateOptions {
+        goal: Some(vec![1.0]),
+        ..GenerateOptions::new(10)
+    };
+    assert!(matches!(p.generate(&bad), Err(Error::WrongLength { .. })));
+}
+
+#[test]
+fn tau_and_rate_agree_with_integer_powers() {
+    let demo = spiral(60);
+    let p = fit(&demo, 4);
+    assert!(p.modal().usable);
+    let base = p.generate(&GenerateOptions::new(200)).expect("base");
+    // tau = 2 at the demo's rate: every other sample is an integer power.
+    let slow = p
+        .generate(&GenerateOptions {
+            tau: 2.0,
+            ..GenerateOptions::new(399)
+        })
+        .expect("slow");
+    for j in 0..200 {
+        let b: Vec<f64> = (0..2).map(|i| base[(i, j)]).collect();
+        assert!(dist(&slow, 2 * j, &b) < 1e-9, "sample {j}");
+    }
+    // 10x the output rate: every 10th sample is the base; the rest lie between.
+    let fast = p
+        .generate(&GenerateOptions {
+            dt: Some(0.001),
+            ..GenerateOptions::new(1991)
+        })
+        .expect("rate");
+    for j in 0..200 {
+        let b: Vec<f64> = (0..2).map(|i| base[(i, j)]).collect();
+        assert!(dist(&fast, 10 * j, &b) < 1e-9, "sample {j}");
+    }
+    // The stepper's A_h for h = 0.1 composed 10 times is K (a semigroup when no eigenvalue is
+    // negative real).
+    let negative = p.eigenvalues().iter().any(|l| l[1] == 0.0 && l[0] < 0.0);
+    let a = p.step_operator(0.1).expect("A");
+    let mut a10 = Mat::<f64>::identity(a.nrows(), a.nrows());
+    for _ in 0..10 {
+        a10 = &a * &a10;
+    }
+    let k = p.k();
+    let err = (&a10 - &k).norm_max();
+    if negative {
+        assert!(err < 1.0, "{err}");
+    } else {
+        assert!(err < 1e-8, "{err}");
+    }
+}
+
+#[test]
+fn ill_conditioned_modes_fall_back_to_interpolation() {
+    // max_mode_condition = 1 forces the fallback; at integer steps it equals the modal result.
+    let demo = spiral(60);
+    let m = model(2, 4);
+    let modal = Primitive::fit(
+        &m,
+        demo.as_ref(),
+        0.01,
+        &PrimitiveParams::default().check().expect("params"),
+    )
+    .expect("fit");
+    let fallback = Primitive::fit(
+        &m,
+        demo.as_ref(),
+        0.01,
+        &PrimitiveParams {
+            max_mode_condition: 1.0,
+            ..Default::default()
+        }
+        .check()
+        .expect("params"),
+    )
+    .expect("fit");
+    assert!(!fallback.modal().usable && modal.modal().usable);
+    let a = modal
+        .generate(&GenerateOptions {
+            tau: 2.0,
+            ..GenerateOptions::new(300)
+        })
+        .expect("modal");
+    let b = fallback
+        .generate(&GenerateOptions {
+            tau: 2.0,
+            ..GenerateOptions::new(300)
+        })
+        .expect("fallback");
+    for j in (0..300).step_by(2) {
+        let w: Vec<f64> = (0..2).map(|i| a[(i, j)]).collect();
+        assert!(dist(&b, j, &w) < 1e-8, "sample {j}");
+    }
+    // Between integer steps: the chord, close to the modal curve for a smooth motion.
+    let mid = (1..300)
+        .step_by(2)
+        .map(|j| {
+            let w: Vec<f64> = (0..2).map(|i| a[(i, j)]).collect();
+            dist(&b, j, &w)
+        })
+        .fold(0.0, f64::max);
+    assert!(mid < 1e-2, "{mid}");
+    // The blended stepper still converges.
+    let mut s = fallback
+        .stepper(&GenerateOptions {
+            tau: 2.0,
+            ..GenerateOptions::new(0)
+        })
+        .expect("stepper");
+    let mut x = vec![1.0, 0.0];
+    for _ in 0..2000 {
+        x = s.step(&x).expect("step");
+    }
+    assert!(x[0].hypot(x[1]) < 1e-4, "{x:?}");
+}
+
+#[test]
+fn a_negative_real_eigenvalue_is_handled() {
+    // Direct check of the branch: Re(lambda^s) = |lambda|^s cos(pi s), lambda^s at integers.
+    let l = [-0.5, 0.0];
+    for s in [0.5, 1.0, 1.5, 2.0, 3.0] {
+        let v = super::primitive::cpow_for_tests(l, s);
+        let want = 0.5f64.powf(s) * (std::f64::consts::PI * s).cos();
+        assert!((v[0] - want).abs() < 1e-15, "s = {s}");
+        assert!(v[0].hypot(v[1]) <= 0.5f64.powf(s) * (1.0 + 1e-15));
+    }
+}
+
+#[test]
+fn stepper_without_disturbance_reproduces_generate_and_recovers_from_a_push() {
+    let demo = spiral(60);
+    let p = fit(&demo, 4);
+    let x = p.generate(&GenerateOptions::new(200)).expect("generate");
+    let mut s = p.stepper(&GenerateOptions::new(0)).expect("stepper");
+    let mut cur = vec![x[(0, 0)], x[(1, 0)]];
+    for j in 1..200 {
+        let next = s.step(&cur).expect("step");
+        // Closed loop on its own commands: no re-lift after the first step, so the rollout.
+        assert!(dist(&x, j, &next) < 1e-9, "sample {j}: {next:?}");
+        cur = next;
+    }
+    assert_eq!(s.relifts(), 1);
+    // Push at mid-motion: one re-lift, then arrive.
+    let mut s = p.stepper(&GenerateOptions::new(0)).expect("stepper");
+    let mut cur = vec![1.0, 0.0];
+    for j in 0..1200 {
+        cur = s.step(&cur).expect("step");
+        if j == 30 {
+            cur[0] += 0.1;
+        }
+    }
+    assert_eq!(s.relifts(), 2);
+    assert!(cur[0].hypot(cur[1]) < 1e-6);
+}
+
+#[test]
+fn fit_is_deterministic_and_serialises() {
+    let demo = spiral(50);
+    let a = fit(&demo, 3);
+    let b = fit(&demo, 3);
+    assert_eq!(a, b);
+    let json = serde_json::to_string(&a).expect("ser");
+    let back: Primitive = serde_json::from_str(&json).expect("de");
+    let ga = a.generate(&GenerateOptions::new(100)).expect("a");
+    let gb = back.generate(&GenerateOptions::new(100)).expect("b");
+    // serde_json's default float parsing may be one ulp off: equal to rounding.
+    assert!((&ga - &gb).norm_max() < 1e-12, "{}", (&ga - &gb).norm_max());
+    assert_eq!(back.k().shape(), a.k().shape());
+}
+
+#[test]
+fn bad_demos_are_errors() {
+    let m = model(2, 3);
+    let params = PrimitiveParams::default().check().expect("params");
+    let short = Mat::<f64>::zeros(2, 2);
+    assert!(matches!(
+        Primitive::fit(&m, short.as_ref(), 0.01, &params),
+        Err(Error::TooShort { .. })
+    ));
+    let three = Mat::<f64>::zeros(3, 20);
+    assert!(matches!(
+        Primitive::fit(&m, three.as_ref(), 0.01, &params),
+        Err(Error::DimMismatch { .. })
+    ));
+    let mut nan = spiral(20);
+    nan[(1, 5)] = f64::NAN;
+    assert!(matches!(
+        Primitive::fit(&m, nan.as_ref(), 0.01, &params),
+        Err(Error::NonFinite { index: 11, .. })
+    ));
+    let constant = Mat::<f64>::from_fn(2, 20, |_, _| 0.5);
+    assert!(matches!(
+        Primitive::fit(&m, constant.as_ref(), 0.01, &params),
+        Err(Error::DegenerateDemo { .. })
+    ));
+    assert!(matches!(
+        Primitive::fit(&m, spiral(20).as_ref(), -1.0, &params),
+        Err(Error::InvalidParameter { field: "dt", .. })
+    ));
+    // A loop (start == goal) fits and generates, but refuses a new goal.
+    let lp = Mat::from_fn(2, 40, |i, j| {
+        let a = std::f64::consts::TAU * j as f64 / 39.0;
+        if i == 0 {
+            a.cos() - 1.0
+        } else {
+            a.sin()
+        }
+    });
+    let p = Primitive::fit(&m, lp.as_ref(), 0.01, &params).expect("loop fits");
+    assert!(p.generate(&GenerateOptions::new(40)).is_ok());
+    assert!(matches!(
+        p.generate(&GenerateOptions {
+            goal: Some(vec![1.0, 1.0]),
+            ..GenerateOptions::new(40)
+        }),
+        Err(Error::DegenerateDemo { .. })
+    ));
+}
