@@ -81,44 +81,45 @@ impl QrFactor {
         g: MatRef<'_, f64>,
     ) -> crate::fit::GradTerms {
         use crate::fit::{mm, mul, Rhs};
+        use faer::Accum;
         let m = k.nrows();
         let p = self.v.ncols();
         let ri = self.ri.as_ref();
         // D1 = R11^{-T} G^T, C1 = -D1 K, C2 = R22 (G R11^{-1}) R11^{-T} = R22 D1^T R11^{-T}.
         let d1 = mul(ri.transpose(), g.transpose());
-        let mut c1 = Mat::<f64>::zeros(m, m);
-        mm(c1.as_mut(), faer::Accum::Replace, d1.as_ref(), k, -1.0);
         let gw = mul(d1.transpose(), ri.transpose());
-        let c2 = mul(self.r22.as_ref(), gw.as_ref());
-        // B[0..p, :] (p x 2m).
+        // B[0..p, :] (p x 2m), written block by block.
         let mut b = Mat::<f64>::zeros(p, 2 * m);
-        b.as_mut().submatrix_mut(0, 0, m, m).copy_from(c1.as_ref());
-        b.as_mut()
-            .submatrix_mut(m, 0, p - m, m)
-            .copy_from(c2.as_ref());
+        mm(
+            b.as_mut().submatrix_mut(0, 0, m, m),
+            Accum::Replace,
+            d1.as_ref(),
+            k,
+            -1.0,
+        );
+        mm(
+            b.as_mut().submatrix_mut(m, 0, p - m, m),
+            Accum::Replace,
+            self.r22.as_ref(),
+            gw.as_ref(),
+            1.0,
+        );
         b.as_mut().submatrix_mut(0, m, m, m).copy_from(d1.as_ref());
         crate::clear_upper_avx_state();
-        // M = T (V[0..p, :]^T B[0..p, :]) (p x 2m).
+        // -M = -T (V[0..p, :]^T B[0..p, :]) (p x 2m): the terms subtract `M^T V^T`.
         let vtb = mul(self.v.as_ref().subrows(0, p).transpose(), b.as_ref());
-        let mmat = mul(self.t.as_ref(), vtb.as_ref());
-        let neg = |a: MatRef<'_, f64>| -> Mat<f64> {
-            let mut out = a.transpose().to_owned();
-            for j in 0..out.ncols() {
-                for i in 0..out.nrows() {
-                    out[(i, j)] = -out[(i, j)];
-                }
-            }
-            out
-        };
+        let mut neg_m = Mat::<f64>::zeros(p, 2 * m);
+        mm(
+            neg_m.as_mut(),
+            Accum::Replace,
+            self.t.as_ref(),
+            vtb.as_ref(),
+            -1.0,
+        );
+        let coef = |a: &Mat<f64>, c0: usize| a.as_ref().subcols(c0, m).transpose().to_owned();
         crate::fit::GradTerms {
-            dy1: vec![
-                (b.as_ref().subcols(0, m).transpose().to_owned(), Rhs::Top(p)),
-                (neg(mmat.as_ref().subcols(0, m)), Rhs::Ht),
-            ],
-            dy2: vec![
-                (b.as_ref().subcols(m, m).transpose().to_owned(), Rhs::Top(p)),
-                (neg(mmat.as_ref().subcols(m, m)), Rhs::Ht),
-            ],
+            dy1: vec![(coef(&b, 0), Rhs::Top(p)), (coef(&neg_m, 0), Rhs::Ht)],
+            dy2: vec![(coef(&b, m), Rhs::Top(p)), (coef(&neg_m, m), Rhs::Ht)],
         }
     }
 
