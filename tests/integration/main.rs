@@ -15,3 +15,4 @@ mod mocap;
 mod pedmd;
 mod primitive;
 mod reproduce;
+mod rhythmic;

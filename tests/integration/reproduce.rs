@@ -60,11 +60,14 @@ fn same_seed_gives_identical_table1_and_a_readable_mcap() {
     let results: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(a.join("results.json")).unwrap()).unwrap();
     let rows = results["table1"].as_array().unwrap();
-    // aDMD (the default), its three `admd_compare` variants and pEDMD-3/4: 3 letter groups x 2
-    // reconstructions x 2 metrics; DMP: E_pred only.
-    assert_eq!(rows.len(), 6 * 12 + 6);
+    // aDMD (the default), its paper-horizon variant, its three `admd_compare` variants, pEDMD-3/4
+    // and their noisy-fit rows: 3 letter groups x 2 reconstructions x 2 metrics; DMP: E_pred only.
+    assert_eq!(rows.len(), 9 * 12 + 6);
     for method in [
         "aDMD",
+        "aDMD[paper horizon]",
+        "pEDMD-3[noisy fit]",
+        "pEDMD-4[noisy fit]",
         "aDMD[state_inclusive, stable_fit, sigma 0.015]",
         "aDMD[decoder, stable_fit, sigma 0.05]",
         "aDMD[decoder, drop, sigma 0.05]",
@@ -75,6 +78,9 @@ fn same_seed_gives_identical_table1_and_a_readable_mcap() {
         );
     }
     assert!(rows.iter().any(|r| r["method"] == "DMP"));
+    // table1.md opens with the paper's layout (header, lines and `ours [paper]` cells).
+    let md = std::fs::read_to_string(a.join("table1.md")).unwrap();
+    xtask::report::check_table1_layout(&md).unwrap();
     for key in [
         "method",
         "letters",
@@ -85,6 +91,8 @@ fn same_seed_gives_identical_table1_and_a_readable_mcap() {
         "n",
         "diverged",
         "paper",
+        "k_fit",
+        "horizon",
     ] {
         assert!(rows[0].get(key).is_some(), "table1 row lacks {key}");
     }
@@ -93,11 +101,17 @@ fn same_seed_gives_identical_table1_and_a_readable_mcap() {
     let counts = xtask::runlog::message_counts(&a.join("run.mcap")).unwrap();
     assert_eq!(counts["/config"], 1);
     assert_eq!(counts["/train/loss"], 30);
-    // Per method (4 aDMD rows, pEDMD-3, pEDMD-4, DMP) and letter: original + single + 3 plotted
-    // noisy.
-    assert_eq!(counts["/letters/trajectory"], 7 * 5 * (1 + 1 + 3));
+    // Per method (5 aDMD rows, pEDMD-3, pEDMD-4 and their noisy-fit rows, DMP) and letter:
+    // original + single + 3 plotted noisy.
+    assert_eq!(counts["/letters/trajectory"], 10 * 5 * (1 + 1 + 3));
     // Per Koopman method and letter: eigenvalues before and after filtering (or the stable fit).
-    assert_eq!(counts["/koopman/eigenvalues"], 6 * 5 * 2);
+    assert_eq!(counts["/koopman/eigenvalues"], 9 * 5 * 2);
+    // Every Table 1 method but the labelled paper-horizon row is scored over all T samples.
+    let t = xtask::reproduce::scored_samples(&results).unwrap();
+    assert_eq!(
+        t,
+        results["letters"][0]["original"].as_array().unwrap().len()
+    );
     assert_eq!(counts["/tables/table1"], 1);
     assert_eq!(counts["/tables/metrics"], 1);
     let bytes = std::fs::read(a.join("run.mcap")).unwrap();

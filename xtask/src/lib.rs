@@ -8,6 +8,7 @@
 
 pub mod augment;
 pub mod config;
+pub mod mocap;
 pub mod pedmd_table;
 pub mod plots;
 pub mod primitives;
@@ -15,4 +16,5 @@ pub mod report;
 pub mod reproduce;
 pub mod runlog;
 pub mod study;
+pub mod tidy;
 pub mod train;

@@ -8,6 +8,8 @@
 //! - `reproduce-table`: the main job (the paper's Tables 1 and 2 beside its own numbers).
 //! - `study`: the generalisation study of aDMD on the unseen letters (docs/generalisation.md).
 //! - `primitives`: movement primitives (arrival, starts, goal, tau, push) on LASA (docs/primitives.md).
+//! - `mocap`: rhythmic primitives on the DeepMimic walking clips (docs/mocap.md).
+//! - `tidy`: check `docs/architecture.md` against the workspace (dependencies, anyhow, I/O).
 //!
 //! Run without a task, it prints the list of tasks.
 
@@ -17,6 +19,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 
+use xtask::mocap as mocap_task;
 use xtask::{pedmd_table, primitives, reproduce, study, train};
 
 /// kdmp's task runner.
@@ -59,6 +62,12 @@ enum Task {
     /// Movement primitives on the 26 letters (issue 13): arrival, random starts, new goals, tau
     /// and output rate, pushes; per method (aDMD, DMP, pEDMD-3); writes target/primitives/.
     Primitives(primitives::PrimitivesArgs),
+    /// Rhythmic primitives on the DeepMimic walking clips (issue 14): train on 3 clips, fit all 6
+    /// (aDMD, Hankel DMD, rhythmic DMP, discrete aDMD); writes target/mocap/.
+    Mocap(mocap_task::MocapArgs),
+    /// Check `docs/architecture.md` against the workspace: each crate's workspace dependencies,
+    /// `anyhow` only in edge crates, file and process I/O only where its entry allows.
+    Tidy,
     /// Check a reproduce-table output directory: every output present, and aDMD below pEDMD n=3
     /// on the training letters (CI's comparison).
     CheckResults {
@@ -76,6 +85,20 @@ fn main() -> anyhow::Result<()> {
         Task::ReproduceTable(args) => reproduce::run(args),
         Task::Study(args) => study::run(args),
         Task::Primitives(args) => primitives::run(args),
+        Task::Mocap(args) => mocap_task::run(args),
+        Task::Tidy => {
+            let violations = xtask::tidy::check(&reproduce::workspace_root())?;
+            for v in &violations {
+                eprintln!("tidy: {v}");
+            }
+            anyhow::ensure!(
+                violations.is_empty(),
+                "{} disagreement(s) between docs/architecture.md and the workspace",
+                violations.len()
+            );
+            println!("tidy: docs/architecture.md matches the workspace");
+            Ok(())
+        }
         Task::CheckResults { dir } => {
             reproduce::check_results(&dir.unwrap_or_else(|| {
                 reproduce::workspace_root().join("target/reproduce-table-quick")

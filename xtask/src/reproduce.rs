@@ -3,7 +3,8 @@
 //! Fetches and verifies the LASA data, fits polynomial eDMD (n = 3, 4) on every letter, trains
 //! aDMD on the protocol's training letters, evaluates every letter with the frozen encoder, and
 //! writes into the run directory:
-//! - `table1.md`, `table1.json`: Table 1 beside the paper's values (rows as in `results.json`);
+//! - `table1.md`, `table1.json`: Table 1 beside the paper's values (rows as in `results.json`;
+//!   the Markdown opens with the paper's layout: [`crate::report::table1_markdown`]);
 //! - `metrics.md`: the LASA literature metrics (DTW, swept error area, velocity RMSE, final point);
 //! - `table2_<method>_{single,noisy}.{png,svg}`: Table 2, every letter in a grid;
 //! - `results.json`: every number printed, per letter, enough to redraw any figure;
@@ -111,6 +112,23 @@ pub(crate) struct MethodRun {
     /// Whether E_lin applies (not for the DMP, which has no observable space; its `lin` fields
     /// are never read).
     has_lin: bool,
+    /// How each letter's `K` was fitted (Table 1's note; empty for the DMP).
+    k_fit: String,
+    /// Which samples the errors cover (Table 1's note).
+    horizon: String,
+}
+
+/// The horizon note of a run scored over every one of the letters' `t` samples.
+fn all_samples(t: usize) -> String {
+    format!("all T = {t} samples")
+}
+
+/// The K-fit note of a noise-augmented fit.
+fn noisy_fit_note(noisy: &training::EvalConfig) -> String {
+    format!(
+        "clean + {} noisy copies (sigma {}, seed {}, stream per letter)",
+        noisy.noisy_fit_draws, noisy.noisy_fit_sigma, noisy.noisy_fit_seed
+    )
 }
 
 /// Runs the main job.
@@ -195,6 +213,29 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
         ));
         runs.push(run);
     }
+    // The same noise-augmented fit as aDMD's (its default sigma): the same-fit rows.
+    let noisy_eval = training::EvalConfig {
+        noisy_fit_sigma: config.evaluation.admd_noisy_fit_sigma,
+        ..config.training.eval
+    };
+    let noisy_fit = training::eval::noisy_fit(&noisy_eval)?;
+    for &degree in &config.evaluation.pedmd_degrees {
+        let policy = config.evaluation.policy(config.evaluation.pedmd_filter);
+        let mut run = pedmd_run_fit(
+            &protocol,
+            &letters,
+            degree,
+            policy,
+            &config,
+            protocol::PedmdFit::Noisy(noisy_fit),
+        )?;
+        run.method = format!("pEDMD-{degree}[noisy fit]");
+        run.k_fit = noisy_fit_note(&noisy_eval);
+        phases.say(&format!(
+            "pEDMD n={degree} with the noise-augmented fit evaluated on every letter"
+        ));
+        runs.push(run);
+    }
 
     if config.evaluation.dmp {
         runs.push(dmp_run(&protocol, &letters, &config)?);
@@ -245,18 +286,43 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
 
     // 6. aDMD evaluation: every letter gets its own K from its own codes.
     let default = config.evaluation.admd_default();
-    let admd = admd_run(trainer.model(), &protocol, &letters, &config, &default)?;
+    let admd = admd_run_over(
+        trainer.model(),
+        &protocol,
+        &letters,
+        &config,
+        &default,
+        training::eval::Horizon::Demo,
+    )?;
     phases.say("aDMD evaluated on every letter with the frozen encoder");
     runs.insert(0, admd);
+    // The paper's N_d-step horizon of the same evaluation, labelled.
+    let mut paper = admd_run_over(
+        trainer.model(),
+        &protocol,
+        &letters,
+        &config,
+        &default,
+        training::eval::Horizon::Windows,
+    )?;
+    paper.method = "aDMD[paper horizon]".to_string();
+    runs.insert(1, paper);
     let mut compared = vec![default];
     for variant in &config.evaluation.admd_compare {
         if compared.contains(variant) {
             continue;
         }
         compared.push(*variant);
-        let run = admd_run(trainer.model(), &protocol, &letters, &config, variant)?;
+        let run = admd_run_over(
+            trainer.model(),
+            &protocol,
+            &letters,
+            &config,
+            variant,
+            training::eval::Horizon::Demo,
+        )?;
         phases.say(&format!("aDMD re-evaluated as {}", variant.method()));
-        runs.insert(compared.len() - 1, run);
+        runs.insert(compared.len(), run);
     }
 
     // 7. Outputs.
@@ -423,8 +489,27 @@ pub(crate) fn pedmd_run(
     policy: FilterPolicy,
     config: &ReproduceConfig,
 ) -> anyhow::Result<MethodRun> {
+    pedmd_run_fit(
+        protocol,
+        letters,
+        degree,
+        policy,
+        config,
+        protocol::PedmdFit::Clean,
+    )
+}
+
+/// [`pedmd_run`] with the given K fit.
+pub(crate) fn pedmd_run_fit(
+    protocol: &Protocol,
+    letters: &[Letter],
+    degree: usize,
+    policy: FilterPolicy,
+    config: &ReproduceConfig,
+    fit: protocol::PedmdFit,
+) -> anyhow::Result<MethodRun> {
     let evaluated =
-        protocol::evaluate_pedmd_with_reconstructions(protocol, letters, degree, policy)?;
+        protocol::evaluate_pedmd_with_reconstructions_fit(protocol, letters, degree, policy, fit)?;
     let mut run = MethodRun {
         method: format!("pEDMD-{degree}"),
         results: Vec::new(),
@@ -433,6 +518,8 @@ pub(crate) fn pedmd_run(
         eigenvalues: Vec::new(),
         policy,
         has_lin: true,
+        k_fit: "clean trajectory only".to_string(),
+        horizon: all_samples(letters.first().map_or(0, |l| l.traj.ncols())),
     };
     for (result, rec) in evaluated {
         run.results.push(result);
@@ -456,12 +543,53 @@ pub(crate) fn admd_run(
     config: &ReproduceConfig,
     variant: &AdmdVariant,
 ) -> anyhow::Result<MethodRun> {
+    admd_run_over(
+        model,
+        protocol,
+        letters,
+        config,
+        variant,
+        training::eval::Horizon::Windows,
+    )
+}
+
+/// [`admd_run`] over the given horizon (Table 1: `Horizon::Demo`, every sample).
+pub(crate) fn admd_run_over(
+    model: &autoencoder::Autoencoder,
+    protocol: &Protocol,
+    letters: &[Letter],
+    config: &ReproduceConfig,
+    variant: &AdmdVariant,
+    horizon: training::eval::Horizon,
+) -> anyhow::Result<MethodRun> {
     let settings =
         config
             .evaluation
             .admd_settings(variant, config.truncation(), config.training.eval);
     let policy = settings.policy;
-    let evaluated = training::evaluate_letters(model, protocol, letters, &settings)?;
+    let evaluated =
+        training::eval::evaluate_letters_over(model, protocol, letters, &settings, horizon)?;
+    let t = letters.first().map_or(0, |l| l.traj.ncols());
+    let d = protocol.params().delays;
+    let horizon_note = match horizon {
+        training::eval::Horizon::Demo => format!(
+            "{} (state = newest sample of each window; the first window's {} samples are inputs)",
+            all_samples(t),
+            d + 1
+        ),
+        training::eval::Horizon::Windows => format!(
+            "the first T - d = {} samples (the paper's N_d-step sums; state = oldest sample)",
+            t.saturating_sub(d)
+        ),
+    };
+    let k_fit = match settings.kfit {
+        training::KFit::Clean => "clean codes only".to_string(),
+        training::KFit::NoisyCodes => noisy_fit_note(&settings.noisy),
+    } + if settings.stable_rho_max.is_some() {
+        ", stable fit"
+    } else {
+        ""
+    };
     let method = if *variant == config.evaluation.admd_default() {
         "aDMD".to_string()
     } else {
@@ -475,6 +603,8 @@ pub(crate) fn admd_run(
         eigenvalues: Vec::new(),
         policy,
         has_lin: true,
+        k_fit,
+        horizon: horizon_note,
     };
     for (result, reconstruction) in evaluated {
         run.results.push(result);
@@ -551,6 +681,8 @@ pub(crate) fn dmp_run(
         eigenvalues: Vec::new(),
         policy: FilterPolicy::None,
         has_lin: false,
+        k_fit: String::new(),
+        horizon: all_samples(letters.first().map_or(0, |l| l.traj.ncols())),
     };
     for letter in letters {
         let x = letter.traj.as_ref();
@@ -598,6 +730,7 @@ pub(crate) fn dmp_run(
             rank: 0,
             observables: 0,
             n_filtered: 0,
+            samples: x.ncols(),
         });
         run.single.push(single);
         run.noisy.push(draws);
@@ -621,23 +754,27 @@ fn write_outputs(
     // Table 1.
     let mut rows: Vec<Table1Row> = Vec::new();
     for run in runs {
-        rows.extend(method_rows(
-            &run.method,
-            &letter_errors(&run.results, run.has_lin),
-            &["train", "unseen", "all"],
-            run.has_lin,
-        ));
+        rows.extend(
+            method_rows(
+                &run.method,
+                &letter_errors(&run.results, run.has_lin),
+                &["train", "unseen", "all"],
+                run.has_lin,
+            )
+            .into_iter()
+            .map(|row| Table1Row {
+                k_fit: run.k_fit.clone(),
+                horizon: run.horizon.clone(),
+                ..row
+            }),
+        );
     }
     let mut md = String::from("# Table 1: errors per trajectory (kdmp protocol)\n\n");
-    md.push_str(&format!(
-        "Filter policies: {}. aDMD K fitted from {:?} codes. Columns: method (letters).\n\n",
-        runs.iter()
-            .map(|r| format!("{} {:?}", r.method, r.policy))
-            .collect::<Vec<_>>()
-            .join(", "),
-        config.evaluation.admd_kfit
-    ));
-    md.push_str(&table1_markdown(&rows));
+    let filters: Vec<(String, String)> = runs
+        .iter()
+        .map(|r| (r.method.clone(), format!("{:?}", r.policy)))
+        .collect();
+    md.push_str(&table1_markdown(&rows, &filters));
     let diverged: Vec<String> = runs
         .iter()
         .flat_map(|run| {
@@ -718,6 +855,10 @@ fn write_outputs(
             }));
         }
     }
+    mmd.push_str("\nSamples compared with the demonstration (`metrics::LiteratureMetrics`; the final point is the last of them):\n\n");
+    for run in runs {
+        mmd.push_str(&format!("- {}: {}\n", run.method, run.horizon));
+    }
     let metrics_md = out.join("metrics.md");
     std::fs::write(&metrics_md, mmd)?;
     written.push(metrics_md);
@@ -788,6 +929,7 @@ fn write_outputs(
                 "rank": r.rank,
                 "observables": r.observables,
                 "n_filtered": r.n_filtered,
+                "samples": r.samples,
                 "errors": serde_json::to_value(&letter_errors(std::slice::from_ref(r), run.has_lin)[0])?,
                 "literature": r.literature.as_ref().map(|l| json!({
                     "dtw": l.dtw, "swept_error_area": l.swept_error_area,
@@ -847,8 +989,55 @@ fn write_outputs(
     Ok(written)
 }
 
-/// `cargo xtask check-results DIR`: CI's comparison. Fails unless every output exists and aDMD's
-/// mean single E_pred on the training letters is below pEDMD n=3's on the same letters.
+/// The labelled variant scored over the paper's `N_d`-step horizon (fewer samples than `T`).
+pub const PAPER_HORIZON_METHOD: &str = "aDMD[paper horizon]";
+
+/// Checks that every Table 1 method (but the labelled [`PAPER_HORIZON_METHOD`]) is scored over
+/// the same samples: each letter's `samples` (the demo samples its reconstruction covers, which
+/// the literature metrics compare and whose last one `E` scores) equals the letter's length, and
+/// the stored single reconstruction has that many points. Returns that count (`T`).
+///
+/// # Errors
+/// A letter entry without these fields, or scored over a different number of samples.
+pub fn scored_samples(results: &serde_json::Value) -> anyhow::Result<usize> {
+    let letters = results["letters"]
+        .as_array()
+        .context("results.json has no letters")?;
+    let mut count = None;
+    for l in letters {
+        let method = l["method"].as_str().unwrap_or("?");
+        let name = l["letter"].as_str().unwrap_or("?");
+        let original = l["original"].as_array().map_or(0, Vec::len);
+        let single = l["single"].as_array().map_or(0, Vec::len);
+        let samples = l["samples"]
+            .as_u64()
+            .with_context(|| format!("{method} {name}: no `samples` field"))?
+            as usize;
+        anyhow::ensure!(
+            single == samples,
+            "{method} {name}: the single reconstruction has {single} points but {samples} are scored"
+        );
+        if method == PAPER_HORIZON_METHOD {
+            continue;
+        }
+        anyhow::ensure!(
+            samples == original,
+            "{method} {name}: scored over {samples} samples, the demonstration has {original}"
+        );
+        anyhow::ensure!(
+            count.is_none_or(|c| c == samples),
+            "{method} {name}: scored over {samples} samples, other letters over {count:?}"
+        );
+        count = Some(samples);
+    }
+    count.context("results.json has no letter entries")
+}
+
+/// `cargo xtask check-results DIR`: CI's comparison. Fails unless every output exists,
+/// `table1.md` opens with the paper's layout ([`crate::report::check_table1_layout`]), every
+/// Table 1 method but the labelled paper-horizon row is scored over all of each letter's samples
+/// ([`scored_samples`]), and aDMD's mean single E_pred on the training letters is below pEDMD
+/// n=3's on the same letters.
 pub fn check_results(dir: &Path) -> anyhow::Result<()> {
     let required = [
         "table1.md",
@@ -897,6 +1086,10 @@ pub fn check_results(dir: &Path) -> anyhow::Result<()> {
     };
     let admd = find("aDMD")?;
     let pedmd3 = find("pEDMD-3")?;
+    crate::report::check_table1_layout(&std::fs::read_to_string(dir.join("table1.md"))?)?;
+    println!("table1.md opens with the paper's layout");
+    let samples = scored_samples(&results)?;
+    println!("every Table 1 method is scored over the same {samples} samples per letter");
     let counts = crate::runlog::message_counts(&dir.join("run.mcap"))?;
     for topic in [
         "/config",
@@ -916,4 +1109,31 @@ pub fn check_results(dir: &Path) -> anyhow::Result<()> {
     }
     println!("check passed: aDMD beats pEDMD n=3 on the training letters; every output is present");
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn entry(method: &str, samples: usize, original: usize) -> serde_json::Value {
+        json!({
+            "method": method, "letter": "Angle", "samples": samples,
+            "original": vec![[0.0, 0.0]; original], "single": vec![[0.0, 0.0]; samples],
+        })
+    }
+
+    #[test]
+    fn every_table1_method_must_cover_every_sample() {
+        let ok = json!({ "letters": [
+            entry("aDMD", 100, 100), entry("pEDMD-3", 100, 100),
+            entry("pEDMD-3[noisy fit]", 100, 100), entry("DMP", 100, 100),
+            entry(PAPER_HORIZON_METHOD, 80, 100),
+        ]});
+        assert_eq!(scored_samples(&ok).unwrap(), 100);
+        // aDMD over the paper's 80 samples under the headline name is refused.
+        let short = json!({ "letters": [entry("pEDMD-3", 100, 100), entry("aDMD", 80, 100)] });
+        assert!(scored_samples(&short).is_err());
+        let missing = json!({ "letters": [{ "method": "aDMD", "letter": "Angle" }] });
+        assert!(scored_samples(&missing).is_err());
+    }
 }

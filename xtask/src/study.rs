@@ -28,7 +28,9 @@ use serde::Serialize;
 use serde_json::json;
 
 use crate::config::{AdmdVariant, FilterName, ReproduceConfig};
-use crate::reproduce::{admd_run, checked, dmp_run, load_letters, pedmd_run, workspace_root};
+use crate::reproduce::{
+    admd_run, checked, dmp_run, load_letters, pedmd_run, pedmd_run_fit, workspace_root,
+};
 use training::KFit;
 
 /// Options of `cargo xtask study`.
@@ -379,7 +381,6 @@ fn hankel_dmd(
     filter: FilterName,
     sigma: f64,
 ) -> anyhow::Result<Vec<LetterResult>> {
-    use rand_distr::{Distribution, StandardNormal};
     let delays = protocol.params().delays;
     letters
         .par_iter()
@@ -389,40 +390,39 @@ fn hankel_dmd(
             let xd = delay_coordinates::embed(x, delays)?;
             let steps = xd.ncols() - 1;
             let stream = metrics::stream_for_name(&letter.name);
-            let eval = &config.training.eval;
-            let draws = if kfit == KFit::NoisyCodes {
-                eval.noisy_fit_draws
-            } else {
-                0
+            // The same noisy fit as aDMD's and pEDMD's: copies from `metrics::NoisyFit` (one
+            // owner, options of `training.eval` at this sigma), stacked fit by koopman-linalg.
+            let eval = training::EvalConfig {
+                noisy_fit_sigma: sigma,
+                ..config.training.eval
             };
-            let (nd, len) = (xd.nrows(), xd.ncols());
-            let mut rng = training::noise_rng(eval.noisy_fit_seed, stream);
-            let mut y1 = faer::Mat::<f64>::zeros(nd, (len - 1) * (draws + 1));
-            let mut y2 = faer::Mat::<f64>::zeros(nd, (len - 1) * (draws + 1));
-            for c in 0..=draws {
-                let copy = faer::Mat::from_fn(nd, len, |i, j| {
-                    let z: f64 = if c == 0 {
-                        0.0
-                    } else {
-                        StandardNormal.sample(&mut rng)
-                    };
-                    xd[(i, j)] + sigma * z
-                });
-                y1.subcols_mut(c * (len - 1), len - 1)
-                    .copy_from(copy.subcols(0, len - 1));
-                y2.subcols_mut(c * (len - 1), len - 1)
-                    .copy_from(copy.subcols(1, len - 1));
-            }
+            let copies = if kfit == KFit::NoisyCodes {
+                training::eval::noisy_fit(&eval)?.copies(xd.as_ref(), stream)?
+            } else {
+                faer::Mat::zeros(xd.nrows(), 0)
+            };
+            let weight = if kfit == KFit::NoisyCodes {
+                training::eval::noisy_fit(&eval)?.weight_for(xd.ncols())
+            } else {
+                1.0
+            };
+            let fit = koopman_linalg::fit_dmd_augmented(
+                xd.as_ref(),
+                copies.as_ref(),
+                weight,
+                config.truncation(),
+                koopman_linalg::FitRoute::Gram,
+            )?;
             let k = if filter == FilterName::StableFit {
-                koopman_linalg::fit_dmd_stable(
-                    y1.as_ref(),
-                    y2.as_ref(),
-                    config.truncation(),
+                koopman_linalg::fit_dmd_stable_from(
+                    &fit.fit,
+                    fit.y1.as_ref(),
+                    fit.y2.as_ref(),
                     config.evaluation.stable_rho_max,
                 )?
                 .k
             } else {
-                koopman_linalg::fit_dmd(y1.as_ref(), y2.as_ref(), config.truncation())?.k
+                fit.fit.k
             };
             let noisy = protocol.sampler().sample_column(xd.as_ref(), 0, stream)?;
             let error_of = |z0: Vec<f64>| {
@@ -456,6 +456,7 @@ fn hankel_dmd(
                 rank: 0,
                 observables: xd.nrows(),
                 n_filtered: 0,
+                samples: xd.ncols(),
             })
         })
         .collect()
@@ -491,6 +492,7 @@ fn autoencoder_only(
                 rank: 0,
                 observables: model.config().latent_dim,
                 n_filtered: 0,
+                samples: xd.ncols(),
             })
         })
         .collect()
@@ -530,6 +532,32 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
         rows.push(row(
             "reference",
             run.method.clone(),
+            false,
+            &run.results,
+            t.elapsed().as_secs_f64(),
+        ));
+    }
+    // The same noise-augmented fit as aDMD's (its default sigma; one owner, `metrics::NoisyFit`).
+    let noisy_fit = training::eval::noisy_fit(&training::EvalConfig {
+        noisy_fit_sigma: base.evaluation.admd_noisy_fit_sigma,
+        ..base.training.eval
+    })?;
+    for &degree in &base.evaluation.pedmd_degrees {
+        let t = Instant::now();
+        let run = pedmd_run_fit(
+            &protocol,
+            &letters,
+            degree,
+            policy,
+            &base,
+            protocol::PedmdFit::Noisy(noisy_fit),
+        )?;
+        rows.push(row(
+            "reference",
+            format!(
+                "pEDMD-{degree}, noisy-copies fit (sigma {})",
+                base.evaluation.admd_noisy_fit_sigma
+            ),
             false,
             &run.results,
             t.elapsed().as_secs_f64(),

@@ -18,6 +18,10 @@ use crate::motion::{
     ReadoutName,
 };
 use crate::output::{write_atomic, write_trajectory};
+use crate::rhythmic::{
+    evaluate_rhythmic, fit_rhythmic, generate_rhythmic, is_rhythmic, KindName, RhythmicFile,
+    RhythmicGenerate, EVAL_CYCLES,
+};
 use crate::{Error, Result};
 
 const EXAMPLES: &str = "\
@@ -58,7 +62,9 @@ pub enum Command {
         its noisy-fit sigma defaults to 0.015. decoder fits K on the m codes and decodes with Psi; \
         its sigma defaults to the model's eval.noisy_fit_sigma (0.05). Each default is the sigma that \
         readout measured best at on LASA's unseen letters; the stable fit (spectral radius <= 1) is \
-        the default for both, so generating past the demo's length stays bounded."
+        the default for both, so generating past the demo's length stays bounded.\n\n\
+        --kind rhythmic: the demo is one cycle (or --period samples of it); writes a rhythmic K file \
+        for `kdmp generate --cycles N [--tau T --amplitude A --phase P --start ...]`."
     )]
     Fit(FitArgs),
     /// Roll out a fitted Koopman matrix and read the trajectory back (the K file's readout).
@@ -66,13 +72,17 @@ pub enum Command {
         after_help = "Example:\n  kdmp generate --model model/ --koopman c.k.json --out c_gen.csv\n  \
         kdmp generate --model model/ --koopman c.k.json --start 0.5,-0.2 --steps 300 --out new.mcap\n\n\
         With --start, the demo's first delay window (its first d + 1 samples) is translated so that \
-        its first sample is the start; the motion then follows the window's own dynamics."
+        its first sample is the start; the motion then follows the window's own dynamics.\n\n\
+        A rhythmic K file (kdmp fit --kind rhythmic): kdmp generate --model model/ --koopman walk.k.json \
+        --cycles 10 [--tau 0.5] [--amplitude 1.2] [--phase 1.57] [--start ...] --out walk10.csv; a \
+        start off the cycle is drawn onto it."
     )]
     Generate(GenerateArgs),
     /// The protocol's error metrics for each demonstration, as a table and JSON.
     #[command(
         after_help = "Example:\n  kdmp eval --model model/ --demos a.csv c.csv --json eval.json\n  \
-        kdmp eval --model model/ --demos a.csv c.csv --readout decoder"
+        kdmp eval --model model/ --demos a.csv c.csv --readout decoder\n  \
+        kdmp eval --model model/ --demos walk.csv --kind rhythmic   (per-cycle error, amplitude drift)"
     )]
     Eval(EvalArgs),
 }
@@ -201,6 +211,16 @@ pub struct FitFlags {
     /// 0: always D copies.
     #[arg(long, default_value_t = training::eval::DEFAULT_NOISY_COLUMN_BUDGET)]
     pub noisy_columns: usize,
+    /// Which primitive: discrete (the demo's K, the K file) or rhythmic (the demo is one cycle:
+    /// periodic Koopman modes on the unit circle at the harmonics of its base frequency, every
+    /// other mode decaying onto the cycle; a rhythmic K file for `kdmp generate --cycles`).
+    /// The readout, kfit and filter flags apply to the discrete kind only.
+    #[arg(long, value_enum, default_value_t = KindName::Discrete)]
+    pub kind: KindName,
+    /// Rhythmic kind: the period in samples (after --subsample); default: the whole demo is
+    /// one cycle.
+    #[arg(long)]
+    pub period: Option<usize>,
 }
 
 impl FitFlags {
@@ -231,9 +251,23 @@ pub struct GenerateArgs {
     /// first sample is here. Default: the demo's own window.
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true, num_args = 1)]
     pub start: Option<Vec<f64>>,
-    /// Samples to generate, the start included (default: the demo's T - d).
-    #[arg(long)]
+    /// Samples to generate, the start included (default: the demo's T - d; rhythmic: one
+    /// cycle).
+    #[arg(long, conflicts_with = "cycles")]
     pub steps: Option<usize>,
+    /// Rhythmic K file: cycles to generate (the last sample closes the last cycle).
+    #[arg(long)]
+    pub cycles: Option<f64>,
+    /// Rhythmic K file: time scale, the period becomes tau times the demo's (0.5 = twice as
+    /// fast).
+    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
+    pub tau: f64,
+    /// Rhythmic K file: amplitude factor about the cycle's centre.
+    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
+    pub amplitude: f64,
+    /// Rhythmic K file: phase at the start, radians (default: the --start's, estimated, or 0).
+    #[arg(long, allow_hyphen_values = true)]
+    pub phase: Option<f64>,
     /// Output file: .csv, .json or .mcap (channel /kdmp/trajectory).
     #[arg(long)]
     pub out: PathBuf,
@@ -470,6 +504,9 @@ fn fit(a: &FitArgs) -> Result<()> {
     let model = Model::load(&a.model)?;
     let subsample = a.subsample.unwrap_or(model.meta.subsample);
     let demo = read_demo(&a.demo, &a.input, subsample)?;
+    if a.k.kind == KindName::Rhythmic {
+        return fit_rhythmic_cmd(a, &model, &demo, subsample);
+    }
     let options = a.k.options();
     let started = Instant::now();
     let k = fit_demo(&model, &demo, &a.demo, subsample, &options)?;
@@ -551,11 +588,81 @@ fn fit(a: &FitArgs) -> Result<()> {
     Ok(())
 }
 
+fn fit_rhythmic_cmd(a: &FitArgs, model: &Model, demo: &Trajectory, subsample: usize) -> Result<()> {
+    let started = Instant::now();
+    let f = fit_rhythmic(model, demo, &a.demo, subsample, a.k.period)?;
+    let seconds = started.elapsed().as_secs_f64();
+    write_atomic(&a.out, f.to_json().as_bytes())?;
+    let p = &f.primitive;
+    if let Some(c) = p.cycle() {
+        println!(
+            "{}: {} samples (subsample {subsample}, dt {}), rhythmic: period {} samples ({:.4} s), \
+             {} harmonics ({:.6} of the cycle's variance) on the unit circle, every other mode \
+             at |lambda| = {:.6}; {} observables; fitted in {:.3} ms",
+            f.demo,
+            demo.len(),
+            demo.dt,
+            c.period(),
+            c.period() as f64 * demo.dt,
+            c.harmonics().len(),
+            c.energy_kept(),
+            c.rho(),
+            p.observables(),
+            1e3 * seconds
+        );
+    }
+    println!("wrote {}", a.out.display());
+    Ok(())
+}
+
 fn generate_cmd(a: &GenerateArgs) -> Result<()> {
     training::prefer_single_threaded_candle();
     crate::output::Format::of(&a.out)?;
+    let text = std::fs::read_to_string(&a.koopman).map_err(|source| Error::Read {
+        file: a.koopman.clone(),
+        source,
+    })?;
+    if is_rhythmic(&text) {
+        let f = RhythmicFile::from_json(&text, &a.koopman)?;
+        f.check_model(&Model::load(&a.model)?, &a.koopman)?;
+        let traj = generate_rhythmic(
+            &f,
+            &a.koopman,
+            &RhythmicGenerate {
+                start: a.start.clone(),
+                steps: a.steps,
+                cycles: a.cycles,
+                tau: a.tau,
+                amplitude: a.amplitude,
+                phase: a.phase,
+            },
+        )?;
+        write_trajectory(&a.out, &traj)?;
+        println!(
+            "generated {} samples of {} (dt {}, tau {}, amplitude {}) from {}; wrote {}",
+            traj.len(),
+            traj.dim(),
+            traj.dt,
+            a.tau,
+            a.amplitude,
+            if a.start.is_some() {
+                "the start (drawn onto the cycle)"
+            } else {
+                "the cycle"
+            },
+            a.out.display()
+        );
+        return Ok(());
+    }
+    if a.cycles.is_some() || a.tau != 1.0 || a.amplitude != 1.0 || a.phase.is_some() {
+        return Err(Error::usage(format!(
+            "--cycles, --tau, --amplitude and --phase need a rhythmic K file (`kdmp fit --kind \
+             rhythmic`); {} is a discrete one",
+            a.koopman.display()
+        )));
+    }
     let model = Model::load(&a.model)?;
-    let k = KFile::read(&a.koopman)?;
+    let k = KFile::from_json(&text, &a.koopman)?;
     let samples = a.steps.unwrap_or(k.samples - k.delays);
     let traj = generate(&model, &k, &a.koopman, a.start.as_deref(), samples)?;
     write_trajectory(&a.out, &traj)?;
@@ -578,6 +685,60 @@ fn fmt_opt(v: Option<f64>) -> String {
     v.map_or_else(|| "diverged".into(), |v| format!("{v:.3e}"))
 }
 
+fn eval_rhythmic(
+    a: &EvalArgs,
+    model: &Model,
+    demos: &[Trajectory],
+    subsample: usize,
+) -> Result<()> {
+    let results: Vec<_> = a
+        .demos
+        .iter()
+        .zip(demos)
+        .map(|(p, d)| evaluate_rhythmic(model, d, p, subsample, a.k.period))
+        .collect::<Result<_>>()?;
+    println!(
+        "{:<20} {:>6} {:>6} {:>9} {:>10} {:>10} {:>10} {:>10}",
+        "demo", "T", "period", "harmonics", "E_pred", "cycle1_err", "err_ratio", "amp_drift"
+    );
+    for r in &results {
+        println!(
+            "{:<20} {:>6} {:>6} {:>9} {:>10.3e} {:>10.3e} {:>10.4} {:>10.3e}",
+            r.name,
+            r.samples,
+            r.period,
+            r.harmonics,
+            r.e_pred,
+            r.cycle_errors[0],
+            r.error_ratio_max,
+            r.drift_max
+        );
+    }
+    println!(
+        "rhythmic, {EVAL_CYCLES} cycles from the demo's first sample: E_pred of the first cycle \
+         (sum over steps of the MSE, your units); cycle1_err the first cycle's RMS error against \
+         the demo's; err_ratio = max over cycles of the cycle's RMS error over the first's; \
+         amp_drift = max over cycles of |mean amplitude / the demo's - 1| (per cycle in --json)"
+    );
+    if let Some(path) = &a.json {
+        let v = serde_json::json!({
+            "model": model.dir.display().to_string(),
+            "subsample": subsample,
+            "kind": "rhythmic",
+            "cycles": EVAL_CYCLES,
+            "demos": results,
+        });
+        write_atomic(
+            path,
+            serde_json::to_string_pretty(&v)
+                .expect("serialises")
+                .as_bytes(),
+        )?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
 fn eval(a: &EvalArgs) -> Result<()> {
     training::prefer_single_threaded_candle();
     let model = Model::load(&a.model)?;
@@ -593,6 +754,9 @@ fn eval(a: &EvalArgs) -> Result<()> {
             Ok(d)
         })
         .collect::<Result<_>>()?;
+    if a.k.kind == KindName::Rhythmic {
+        return eval_rhythmic(a, &model, &demos, subsample);
+    }
     let results: Vec<DemoEval> = a
         .demos
         .iter()

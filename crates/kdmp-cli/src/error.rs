@@ -129,6 +129,9 @@ pub enum Error {
     /// From candle (decoding).
     #[error(transparent)]
     Candle(#[from] candle_core::Error),
+    /// From the primitive crate (the rhythmic kind).
+    #[error(transparent)]
+    Primitive(#[from] primitive::Error),
     /// From delay-coordinates (embedding, scaling).
     #[error(transparent)]
     Delay(#[from] delay_coordinates::Error),

@@ -7,7 +7,22 @@
 //! kdmp fit      --model MODEL_DIR --demo PATH --out K_FILE [--readout state-inclusive|decoder] [--kfit noisy|clean] [--noisy-sigma S] [--filter stable-fit|none|drop|stabilize] [--noisy-columns 800]
 //! kdmp generate --model MODEL_DIR --koopman K_FILE [--start X,Y,...] [--steps N] --out PATH
 //! kdmp eval     --model MODEL_DIR --demos PATH... [--readout ...] [the other fit flags] [--json FILE]
+//! kdmp fit      --model MODEL_DIR --demo PATH --out K_FILE --kind rhythmic [--period P]
+//! kdmp generate --model MODEL_DIR --koopman K_FILE --cycles N [--tau T] [--amplitude A] [--phase RAD] [--start X,Y,...] --out PATH
+//! kdmp eval     --model MODEL_DIR --demos PATH... --kind rhythmic [--period P] [--json FILE]
 //! ```
+//!
+//! # Rhythmic kind (`--kind rhythmic`, issue 14)
+//! The demo is one cycle (or its first `--period` samples): `fit` builds the rhythmic
+//! `primitive::Primitive` (periodic Koopman modes on the unit circle at the harmonics of the
+//! base frequency, every other mode decaying onto the cycle; the maths is in the crate doc of
+//! `primitive`) with the model's frozen encoder and writes it, self-contained, as a rhythmic K
+//! file ([`rhythmic::RHYTHMIC_FORMAT`]); `generate` recognises it by its `format` field and
+//! repeats the cycle (`--cycles` or `--steps`), scaled by `--amplitude`, `--tau` times slower,
+//! from `--phase` or from a `--start` it draws onto the cycle. `eval --kind rhythmic` fits each
+//! demo and reports, over [`rhythmic::EVAL_CYCLES`] generated cycles from its first sample, the
+//! first cycle's `E_pred`, the per-cycle RMS error against the demo's cycle (aligned by phase)
+//! and the per-cycle amplitude drift (mean amplitude over the demo's, minus 1).
 //!
 //! # Maths
 //! A demo `x_0..x_{T-1}` (`n`-dimensional) is divided by the model's scale factor `c` and
@@ -135,6 +150,7 @@ pub mod input;
 pub mod model;
 pub mod motion;
 pub mod output;
+pub mod rhythmic;
 
 use std::ffi::OsString;
 use std::sync::atomic::AtomicBool;

@@ -552,3 +552,142 @@ fn state_inclusive_generation_reads_the_state_rows() {
     }
     assert_eq!((g.x[(0, 0)], g.x[(1, 0)]), (demo.x[(0, 0)], demo.x[(1, 0)]));
 }
+
+/// One cycle of a 2-D periodic motion (two harmonics), `t,q1,q2`, 32 samples.
+fn cycle_csv() -> String {
+    let mut s = String::from("t,q1,q2\n");
+    for j in 0..32 {
+        let a = std::f64::consts::TAU * j as f64 / 32.0;
+        s.push_str(&format!(
+            "{},{},{}\n",
+            j as f64 * 0.05,
+            1.2 * a.cos() + 0.3 * (2.0 * a).sin(),
+            0.8 * a.sin()
+        ));
+    }
+    s
+}
+
+#[test]
+fn rhythmic_fit_generates_cycles_and_evaluates() {
+    let f = fixture();
+    let tmp = tempfile::tempdir().unwrap();
+    let demo = tmp.path().join("walk.csv");
+    std::fs::write(&demo, cycle_csv()).unwrap();
+    let kf = tmp.path().join("walk.k.json");
+    run(&[
+        "fit",
+        "--model",
+        s(&f.model()),
+        "--demo",
+        s(&demo),
+        "--out",
+        s(&kf),
+        "--kind",
+        "rhythmic",
+    ])
+    .unwrap();
+    let file =
+        crate::rhythmic::RhythmicFile::from_json(&std::fs::read_to_string(&kf).unwrap(), &kf)
+            .unwrap();
+    assert_eq!(file.primitive.cycle().unwrap().period(), 32);
+    let out = tmp.path().join("walk10.csv");
+    run(&[
+        "generate",
+        "--model",
+        s(&f.model()),
+        "--koopman",
+        s(&kf),
+        "--cycles",
+        "10",
+        "--out",
+        s(&out),
+    ])
+    .unwrap();
+    let traj = crate::input::read_trajectory(&out, &crate::input::InputOptions::default()).unwrap();
+    assert_eq!(traj.len(), 321);
+    // The last cycle is the first one (the demo's samples).
+    for k in 0..32 {
+        for i in 0..2 {
+            assert!((traj.x[(i, 288 + k)] - traj.x[(i, k)]).abs() < 1e-9);
+        }
+    }
+    // tau 2 and a start off the cycle.
+    run(&[
+        "generate",
+        "--model",
+        s(&f.model()),
+        "--koopman",
+        s(&kf),
+        "--cycles",
+        "1",
+        "--tau",
+        "2",
+        "--start",
+        "1.5,0.1",
+        "--out",
+        s(&out),
+    ])
+    .unwrap();
+    let traj = crate::input::read_trajectory(&out, &crate::input::InputOptions::default()).unwrap();
+    assert_eq!(traj.len(), 65);
+    assert_eq!((traj.x[(0, 0)], traj.x[(1, 0)]), (1.5, 0.1));
+    // Eval: per-cycle error and drift in the JSON.
+    let json = tmp.path().join("eval.json");
+    run(&[
+        "eval",
+        "--model",
+        s(&f.model()),
+        "--demos",
+        s(&demo),
+        "--kind",
+        "rhythmic",
+        "--json",
+        s(&json),
+    ])
+    .unwrap();
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let d = &v["demos"][0];
+    assert_eq!(d["cycle_errors"].as_array().unwrap().len(), 10);
+    assert!(d["drift_max"].as_f64().unwrap() < 1e-9);
+    assert!(d["error_ratio_max"].as_f64().unwrap() <= 2.0);
+    // Cycle flags on a discrete K file, and a bad amplitude: usage / input errors (exit 2).
+    let dk = tmp.path().join("walk.discrete.json");
+    run(&[
+        "fit",
+        "--model",
+        s(&f.model()),
+        "--demo",
+        s(&demo),
+        "--out",
+        s(&dk),
+    ])
+    .unwrap();
+    let e = run(&[
+        "generate",
+        "--model",
+        s(&f.model()),
+        "--koopman",
+        s(&dk),
+        "--cycles",
+        "2",
+        "--out",
+        s(&out),
+    ])
+    .unwrap_err();
+    assert_eq!(e.exit_code(), 2, "{e}");
+    let e = run(&[
+        "generate",
+        "--model",
+        s(&f.model()),
+        "--koopman",
+        s(&kf),
+        "--amplitude",
+        "-1",
+        "--out",
+        s(&out),
+    ])
+    .unwrap_err();
+    assert_eq!(e.exit_code(), 2, "{e}");
+}

@@ -13,7 +13,7 @@ use kdmp_cli::Trajectory;
 use numpy::{Complex64, IntoPyArray, PyArray1, PyArray2};
 use primitive::{GenerateOptions, PrimitiveParams, Stepper};
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyDict, PyFloat, PyInt};
+use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
 
 use crate::arrays::{square, state, to_numpy};
 use crate::errors::{guard, type_err, value, KdmpError};
@@ -31,7 +31,9 @@ pub(crate) fn prim_to_py(e: &primitive::Error) -> PyErr {
         | E::TooShort { .. }
         | E::NonFinite { .. }
         | E::DegenerateDemo { .. }
-        | E::DegenerateStartGoal { .. } => value(msg),
+        | E::DegenerateStartGoal { .. }
+        | E::Period(_)
+        | E::WrongKind { .. } => value(msg),
         E::Diverged { .. } => pyo3::exceptions::PyFloatingPointError::new_err(msg),
         _ => KdmpError::new_err(msg),
     }
@@ -64,6 +66,10 @@ fn toml_value(key: &str, v: &Bound<'_, PyAny>) -> PyResult<toml::Value> {
     }
     if v.cast::<PyFloat>().is_ok() {
         return Ok(toml::Value::Float(v.extract()?));
+    }
+    // `kind="rhythmic"` (issue 14; the cycle's own parameters keep their defaults here).
+    if v.cast::<PyString>().is_ok() {
+        return Ok(toml::Value::String(v.extract()?));
     }
     Err(type_err(format!(
         "{key}: expected a number, got {}",

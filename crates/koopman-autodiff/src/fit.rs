@@ -530,13 +530,14 @@ pub(crate) enum Rhs {
     Vt(usize),
     /// The first p rows of the N x N identity: the term adds `coef` (m x p) to columns `0..p`.
     Top(usize),
-    /// The Householder vectors `V^T` (p x N) of the QR path.
-    Ht,
+    /// The first `rows` rows of the QR path's `[V | [0; C]]^T` (2m x N: the Householder vectors
+    /// `V^T`, then the residual coordinates; see `qr`).
+    Ht(usize),
 }
 
 /// The gradients as sums of small-coefficient products:
 /// `dL/dY1 = sum coef * rhs` over `dy1`, `dL/dY2` likewise over `dy2`. Every `coef` is m x m
-/// (or m x k for `Rhs::Vt(k)`), so applying the terms costs a few m x m x N products.
+/// (or m x k for `Rhs::Vt(k)` and `Rhs::Ht(k)`), so applying the terms costs a few m x m x N products.
 #[derive(Debug, Clone)]
 pub(crate) struct GradTerms {
     pub dy1: Vec<(Mat<f64>, Rhs)>,
@@ -561,9 +562,9 @@ pub(crate) fn accumulate(
                 }) => v.as_ref().subcols(0, k).transpose(),
                 _ => unreachable!("Rhs::Vt is only produced by the SVD path"),
             },
-            Rhs::Ht => match &cache.factor {
-                Factor::Qr(f) => f.vt(),
-                _ => unreachable!("Rhs::Ht is only produced by the QR path"),
+            Rhs::Ht(rows) => match &cache.factor {
+                Factor::Qr(f) => f.wt(rows),
+                _ => unreachable!("Rhs::Ht(_) is only produced by the QR path"),
             },
             Rhs::Top(p) => {
                 let mut top = dst.as_mut().subcols_mut(0, p);

@@ -6,32 +6,38 @@
 //! matrix `W = Y1 Y1^T` is never formed, so nothing is squared). The backward pass needs
 //! `W^{-1} = R^{-1} R^{-T}`, whose relative error is also about `eps cond(Y1)`.
 //!
-//! The factorisation is continued over the `Y2^T` columns (`min(2m, N)` reflectors in all), so that
-//! `[Y1^T | Y2^T] = Q [[R11, R12], [0, R22]]` with `Q = [Q1 Q2 ...]` orthonormal. Then
-//! `pinv(Y1)^T = R11^{-1} Q1^T` and the fit residual is `E = Y2 - K Y1 = R22^T Q2^T` exactly, and
-//! the backward pass is written on those orthonormal factors ([`QrFactor::grad_terms`]):
+//! The same reflectors applied to `Y2^T` also give the fit residual, with no second
+//! factorisation: with `Q = [Q1 Qc]` (N x N, orthonormal) and `Q^T Y2^T = [R12; C]`
+//! (`C = Qc^T Y2^T`, (N - m) x m), `pinv(Y1)^T = R11^{-1} Q1^T` and
+//! `E^T = (Y2 - K Y1)^T = (I - Q1 Q1^T) Y2^T = Q [0; C]` exactly. The backward pass is written on
+//! those orthonormal factors ([`QrFactor::grad_terms`]):
 //!
 //! ```text
-//! dL/dY2 = G pinv(Y1)^T = (G R11^{-1}) Q1^T
-//! dL/dY1 = -K^T G pinv(Y1)^T + W^{-1} G^T E = (-K^T G R11^{-1}) Q1^T + (R11^{-1} R11^{-T} G^T R22^T) Q2^T
+//! dL/dY2^T = Q [D1; 0],          D1 = R11^{-T} G^T
+//! dL/dY1^T = Q [-D1 K; C Gw],    Gw = G R11^{-1} R11^{-T} = G W^{-1}
 //! ```
+//!
+//! (from `dL/dY2 = G pinv(Y1)^T` and `dL/dY1 = -K^T G pinv(Y1)^T + W^{-1} G^T E`).
 //!
 //! Why not the normal-equation form `Q G^T (Y2 - K Y1) - K^T G Q Y1` with `Q = W^{-1}`: its m x m
 //! coefficients have norm `||G|| / sigma_min^2` and multiply `Y1` and `Y2` themselves, so their
 //! rounding (of relative size `eps`, but spread over every direction of the data) is amplified by
 //! `cond(Y1)^2`; on the real LASA training codes (`cond(Y1)` ~ 1e5) the encoder gradient came out
-//! 1e-4 to 1e-1 off (issue 12). Here the large coefficients multiply orthonormal rows and the
-//! residual never comes from a difference of large terms. `Q^T` is applied in compact WY form,
-//! `H_0 ... H_{p-1} = I - V T V^T` (Schreiber & Van Loan 1989), so the O(N) work is three
-//! matrix products: `V^T V` (for T) and `M^T V^T` for each gradient.
+//! 1e-4 to 1e-1 off (issue 12). Here the large coefficient `Gw` multiplies only the residual
+//! coordinates `C` (computed backward-stably by the reflectors, never as a difference of large
+//! terms) and everything else multiplies orthonormal factors. `Q` is applied in compact WY form,
+//! `H_0 ... H_{m-1} = I - V T V^T` (Schreiber & Van Loan 1989): `Q B = B - V (T V^T B)`, where
+//! `V^T B` needs only m x m products once `S = V[m.., :]^T C` is known, so the O(N) work of the
+//! backward pass is three m x m x N products (the same count as the normal-equation form).
 //!
 //! Certified full rank: `sigma_max(R) <= ||R||_F` and `sigma_min(R) >= 1/||R^{-1}||_F`, and the R
 //! of the computed factorisation is the exact R of `Y1 + E` with `||E||_F <= c m N eps ||Y1||_F`
 //! (Higham, *Accuracy and Stability of Numerical Algorithms*, 2nd ed., Thm. 19.4), so the singular
 //! values of `Y1` lie in `[1/||R^{-1}||_F - delta, ||R||_F + delta]` with `delta` that bound.
 //!
-//! The kernel is plain loops (dot products with 8 fixed partial sums, axpys) compiled for AVX-512F,
-//! AVX2 or the baseline; no FMA contraction happens, so every variant gives the same bits. At
+//! The kernel is plain loops (dot products with 8 fixed partial sums, axpys; trailing columns two
+//! at a time) with AVX-512F and AVX2 intrinsic twins of its dot and axpy; no FMA anywhere, so
+//! every path gives the same bits (tested on each path the CPU has). At
 //! m = 20 and N ~ 80 it takes a few microseconds where faer's SVD took ~130 us.
 
 use faer::{Mat, MatMut, MatRef};
@@ -52,15 +58,17 @@ pub(crate) struct QrFit {
 /// The Householder factorisation of `[Y1^T | Y2^T]` kept for the backward pass.
 #[derive(Debug, Clone)]
 pub(crate) struct QrFactor {
-    /// The Householder vectors `v_k` as columns (N x p, `p = min(2m, N)`), unit diagonal and zeros
-    /// above it written out, so that `H_k = I - tau_k v_k v_k^T`.
-    v: Mat<f64>,
-    /// The compact-WY factor (p x p, upper triangular): `H_0 H_1 ... H_{p-1} = I - V T V^T`.
-    t: Mat<f64>,
+    /// `[V | [0; C]]` (N x 2m, column-major): the Householder vectors `v_k` as columns (unit
+    /// diagonal and zeros above it written out, `H_k = I - tau_k v_k v_k^T`), then the residual
+    /// coordinates `C = Qc^T Y2^T` below m rows of zeros. Its transpose is the right-hand factor of
+    /// [`crate::fit::Rhs::Ht`].
+    w: Vec<f64>,
+    /// `[P | TS] = T [V[0..m, :]^T | S]` (m x 2m), with `T` the compact-WY factor
+    /// (`H_0 H_1 ... H_{m-1} = I - V T V^T`) and `S = V^T [0; C]`: the parts of `T V^T B` that do
+    /// not depend on `G`.
+    pts: Mat<f64>,
     /// `R11^{-1}` (m x m, upper triangular).
     ri: Mat<f64>,
-    /// `R22` ((p - m) x m, upper trapezoidal): `E^T = Q2 R22`.
-    r22: Mat<f64>,
 }
 
 impl QrFactor {
@@ -71,10 +79,11 @@ impl QrFactor {
     }
 
     /// The gradient terms for `G = dL/dK` (see the module docs), as `coef * rhs` products with the
-    /// identity rows `I[0..p, :]` and `V^T`: `(Q B)^T = B^T - (T V^T B)^T V^T`, where
-    /// `B = [[C1, D1], [C2, 0], [0, 0]]` (N x 2m, zero below row p) holds the coefficients of
-    /// `dL/dY1^T = Q [C1; C2]` and `dL/dY2^T = Q [D1; 0]`, so `V^T B = V[0..p, :]^T B[0..p, :]`
-    /// is a p x p x 2m product.
+    /// identity rows `I[0..m, :]` and `[V | [0; C]]^T`. With `B1 = [-D1 K; C Gw]`,
+    /// `B2 = [D1; 0]` and `(Q B)^T = B^T - (T V^T B)^T V^T`: `T V^T B2 = P D1 = X` and
+    /// `T V^T B1 = TS Gw - X K`, so
+    /// `dL/dY1 = [-(D1 K)^T | 0] + [(X K)^T - Gw^T TS^T | Gw^T] [V | [0; C]]^T` and
+    /// `dL/dY2 = [D1^T | 0] - X^T V^T`: five m x m products (`X K` and `D1 K` as one).
     pub(crate) fn grad_terms(
         &self,
         k: MatRef<'_, f64>,
@@ -83,49 +92,63 @@ impl QrFactor {
         use crate::fit::{mm, mul, Rhs};
         use faer::Accum;
         let m = k.nrows();
-        let p = self.v.ncols();
         let ri = self.ri.as_ref();
-        // D1 = R11^{-T} G^T, C1 = -D1 K, C2 = R22 (G R11^{-1}) R11^{-T} = R22 D1^T R11^{-T}.
-        let d1 = mul(ri.transpose(), g.transpose());
-        let gw = mul(d1.transpose(), ri.transpose());
-        // B[0..p, :] (p x 2m), written block by block.
-        let mut b = Mat::<f64>::zeros(p, 2 * m);
-        mm(
-            b.as_mut().submatrix_mut(0, 0, m, m),
-            Accum::Replace,
-            d1.as_ref(),
-            k,
-            -1.0,
+        let (p, ts) = (
+            self.pts.as_ref().subcols(0, m),
+            self.pts.as_ref().subcols(m, m),
         );
+        // D1 = R11^{-T} G^T.
+        let d1 = mul(ri.transpose(), g.transpose());
+        // coef1 = [(X K)^T - Gw^T TS^T | Gw^T], Gw^T = R11^{-1} D1.
+        let mut coef1 = Mat::<f64>::zeros(m, 2 * m);
         mm(
-            b.as_mut().submatrix_mut(m, 0, p - m, m),
+            coef1.as_mut().subcols_mut(m, m),
             Accum::Replace,
-            self.r22.as_ref(),
-            gw.as_ref(),
+            ri,
+            d1.as_ref(),
             1.0,
         );
-        b.as_mut().submatrix_mut(0, m, m, m).copy_from(d1.as_ref());
-        crate::clear_upper_avx_state();
-        // -M = -T (V[0..p, :]^T B[0..p, :]) (p x 2m): the terms subtract `M^T V^T`.
-        let vtb = mul(self.v.as_ref().subrows(0, p).transpose(), b.as_ref());
-        let mut neg_m = Mat::<f64>::zeros(p, 2 * m);
+        // [X; D1] (2m x m), then [X K; D1 K].
+        let mut xd = Mat::<f64>::zeros(2 * m, m);
         mm(
-            neg_m.as_mut(),
+            xd.as_mut().subrows_mut(0, m),
             Accum::Replace,
-            self.t.as_ref(),
-            vtb.as_ref(),
-            -1.0,
+            p,
+            d1.as_ref(),
+            1.0,
         );
-        let coef = |a: &Mat<f64>, c0: usize| a.as_ref().subcols(c0, m).transpose().to_owned();
+        xd.as_mut().subrows_mut(m, m).copy_from(d1.as_ref());
+        let xdk = mul(xd.as_ref(), k);
+        {
+            let (mut left, right) = coef1.as_mut().split_at_col_mut(m);
+            mm(
+                left.as_mut(),
+                Accum::Replace,
+                right.as_ref(),
+                ts.transpose(),
+                -1.0,
+            );
+            left += xdk.as_ref().subrows(0, m).transpose();
+        }
+        let top1 = Mat::from_fn(m, m, |i, j| -xdk[(m + j, i)]);
+        let top2 = d1.transpose().to_owned();
+        let coef2 = Mat::from_fn(m, m, |i, j| -xd[(j, i)]);
         crate::fit::GradTerms {
-            dy1: vec![(coef(&b, 0), Rhs::Top(p)), (coef(&neg_m, 0), Rhs::Ht)],
-            dy2: vec![(coef(&b, m), Rhs::Top(p)), (coef(&neg_m, m), Rhs::Ht)],
+            dy1: vec![(top1, Rhs::Top(m)), (coef1, Rhs::Ht(2 * m))],
+            dy2: vec![(top2, Rhs::Top(m)), (coef2, Rhs::Ht(m))],
         }
     }
 
-    /// `V^T` (p x N), the right-hand factor of [`crate::fit::Rhs::Ht`].
-    pub(crate) fn vt(&self) -> MatRef<'_, f64> {
-        self.v.as_ref().transpose()
+    /// `[V | [0; C]]` (N x 2m).
+    fn wmat(&self) -> MatRef<'_, f64> {
+        let m = self.ri.nrows();
+        MatRef::from_column_major_slice(&self.w, self.w.len() / (2 * m), 2 * m)
+    }
+
+    /// The first `rows` rows of `[V | [0; C]]^T` (`rows` = m: `V^T`; 2m: all), the right-hand
+    /// factor of [`crate::fit::Rhs::Ht`].
+    pub(crate) fn wt(&self, rows: usize) -> MatRef<'_, f64> {
+        self.wmat().subcols(0, rows).transpose()
     }
 }
 
@@ -160,11 +183,10 @@ pub(crate) fn fit(y1: MatRef<'_, f64>, y2: MatRef<'_, f64>) -> Option<QrFit> {
             crate::clear_upper_avx_state();
         }
     }
-    // All min(2m, N) reflectors: the first m reduce Y1^T (and give R11, R12 = (Y2 Q1)^T), the
-    // rest reduce the residual block to R22.
-    let p = w.min(n);
-    let mut taus = vec![0.0; p];
-    householder_fast(&mut a, n, w, p, &mut taus);
+    // m reflectors reduce Y1^T (giving R11) and, applied to Y2^T, give R12 = (Y2 Q1)^T and the
+    // residual coordinates C.
+    let mut taus = vec![0.0; m];
+    householder_fast(&mut a, n, w, m, &mut taus);
     // R (upper, m x m) and its inverse, column-major m x m.
     let mut r = vec![0.0; m * m];
     for j in 0..m {
@@ -199,37 +221,47 @@ pub(crate) fn fit(y1: MatRef<'_, f64>, y2: MatRef<'_, f64>) -> Option<QrFit> {
     };
     let ri = MatRef::from_column_major_slice(&ri, m, m).to_owned();
     let af = MatRef::from_column_major_slice(&a, n, w);
-    // (Q^T Y2^T)_{1:m} = (Y2 Q)^T, m x m, rows 0..m of the last m columns (the reflectors after
-    // the first m do not touch rows 0..m).
+    // (Q^T Y2^T)_{1:m} = (Y2 Q)^T, m x m, rows 0..m of the last m columns.
     let qtb = af.subcols(m, m).subrows(0, m);
     // K = (Y2 Q) R^{-T} = qtb^T ri^T.
     let k = crate::fit::mul(qtb.transpose(), ri.as_ref().transpose());
-    // R22: rows m..p of the last m columns, upper trapezoidal.
-    let r22 = Mat::from_fn(
-        p - m,
-        m,
-        |i, j| if i <= j { af[(m + i, m + j)] } else { 0.0 },
+    // `a` becomes [V | [0; C]] in place: unit diagonal and zeros above it in the first m
+    // columns (R is copied out above), zeros over C in the last m.
+    for j in 0..m {
+        a[j * n + j] = 1.0;
+        a[j * n..j * n + j].fill(0.0);
+        a[(m + j) * n..(m + j) * n + m].fill(0.0);
+    }
+    // V^T [V | [0; C]] = [V^T V | S] (m x 2m), with V zero above its diagonal:
+    // V[m.., :]^T [V[m.., :] | C] plus the unit lower triangle's V[0..m, :]^T V[0..m, :].
+    let wm = MatRef::from_column_major_slice(&a, n, w);
+    let (vtop, wbot) = (wm.submatrix(0, 0, m, m), wm.subrows(m, n - m));
+    let mut vtw = crate::fit::mul(wbot.subcols(0, m).transpose(), wbot);
+    crate::fit::mm(
+        vtw.as_mut().subcols_mut(0, m),
+        faer::Accum::Add,
+        vtop.transpose(),
+        vtop,
+        1.0,
     );
-    // V (N x p): unit diagonal, zeros above, the stored vectors below.
-    let v = Mat::from_fn(n, p, |i, j| match i.cmp(&j) {
-        std::cmp::Ordering::Less => 0.0,
-        std::cmp::Ordering::Equal => 1.0,
-        std::cmp::Ordering::Greater => af[(i, j)],
-    });
-    let t = compact_wy(v.as_ref(), &taus);
+    let t = compact_wy(vtw.as_ref().subcols(0, m), &taus);
+    // [P | TS] = T [V[0..m, :]^T | S].
+    let mut rhs = vtw;
+    rhs.as_mut().subcols_mut(0, m).copy_from(vtop.transpose());
+    let pts = crate::fit::mul(t.as_ref(), rhs.as_ref());
     Some(QrFit {
         k,
-        factor: QrFactor { v, t, ri, r22 },
+        factor: QrFactor { w: a, pts, ri },
         sigma_min_lb,
         sigma_max_ub: rn + delta,
     })
 }
 
-/// The upper-triangular `T` of `H_0 H_1 ... H_{p-1} = I - V T V^T` (Schreiber & Van Loan 1989):
+/// The upper-triangular `T` of `H_0 H_1 ... H_{p-1} = I - V T V^T` (Schreiber & Van Loan 1989)
+/// from `s = V^T V` (p x p; only its strict upper triangle is read):
 /// `T[k, k] = tau_k`, `T[0..k, k] = -tau_k T[0..k, 0..k] (V[:, 0..k]^T v_k)`.
-fn compact_wy(v: MatRef<'_, f64>, taus: &[f64]) -> Mat<f64> {
+fn compact_wy(s: MatRef<'_, f64>, taus: &[f64]) -> Mat<f64> {
     let p = taus.len();
-    let s = crate::fit::mul(v.transpose(), v);
     let mut t = Mat::<f64>::zeros(p, p);
     for k in 0..p {
         t[(k, k)] = taus[k];
@@ -281,6 +313,47 @@ fn axpy_neg(y: &mut [f64], f: f64, x: &[f64]) {
     }
     for (a, b) in yc.into_remainder().iter_mut().zip(xc.remainder()) {
         *a -= f * b;
+    }
+}
+
+/// [`dot`] of `x` with `y1` and with `y2` in one pass (each sum accumulated exactly as [`dot`]
+/// does, so the same bits; `x` is read once).
+#[inline(always)]
+fn dot2(x: &[f64], y1: &[f64], y2: &[f64]) -> (f64, f64) {
+    let (mut acc1, mut acc2) = ([0.0; 8], [0.0; 8]);
+    let mut xc = x.chunks_exact(8);
+    let mut c1 = y1.chunks_exact(8);
+    let mut c2 = y2.chunks_exact(8);
+    for ((a, b1), b2) in (&mut xc).zip(&mut c1).zip(&mut c2) {
+        for l in 0..8 {
+            acc1[l] += a[l] * b1[l];
+            acc2[l] += a[l] * b2[l];
+        }
+    }
+    (
+        finish(acc1, xc.remainder(), c1.remainder()),
+        finish(acc2, xc.remainder(), c2.remainder()),
+    )
+}
+
+/// [`axpy_neg`] into `y1` with `f1` and into `y2` with `f2` in one pass (same bits).
+#[inline(always)]
+fn axpy2_neg(y1: &mut [f64], f1: f64, y2: &mut [f64], f2: f64, x: &[f64]) {
+    let mut c1 = y1.chunks_exact_mut(8);
+    let mut c2 = y2.chunks_exact_mut(8);
+    let mut xc = x.chunks_exact(8);
+    for ((a1, a2), b) in (&mut c1).zip(&mut c2).zip(&mut xc) {
+        for l in 0..8 {
+            a1[l] -= f1 * b[l];
+            a2[l] -= f2 * b[l];
+        }
+    }
+    let xr = xc.remainder();
+    for (a, b) in c1.into_remainder().iter_mut().zip(xr) {
+        *a -= f1 * b;
+    }
+    for (a, b) in c2.into_remainder().iter_mut().zip(xr) {
+        *a -= f2 * b;
     }
 }
 
@@ -338,9 +411,10 @@ fn axpy_neg_avx512(y: &mut [f64], f: f64, x: &[f64]) {
 /// column-major, contiguous, `m <= min(n, w)`), the reflectors applied to all `w` columns, `tau_k`
 /// into `taus[k]` and `v_k` (unit first entry implicit) below the diagonal of column k. On return
 /// the upper triangle of `a[0..m, 0..m]` is R and `a[0..m, m..w]` is `(Q^T a[:, m..w])_{1:m}`. `dot` and
-/// `axpy` are [`dot`] / [`axpy_neg`] or their AVX-512 twins (same bits).
+/// `axpy` are [`dot`] / [`axpy_neg`] or their AVX-512 twins, `dot2` / `axpy2` their two-column
+/// forms (same bits).
 macro_rules! householder {
-    ($a:expr, $n:expr, $w:expr, $m:expr, $taus:expr, $dot:expr, $axpy:expr) => {{
+    ($a:expr, $n:expr, $w:expr, $m:expr, $taus:expr, $dot:expr, $axpy:expr, $dot2:expr, $axpy2:expr) => {{
         let (a, n, w, m, taus) = ($a, $n, $w, $m, $taus);
         for k in 0..m {
             let (left, right) = a.split_at_mut((k + 1) * n);
@@ -362,11 +436,26 @@ macro_rules! householder {
                 *v *= scale;
             }
             let v = &col[1..];
-            for cj in right.chunks_exact_mut(n).take(w - k - 1) {
-                let cj = &mut cj[k..];
-                let f = tau * (cj[0] + $dot(v, &cj[1..]));
-                cj[0] -= f;
-                $axpy(&mut cj[1..], f, v);
+            // The trailing columns two at a time (v read once per pair), then the odd one.
+            let mut cols = right.chunks_exact_mut(n).take(w - k - 1);
+            loop {
+                match (cols.next(), cols.next()) {
+                    (Some(c1), Some(c2)) => {
+                        let (c1, c2) = (&mut c1[k..], &mut c2[k..]);
+                        let (d1, d2) = $dot2(v, &c1[1..], &c2[1..]);
+                        let (f1, f2) = (tau * (c1[0] + d1), tau * (c2[0] + d2));
+                        c1[0] -= f1;
+                        c2[0] -= f2;
+                        $axpy2(&mut c1[1..], f1, &mut c2[1..], f2, v);
+                    }
+                    (Some(cj), None) => {
+                        let cj = &mut cj[k..];
+                        let f = tau * (cj[0] + $dot(v, &cj[1..]));
+                        cj[0] -= f;
+                        $axpy(&mut cj[1..], f, v);
+                    }
+                    _ => break,
+                }
             }
         }
     }};
@@ -374,36 +463,253 @@ macro_rules! householder {
 
 #[inline(always)]
 fn householder_kernel(a: &mut [f64], n: usize, w: usize, m: usize, taus: &mut [f64]) {
-    householder!(a, n, w, m, taus, dot, axpy_neg)
+    householder!(a, n, w, m, taus, dot, axpy_neg, dot2, axpy2_neg)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 fn householder_avx512(a: &mut [f64], n: usize, w: usize, m: usize, taus: &mut [f64]) {
-    householder!(a, n, w, m, taus, dot_avx512, axpy_neg_avx512)
+    householder!(
+        a,
+        n,
+        w,
+        m,
+        taus,
+        dot_avx512,
+        axpy_neg_avx512,
+        dot2_avx512,
+        axpy2_neg_avx512
+    )
+}
+
+/// [`dot2`] on AVX-512: the single-column kernel twice (no second set of intrinsics to keep in
+/// step; same bits).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn dot2_avx512(x: &[f64], y1: &[f64], y2: &[f64]) -> (f64, f64) {
+    (dot_avx512(x, y1), dot_avx512(x, y2))
+}
+
+/// [`axpy2_neg`] on AVX-512: the single-column kernel twice (same bits).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn axpy2_neg_avx512(y1: &mut [f64], f1: f64, y2: &mut [f64], f2: f64, x: &[f64]) {
+    axpy_neg_avx512(y1, f1, x);
+    axpy_neg_avx512(y2, f2, x);
+}
+
+/// [`dot`] with AVX2 registers: partial sums 0..4 and 4..8 in two 4-lane accumulators, combined
+/// by [`finish`] (the same sums in the same order, no FMA).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn dot_avx2(x: &[f64], y: &[f64]) -> f64 {
+    use std::arch::x86_64::*;
+    let n = x.len().min(y.len());
+    let split = n - n % 8;
+    let (mut lo, mut hi) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+    let mut i = 0;
+    while i < split {
+        let a: &[f64; 8] = x[i..i + 8].try_into().expect("8 lanes");
+        let b: &[f64; 8] = y[i..i + 8].try_into().expect("8 lanes");
+        // SAFETY: `a` and `b` are 8 valid f64 each (unaligned loads of lanes 0..4 and 4..8).
+        unsafe {
+            let (a0, a1) = (
+                _mm256_loadu_pd(a.as_ptr()),
+                _mm256_loadu_pd(a.as_ptr().add(4)),
+            );
+            let (b0, b1) = (
+                _mm256_loadu_pd(b.as_ptr()),
+                _mm256_loadu_pd(b.as_ptr().add(4)),
+            );
+            lo = _mm256_add_pd(lo, _mm256_mul_pd(a0, b0));
+            hi = _mm256_add_pd(hi, _mm256_mul_pd(a1, b1));
+        }
+        i += 8;
+    }
+    finish(lanes_avx2(lo, hi), &x[split..n], &y[split..n])
+}
+
+/// The 8 partial sums held in two AVX2 registers.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn lanes_avx2(lo: std::arch::x86_64::__m256d, hi: std::arch::x86_64::__m256d) -> [f64; 8] {
+    use std::arch::x86_64::*;
+    let mut lanes = [0.0; 8];
+    // SAFETY: `lanes` has room for 8 f64 (two unaligned stores of 4).
+    unsafe {
+        _mm256_storeu_pd(lanes.as_mut_ptr(), lo);
+        _mm256_storeu_pd(lanes.as_mut_ptr().add(4), hi);
+    }
+    lanes
+}
+
+/// [`dot2`] with AVX2 registers (`x` loaded once per 8 elements; same bits as [`dot`] twice).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn dot2_avx2(x: &[f64], y1: &[f64], y2: &[f64]) -> (f64, f64) {
+    use std::arch::x86_64::*;
+    let n = x.len().min(y1.len()).min(y2.len());
+    let split = n - n % 8;
+    let (mut lo1, mut hi1) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+    let (mut lo2, mut hi2) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+    let mut i = 0;
+    while i < split {
+        let a: &[f64; 8] = x[i..i + 8].try_into().expect("8 lanes");
+        let b: &[f64; 8] = y1[i..i + 8].try_into().expect("8 lanes");
+        let c: &[f64; 8] = y2[i..i + 8].try_into().expect("8 lanes");
+        // SAFETY: `a`, `b` and `c` are 8 valid f64 each (unaligned loads).
+        unsafe {
+            let (a0, a1) = (
+                _mm256_loadu_pd(a.as_ptr()),
+                _mm256_loadu_pd(a.as_ptr().add(4)),
+            );
+            let (b0, b1) = (
+                _mm256_loadu_pd(b.as_ptr()),
+                _mm256_loadu_pd(b.as_ptr().add(4)),
+            );
+            let (c0, c1) = (
+                _mm256_loadu_pd(c.as_ptr()),
+                _mm256_loadu_pd(c.as_ptr().add(4)),
+            );
+            lo1 = _mm256_add_pd(lo1, _mm256_mul_pd(a0, b0));
+            hi1 = _mm256_add_pd(hi1, _mm256_mul_pd(a1, b1));
+            lo2 = _mm256_add_pd(lo2, _mm256_mul_pd(a0, c0));
+            hi2 = _mm256_add_pd(hi2, _mm256_mul_pd(a1, c1));
+        }
+        i += 8;
+    }
+    (
+        finish(lanes_avx2(lo1, hi1), &x[split..n], &y1[split..n]),
+        finish(lanes_avx2(lo2, hi2), &x[split..n], &y2[split..n]),
+    )
+}
+
+/// [`axpy_neg`] with AVX2 registers (same operations: `y - f x`, no FMA).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn axpy_neg_avx2(y: &mut [f64], f: f64, x: &[f64]) {
+    use std::arch::x86_64::*;
+    let n = x.len().min(y.len());
+    let split = n - n % 4;
+    let vf = _mm256_set1_pd(f);
+    let mut i = 0;
+    while i < split {
+        let a: &mut [f64; 4] = (&mut y[i..i + 4]).try_into().expect("4 lanes");
+        let b: &[f64; 4] = x[i..i + 4].try_into().expect("4 lanes");
+        // SAFETY: `a` and `b` are 4 valid f64 each (unaligned loads and store).
+        unsafe {
+            let r = _mm256_sub_pd(
+                _mm256_loadu_pd(a.as_ptr()),
+                _mm256_mul_pd(vf, _mm256_loadu_pd(b.as_ptr())),
+            );
+            _mm256_storeu_pd(a.as_mut_ptr(), r);
+        }
+        i += 4;
+    }
+    for (a, b) in y[split..n].iter_mut().zip(&x[split..n]) {
+        *a -= f * b;
+    }
+}
+
+/// [`axpy2_neg`] with AVX2 registers (`x` loaded once per 4 elements; same bits).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn axpy2_neg_avx2(y1: &mut [f64], f1: f64, y2: &mut [f64], f2: f64, x: &[f64]) {
+    use std::arch::x86_64::*;
+    let n = x.len().min(y1.len()).min(y2.len());
+    let split = n - n % 4;
+    let (vf1, vf2) = (_mm256_set1_pd(f1), _mm256_set1_pd(f2));
+    let mut i = 0;
+    while i < split {
+        let a1: &mut [f64; 4] = (&mut y1[i..i + 4]).try_into().expect("4 lanes");
+        let a2: &mut [f64; 4] = (&mut y2[i..i + 4]).try_into().expect("4 lanes");
+        let b: &[f64; 4] = x[i..i + 4].try_into().expect("4 lanes");
+        // SAFETY: `a1`, `a2` and `b` are 4 valid f64 each (unaligned loads and stores).
+        unsafe {
+            let vb = _mm256_loadu_pd(b.as_ptr());
+            let r1 = _mm256_sub_pd(_mm256_loadu_pd(a1.as_ptr()), _mm256_mul_pd(vf1, vb));
+            let r2 = _mm256_sub_pd(_mm256_loadu_pd(a2.as_ptr()), _mm256_mul_pd(vf2, vb));
+            _mm256_storeu_pd(a1.as_mut_ptr(), r1);
+            _mm256_storeu_pd(a2.as_mut_ptr(), r2);
+        }
+        i += 4;
+    }
+    for (a, b) in y1[split..n].iter_mut().zip(&x[split..n]) {
+        *a -= f1 * b;
+    }
+    for (a, b) in y2[split..n].iter_mut().zip(&x[split..n]) {
+        *a -= f2 * b;
+    }
+}
+
+/// [`householder_kernel`] with the AVX2 kernels (same bits).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn householder_avx2(a: &mut [f64], n: usize, w: usize, m: usize, taus: &mut [f64]) {
+    householder!(
+        a,
+        n,
+        w,
+        m,
+        taus,
+        dot_avx2,
+        axpy_neg_avx2,
+        dot2_avx2,
+        axpy2_neg_avx2
+    )
+}
+
+/// The vector unit [`householder_fast`] uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Isa {
+    /// Plain loops (whatever the baseline target vectorises).
+    Scalar,
+    /// AVX2 intrinsics.
+    Avx2,
+    /// AVX-512F intrinsics.
+    Avx512,
+}
+
+impl Isa {
+    /// The widest one this CPU has.
+    fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                return Isa::Avx512;
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                return Isa::Avx2;
+            }
+        }
+        Isa::Scalar
+    }
 }
 
 /// [`householder_kernel`] for the widest available vector unit (same bits on every path).
 fn householder_fast(a: &mut [f64], n: usize, w: usize, m: usize, taus: &mut [f64]) {
+    householder_on(Isa::detect(), a, n, w, m, taus)
+}
+
+/// [`householder_kernel`] on `isa`, which the CPU must have (checked; falls back to the plain
+/// loops otherwise, so tests can force every path the machine supports).
+fn householder_on(isa: Isa, a: &mut [f64], n: usize, w: usize, m: usize, taus: &mut [f64]) {
     #[cfg(target_arch = "x86_64")]
     {
-        #[target_feature(enable = "avx2")]
-        fn avx2(a: &mut [f64], n: usize, w: usize, m: usize, taus: &mut [f64]) {
-            householder_kernel(a, n, w, m, taus)
-        }
-        if std::arch::is_x86_feature_detected!("avx512f") {
+        if isa == Isa::Avx512 && std::arch::is_x86_feature_detected!("avx512f") {
             // SAFETY: the CPU supports AVX-512F (checked above).
             unsafe { householder_avx512(a, n, w, m, taus) };
             crate::clear_upper_avx_state();
             return;
         }
-        if std::arch::is_x86_feature_detected!("avx2") {
+        if isa == Isa::Avx2 && std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked above).
-            unsafe { avx2(a, n, w, m, taus) };
+            unsafe { householder_avx2(a, n, w, m, taus) };
             crate::clear_upper_avx_state();
             return;
         }
     }
+    let _ = isa;
     householder_kernel(a, n, w, m, taus)
 }
 
@@ -419,17 +725,75 @@ mod tests {
 
     #[test]
     fn vector_paths_give_the_same_bits_as_the_scalar_kernel() {
-        for (n, m) in [(79, 20), (980, 20), (13, 5), (8, 8)] {
+        // Every path this CPU supports, forced in turn (an AVX-512 machine also checks AVX2).
+        let mut isas = vec![Isa::Scalar];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                isas.push(Isa::Avx2);
+            }
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                isas.push(Isa::Avx512);
+            }
+        }
+        eprintln!("Householder paths checked: {isas:?}");
+        for (n, m) in [(79, 20), (980, 20), (13, 5), (8, 8), (30, 7)] {
             let a0 = data(n, 2 * m);
-            let (mut a, mut b) = (a0.clone(), a0);
+            let mut a = a0.clone();
             let p = (2 * m).min(n);
-            let (mut ta, mut tb) = (vec![0.0; p], vec![0.0; p]);
+            let mut ta = vec![0.0; p];
             householder_kernel(&mut a, n, 2 * m, p, &mut ta);
-            householder_fast(&mut b, n, 2 * m, p, &mut tb);
+            for &isa in &isas {
+                let mut b = a0.clone();
+                let mut tb = vec![0.0; p];
+                householder_on(isa, &mut b, n, 2 * m, p, &mut tb);
+                assert!(
+                    a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits())
+                        && ta.iter().zip(&tb).all(|(x, y)| x.to_bits() == y.to_bits()),
+                    "{isa:?}: n {n} m {m}"
+                );
+            }
+        }
+    }
+
+    /// The Householder loop with each pair's fused dot and axpy replaced by the single-column
+    /// [`dot`] / [`axpy_neg`] twice (the definition the two-column kernels must reproduce).
+    fn householder_by_columns(a: &mut [f64], n: usize, w: usize, m: usize, taus: &mut [f64]) {
+        householder!(
+            a,
+            n,
+            w,
+            m,
+            taus,
+            dot,
+            axpy_neg,
+            |x: &[f64], y1: &[f64], y2: &[f64]| (dot(x, y1), dot(x, y2)),
+            |y1: &mut [f64], f1: f64, y2: &mut [f64], f2: f64, x: &[f64]| {
+                axpy_neg(y1, f1, x);
+                axpy_neg(y2, f2, x);
+            }
+        )
+    }
+
+    #[test]
+    fn two_column_pass_gives_the_bits_of_the_column_by_column_loop() {
+        // Odd and even trailing-column counts, lengths with and without a tail of 8.
+        for (n, m, w) in [
+            (79, 20, 40),
+            (980, 20, 40),
+            (13, 5, 10),
+            (8, 8, 16),
+            (30, 7, 15),
+        ] {
+            let a0 = data(n, w);
+            let (mut a, mut b) = (a0.clone(), a0);
+            let (mut ta, mut tb) = (vec![0.0; m], vec![0.0; m]);
+            householder_by_columns(&mut a, n, w, m, &mut ta);
+            householder_kernel(&mut b, n, w, m, &mut tb);
             assert!(
                 a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits())
                     && ta.iter().zip(&tb).all(|(x, y)| x.to_bits() == y.to_bits()),
-                "n {n} m {m}"
+                "n {n} m {m} w {w}"
             );
         }
     }

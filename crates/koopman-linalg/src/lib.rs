@@ -18,6 +18,10 @@
 //! rounding) through a Householder QR of `Y1^T` and the SVD of the small triangular factor,
 //! cheaper for short, wide `Y1`.
 //!
+//! **Noise-augmented fit** ([`fit_dmd_augmented`]): the least-squares `K` over a trajectory's
+//! clean snapshot pairs plus those of perturbed copies (drawn by the caller), by Gram matrices
+//! accumulated copy by copy when certified ([`GRAM_MIN_RCOND`]), else by the stack's SVD.
+//!
 //! **Modes.** `K V = V diag(lambda)` ([`eigen`]); for an initial state `z_0` the amplitudes solve
 //! `V a = z_0` ([`Eigen::amplitudes`]) and
 //!
@@ -94,6 +98,7 @@
 //! ```
 #![deny(missing_docs)]
 
+mod augmented;
 mod avx;
 mod dmd;
 mod eigen;
@@ -102,6 +107,7 @@ mod filter;
 pub mod stable;
 mod svd;
 
+pub use augmented::{fit_dmd_augmented, stacked_pairs, AugmentedFit, FitRoute, GRAM_MIN_RCOND};
 pub use avx::clear_upper_avx_state;
 pub use dmd::{
     fit_dmd, fit_dmd_qr, fit_dmd_qr_shifted, fit_dmd_shifted, fit_dmd_with, DmdFit, FitMethod,

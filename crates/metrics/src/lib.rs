@@ -8,8 +8,9 @@
 //! where `||.||_MSE` is the mean of squares over the compared vector's dimensions. The noisy
 //! variants average `E` over 100 reconstructions from perturbed initial conditions
 //! (`x~_1 = x_1 + 0.05 z`, `z` a standard normal truncated at 2 per component).
-//! See [`trajectory`] for `E`, [`noise`] for the sampler and [`literature`] for DTW, swept error
-//! area, velocity RMSE and final-point error.
+//! See [`trajectory`] for `E`, [`noise`] for the sampler, [`augment`] for the seeded
+//! noise-augmented copies of a noisy K fit (shared by every method) and [`literature`] for DTW,
+//! swept error area, velocity RMSE and final-point error.
 //!
 //! # Design
 //! A reconstruction containing NaN/inf, or whose error overflows, is [`Measured::Diverged`], never a
@@ -37,11 +38,13 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod augment;
 pub mod error;
 pub mod literature;
 pub mod noise;
 pub mod trajectory;
 
+pub use augment::{noisy_copies, NoisyFit, NoisyFitParams};
 pub use error::{Error, Result};
 pub use literature::{
     dtw_distance, final_point_error, swept_error_area, velocity_rmse, LiteratureMetrics,

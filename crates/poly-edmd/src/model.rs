@@ -107,6 +107,54 @@ impl PolyEdmd {
     }
 }
 
+impl PolyEdmd {
+    /// The noise-augmented fit: `K` is the least-squares fit over the lifted snapshot pairs of
+    /// `x` (`n x T`) and of its perturbed copies `copies` (`n x (c T)`, copy `i` in columns
+    /// `i T .. (i + 1) T`, each copy's pairs weighted by `weight`), stacked as extra columns:
+    /// `koopman_linalg::fit_dmd_augmented` (Gram matrices accumulated copy by copy when
+    /// certified, else the truncated SVD of the stack). The copies are drawn by the caller
+    /// (`metrics::NoisyFit`, the same owner as aDMD's noisy-codes fit). With no copies this is
+    /// the stack route of the plain fit (the reference SVD, not [`PolyEdmd::fit`]'s QR route).
+    ///
+    /// # Errors
+    /// As [`PolyEdmd::fit`]; [`Error::NonFinite`] for non-finite copies; shape errors from
+    /// koopman-linalg (copies with other rows, or a column count not a multiple of `T`).
+    pub fn fit_augmented(
+        &self,
+        x: MatRef<'_, f64>,
+        copies: MatRef<'_, f64>,
+        weight: f64,
+    ) -> Result<PolyEdmdModel> {
+        if x.ncols() < 2 {
+            return Err(Error::TooFewSamples(x.ncols()));
+        }
+        if !is_finite(x) {
+            return Err(Error::NonFinite { what: "trajectory" });
+        }
+        if !is_finite(copies) {
+            return Err(Error::NonFinite {
+                what: "noisy copies",
+            });
+        }
+        let dictionary = MonomialDictionary::new(x.nrows(), self.params.degree)?;
+        let y = dictionary.lift(x)?;
+        let yc = if copies.ncols() == 0 {
+            Mat::zeros(y.nrows(), 0)
+        } else {
+            dictionary.lift(copies)?
+        };
+        let fit = koopman_linalg::fit_dmd_augmented(
+            y.as_ref(),
+            yc.as_ref(),
+            weight,
+            self.params.truncation,
+            koopman_linalg::FitRoute::Gram,
+        )?
+        .fit;
+        Ok(PolyEdmdModel { dictionary, fit })
+    }
+}
+
 /// Largest `cond_r = s_1 / s_r` (kept singular values of `Y1`) for which [`PolyEdmd::fit`] keeps
 /// the QR-based fit (`koopman_linalg::fit_dmd_qr`); above it the reference thin SVD of `Y1`
 /// (`koopman_linalg::fit_dmd`) is used. Both are backward stable and differ by

@@ -48,6 +48,31 @@ impl FrozenEncoder {
         Ok(enc)
     }
 
+    /// The identity map on windows of `input_dim` values (one affine layer, weight `I`, bias 0):
+    /// with it a [`crate::Primitive`]'s observables are the delay window itself, a Hankel-DMD
+    /// primitive with no learnt encoder (the baseline between the autoencoder and the DMP).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for `input_dim == 0`.
+    pub fn identity(input_dim: usize) -> Result<Self> {
+        if input_dim == 0 {
+            return Err(Error::InvalidParameter {
+                field: "input_dim",
+                value: "0".into(),
+                reason: "must be >= 1",
+            });
+        }
+        let mut theta = vec![0.0; input_dim * input_dim + input_dim];
+        for i in 0..input_dim {
+            theta[i * input_dim + i] = 1.0;
+        }
+        Ok(Self {
+            layers: vec![(input_dim, input_dim)],
+            activation: Activation::Tanh,
+            theta,
+        })
+    }
+
     /// The MLP shape.
     pub(crate) fn mlp(&self) -> DenseMlp {
         DenseMlp::new(self.layers.clone(), self.activation)

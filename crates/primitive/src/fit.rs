@@ -63,6 +63,49 @@ pub struct FitReport {
     pub windows: usize,
 }
 
+/// The checks every fit makes on the demo and `dt`; returns the delays `d`.
+pub(crate) fn check_demo(encoder: &FrozenEncoder, demo: MatRef<'_, f64>, dt: f64) -> Result<usize> {
+    let (n, t) = (demo.nrows(), demo.ncols());
+    let input_dim = encoder.input_dim();
+    if n == 0 || !input_dim.is_multiple_of(n) {
+        return Err(Error::DimMismatch {
+            state_dim: n,
+            input_dim,
+        });
+    }
+    let d = input_dim / n - 1;
+    if t < MIN_SAMPLES {
+        return Err(Error::TooShort {
+            samples: t,
+            min: MIN_SAMPLES,
+        });
+    }
+    if !dt.is_finite() {
+        return Err(Error::NonFinite {
+            what: "dt",
+            index: 0,
+        });
+    }
+    if dt <= 0.0 {
+        return Err(Error::InvalidParameter {
+            field: "dt",
+            value: dt.to_string(),
+            reason: "must be > 0",
+        });
+    }
+    for j in 0..t {
+        for i in 0..n {
+            if !demo[(i, j)].is_finite() {
+                return Err(Error::NonFinite {
+                    what: "demo",
+                    index: j * n + i,
+                });
+            }
+        }
+    }
+    Ok(d)
+}
+
 /// Windows of the padded demo as rows, `N x n (d + 1)` row-major: window `j` holds padded
 /// samples `j..=j + d`, oldest first; the padded demo is `d` copies of `x_0`, the demo, then
 /// `pad` copies of its last sample.
@@ -113,44 +156,12 @@ impl Primitive {
         params: &ValidPrimitiveParams,
     ) -> Result<Primitive> {
         let p = params.get();
+        if p.kind == crate::Kind::Rhythmic {
+            return Self::fit_cycle(encoder, demo, dt, params);
+        }
+        let d = check_demo(&encoder, demo, dt)?;
         let (n, t) = (demo.nrows(), demo.ncols());
         let input_dim = encoder.input_dim();
-        if n == 0 || !input_dim.is_multiple_of(n) {
-            return Err(Error::DimMismatch {
-                state_dim: n,
-                input_dim,
-            });
-        }
-        let d = input_dim / n - 1;
-        if t < MIN_SAMPLES {
-            return Err(Error::TooShort {
-                samples: t,
-                min: MIN_SAMPLES,
-            });
-        }
-        if !dt.is_finite() {
-            return Err(Error::NonFinite {
-                what: "dt",
-                index: 0,
-            });
-        }
-        if dt <= 0.0 {
-            return Err(Error::InvalidParameter {
-                field: "dt",
-                value: dt.to_string(),
-                reason: "must be > 0",
-            });
-        }
-        for j in 0..t {
-            for i in 0..n {
-                if !demo[(i, j)].is_finite() {
-                    return Err(Error::NonFinite {
-                        what: "demo",
-                        index: j * n + i,
-                    });
-                }
-            }
-        }
         let c = p.scale_factor;
         let xs = Mat::from_fn(n, t, |i, j| demo[(i, j)] / c);
         let start: Vec<f64> = (0..n).map(|i| demo[(i, 0)]).collect();
@@ -282,6 +293,7 @@ impl Primitive {
             start_distance,
             report,
             modal,
+            cycle: None,
         })
     }
 }

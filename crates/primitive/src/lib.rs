@@ -1,6 +1,8 @@
 //! Koopman movement primitives that arrive: one demonstration and a frozen encoder give a
 //! [`Primitive`] that converges to its goal from any start, can be sent to a new start and goal,
-//! played faster or slower at any output rate, and stepped in closed loop.
+//! played faster or slower at any output rate, and stepped in closed loop; or, of the rhythmic
+//! kind ([`Kind::Rhythmic`]), one that repeats a cycle for any number of periods and draws any
+//! start onto it.
 //!
 //! # Pipeline
 //!
@@ -98,6 +100,99 @@
 //! Re-lifting at every step (`relift_tolerance = 0`) is a nonlinear feedback through the
 //! encoder with no such guarantee (it can diverge far from the demo: tested).
 //!
+//! # Rhythmic kind (issue 14)
+//!
+//! With [`PrimitiveParams::kind`] = [`Kind::Rhythmic`] the demo is one cycle of a periodic
+//! motion ([`CycleParams::period`]: all `T` samples, `P` given, or detected by the rhythmic
+//! DMP's detector, `dmp::rhythmic::detect_period`, the one period detector of the workspace).
+//!
+//! **Lifted cycle.** The windows are **circular**, `w_j = [x_{j-d} .. x_j]` with indices mod
+//! `P`, so the cycle closes (the DeepMimic clips do not repeat their first frame; the window
+//! across the join is part of the cycle). Observables are centred on the cycle:
+//! `z_j = [Phi(w_j) - mean_j Phi(w_j); x_j - c]`, `c = mean_j x_j` (the **centre**, the rhythmic
+//! counterpart of the goal: [`Primitive::goal`]).
+//!
+//! **Periodic modes.** The least-squares `K` of the circular pairs `(z_j, z_{j+1 mod P})`
+//! maps the `P`-periodic sequence `z_j` one step on, so on `span(z_j)` it is the cyclic shift,
+//! whose eigenpairs are exactly the harmonics of the base frequency `omega = 2 pi / P`:
+//! eigenvalue `exp(i omega k)`, eigenvector (Koopman mode) the DFT coefficient
+//! `z_hat_k = (1/P) sum_j z_j exp(-i omega k j)`, whenever those are linearly independent (for
+//! example `m + n >= P`). The fit computes that eigendecomposition in closed form (the DFT), with
+//! the eigenvalues **exactly** on the unit circle at angle `omega k`, and reports how far the
+//! numerical least-squares `K` is from it ([`Cycle::ls_harmonic_gap`], `~1e-14` on the
+//! walking clips). Harmonics `k = 1, 2, ..` up to Nyquist are kept until they carry
+//! [`CycleParams::harmonic_energy`] of the cycle's state variance (default all: the generated
+//! cycle passes through every demo sample, a trigonometric interpolation of the lifted cycle).
+//! With `V` the real basis of the kept modes and `B` their rotations,
+//! `K = V B V^+ + rho (I - V V^+)` ([`Primitive::k`]): every other direction decays with
+//! modulus `rho = settle_residual^(1 / (settle_cycles P)) < 1` per sample.
+//!
+//! **Why not just `K^s z_0`, and what attracts onto THE cycle.** A linear map with eigenvalues
+//! on the unit circle has a continuum of neutral cycles: `K^s z_0` keeps a perturbation inside
+//! the harmonics' span forever (a neighbouring cycle of another amplitude or with the harmonics
+//! out of phase: a torus, not one cycle). The generator is therefore the linear system on the
+//! **augmented** state `(reference, deviation)`:
+//!
+//! ```text
+//! z(s) = a z*(theta_0 + s) + rho^s e_0,   z*(theta) = sum_k 2 Re(z_hat_k exp(i omega k theta)),
+//! e_0 = z(w_start) - a z*(theta_0),        x(s) = c' + scale (C z(s)),  C = [0 I_n]
+//! ```
+//!
+//! The reference `z*` is driven by a **single phase** `theta` (demo samples), advancing at
+//! `omega` (scaled by `tau`: demo time `s = k dt_out / (tau dt)`); every harmonic `k` is locked
+//! to `k theta`, so the modulus of each periodic modal coordinate relaxes to its nominal value
+//! `a |z_hat_k|` and its phase to `k theta` (a per-harmonic amplitude relaxation, the normal form
+//! of a Hopf limit cycle with isochrons given by the phase of a start; Mauroy and Mezic). The
+//! deviation `e` (codes and state rows alike) decays as `rho^s`. Hence: (1) the cycle
+//! `{c' + a C z*(theta)}` is invariant (`e_0 = 0` stays 0) and periodic with period `tau P dt`;
+//! (2) **every** start converges onto it: `|x(s) - cycle| <= scale |C e_0| rho^s`, so a start
+//! 5 % off the cycle is within `5e-5` of the cycle's size after `settle_cycles` periods; the
+//! phase is the only neutral direction, as for any autonomous limit cycle; (3) 10, 100 or any
+//! number of cycles repeat exactly (no amplitude drift: the reference is exactly periodic, the
+//! issue's decaying walker was the discrete kind's `rho(K) < 1`). Parameters: the amplitude
+//! `a` scales the nominal moduli, the phase offsets the angles ([`Rhythm`]), `goal` moves the
+//! centre `c'`, `tau` the period; a start's phase `theta_0` is that of the nearest point of the
+//! cycle (grid of [`CycleParams::phase_grid`] points per sample), and its window is the cycle's
+//! window at `theta_0` shifted by the start's offset, lifted through the encoder. The readout is
+//! the state rows, so on the cycle the aDMD and the Hankel-DMD primitive
+//! ([`FrozenEncoder::identity`]) coincide: the encoder enters through the lift of a start's
+//! window (its deviation) and `K`'s decaying part. Closed-loop stepping is for the discrete kind
+//! ([`Error::WrongKind`]).
+//!
+//! ```
+//! use primitive::{FrozenEncoder, GenerateOptions, Kind, Primitive, PrimitiveParams, Rhythm};
+//!
+//! // One cycle (40 samples) of a 2-D periodic motion; a Hankel encoder of 5 delays.
+//! let demo = faer::Mat::from_fn(2, 40, |i, j| {
+//!     let a = std::f64::consts::TAU * j as f64 / 40.0;
+//!     if i == 0 { a.cos() + 0.3 * (2.0 * a).sin() } else { 0.5 * a.sin() }
+//! });
+//! let params = PrimitiveParams { kind: Kind::Rhythmic, ..Default::default() }.check()?;
+//! let p = Primitive::fit_frozen(FrozenEncoder::identity(12)?, demo.as_ref(), 0.02, &params)?;
+//! assert_eq!(p.cycle().unwrap().period(), 40);
+//!
+//! // 10 cycles repeat the demo exactly.
+//! let x = p.generate(&GenerateOptions::new(p.cycle_samples(10.0, 1.0, None)?))?;
+//! assert_eq!(x.ncols(), 401);
+//! assert!((x[(0, 360 + 7)] - demo[(0, 7)]).abs() < 1e-9);
+//!
+//! // From a start off the cycle: back on it within one period.
+//! let start = vec![1.3, 0.2];
+//! let y = p.generate(&GenerateOptions { start: Some(start.clone()), ..GenerateOptions::new(41) })?;
+//! let (before, _) = p.distance_to_cycle(&start, 1.0, None)?;
+//! let (after, _) = p.distance_to_cycle(&[y[(0, 40)], y[(1, 40)]], 1.0, None)?;
+//! assert!(before > 0.1 && after < 1e-9);
+//!
+//! // Twice as slow, 1.5 times the amplitude, half a period ahead.
+//! let z = p.generate_rhythmic(
+//!     &GenerateOptions { tau: 2.0, ..GenerateOptions::new(81) },
+//!     &Rhythm { amplitude: 1.5, phase: Some(std::f64::consts::PI) },
+//! )?;
+//! let c = p.goal();
+//! assert!((z[(1, 0)] - c[1] - 1.5 * (demo[(1, 20)] - c[1])).abs() < 1e-9);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
 //! # Example
 //!
 //! ```
@@ -137,6 +232,7 @@ mod error;
 pub mod fit;
 mod params;
 mod primitive;
+pub mod rhythmic;
 pub mod similarity;
 
 pub use encoder::FrozenEncoder;
@@ -144,6 +240,9 @@ pub use error::{Error, Result};
 pub use fit::{FitReport, FitRoute, MIN_SAMPLES};
 pub use params::{NoiseTargets, PrimitiveParams, ValidPrimitiveParams};
 pub use primitive::{GenerateOptions, Modal, Primitive, Stepper};
+pub use rhythmic::{
+    mean_amplitude, per_cycle_stats, Cycle, CycleParams, CyclePeriod, CycleStats, Kind, Rhythm,
+};
 
 #[cfg(test)]
 mod tests;

@@ -3,6 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::rhythmic::{CycleParams, Kind};
 use crate::{Error, Result};
 
 /// Which side of a noisy snapshot pair is perturbed.
@@ -21,6 +22,11 @@ pub enum NoiseTargets {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PrimitiveParams {
+    /// Which primitive: [`Kind::Discrete`] (the default, arrives at a goal) or
+    /// [`Kind::Rhythmic`] (a cycle; see the crate docs).
+    pub kind: Kind,
+    /// Parameters of the rhythmic kind (ignored by the discrete one).
+    pub cycle: CycleParams,
     /// Relative truncation of the pseudo-inverse (`koopman_linalg::Truncation::RelTol`):
     /// singular values of the stacked `Y1` below `rel_tol * sigma_max` are cut. Default `1e-10`
     /// (the protocol's, `docs/protocol.md`).
@@ -81,6 +87,8 @@ pub struct PrimitiveParams {
 impl Default for PrimitiveParams {
     fn default() -> Self {
         Self {
+            kind: Kind::Discrete,
+            cycle: CycleParams::default(),
             rel_tol: 1e-10,
             noisy_copies: 10,
             noise_sigma: 0.0,
@@ -173,6 +181,7 @@ impl PrimitiveParams {
                 "must be >= 0 (infinity allowed)",
             ));
         }
+        p.cycle.check()?;
         Ok(ValidPrimitiveParams(p.clone()))
     }
 

@@ -44,6 +44,9 @@ pub struct Primitive {
     pub(crate) start_distance: f64,
     pub(crate) report: FitReport,
     pub(crate) modal: Modal,
+    /// The rhythmic kind's cycle (`None`: discrete).
+    #[serde(default)]
+    pub(crate) cycle: Option<crate::rhythmic::Cycle>,
 }
 
 /// The eigendecomposition of `K` as generation uses it: per mode (a real eigenvalue, or the
@@ -55,7 +58,8 @@ pub struct Modal {
     pub eigenvalues: Vec<[f64; 2]>,
     /// Spectral radius of `K`.
     pub spectral_radius: f64,
-    /// Condition number of the real eigenvector basis (`inf` if the decomposition failed).
+    /// Condition number of the real eigenvector basis (`inf` if the decomposition failed; 1 for
+    /// the rhythmic kind, which needs no decomposition).
     pub condition: f64,
     /// Whether fractional powers go through the modes (`condition <= max_mode_condition`).
     pub usable: bool,
@@ -79,6 +83,19 @@ fn cpow(l: [f64; 2], h: f64) -> [f64; 2] {
 }
 
 impl Modal {
+    /// Modal data with the given eigenvalues and no usable modes (the rhythmic kind, whose
+    /// generation does not go through `K`'s powers; condition recorded as 1, finite so that the
+    /// primitive serialises to JSON).
+    pub(crate) fn designed(eigenvalues: Vec<[f64; 2]>, spectral_radius: f64) -> Self {
+        Modal {
+            eigenvalues,
+            spectral_radius,
+            condition: 1.0,
+            usable: false,
+            modes: Vec::new(),
+        }
+    }
+
     pub(crate) fn new(
         k: MatRef<'_, f64>,
         z0: &[f64],
@@ -334,7 +351,7 @@ impl Primitive {
     }
 
     /// Demo samples per output sample, `h = dt_out / (tau dt)`.
-    fn step_ratio(&self, tau: f64, dt: Option<f64>) -> Result<f64> {
+    pub(crate) fn step_ratio(&self, tau: f64, dt: Option<f64>) -> Result<f64> {
         if !(tau.is_finite() && tau > 0.0) {
             return Err(Error::InvalidParameter {
                 field: "tau",
@@ -361,6 +378,9 @@ impl Primitive {
         Ok(h)
     }
 
+    /// For a rhythmic primitive: [`Primitive::generate_rhythmic`] with [`crate::Rhythm::default`]
+    /// (`goal` is then the cycle's centre). For a discrete one:
+    ///
     /// Generates `opts.samples` samples (column 0 = the start; sample `k` at time
     /// `k dt_out`, i.e. demo time `s_k = k h`, `h = dt_out / (tau dt)` demo samples), in user
     /// units: the demo-frame rollout `x(s) = g + c C z(s)`, `z(s) = K^s z_0`, mapped by the
@@ -372,6 +392,9 @@ impl Primitive {
     /// [`Error::DegenerateDemo`] / [`Error::DegenerateStartGoal`] (see [`Error`]);
     /// [`Error::Diverged`] if a value is not finite.
     pub fn generate(&self, opts: &GenerateOptions) -> Result<Mat<f64>> {
+        if self.cycle.is_some() {
+            return self.generate_rhythmic(opts, &crate::Rhythm::default());
+        }
         if opts.samples == 0 {
             return Err(Error::InvalidParameter {
                 field: "samples",
@@ -512,11 +535,18 @@ impl Primitive {
     }
 
     /// A closed-loop stepper for a new start/goal, `tau` and control period `opts.dt`
-    /// (`opts.samples` is ignored). Its window starts at rest at the start.
+    /// (`opts.samples` is ignored). Its window starts at rest at the start. Discrete kind only.
     ///
     /// # Errors
-    /// As [`Primitive::generate`] (except `samples`); linear-algebra errors of `A_h`.
+    /// [`Error::WrongKind`] for a rhythmic primitive;
+    /// as [`Primitive::generate`] (except `samples`); linear-algebra errors of `A_h`.
     pub fn stepper(&self, opts: &GenerateOptions) -> Result<Stepper> {
+        if self.cycle.is_some() {
+            return Err(Error::WrongKind {
+                what: "the closed-loop stepper",
+                kind: crate::Kind::Rhythmic,
+            });
+        }
         let h = self.step_ratio(opts.tau, opts.dt)?;
         let sim = self.similarity(opts.start.as_deref(), opts.goal.as_deref())?;
         let a = self.step_operator(h)?;
@@ -546,7 +576,7 @@ impl Primitive {
 }
 
 /// Observables of a scaled window `w` into `z` (length `m + n`).
-fn lift_into(p: &Primitive, mlp: &DenseMlp, w: &[f64], tape: &mut Tape, z: &mut [f64]) {
+pub(crate) fn lift_into(p: &Primitive, mlp: &DenseMlp, w: &[f64], tape: &mut Tape, z: &mut [f64]) {
     let (m, n, d) = (p.encoder.latent_dim(), p.state_dim, p.delays);
     p.encoder.encode_one(mlp, w, tape, &mut z[..m]);
     for (zi, gi) in z[..m].iter_mut().zip(&p.goal_code) {

@@ -2,8 +2,8 @@
 
 use faer::{Mat, MatRef};
 use koopman_linalg::FilterPolicy;
-use metrics::{BatchErrorAccumulator, LiteratureMetrics, Measured};
-use poly_edmd::{PolyEdmdModel, PolyEdmdParams};
+use metrics::{BatchErrorAccumulator, LiteratureMetrics, Measured, NoisyFit};
+use poly_edmd::{PolyEdmd, PolyEdmdModel, PolyEdmdParams};
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
@@ -40,6 +40,10 @@ pub struct LetterResult {
     pub observables: usize,
     /// Eigenvalues removed or stabilised by the filter in the single reconstruction.
     pub n_filtered: usize,
+    /// Demonstration samples the reconstruction covers, from the first: the literature metrics
+    /// compare this many, and the last sample `E` compares is the last of them. `T` for every
+    /// method of Table 1 (aDMD over the paper's `N_d`-step horizon: `T - d`).
+    pub samples: usize,
 }
 
 /// Evaluates polynomial eDMD of the given degree on every letter (each fitted on itself), in
@@ -69,17 +73,64 @@ pub fn evaluate_pedmd(
     degree: usize,
     policy: FilterPolicy,
 ) -> Result<Vec<LetterResult>> {
-    per_letter(protocol, letters, degree, |letter, model| {
+    evaluate_pedmd_fit(protocol, letters, degree, policy, PedmdFit::Clean)
+}
+
+/// How each letter's pEDMD `K` is fitted.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PedmdFit {
+    /// From the letter's clean trajectory only (the paper's baseline; `PolyEdmd::fit`).
+    Clean,
+    /// From the clean trajectory plus the noise-augmented copies of `metrics::NoisyFit` (every
+    /// component of every sample perturbed; stream `metrics::stream_for_name(name)`, the same
+    /// options, draws and stacked fit as aDMD's noisy-codes fit; `PolyEdmd::fit_augmented`).
+    Noisy(NoisyFit),
+}
+
+/// [`evaluate_pedmd`] with the given [`PedmdFit`].
+///
+/// # Errors
+/// As [`evaluate_pedmd`].
+pub fn evaluate_pedmd_fit(
+    protocol: &Protocol,
+    letters: &[Letter],
+    degree: usize,
+    policy: FilterPolicy,
+    fit: PedmdFit,
+) -> Result<Vec<LetterResult>> {
+    per_letter(protocol, letters, degree, fit, |letter, model| {
         evaluate_pedmd_letter(protocol, letter, model, policy, None)
     })
 }
 
-/// Fits polynomial eDMD of `degree` to every letter (in parallel) and applies `f` to each fitted
-/// model; errors name the letter.
+/// Fits polynomial eDMD of `degree` to one letter's trajectory by `fit`.
+///
+/// # Errors
+/// As `PolyEdmd::fit` / `PolyEdmd::fit_augmented`.
+pub fn fit_pedmd_letter(
+    method: &PolyEdmd,
+    letter: &Letter,
+    fit: PedmdFit,
+) -> poly_edmd::Result<PolyEdmdModel> {
+    let x = letter.traj.as_ref();
+    match fit {
+        PedmdFit::Clean => method.fit(x),
+        PedmdFit::Noisy(noisy) => {
+            let copies = noisy
+                .copies(x, metrics::stream_for_name(&letter.name))
+                .map_err(|_| poly_edmd::Error::NonFinite { what: "trajectory" })?;
+            method.fit_augmented(x, copies.as_ref(), noisy.weight_for(x.ncols()))
+        }
+    }
+}
+
+/// Fits polynomial eDMD of `degree` to every letter (in parallel, by `fit`) and applies `f` to
+/// each fitted model; errors name the letter.
 fn per_letter<T: Send>(
     protocol: &Protocol,
     letters: &[Letter],
     degree: usize,
+    fit: PedmdFit,
     f: impl Fn(&Letter, &PolyEdmdModel) -> poly_edmd::Result<T> + Sync,
 ) -> Result<Vec<T>> {
     let method = PolyEdmdParams::new(degree)
@@ -96,7 +147,7 @@ fn per_letter<T: Send>(
                 name: letter.name.clone(),
                 source,
             };
-            let model = method.fit(letter.traj.as_ref()).map_err(pe)?;
+            let model = fit_pedmd_letter(&method, letter, fit).map_err(pe)?;
             f(letter, &model).map_err(pe)
         })
         .collect()
@@ -134,7 +185,21 @@ pub fn evaluate_pedmd_with_reconstructions(
     degree: usize,
     policy: FilterPolicy,
 ) -> Result<Vec<(LetterResult, PedmdReconstructions)>> {
-    per_letter(protocol, letters, degree, |letter, model| {
+    evaluate_pedmd_with_reconstructions_fit(protocol, letters, degree, policy, PedmdFit::Clean)
+}
+
+/// [`evaluate_pedmd_with_reconstructions`] with the given [`PedmdFit`].
+///
+/// # Errors
+/// As [`evaluate_pedmd_with_reconstructions`].
+pub fn evaluate_pedmd_with_reconstructions_fit(
+    protocol: &Protocol,
+    letters: &[Letter],
+    degree: usize,
+    policy: FilterPolicy,
+    fit: PedmdFit,
+) -> Result<Vec<(LetterResult, PedmdReconstructions)>> {
+    per_letter(protocol, letters, degree, fit, |letter, model| {
         let mut recon = PedmdReconstructions {
             single: Mat::zeros(0, 0),
             noisy: Vec::new(),
@@ -188,6 +253,7 @@ fn evaluate_pedmd_letter(
         rank: model.fit.rank,
         observables: k,
         n_filtered,
+        samples: t,
     })
 }
 
@@ -587,6 +653,93 @@ mod tests {
         .unwrap();
         let letters = protocol.prepare(&shapes).unwrap();
         (protocol, letters)
+    }
+
+    #[test]
+    fn noisy_pedmd_fit_is_the_explicit_stacked_least_squares() {
+        // Reference: the stack written out by hand, every sample of the letter perturbed by
+        // sigma z, z from ChaCha8(seed) on the letter's stream, copy by copy, sample by sample,
+        // component by component (the draws of aDMD's noisy-codes fit), lifted, shifted within
+        // each copy, and K = Y2 pinv(Y1) by the truncated SVD.
+        use rand::SeedableRng;
+        use rand_distr::Distribution;
+        let (protocol, letters) = letters();
+        let noisy = metrics::NoisyFitParams {
+            copies: 10,
+            sigma: 0.015,
+            seed: 7,
+            column_budget: None,
+        }
+        .check()
+        .unwrap();
+        // The synthetic letter, and a real one (LASA's GShape under the default protocol).
+        let real = ProtocolParams::default()
+            .check()
+            .unwrap()
+            .prepare(&lasa_shapes())
+            .unwrap();
+        let gshape = real.iter().find(|l| l.name == "GShape").unwrap();
+        for (degree, letter) in [(3, &letters[0]), (4, &letters[0]), (3, gshape), (4, gshape)] {
+            let method = PolyEdmdParams::new(degree)
+                .truncation(protocol.params().truncation)
+                .check()
+                .unwrap();
+            let x = letter.traj.as_ref();
+            let (n, t) = (x.nrows(), x.ncols());
+            let model = fit_pedmd_letter(&method, letter, PedmdFit::Noisy(noisy)).unwrap();
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+            rng.set_stream(metrics::stream_for_name(&letter.name));
+            let mut blocks = vec![x.to_owned()];
+            for _ in 0..10 {
+                let mut c = Mat::<f64>::zeros(n, t);
+                for j in 0..t {
+                    for i in 0..n {
+                        let z: f64 = rand_distr::StandardNormal.sample(&mut rng);
+                        c[(i, j)] = x[(i, j)] + 0.015 * z;
+                    }
+                }
+                blocks.push(c);
+            }
+            let dict = &model.dictionary;
+            let k = dict.len();
+            let mut y1 = Mat::<f64>::zeros(k, 11 * (t - 1));
+            let mut y2 = Mat::<f64>::zeros(k, 11 * (t - 1));
+            for (b, blk) in blocks.iter().enumerate() {
+                let g = dict.lift(blk.as_ref()).unwrap();
+                y1.subcols_mut(b * (t - 1), t - 1)
+                    .copy_from(g.subcols(0, t - 1));
+                y2.subcols_mut(b * (t - 1), t - 1)
+                    .copy_from(g.subcols(1, t - 1));
+            }
+            let reference =
+                koopman_linalg::fit_dmd(y1.as_ref(), y2.as_ref(), protocol.params().truncation)
+                    .unwrap();
+            let s = &reference.singular_values;
+            let rcond = s[s.len() - 1] / s[0];
+            // The Gram route's first-order error bound, eps / rcond^2 (or exact: the stack route).
+            let tol = (100.0 * f64::EPSILON / (rcond * rcond)).max(1e-12);
+            let d = (&model.fit.k - &reference.k).norm_max() / reference.k.norm_max();
+            assert!(d <= tol, "degree {degree}: K differs by {d:e} > {tol:e}");
+            // Below the certification threshold the fit is the stack itself, bit for bit
+            // (measured: the synthetic letter's degree 4, rcond 4.7e-5; elsewhere <= 1.6e-11).
+            if rcond < koopman_linalg::GRAM_MIN_RCOND {
+                assert_eq!(d, 0.0);
+            }
+            assert_eq!(model.fit.rank, reference.rank);
+            // The clean fit differs: the copies do enter.
+            let clean = method.fit(x).unwrap();
+            assert!((&clean.fit.k - &reference.k).norm_max() > 1e3 * tol);
+        }
+        // The evaluation over every letter uses exactly this fit, over all T samples.
+        let results = evaluate_pedmd_fit(
+            &protocol,
+            &letters,
+            3,
+            FilterPolicy::None,
+            PedmdFit::Noisy(noisy),
+        )
+        .unwrap();
+        assert!(results.iter().all(|r| r.samples == letters[0].traj.ncols()));
     }
 
     #[test]

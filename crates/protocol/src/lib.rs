@@ -53,8 +53,9 @@ pub mod summary;
 
 pub use error::{Error, Result};
 pub use evaluate::{
-    evaluate_pedmd, evaluate_pedmd_with_reconstructions, literature_metrics, Errors, LetterResult,
-    PedmdReconstructions, CENTRED_MAX_COND,
+    evaluate_pedmd, evaluate_pedmd_fit, evaluate_pedmd_with_reconstructions,
+    evaluate_pedmd_with_reconstructions_fit, fit_pedmd_letter, literature_metrics, Errors,
+    LetterResult, PedmdFit, PedmdReconstructions, CENTRED_MAX_COND,
 };
 pub use params::{Letter, Protocol, ProtocolParams, DEFAULT_SEED, DEFAULT_TRUNCATION};
 pub use summary::{diverged_letters, Group, Quantity, Stat, Summary};

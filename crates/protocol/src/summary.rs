@@ -191,6 +191,7 @@ mod tests {
             rank: 1,
             observables: 1,
             n_filtered: 0,
+            samples: 10,
         }
     }
 

@@ -10,14 +10,19 @@
 //!    (`koopman_linalg::fit_dmd_stable`: eigenvalues clipped to the radius and re-fitted by
 //!    constrained least squares, so `rho(K) <= rho_max` by construction; when the plain `K`
 //!    already has `rho <= rho_max` it is returned at once, decided from its eigenvalues alone).
-//!    The stacked pairs are never formed when they need not be: `G = sum_c w_c Y1_c Y1_c^T` and
+//!    The noisy copies are drawn by `metrics::NoisyFit` ([`noisy_fit`]) and the stacked fit is
+//!    `koopman_linalg::fit_dmd_augmented`, the one owner of both for every method (pEDMD's
+//!    `[noisy fit]` rows and the study's Hankel DMD call the same code). The stacked pairs are
+//!    never formed when they need not be: `G = sum_c w_c Y1_c Y1_c^T` and
 //!    `C = sum_c w_c Y2_c Y1_c^T` are accumulated block by block and the fit runs on the
 //!    equivalent `m x m` pair `(L, C L^{-T})`, `G = L L^T`, whenever the computed conditioning
-//!    certifies it ([`GRAM_MIN_RCOND`]); otherwise the truncated SVD of the stack (the reference
-//!    algorithm, [`FitRoute::Stack`]). The clean states and all copies are encoded in two
-//!    encoder calls run concurrently ([`FIT_THREADS`]); the noise stream is drawn copy by copy,
-//!    state by state, component by component, so the codes are deterministic and independent of
-//!    the threads;
+//!    certifies it ([`GRAM_MIN_RCOND`]; E_pred of the protocol evaluation agrees with the stack's
+//!    to <= 1e-11 relative, up to 1e-7 where the stable fit clips, its iterative solver
+//!    amplifying the difference within its tolerance); otherwise the truncated SVD of the stack
+//!    (the reference algorithm, [`FitRoute::Stack`]). The clean states and all copies are
+//!    encoded in two encoder calls run concurrently ([`FIT_THREADS`]); the noise stream is drawn
+//!    copy by copy, state by state, component by component, so the codes are deterministic and
+//!    independent of the threads;
 //!    With `EvalConfig::noisy_fit_column_budget` (default none; the `kdmp` tool sets
 //!    [`DEFAULT_NOISY_COLUMN_BUDGET`]) a letter of `N` states draws only
 //!    `k = `[`noisy_copies`]`(N, draws, budget)` copies, each weighted `w_c = draws / k` (the
@@ -34,23 +39,22 @@
 //! 4. `E_pred = sum_m mse(h(Psi(z_m)), x_{m+1})` and `E_lin = sum_m mse(z_m, Phi(x^(d)_{m+1}))`
 //!    (metrics crate); the noisy versions average over the protocol's noisy initial conditions
 //!    (every component of `x^(d)_1` perturbed, stream `metrics::stream_for_name(name)`).
+//!
+//! Steps 3 and 4 as written are the paper's `N_d`-step horizon ([`Horizon::Windows`], the state =
+//! each window's oldest sample, [`evaluate_letter`]); Table 1 uses [`Horizon::Demo`]
+//! ([`evaluate_letter_over`]): the state is each window's newest sample, so the reconstruction
+//! (the first window's samples, then the predictions) covers all `T` samples, as pEDMD's does.
 
 use autoencoder::Autoencoder;
 use candle_core::Tensor;
-use faer::linalg::matmul::matmul;
-use faer::linalg::triangular_solve::{
-    solve_lower_triangular_in_place, solve_upper_triangular_in_place,
-};
-use faer::{Accum, Mat, MatRef, Par, Side};
+use faer::{Mat, MatRef};
 use koopman_linalg::{DmdFit, FilterPolicy, StableFit, Truncation};
 use metrics::{ErrorAccumulator, Measured};
 use protocol::{Errors, Letter, LetterResult, Protocol};
-use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::config::EvalConfig;
-use crate::data::noise_rng;
 use crate::{Error, Result};
 
 /// Which codes `K` is fitted from.
@@ -76,7 +80,8 @@ pub enum Readout {
     /// `x ~= h(Psi(z)) + C [z; 1]`, `C = (X - h(Psi(Y))) pinv([Y; 1])`.
     DecoderPlusLinear,
     /// State-inclusive observables: `K` is fitted on and rolls out `z = [Phi(x^(d)); x]`, the
-    /// codes with the current state `x` (the delay state's first `n` rows) appended, and `x` is
+    /// codes with the current state `x` (the delay state's first `n` rows, its oldest sample;
+    /// over [`Horizon::Demo`] its last `n` rows, the newest) appended, and `x` is
     /// read from those rows of `K^m z` (no decoder, no extra fit). The dictionary of polynomial
     /// eDMD likewise contains the state itself (Williams et al. 2015, whose reconstruction reads
     /// the linear monomials); here the learnt codes supply the nonlinear observables.
@@ -277,21 +282,33 @@ pub fn observables(
     delay_states: MatRef<'_, f64>,
     state_rows: usize,
 ) -> Result<Mat<f64>> {
+    observables_of(model, delay_states, StateRows::oldest(state_rows))
+}
+
+/// [`observables`] with the state rows `state.first .. state.first + state.count`.
+#[track_caller]
+fn observables_of(
+    model: &Autoencoder,
+    delay_states: MatRef<'_, f64>,
+    state: StateRows,
+) -> Result<Mat<f64>> {
     assert!(
-        state_rows <= delay_states.nrows(),
-        "observables: {state_rows} state rows asked of {}-dimensional delay states",
+        state.first + state.count <= delay_states.nrows(),
+        "observables: state rows {}..{} asked of {}-dimensional delay states",
+        state.first,
+        state.first + state.count,
         delay_states.nrows()
     );
     let codes = model.encode_mat(delay_states)?;
     let m = codes.nrows();
     Ok(Mat::from_fn(
-        m + state_rows,
+        m + state.count,
         delay_states.ncols(),
         |i, j| {
             if i < m {
                 codes[(i, j)]
             } else {
-                delay_states[(i - m, j)]
+                delay_states[(state.first + i - m, j)]
             }
         },
     ))
@@ -324,7 +341,7 @@ pub fn fit_new_demo_observables(
         noisy,
         stream,
         FitRoute::Gram,
-        state_rows,
+        StateRows::oldest(state_rows),
     )?;
     Ok(DemoFit {
         fit: p.fit,
@@ -353,6 +370,33 @@ pub fn fit_new_demo_stable_observables(
     rho_max: f64,
     route: FitRoute,
 ) -> Result<StableDemoFit> {
+    fit_stable_of(
+        model,
+        traj_delay,
+        StateRows::oldest(state_rows),
+        kfit,
+        truncation,
+        noisy,
+        stream,
+        rho_max,
+        route,
+    )
+}
+
+/// [`fit_new_demo_stable_observables`] with the state rows `state`.
+#[allow(clippy::too_many_arguments)]
+#[track_caller]
+fn fit_stable_of(
+    model: &Autoencoder,
+    traj_delay: MatRef<'_, f64>,
+    state: StateRows,
+    kfit: KFit,
+    truncation: Truncation,
+    noisy: &EvalConfig,
+    stream: u64,
+    rho_max: f64,
+    route: FitRoute,
+) -> Result<StableDemoFit> {
     if !(rho_max.is_finite() && rho_max > 0.0 && rho_max <= 1.0) {
         // koopman-linalg's own error for the same parameter.
         return Err(koopman_linalg::Error::InvalidParameter {
@@ -363,7 +407,7 @@ pub fn fit_new_demo_stable_observables(
         .into());
     }
     let p = fit_pairs(
-        model, traj_delay, kfit, truncation, noisy, stream, route, state_rows,
+        model, traj_delay, kfit, truncation, noisy, stream, route, state,
     )?;
     let eigenvalues = koopman_linalg::eigenvalues(p.fit.k.as_ref())?;
     let rho = eigenvalues.iter().map(|l| l.norm()).fold(0.0, f64::max);
@@ -390,75 +434,65 @@ pub fn fit_new_demo_stable_observables(
     })
 }
 
-/// Smallest reciprocal condition number `sigma_min / sigma_max` of the stacked `Y1` (computed
-/// as the singular values of its Gram factor `L`) for which the fit keeps the Gram route.
-///
-/// The Gram route forms `G = Y1 Y1^T` and `C = Y2 Y1^T` block by block (the clean codes, then
-/// each noisy copy; never the stacked `m x (copies + 1)(N - 1)` pairs), factors `G = L L^T`
-/// (Cholesky) and uses the *equivalent* `m x m` pair `Y1~ = L`, `Y2~ = C L^{-T}`
-/// (`Y1~ Y1~^T = G`, `Y2~ Y1~^T = C`): `K = C G^{-1}`, the singular values of `Y1` (= those of
-/// `L`) and the stable fit's quadratic programme (which depends on the data only through `G` and
-/// `C`; its residual comparison drops the constant `||Y2 (I - P_Y1)||^2`, so its ordering is
-/// unchanged) are the stack's in exact arithmetic. Squaring the data costs accuracy: `K`
-/// differs from the stack's SVD fit by about `eps / rcond^2` relative, `<= ~1e-8` at this
-/// threshold. Measured: trained LASA codes (10 copies at T = 100, 1 copy at T = 1000) have
-/// `rcond` 5e-4 .. 2e-3 and `K` agrees to 1e-11 .. 1e-10; E_pred of the protocol evaluation to
-/// <= 1e-11 relative, up to 1e-7 where the stable fit clips (its iterative solver amplifies the
-/// difference within its tolerance). Below the threshold (clean codes are often at 1e-5), if
-/// the Cholesky factorisation fails, or if the truncation would cut a singular value (rank
-/// `< m`), the fit is the truncated SVD of the stacked pairs, exactly the algorithm before the
-/// Gram route.
-pub const GRAM_MIN_RCOND: f64 = 1e-4;
+pub use koopman_linalg::{FitRoute, GRAM_MIN_RCOND};
+pub use metrics::noisy_copies;
 
 /// Default column budget of [`noisy_copies`] used by the `kdmp` tool (`--noisy-columns`;
 /// `EvalConfig::noisy_fit_column_budget`): the protocol's 10 noisy copies of 80 delay states
 /// (LASA at T = 100, d = 20).
 pub const DEFAULT_NOISY_COLUMN_BUDGET: usize = 800;
 
-/// The number of noise-augmented copies for a demo of `states` delay states: `max_copies` without
-/// a budget; with `Some(budget)`, the fewest copies whose noisy columns reach the budget,
-/// `ceil(budget / states)`, clamped to `1..=max_copies` (`max_copies` itself if it is 0).
+/// The noisy-fit options of an evaluation configuration as the shared [`metrics::NoisyFit`]
+/// (`noisy_fit_draws` copies of sigma `noisy_fit_sigma`, seed `noisy_fit_seed`, budget
+/// `noisy_fit_column_budget`): the one owner of the noise-augmented copies, which pEDMD's and
+/// the Hankel DMD baseline's noisy fits draw from the same options.
 ///
-/// With the default budget [`DEFAULT_NOISY_COLUMN_BUDGET`] and `max_copies = 10`: 80 states (the
-/// protocol) keep 10 copies, 400 states get 2, 980 (a 1000-sample demo, d = 20) get 1.
-#[must_use]
-pub fn noisy_copies(states: usize, max_copies: usize, column_budget: Option<usize>) -> usize {
-    match column_budget {
-        Some(budget) if max_copies > 0 => budget.div_ceil(states.max(1)).clamp(1, max_copies),
-        _ => max_copies,
+/// # Errors
+/// [`Error::InvalidConfig`] for a non-finite or negative `noisy_fit_sigma`.
+pub fn noisy_fit(noisy: &EvalConfig) -> Result<metrics::NoisyFit> {
+    metrics::NoisyFitParams {
+        copies: noisy.noisy_fit_draws,
+        sigma: noisy.noisy_fit_sigma,
+        seed: noisy.noisy_fit_seed,
+        column_budget: noisy.noisy_fit_column_budget,
     }
+    .check()
+    .map_err(|_| Error::InvalidConfig {
+        field: "eval.noisy_fit_sigma",
+        value: noisy.noisy_fit_sigma.to_string(),
+        reason: "must be finite and >= 0",
+    })
 }
 
-/// Which algorithm fits a demo's `K` from its snapshot pairs.
+/// Where the appended state rows of the observables come from: `count` rows of each delay state
+/// starting at row `first` (`first = 0`: the window's oldest sample; `nd - n`: its newest).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum FitRoute {
-    /// Requested: the Gram route when [`GRAM_MIN_RCOND`] certifies it, else [`FitRoute::Stack`];
-    /// reported: the Gram route was used.
-    Gram,
-    /// The truncated SVD of the stacked snapshot pairs (the reference algorithm).
-    Stack,
+struct StateRows {
+    count: usize,
+    first: usize,
+}
+
+impl StateRows {
+    fn oldest(count: usize) -> Self {
+        Self { count, first: 0 }
+    }
 }
 
 /// A letter's codes, the clean ones and those of the noise-augmented copies.
 struct Codes {
     /// Column-major `m x n`: the clean codes.
     clean: Vec<f64>,
-    /// Column-major `m x (draws n)`: copy `c`'s codes in columns `c n .. (c + 1) n`.
+    /// Column-major `m x (copies n)`: copy `c`'s codes in columns `c n .. (c + 1) n`.
     noisy: Vec<f64>,
     m: usize,
     n: usize,
-    /// `copies + 1`.
-    blocks: usize,
     /// Weight of each noisy copy's pairs (`draws / copies`, exactly 1 without a budget).
     weight: f64,
-    /// `(Y1 Y1^T, Y2 Y1^T)` of the clean block.
-    clean_grams: (Mat<f64>, Mat<f64>),
-    /// The same summed over the copies (unweighted, copy by copy).
-    noisy_grams: (Mat<f64>, Mat<f64>),
 }
 
 impl Codes {
     /// Block 0: the clean codes; block `c >= 1`: those of copy `c`.
+    #[cfg(test)]
     fn block(&self, b: usize) -> MatRef<'_, f64> {
         let len = self.m * self.n;
         let slice = if b == 0 {
@@ -469,102 +503,52 @@ impl Codes {
         MatRef::from_column_major_slice(slice, self.m, self.n)
     }
 
-    /// The stacked snapshot pairs `[Y1_0 .. Y1_draws]`, `[Y2_0 .. Y2_draws]` (the stack route).
-    fn stacked_pairs(&self) -> (Mat<f64>, Mat<f64>) {
-        let (m, n) = (self.m, self.n);
-        let mut y1 = Mat::<f64>::zeros(m, (n - 1) * self.blocks);
-        let mut y2 = Mat::<f64>::zeros(m, (n - 1) * self.blocks);
-        for b in 0..self.blocks {
-            let y = self.block(b);
-            y1.subcols_mut(b * (n - 1), n - 1)
-                .copy_from(y.subcols(0, n - 1));
-            y2.subcols_mut(b * (n - 1), n - 1)
-                .copy_from(y.subcols(1, n - 1));
-        }
-        if self.weight != 1.0 {
-            // Weight w on a pair's squared residual = its columns scaled by sqrt(w).
-            let r = self.weight.sqrt();
-            let noisy = (n - 1) * (self.blocks - 1);
-            for y in [&mut y1, &mut y2] {
-                for col in y.subcols_mut(n - 1, noisy).col_iter_mut() {
-                    for v in col.iter_mut() {
-                        *v *= r;
-                    }
-                }
-            }
-        }
-        (y1, y2)
+    fn clean(&self) -> MatRef<'_, f64> {
+        MatRef::from_column_major_slice(&self.clean, self.m, self.n)
     }
 
-    /// `G = Y1_0 Y1_0^T + w sum_c Y1_c Y1_c^T` and `C = Y2_0 Y1_0^T + w sum_c Y2_c Y1_c^T`
-    /// (`w` = [`Codes::weight`]; each sum accumulated copy by copy).
-    fn grams(&self) -> (Mat<f64>, Mat<f64>) {
-        let ((g0, c0), (gn, cn)) = (&self.clean_grams, &self.noisy_grams);
-        let w = self.weight;
-        let g = Mat::from_fn(self.m, self.m, |i, j| g0[(i, j)] + w * gn[(i, j)]);
-        let c = Mat::from_fn(self.m, self.m, |i, j| c0[(i, j)] + w * cn[(i, j)]);
-        (g, c)
+    fn copies(&self) -> MatRef<'_, f64> {
+        MatRef::from_column_major_slice(&self.noisy, self.m, self.noisy.len() / self.m.max(1))
     }
 }
 
-/// `(sum_c Y1_c Y1_c^T, sum_c Y2_c Y1_c^T)` over the code blocks `codes` (column-major
-/// `m x (blocks n)`, block `c` in columns `c n .. (c + 1) n`), in block order.
-fn block_grams(codes: &[f64], m: usize, n: usize) -> (Mat<f64>, Mat<f64>) {
-    let mut g = Mat::<f64>::zeros(m, m);
-    let mut c = Mat::<f64>::zeros(m, m);
-    for block in codes.chunks_exact(m * n) {
-        let y = MatRef::from_column_major_slice(block, m, n);
-        let (y1, y2) = (y.subcols(0, n - 1), y.subcols(1, n - 1));
-        matmul(g.as_mut(), Accum::Add, y1, y1.transpose(), 1.0, Par::Seq);
-        matmul(c.as_mut(), Accum::Add, y2, y1.transpose(), 1.0, Par::Seq);
-    }
-    koopman_linalg::clear_upper_avx_state();
-    (g, c)
-}
-
-/// Codes (column-major `m x states`) and their [`block_grams`].
-type EncodedBlocks = (Vec<f64>, (Mat<f64>, Mat<f64>));
-
-/// Encodes states given as rows (`rows.len() / nd` states of `nd` values, blocks of `n` states):
-/// the encoder's output, row-major `states x m`, which is the column-major `m x states` code
-/// matrix, and its [`block_grams`]. With `state_rows > 0` each state's first `state_rows` values
-/// are appended to its code (`m + state_rows` observables).
+/// Encodes states given as rows (`rows.len() / nd` states of `nd` values): the encoder's output,
+/// row-major `states x m`, which is the column-major `m x states` code matrix. With
+/// `state.count > 0` each state's values `state.first .. state.first + state.count` are
+/// appended to its code (`m + state.count` observables).
 fn encode_rows(
     model: &Autoencoder,
     rows: Vec<f64>,
     nd: usize,
-    n: usize,
-    state_rows: usize,
-) -> Result<EncodedBlocks> {
+    state: StateRows,
+) -> Result<Vec<f64>> {
     let states = rows.len() / nd;
-    let heads: Vec<f64> = if state_rows > 0 {
+    let heads: Vec<f64> = if state.count > 0 {
         rows.chunks_exact(nd)
-            .flat_map(|r| r[..state_rows].iter().copied())
+            .flat_map(|r| r[state.first..state.first + state.count].iter().copied())
             .collect()
     } else {
         Vec::new()
     };
     let t = Tensor::from_vec(rows, (states, nd), model.device())?;
     let mut codes: Vec<f64> = model.encode(&t)?.flatten_all()?.to_vec1()?;
-    if state_rows > 0 {
+    if state.count > 0 {
         let m = codes.len() / states;
         codes = codes
             .chunks_exact(m)
-            .zip(heads.chunks_exact(state_rows))
+            .zip(heads.chunks_exact(state.count))
             .flat_map(|(c, h)| c.iter().chain(h).copied())
             .collect();
     }
-    let m = codes.len() / states;
-    let grams = block_grams(&codes, m, n);
-    Ok((codes, grams))
+    Ok(codes)
 }
 
-/// Encodes the clean delay states and `copies` noisy copies (`x + sigma z`, `z ~ N(0, 1)` from
-/// `ChaCha8(noisy.noisy_fit_seed)` on `stream`, copy by copy, state by state, component by
-/// component), written straight into the encoder's row layout: the clean states in one encoder
-/// call and, concurrently (`rayon::join`), the noise draws and all copies in a second call; each
-/// side then forms its Gram partials. Each call sees the same input whatever the threads, so
-/// the codes and Gram matrices are deterministic.
+/// Encodes the clean delay states and `copies` noisy copies (drawn by [`noisy_fit`]'s
+/// `metrics::NoisyFit` on `stream`: copy by copy, state by state, component by component),
+/// written straight into the encoder's row layout: the clean states in one encoder call and,
+/// concurrently (`rayon::join`), the noise draws and all copies in a second call. Each call sees
+/// the same input whatever the threads, so the codes are deterministic.
+#[allow(clippy::too_many_arguments)]
 #[track_caller]
 fn encode_blocks(
     model: &Autoencoder,
@@ -573,7 +557,7 @@ fn encode_blocks(
     noisy: &EvalConfig,
     stream: u64,
     weight: f64,
-    state_rows: usize,
+    state: StateRows,
 ) -> Result<Codes> {
     let (nd, n) = (traj_delay.nrows(), traj_delay.ncols());
     assert_eq!(
@@ -582,14 +566,11 @@ fn encode_blocks(
         "fit: the delay states have {nd} rows, the encoder takes {}",
         model.config().get().input_dim
     );
-    let sigma = noisy.noisy_fit_sigma;
-    if draws > 0 && !(sigma.is_finite() && sigma >= 0.0) {
-        return Err(Error::InvalidConfig {
-            field: "eval.noisy_fit_sigma",
-            value: sigma.to_string(),
-            reason: "must be finite and >= 0",
-        });
-    }
+    let sampler = if draws > 0 {
+        Some(noisy_fit(noisy)?)
+    } else {
+        None
+    };
     let mut clean = Vec::with_capacity(n * nd);
     for j in 0..n {
         clean.extend(traj_delay.col(j).iter().copied());
@@ -600,27 +581,22 @@ fn encode_blocks(
         }
         .into());
     }
-    let noisy_rows = || -> Vec<f64> {
-        let mut rng = noise_rng(noisy.noisy_fit_seed, stream);
-        let mut rows = Vec::with_capacity(draws * n * nd);
-        for _ in 0..draws {
-            rows.extend(clean.iter().map(|&x| {
-                let z: f64 = StandardNormal.sample(&mut rng);
-                x + sigma * z
-            }));
+    let (clean_codes, noisy_codes) = match sampler {
+        None => (encode_rows(model, clean, nd, state)?, Vec::new()),
+        Some(s) => {
+            let (a, b) = join2(
+                || encode_rows(model, clean.clone(), nd, state),
+                || {
+                    encode_rows(
+                        model,
+                        s.perturb_column_major(&clean, draws, stream),
+                        nd,
+                        state,
+                    )
+                },
+            );
+            (a?, b?)
         }
-        rows
-    };
-    let ((clean_codes, clean_grams), (noisy_codes, noisy_grams)) = if draws == 0 {
-        let clean = encode_rows(model, clean, nd, n, state_rows)?;
-        let m = clean.0.len() / n;
-        (clean, (Vec::new(), (Mat::zeros(m, m), Mat::zeros(m, m))))
-    } else {
-        let (a, b) = join2(
-            || encode_rows(model, clean.clone(), nd, n, state_rows),
-            || encode_rows(model, noisy_rows(), nd, n, state_rows),
-        );
-        (a?, b?)
     };
     let m = clean_codes.len() / n;
     Ok(Codes {
@@ -628,10 +604,7 @@ fn encode_blocks(
         noisy: noisy_codes,
         m,
         n,
-        blocks: draws + 1,
         weight,
-        clean_grams,
-        noisy_grams,
     })
 }
 
@@ -677,10 +650,10 @@ struct PairFit {
     route: FitRoute,
 }
 
-/// `K Y1 ~= Y2` over the clean and (for [`KFit::NoisyCodes`]) noise-augmented snapshot pairs, by
-/// the Gram route when `route` allows and [`GRAM_MIN_RCOND`] certifies it, else by the truncated
-/// SVD of the stacked pairs; the observables are the codes plus `state_rows` rows of the delay
-/// state ([`Readout::state_rows`]).
+/// `K Y1 ~= Y2` over the clean and (for [`KFit::NoisyCodes`]) noise-augmented snapshot pairs,
+/// by `koopman_linalg::fit_dmd_augmented` (the Gram route when `route` allows and
+/// [`GRAM_MIN_RCOND`] certifies it, else the truncated SVD of the stacked pairs); the
+/// observables are the codes plus the `state` rows of the delay state ([`Readout::state_rows`]).
 #[allow(clippy::too_many_arguments)]
 #[track_caller]
 fn fit_pairs(
@@ -691,7 +664,7 @@ fn fit_pairs(
     noisy: &EvalConfig,
     stream: u64,
     route: FitRoute,
-    state_rows: usize,
+    state: StateRows,
 ) -> Result<PairFit> {
     let (nd, n) = (traj_delay.nrows(), traj_delay.ncols());
     if n < 2 {
@@ -706,75 +679,31 @@ fn fit_pairs(
     let (copies, weight) = match kfit {
         KFit::Clean => (0, 1.0),
         KFit::NoisyCodes => {
-            let draws = noisy.noisy_fit_draws;
-            let copies = noisy_copies(n, draws, noisy.noisy_fit_column_budget);
-            let weight = if copies == draws {
-                1.0
-            } else {
-                draws as f64 / copies as f64
-            };
-            (copies, weight)
+            let f = noisy_fit(noisy)?;
+            (f.copies_for(n), f.weight_for(n))
         }
     };
     assert!(
-        state_rows <= nd,
-        "fit: {state_rows} state rows asked of {nd}-dimensional delay states"
+        state.first + state.count <= nd,
+        "fit: state rows {}..{} asked of {nd}-dimensional delay states",
+        state.first,
+        state.first + state.count
     );
-    let codes = encode_blocks(model, traj_delay, copies, noisy, stream, weight, state_rows)?;
-    let clean = codes.block(0).to_owned();
-    // One clean block has no stack to avoid: keep the SVD's eps * cond accuracy for it.
-    if route == FitRoute::Gram && copies > 0 {
-        if let Some((fit, y1, y2)) = gram_fit(&codes, truncation) {
-            return Ok(PairFit {
-                fit,
-                y1,
-                y2,
-                codes: clean,
-                route: FitRoute::Gram,
-            });
-        }
-    }
-    let (y1, y2) = codes.stacked_pairs();
-    let fit = koopman_linalg::fit_dmd(y1.as_ref(), y2.as_ref(), truncation)?;
+    let codes = encode_blocks(model, traj_delay, copies, noisy, stream, weight, state)?;
+    let a = koopman_linalg::fit_dmd_augmented(
+        codes.clean(),
+        codes.copies(),
+        codes.weight,
+        truncation,
+        route,
+    )?;
     Ok(PairFit {
-        fit,
-        y1,
-        y2,
-        codes: clean,
-        route: FitRoute::Stack,
+        fit: a.fit,
+        y1: a.y1,
+        y2: a.y2,
+        codes: codes.clean().to_owned(),
+        route: a.route,
     })
-}
-
-/// The Gram route (see [`GRAM_MIN_RCOND`]): the fit and the equivalent pair `(L, C L^{-T})`, or
-/// `None` when it does not apply.
-///
-/// `G = L L^T` (Cholesky), `W = L^{-1} C^T` (so `Y2~ = W^T`), the singular values of `L` (those
-/// of the stacked `Y1`), and with every one kept and `rcond >= GRAM_MIN_RCOND`,
-/// `K = C G^{-1}`, i.e. `K^T = L^{-T} W` (the full-rank truncated fit `Y2 pinv(Y1)`).
-fn gram_fit(codes: &Codes, truncation: Truncation) -> Option<(DmdFit, Mat<f64>, Mat<f64>)> {
-    let m = codes.m;
-    let truncation = truncation.check().ok()?;
-    let (g, c) = codes.grams();
-    let l = g.llt(Side::Lower).ok()?.L().to_owned();
-    let mut w = c.transpose().to_owned();
-    solve_lower_triangular_in_place(l.as_ref(), w.as_mut(), Par::Seq);
-    let s = l.singular_values().ok()?;
-    let rcond = s.last().copied().unwrap_or(0.0) / s.first().copied().unwrap_or(0.0);
-    // A NaN ratio (non-finite codes) falls back too.
-    let certified = rcond.is_finite() && rcond >= GRAM_MIN_RCOND;
-    if truncation.kept_rank(&s) < m || !certified {
-        koopman_linalg::clear_upper_avx_state();
-        return None;
-    }
-    let y2 = w.transpose().to_owned();
-    solve_upper_triangular_in_place(l.transpose(), w.as_mut(), Par::Seq);
-    koopman_linalg::clear_upper_avx_state();
-    let fit = DmdFit {
-        k: w.transpose().to_owned(),
-        rank: m,
-        singular_values: s,
-    };
-    Some((fit, l, y2))
 }
 
 /// Decodes columns (any values, divergent ones included) without the finiteness check of
@@ -794,11 +723,12 @@ fn decode_cols(model: &Autoencoder, z: MatRef<'_, f64>) -> Result<Mat<f64>> {
 /// One reconstruction set of a letter.
 #[derive(Debug, Clone)]
 pub struct Reconstruction {
-    /// Single reconstruction in measurement space, `n x N` (column 0 = the true `x_1`, then
-    /// `h(Psi(K^m Phi(x^(d)_1)))`), scaled units.
+    /// Single reconstruction in measurement space, `n x S` with `S` = [`LetterResult::samples`]
+    /// (the first `lag + 1` columns = the initial window's samples, see [`Horizon`]; then the
+    /// state read from `K^m z_0`), scaled units.
     pub single: Mat<f64>,
-    /// Noisy reconstructions in measurement space, `n x N` each (column 0 = the perturbed
-    /// initial condition's first `n` rows), scaled units, in the sampler's order.
+    /// Noisy reconstructions in measurement space, `n x S` each (the first columns = the
+    /// perturbed initial window's samples), scaled units, in the sampler's order.
     pub noisy: Vec<Mat<f64>>,
     /// The letter's fitted (unfiltered) Koopman matrix (the stable fit's, if one was asked for).
     pub k: Mat<f64>,
@@ -813,7 +743,9 @@ pub struct Reconstruction {
     pub rank: usize,
 }
 
-/// Evaluates one letter (see the module docs); also returns the single reconstruction.
+/// Evaluates one letter (see the module docs) over the paper's horizon ([`Horizon::Windows`]);
+/// also returns the single reconstruction. Table 1 uses [`evaluate_letter_over`] with
+/// [`Horizon::Demo`].
 ///
 /// # Errors
 /// [`Error::Eval`] naming the letter for fit, filter or sampling failures.
@@ -822,6 +754,63 @@ pub fn evaluate_letter(
     protocol: &Protocol,
     letter: &Letter,
     settings: &EvalSettings,
+) -> Result<(LetterResult, Reconstruction)> {
+    evaluate_letter_over(model, protocol, letter, settings, Horizon::Windows)
+}
+
+/// Which samples of a demonstration `x_0 .. x_{T-1}` an aDMD reconstruction covers and is scored
+/// on. The rollout from the first delay window `w_0 = [x_0; ..; x_d]` predicts the windows
+/// `w_1 .. w_{N_d - 1}` (`N_d = T - d`); the horizon says which sample of each window is the state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Horizon {
+    /// The whole demonstration, like pEDMD and the DMP (Table 1's headline rows): the state is
+    /// each window's **newest** sample (`x_{s+d}` of `w_s`; for [`Readout::StateInclusive`] the
+    /// observables are `[Phi(w); x_newest]`, for the decoder the last `n` rows of `Psi(z)`). The
+    /// first window's `d + 1` samples are the initial condition (inputs, like pEDMD's `x_1`;
+    /// perturbed with it in the noisy reconstructions), the `N_d - 1` predictions are samples
+    /// `d + 1 .. T - 1`, so the reconstruction is `n x T`, `E` sums the `N_d - 1` predicted
+    /// samples (the inputs are not scored, as pEDMD's `x_1` is not), and the literature metrics
+    /// compare all `T` samples (final point = the demo's last, the goal).
+    Demo,
+    /// The paper's `N_d`-step horizon: the state is each window's **oldest** sample, the
+    /// reconstruction covers samples `0 .. N_d - 1` only (`n x N_d`), `E` sums the `N_d - 1`
+    /// predicted samples `1 .. N_d - 1`, and the literature metrics compare the demo's first
+    /// `N_d` samples (final point = sample `N_d - 1`, not the goal): the final `d` samples of the
+    /// approach to the goal are never scored.
+    Windows,
+}
+
+impl Horizon {
+    /// The name used in tables (`demo`, `windows`).
+    #[must_use]
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Horizon::Demo => "demo",
+            Horizon::Windows => "windows",
+        }
+    }
+
+    /// Offset of the state sample in its window: `delays` (newest) or 0 (oldest).
+    #[must_use]
+    pub fn lag(self, delays: usize) -> usize {
+        match self {
+            Horizon::Demo => delays,
+            Horizon::Windows => 0,
+        }
+    }
+}
+
+/// [`evaluate_letter`] over the given [`Horizon`].
+///
+/// # Errors
+/// [`Error::Eval`] naming the letter for fit, filter or sampling failures.
+pub fn evaluate_letter_over(
+    model: &Autoencoder,
+    protocol: &Protocol,
+    letter: &Letter,
+    settings: &EvalSettings,
+    horizon: Horizon,
 ) -> Result<(LetterResult, Reconstruction)> {
     let ev = |e: Error| Error::Eval {
         name: letter.name.clone(),
@@ -835,19 +824,31 @@ pub fn evaluate_letter(
     let steps = nd_states - 1;
     let stream = metrics::stream_for_name(&letter.name);
     let state_rows = settings.readout.state_rows(n);
+    let lag = horizon.lag(delays);
+    let state = StateRows {
+        count: state_rows,
+        first: if state_rows > 0 { lag * n } else { 0 },
+    };
+    // Samples covered by the reconstruction: the first window's `lag + 1`, then the predictions.
+    let samples = nd_states + lag;
     // `k_fit`: the operator the rollouts use before any filter.
     let (fit, k_fit, spectral_radius, clipped, unconstrained_k) = match settings.stable_rho_max {
         None => {
-            let fit = fit_new_demo_observables(
+            let p = fit_pairs(
                 model,
                 xd.as_ref(),
-                state_rows,
                 settings.kfit,
                 settings.truncation,
                 &settings.noisy,
                 stream,
+                FitRoute::Gram,
+                state,
             )
             .map_err(ev)?;
+            let fit = DemoFit {
+                fit: p.fit,
+                codes: p.codes,
+            };
             let rho =
                 koopman_linalg::spectral_radius(fit.fit.k.as_ref()).map_err(|e| ev(e.into()))?;
             let k = fit.fit.k.clone();
@@ -856,10 +857,10 @@ pub fn evaluate_letter(
         Some(rho_max) => {
             let StableDemoFit {
                 demo: fit, stable, ..
-            } = fit_new_demo_stable_observables(
+            } = fit_stable_of(
                 model,
                 xd.as_ref(),
-                state_rows,
+                state,
                 settings.kfit,
                 settings.truncation,
                 &settings.noisy,
@@ -901,7 +902,7 @@ pub fn evaluate_letter(
         }
     });
     // The observables of every initial condition: its code, then (state-inclusive) its state.
-    let z0 = observables(model, ics.as_ref(), state_rows).map_err(ev)?;
+    let z0 = observables_of(model, ics.as_ref(), state).map_err(ev)?;
     let m = z0.nrows();
     let m_codes = m - state_rows;
     let b = count + 1;
@@ -925,10 +926,10 @@ pub fn evaluate_letter(
             let cols = codes.ncols();
             let yaug = Mat::from_fn(m + 1, cols, |i, j| if i < m { codes[(i, j)] } else { 1.0 });
             let target = if r == Readout::Linear {
-                Mat::from_fn(n, cols, |i, j| x[(i, j)])
+                Mat::from_fn(n, cols, |i, j| x[(i, j + lag)])
             } else {
                 let own = decode_cols(model, codes).map_err(ev)?;
-                Mat::from_fn(n, cols, |i, j| x[(i, j)] - own[(i, j)])
+                Mat::from_fn(n, cols, |i, j| x[(i, j + lag)] - own[(lag * n + i, j)])
             };
             let c = koopman_linalg::fit_dmd(yaug.as_ref(), target.as_ref(), settings.truncation)
                 .map_err(|e| ev(e.into()))?
@@ -939,7 +940,7 @@ pub fn evaluate_letter(
     let read = |col: usize| -> Vec<f64> {
         match &readout {
             None if state_rows > 0 => (0..n).map(|i| z_all[(m_codes + i, col)]).collect(),
-            None => (0..n).map(|i| decoded[(i, col)]).collect(),
+            None => (0..n).map(|i| decoded[(lag * n + i, col)]).collect(),
             Some((c, plus_decoder)) => (0..n)
                 .map(|i| {
                     let mut v = c[(i, m)];
@@ -947,7 +948,7 @@ pub fn evaluate_letter(
                         v += c[(i, r)] * z_all[(r, col)];
                     }
                     if *plus_decoder {
-                        v += decoded[(i, col)];
+                        v += decoded[(lag * n + i, col)];
                     }
                     v
                 })
@@ -956,22 +957,25 @@ pub fn evaluate_letter(
     };
     let mut lin = vec![ErrorAccumulator::new(); b];
     let mut pred = vec![ErrorAccumulator::new(); b];
-    let mut single = Mat::<f64>::zeros(n, nd_states);
-    for i in 0..n {
-        single[(i, 0)] = x[(i, 0)];
-    }
-    let mut noisy_recs: Vec<Mat<f64>> = (0..count)
-        .map(|c| {
-            Mat::from_fn(
-                n,
-                nd_states,
-                |i, j| if j == 0 { ics[(i, c + 1)] } else { 0.0 },
-            )
-        })
-        .collect();
+    // Columns 0..=lag: the initial window's samples (inputs), then the predictions.
+    let start = |c: usize| {
+        Mat::from_fn(
+            n,
+            samples,
+            |i, j| {
+                if j <= lag {
+                    ics[(j * n + i, c)]
+                } else {
+                    0.0
+                }
+            },
+        )
+    };
+    let mut single = start(0);
+    let mut noisy_recs: Vec<Mat<f64>> = (0..count).map(|c| start(c + 1)).collect();
     for s in 0..steps {
         let truth_code = fit.codes.col(s + 1);
-        let truth_x: Vec<f64> = (0..n).map(|i| x[(i, s + 1)]).collect();
+        let truth_x: Vec<f64> = (0..n).map(|i| x[(i, s + 1 + lag)]).collect();
         let tc: Vec<f64> = (0..m).map(|i| truth_code[i]).collect();
         for ic in 0..b {
             let c = s * b + ic;
@@ -985,7 +989,7 @@ pub fn evaluate_letter(
                 &mut noisy_recs[ic - 1]
             };
             for (i, &v) in hc.iter().enumerate() {
-                target[(i, s + 1)] = v;
+                target[(i, s + 1 + lag)] = v;
             }
         }
     }
@@ -1001,13 +1005,14 @@ pub fn evaluate_letter(
         pred: metrics::aggregate_mean(&pred[1..]),
         lin: metrics::aggregate_mean(&lin[1..]),
     };
-    // Literature metrics against the first N_d samples (the reconstruction's span), dataset units.
+    // Literature metrics against the reconstruction's span (all T samples for `Horizon::Demo`, the
+    // first N_d for the paper's), dataset units.
     let literature = if single_errors.pred.is_diverged() {
         None
     } else {
         let a = letter.scaling.invert(single.as_ref());
         let full = letter.traj_dataset_units();
-        let b_ref = full.as_ref().subcols(0, nd_states);
+        let b_ref = full.as_ref().subcols(0, samples);
         metrics::LiteratureMetrics::compute(a.as_ref(), b_ref, letter.dt).ok()
     };
     let result = LetterResult {
@@ -1019,6 +1024,7 @@ pub fn evaluate_letter(
         rank: fit.fit.rank,
         observables: m,
         n_filtered,
+        samples,
     };
     Ok((
         result,
@@ -1045,16 +1051,32 @@ pub fn evaluate_letters(
     letters: &[Letter],
     settings: &EvalSettings,
 ) -> Result<Vec<(LetterResult, Reconstruction)>> {
+    evaluate_letters_over(model, protocol, letters, settings, Horizon::Windows)
+}
+
+/// [`evaluate_letters`] over the given [`Horizon`].
+///
+/// # Errors
+/// As [`evaluate_letter_over`].
+pub fn evaluate_letters_over(
+    model: &Autoencoder,
+    protocol: &Protocol,
+    letters: &[Letter],
+    settings: &EvalSettings,
+    horizon: Horizon,
+) -> Result<Vec<(LetterResult, Reconstruction)>> {
     letters
         .par_iter()
-        .map(|l| evaluate_letter(model, protocol, l, settings))
+        .map(|l| evaluate_letter_over(model, protocol, l, settings, horizon))
         .collect()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::data::noise_rng;
     use autoencoder::AutoencoderConfig;
+    use rand_distr::{Distribution, StandardNormal};
 
     fn model() -> Autoencoder {
         let config = AutoencoderConfig::default().check().expect("valid");
@@ -1252,7 +1274,8 @@ mod tests {
         }
         let want_clean = model.encode_mat(xd.as_ref()).expect("encodes");
         let want_noisy = model.encode_mat(copies.as_ref()).expect("encodes");
-        let codes = encode_blocks(&model, xd.as_ref(), 3, &noisy, 5, 1.0, 0).expect("encodes");
+        let codes = encode_blocks(&model, xd.as_ref(), 3, &noisy, 5, 1.0, StateRows::oldest(0))
+            .expect("encodes");
         assert_eq!(codes.block(0).to_owned(), want_clean);
         for c in 0..3 {
             assert_eq!(
@@ -1309,7 +1332,7 @@ mod tests {
             &noisy,
             11,
             FitRoute::Gram,
-            0,
+            StateRows::oldest(0),
         )
         .expect("fits");
         let reference =
@@ -1341,6 +1364,92 @@ mod tests {
                 koopman_linalg::Error::InvalidParameter { .. }
             ))
         ));
+    }
+
+    /// One synthetic letter through the protocol (T = 100, d = 20): a line in x, a sine in y.
+    fn letter() -> (Protocol, Letter) {
+        let shape = lasa::Shape {
+            name: "Angle".into(),
+            demos: vec![lasa::Demo {
+                pos: Mat::from_fn(2, 1000, |i, j| {
+                    let s = 1.0 - j as f64 / 999.0;
+                    if i == 0 {
+                        10.0 * s
+                    } else {
+                        5.0 * (3.0 * s).sin()
+                    }
+                }),
+                vel: Mat::zeros(2, 1000),
+                acc: Mat::zeros(2, 1000),
+                t: (0..1000).map(|j| j as f64 * 0.01).collect(),
+                dt: 0.01,
+            }],
+        };
+        let protocol = protocol::ProtocolParams {
+            shapes: vec!["Angle".into()],
+            ..Default::default()
+        }
+        .check()
+        .expect("protocol");
+        let letter = protocol.prepare(&[shape]).expect("letter").remove(0);
+        (protocol, letter)
+    }
+
+    #[test]
+    fn demo_horizon_scores_every_sample_like_pedmd() {
+        // Horizon::Demo: the reconstruction spans all T samples (the first window's d + 1 are the
+        // inputs), E sums the N_d - 1 predicted samples d + 1 .. T - 1 (checked against the
+        // stored reconstruction), and the literature metrics compare all T; Horizon::Windows is
+        // the paper's N_d-sample span.
+        let model = model();
+        let (protocol, letter) = letter();
+        let x = letter.traj.as_ref();
+        let (t, d) = (x.ncols(), protocol.params().delays);
+        for readout in [Readout::StateInclusive, Readout::Decoder, Readout::Linear] {
+            let settings = EvalSettings {
+                kfit: KFit::NoisyCodes,
+                policy: FilterPolicy::None,
+                truncation: Truncation::default_rel(),
+                noisy: EvalConfig {
+                    noisy_fit_sigma: 0.015,
+                    ..EvalConfig::default()
+                },
+                stable_rho_max: None,
+                readout,
+            };
+            let (r, rec) =
+                evaluate_letter_over(&model, &protocol, &letter, &settings, Horizon::Demo)
+                    .expect("evaluates");
+            assert_eq!(r.samples, t);
+            assert_eq!(rec.single.ncols(), t);
+            assert_eq!(rec.single.subcols(0, d + 1), x.subcols(0, d + 1));
+            assert!(rec.noisy.iter().all(|m| m.ncols() == t));
+            let e = r.single.pred.finite().expect("finite");
+            assert_eq!(e.steps, t - d - 1);
+            let mut sum = 0.0;
+            for j in d + 1..t {
+                let mut sq = 0.0;
+                for i in 0..2 {
+                    sq += (rec.single[(i, j)] - x[(i, j)]).powi(2);
+                }
+                sum += sq / 2.0;
+            }
+            assert!(
+                (sum - e.sum).abs() <= 1e-12 * e.sum.max(1e-300),
+                "{sum} vs {}",
+                e.sum
+            );
+            assert!(r.literature.is_some());
+            let (w, wrec) =
+                evaluate_letter_over(&model, &protocol, &letter, &settings, Horizon::Windows)
+                    .expect("evaluates");
+            assert_eq!(w.samples, t - d);
+            assert_eq!(wrec.single.ncols(), t - d);
+            assert_eq!(w.single.pred.finite().expect("finite").steps, t - d - 1);
+            // The default entry point is the paper's horizon (kdmp's `eval` keeps it).
+            let (p, _) = evaluate_letter(&model, &protocol, &letter, &settings).expect("evaluates");
+            assert_eq!(p, w);
+        }
     }
 
     #[test]

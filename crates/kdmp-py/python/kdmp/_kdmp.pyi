@@ -81,6 +81,7 @@ class Model:
         name: str = "demo",
         dt: Optional[float] = None,
         subsample: Optional[int] = None,
+        kind: str = "discrete",
         rel_tol: float = ...,
         noisy_copies: int = ...,
         noise_sigma: float = ...,
@@ -111,7 +112,9 @@ class Model:
           ``rho_max = settle_residual ** (1 / (settle_durations (T - 1)))``,
           ``max_mode_condition`` (fractional powers through the eigenvectors below it),
           ``relift_tolerance`` (closed-loop re-lifting threshold, relative to the demo's
-          extent) and ``min_span``. ``scale_factor`` is the model's.
+          extent) and ``min_span``. ``scale_factor`` is the model's. ``kind="rhythmic"``
+          (issue 14): the demo is one cycle; ``generate`` then repeats it (``steps`` samples)
+          and draws a ``start`` onto it; ``step`` is for the discrete kind only.
 
         The demo needs the model's state dimension and at least 3 samples (``ValueError``
         otherwise); an unknown option is a ``TypeError`` listing the known ones."""

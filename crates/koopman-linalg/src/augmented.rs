@@ -1,0 +1,319 @@
+//! The noise-augmented DMD fit: `K Y1 ~= Y2` over a trajectory's clean snapshot pairs plus those
+//! of perturbed copies of it, stacked as extra columns (one owner for every method; the copies
+//! themselves are drawn by `metrics::NoisyFit`, since this crate has no random numbers).
+//!
+//! With `Y_0` the clean snapshots (`m x N`) and `Y_1 .. Y_c` the copies', each block shifted by one
+//! step, the fit is the least-squares `K` of the stack `[Y1_0 .. Y1_c]`, `[Y2_0 .. Y2_c]`, each
+//! copy's pairs weighted by `w` (its columns scaled by `sqrt(w)`). It is computed
+//! ([`FitRoute::Gram`]) from `G = Y1_0 Y1_0^T + w sum_c Y1_c Y1_c^T` and
+//! `C = Y2_0 Y1_0^T + w sum_c Y2_c Y1_c^T`, accumulated block by block (never forming the stack),
+//! whenever their conditioning certifies it ([`GRAM_MIN_RCOND`]); otherwise by the truncated SVD
+//! of the stack ([`fit_dmd`], [`FitRoute::Stack`], the reference algorithm).
+
+use faer::linalg::matmul::matmul;
+use faer::linalg::triangular_solve::{
+    solve_lower_triangular_in_place, solve_upper_triangular_in_place,
+};
+use faer::{Accum, Mat, MatRef, Par, Side};
+
+use crate::avx::clear_upper_avx_state;
+use crate::dmd::{fit_dmd, DmdFit};
+use crate::error::{Error, Result};
+use crate::svd::Truncation;
+
+/// Smallest reciprocal condition number `sigma_min / sigma_max` of the stacked `Y1` (computed
+/// as the singular values of its Gram factor `L`) for which [`fit_dmd_augmented`] keeps the Gram
+/// route.
+///
+/// The Gram route factors `G = L L^T` (Cholesky) and uses the *equivalent* `m x m` pair
+/// `Y1~ = L`, `Y2~ = C L^{-T}` (`Y1~ Y1~^T = G`, `Y2~ Y1~^T = C`): `K = C G^{-1}`, the singular
+/// values of `Y1` (= those of `L`) and the stable fit's quadratic programme (which depends on the
+/// data only through `G` and `C`; its residual comparison drops the constant
+/// `||Y2 (I - P_Y1)||^2`, so its ordering is unchanged) are the stack's in exact arithmetic.
+/// Squaring the data costs accuracy: `K` differs from the stack's SVD fit by about
+/// `eps / rcond^2` relative, `<= ~1e-8` at this threshold. Measured (aDMD): trained LASA codes
+/// (10 copies at T = 100, 1 copy at T = 1000) have `rcond` 5e-4 .. 2e-3 and `K` agrees to
+/// 1e-11 .. 1e-10; E_pred of the protocol evaluation to <= 1e-11 relative. Below the threshold,
+/// if the Cholesky factorisation fails, or if the truncation would cut a singular value (rank
+/// `< m`), the fit is the truncated SVD of the stacked pairs.
+pub const GRAM_MIN_RCOND: f64 = 1e-4;
+
+/// Which algorithm fits `K` from the augmented snapshot pairs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FitRoute {
+    /// Requested: the Gram route when [`GRAM_MIN_RCOND`] certifies it, else [`FitRoute::Stack`];
+    /// reported: the Gram route was used.
+    Gram,
+    /// The truncated SVD of the stacked snapshot pairs (the reference algorithm).
+    Stack,
+}
+
+/// [`fit_dmd_augmented`]'s result.
+#[derive(Debug, Clone)]
+pub struct AugmentedFit {
+    /// `K`, its kept rank and the singular values of the stacked `Y1`.
+    pub fit: DmdFit,
+    /// A pair with the stack's Gram matrices: the stack itself ([`FitRoute::Stack`]) or the
+    /// equivalent `(L, C L^{-T})` ([`FitRoute::Gram`]); what a stable re-fit needs
+    /// (`fit_dmd_stable_from`).
+    pub y1: Mat<f64>,
+    /// The second member of that pair.
+    pub y2: Mat<f64>,
+    /// The route used.
+    pub route: FitRoute,
+}
+
+/// `(sum_c Y1_c Y1_c^T, sum_c Y2_c Y1_c^T)` over the blocks of `n` snapshots of `y`, in order.
+fn block_grams(y: MatRef<'_, f64>, n: usize) -> (Mat<f64>, Mat<f64>) {
+    let m = y.nrows();
+    let mut g = Mat::<f64>::zeros(m, m);
+    let mut c = Mat::<f64>::zeros(m, m);
+    for b in 0..y.ncols() / n {
+        let blk = y.subcols(b * n, n);
+        let (y1, y2) = (blk.subcols(0, n - 1), blk.subcols(1, n - 1));
+        matmul(g.as_mut(), Accum::Add, y1, y1.transpose(), 1.0, Par::Seq);
+        matmul(c.as_mut(), Accum::Add, y2, y1.transpose(), 1.0, Par::Seq);
+    }
+    (g, c)
+}
+
+/// The stacked snapshot pairs `[Y1_0 .. Y1_c]`, `[Y2_0 .. Y2_c]`, the copies' columns scaled by
+/// `sqrt(weight)` when `weight != 1`.
+///
+/// # Panics
+/// On the shape misuse [`fit_dmd_augmented`] reports as errors (caller bug).
+#[must_use]
+#[track_caller]
+pub fn stacked_pairs(
+    clean: MatRef<'_, f64>,
+    copies: MatRef<'_, f64>,
+    weight: f64,
+) -> (Mat<f64>, Mat<f64>) {
+    let (m, n) = (clean.nrows(), clean.ncols());
+    assert!(n >= 2 && copies.ncols() % n == 0, "stacked_pairs: shapes");
+    let blocks = 1 + copies.ncols() / n;
+    let mut y1 = Mat::<f64>::zeros(m, (n - 1) * blocks);
+    let mut y2 = Mat::<f64>::zeros(m, (n - 1) * blocks);
+    for b in 0..blocks {
+        let y = if b == 0 {
+            clean
+        } else {
+            copies.subcols((b - 1) * n, n)
+        };
+        y1.subcols_mut(b * (n - 1), n - 1)
+            .copy_from(y.subcols(0, n - 1));
+        y2.subcols_mut(b * (n - 1), n - 1)
+            .copy_from(y.subcols(1, n - 1));
+    }
+    if weight != 1.0 {
+        // Weight w on a pair's squared residual = its columns scaled by sqrt(w).
+        let r = weight.sqrt();
+        let noisy = (n - 1) * (blocks - 1);
+        for y in [&mut y1, &mut y2] {
+            for col in y.subcols_mut(n - 1, noisy).col_iter_mut() {
+                for v in col.iter_mut() {
+                    *v *= r;
+                }
+            }
+        }
+    }
+    (y1, y2)
+}
+
+/// The noise-augmented fit (module docs): `clean` is one trajectory's snapshots (`m x N`,
+/// `N >= 2`), `copies` its perturbed copies' (`m x (c N)`, copy `i` in columns
+/// `i N .. (i + 1) N`; `c = 0` allowed: the plain shifted fit), `weight` the weight of each
+/// copy's pairs (finite, `> 0`). `route = FitRoute::Stack` forces the reference algorithm; with
+/// no copies the stack route is always used (one block has no stack to avoid, and keeps the
+/// SVD's `eps * cond` accuracy).
+///
+/// # Errors
+/// [`Error::EmptyInput`] for `N < 2`; [`Error::ShapeMismatch`] if `copies` has other rows or a
+/// column count that is not a multiple of `N`; [`Error::InvalidParameter`] for a bad `weight`;
+/// then as [`fit_dmd`] (non-finite data, rank zero, ...).
+pub fn fit_dmd_augmented(
+    clean: MatRef<'_, f64>,
+    copies: MatRef<'_, f64>,
+    weight: f64,
+    truncation: Truncation,
+    route: FitRoute,
+) -> Result<AugmentedFit> {
+    let (m, n) = (clean.nrows(), clean.ncols());
+    if n < 2 {
+        return Err(Error::EmptyInput {
+            what: "shifted snapshots (need >= 2 states)",
+            rows: m,
+            cols: n,
+        });
+    }
+    if copies.ncols() > 0 && (copies.nrows() != m || copies.ncols() % n != 0) {
+        return Err(Error::ShapeMismatch {
+            what: format!(
+                "noisy copies are {} x {}, need {m} rows and a multiple of {n} columns",
+                copies.nrows(),
+                copies.ncols()
+            ),
+        });
+    }
+    if !(weight.is_finite() && weight > 0.0) {
+        return Err(Error::InvalidParameter {
+            what: "weight",
+            value: weight,
+            why: "must be finite and > 0",
+        });
+    }
+    if route == FitRoute::Gram && copies.ncols() > 0 {
+        if let Some((fit, y1, y2)) = gram_fit(clean, copies, weight, truncation) {
+            return Ok(AugmentedFit {
+                fit,
+                y1,
+                y2,
+                route: FitRoute::Gram,
+            });
+        }
+    }
+    let (y1, y2) = stacked_pairs(clean, copies, weight);
+    let fit = fit_dmd(y1.as_ref(), y2.as_ref(), truncation)?;
+    Ok(AugmentedFit {
+        fit,
+        y1,
+        y2,
+        route: FitRoute::Stack,
+    })
+}
+
+/// The Gram route (see [`GRAM_MIN_RCOND`]): the fit and the equivalent pair `(L, C L^{-T})`, or
+/// `None` when it does not apply.
+///
+/// `G = L L^T` (Cholesky), `W = L^{-1} C^T` (so `Y2~ = W^T`), the singular values of `L` (those
+/// of the stacked `Y1`), and with every one kept and `rcond >= GRAM_MIN_RCOND`,
+/// `K = C G^{-1}`, i.e. `K^T = L^{-T} W` (the full-rank truncated fit `Y2 pinv(Y1)`).
+fn gram_fit(
+    clean: MatRef<'_, f64>,
+    copies: MatRef<'_, f64>,
+    weight: f64,
+    truncation: Truncation,
+) -> Option<(DmdFit, Mat<f64>, Mat<f64>)> {
+    let (m, n) = (clean.nrows(), clean.ncols());
+    let truncation = truncation.check().ok()?;
+    let (g0, c0) = block_grams(clean, n);
+    let (gn, cn) = block_grams(copies, n);
+    let g = Mat::from_fn(m, m, |i, j| g0[(i, j)] + weight * gn[(i, j)]);
+    let c = Mat::from_fn(m, m, |i, j| c0[(i, j)] + weight * cn[(i, j)]);
+    let l = match g.llt(Side::Lower) {
+        Ok(f) => f.L().to_owned(),
+        Err(_) => {
+            clear_upper_avx_state();
+            return None;
+        }
+    };
+    let mut w = c.transpose().to_owned();
+    solve_lower_triangular_in_place(l.as_ref(), w.as_mut(), Par::Seq);
+    let s = l.singular_values().ok()?;
+    let rcond = s.last().copied().unwrap_or(0.0) / s.first().copied().unwrap_or(0.0);
+    // A NaN ratio (non-finite data) falls back too.
+    let certified = rcond.is_finite() && rcond >= GRAM_MIN_RCOND;
+    if truncation.kept_rank(&s) < m || !certified {
+        clear_upper_avx_state();
+        return None;
+    }
+    let y2 = w.transpose().to_owned();
+    solve_upper_triangular_in_place(l.transpose(), w.as_mut(), Par::Seq);
+    clear_upper_avx_state();
+    let fit = DmdFit {
+        k: w.transpose().to_owned(),
+        rank: m,
+        singular_values: s,
+    };
+    Some((fit, l, y2))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A damped planar rotation lifted by a fixed nonlinear map to 4 observables, `N` samples,
+    /// and `c` copies perturbed by a deterministic pseudo-noise.
+    fn data(n: usize, c: usize) -> (Mat<f64>, Mat<f64>) {
+        let obs = |x: f64, y: f64| [x, y, x * y, x * x - 0.5 * y];
+        let traj = |j: usize, phase: f64| {
+            let t = j as f64 * 0.1;
+            let r = (-0.05 * t).exp();
+            obs(r * (t + phase).cos(), r * (t + phase).sin())
+        };
+        let clean = Mat::from_fn(4, n, |i, j| traj(j, 0.0)[i]);
+        let copies = Mat::from_fn(4, c * n, |i, j| {
+            let (b, j) = (j / n, j % n);
+            clean[(i, j)] + 0.01 * ((7 * i + 13 * j + 31 * b) as f64).sin()
+        });
+        (clean, copies)
+    }
+
+    #[test]
+    fn gram_route_is_the_stacked_least_squares() {
+        // Reference: the explicit stacked pairs' truncated-SVD fit, and its normal equations.
+        let (clean, copies) = data(60, 3);
+        for weight in [1.0, 2.5] {
+            let g = fit_dmd_augmented(
+                clean.as_ref(),
+                copies.as_ref(),
+                weight,
+                Truncation::default_rel(),
+                FitRoute::Gram,
+            )
+            .expect("fits");
+            assert_eq!(g.route, FitRoute::Gram);
+            let (y1, y2) = stacked_pairs(clean.as_ref(), copies.as_ref(), weight);
+            assert_eq!(y1.ncols(), 4 * 59);
+            let reference = fit_dmd(y1.as_ref(), y2.as_ref(), Truncation::default_rel()).unwrap();
+            let s = &reference.singular_values;
+            let tol = 100.0 * f64::EPSILON / (s[3] / s[0]).powi(2);
+            let d = (&g.fit.k - &reference.k).norm_max() / reference.k.norm_max();
+            assert!(d <= tol, "K differs by {d:e} > {tol:e}");
+            let stack = fit_dmd_augmented(
+                clean.as_ref(),
+                copies.as_ref(),
+                weight,
+                Truncation::default_rel(),
+                FitRoute::Stack,
+            )
+            .unwrap();
+            assert_eq!(stack.fit.k, reference.k);
+        }
+    }
+
+    #[test]
+    fn no_copies_is_the_shifted_fit_and_shapes_are_checked() {
+        let (clean, copies) = data(30, 2);
+        let none = Mat::<f64>::zeros(4, 0);
+        let f = fit_dmd_augmented(
+            clean.as_ref(),
+            none.as_ref(),
+            1.0,
+            Truncation::default_rel(),
+            FitRoute::Gram,
+        )
+        .unwrap();
+        let plain = crate::fit_dmd_shifted(clean.as_ref(), Truncation::default_rel()).unwrap();
+        assert_eq!((f.route, f.fit.k), (FitRoute::Stack, plain.k));
+        let bad = copies.subcols(0, 31);
+        assert!(matches!(
+            fit_dmd_augmented(
+                clean.as_ref(),
+                bad,
+                1.0,
+                Truncation::default_rel(),
+                FitRoute::Gram
+            ),
+            Err(Error::ShapeMismatch { .. })
+        ));
+        assert!(fit_dmd_augmented(
+            clean.as_ref(),
+            copies.as_ref(),
+            0.0,
+            Truncation::default_rel(),
+            FitRoute::Gram
+        )
+        .is_err());
+    }
+}

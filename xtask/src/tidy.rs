@@ -1,0 +1,459 @@
+//! Keeps `docs/architecture.md` true: every workspace crate's entry there states which workspace
+//! crates it may depend on and what I/O it may do, and [`check`] compares that with the workspace
+//! as it is (`cargo metadata`, the crates' sources). Modelled on rust-analyzer's `xtask/src/tidy.rs`;
+//! run by `cargo test -p xtask` (the `architecture_doc_is_true` test) and by `cargo xtask tidy`.
+//!
+//! The entry of a crate is the section under its heading (`` ### `crates/NAME` ``, or
+//! `` ### `xtask` `` / `` ### `tests` ``) and holds two machine-read lines:
+//!
+//! ```text
+//! **Depends on:** `koopman-linalg`, `metrics`.      (or: no workspace crate.)
+//! **Kind:** library; **I/O:** files, processes.   (or: **Kind:** edge; **I/O:** none.)
+//! ```
+//!
+//! Rules, each a [`Violation`]:
+//! - every workspace package has an entry, and every entry names a package;
+//! - a package's normal (non-dev) dependencies on workspace crates are exactly its `Depends on`
+//!   list (dev-dependencies are free: tests may use anything);
+//! - only `edge` packages (binaries and the task runner) depend on `anyhow`;
+//! - a package's non-test sources use the filesystem (`std::fs`, `fs::`, `File::`, `OpenOptions`)
+//!   only if its `I/O` includes `files`, and processes (`std::process`, `Command::new`) only if it
+//!   includes `processes`. Non-test sources are the `.rs` files under the package's `src/` other
+//!   than `tests.rs` and `*_tests.rs`, each read up to its first `#[cfg(test)]` line (test
+//!   modules sit at the end of a file, the workspace's convention).
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+
+/// What a crate's entry allows.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct Entry {
+    /// Workspace crates it may (and does) depend on.
+    pub depends_on: BTreeSet<String>,
+    /// `edge` (may use `anyhow`) or `library`.
+    pub edge: bool,
+    /// Allowed I/O: `files`, `processes`.
+    pub io: BTreeSet<String>,
+}
+
+/// One package as the checks see it.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct Package {
+    /// Package name.
+    pub name: String,
+    /// Normal dependencies on workspace crates.
+    pub workspace_deps: BTreeSet<String>,
+    /// Normal dependencies outside the workspace.
+    pub external_deps: BTreeSet<String>,
+    /// I/O kinds its non-test sources use, with the first file and line of each.
+    pub io_used: BTreeMap<String, String>,
+}
+
+/// A way the workspace and its architecture doc disagree.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Violation {
+    /// A workspace package without an entry.
+    NoEntry(String),
+    /// An entry naming no workspace package.
+    UnknownEntry(String),
+    /// A dependency the entry does not list.
+    UndeclaredDependency {
+        /// The package.
+        package: String,
+        /// The workspace crate it depends on.
+        dependency: String,
+    },
+    /// A listed dependency the package does not have (the doc is stale).
+    StaleDependency {
+        /// The package.
+        package: String,
+        /// The workspace crate the entry lists.
+        dependency: String,
+    },
+    /// `anyhow` in a library.
+    AnyhowInLibrary(String),
+    /// I/O of a kind the entry does not allow.
+    UndeclaredIo {
+        /// The package.
+        package: String,
+        /// `files` or `processes`.
+        kind: String,
+        /// Where (`path:line`).
+        at: String,
+    },
+}
+
+impl fmt::Display for Violation {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Violation::NoEntry(p) => write!(f, "{p}: no entry in docs/architecture.md"),
+            Violation::UnknownEntry(p) => {
+                write!(f, "docs/architecture.md has an entry for `{p}`, which is no workspace package")
+            }
+            Violation::UndeclaredDependency { package, dependency } => write!(
+                f,
+                "{package} depends on {dependency}, which its architecture entry does not allow"
+            ),
+            Violation::StaleDependency { package, dependency } => write!(
+                f,
+                "{package}'s architecture entry lists {dependency}, but {package} does not depend on it"
+            ),
+            Violation::AnyhowInLibrary(p) => {
+                write!(f, "{p} is a library and depends on anyhow (typed errors only)")
+            }
+            Violation::UndeclaredIo { package, kind, at } => write!(
+                f,
+                "{package} does {kind} I/O at {at}, which its architecture entry does not allow"
+            ),
+        }
+    }
+}
+
+/// Parses the entries of `doc` (the text of `docs/architecture.md`).
+///
+/// # Errors
+/// An entry without its two machine-read lines, or with an unknown kind or I/O word.
+pub fn parse_entries(doc: &str) -> Result<BTreeMap<String, Entry>> {
+    let mut out = BTreeMap::new();
+    let mut current: Option<(String, Option<Entry>, bool)> = None;
+    let finish = |cur: Option<(String, Option<Entry>, bool)>,
+                  out: &mut BTreeMap<String, Entry>|
+     -> Result<()> {
+        if let Some((name, entry, kind_seen)) = cur {
+            match (entry, kind_seen) {
+                (Some(e), true) => {
+                    out.insert(name, e);
+                }
+                _ => bail!(
+                    "docs/architecture.md: the entry of `{name}` needs a `**Depends on:**` line and a \
+                     `**Kind:** ...; **I/O:** ...` line"
+                ),
+            }
+        }
+        Ok(())
+    };
+    for line in doc.lines() {
+        if let Some(rest) = line.strip_prefix("### `") {
+            finish(current.take(), &mut out)?;
+            let path = rest.trim_end_matches('`');
+            let name = path.strip_prefix("crates/").unwrap_or(path);
+            // The `tests/` member's package is `workspace-tests`.
+            let name = if name == "tests" {
+                "workspace-tests"
+            } else {
+                name
+            };
+            current = Some((name.to_string(), None, false));
+            continue;
+        }
+        if line.starts_with("## ") {
+            finish(current.take(), &mut out)?;
+            continue;
+        }
+        let Some((name, entry, kind_seen)) = current.as_mut() else {
+            continue;
+        };
+        if let Some(rest) = line.strip_prefix("**Depends on:**") {
+            let deps = rest
+                .split('`')
+                .skip(1)
+                .step_by(2)
+                .map(str::to_string)
+                .collect();
+            entry.get_or_insert_with(Entry::default).depends_on = deps;
+        } else if let Some(rest) = line.strip_prefix("**Kind:**") {
+            let (kind, io) = rest
+                .split_once("**I/O:**")
+                .with_context(|| format!("`{name}`: `**Kind:** ...; **I/O:** ...` on one line"))?;
+            let e = entry.get_or_insert_with(Entry::default);
+            e.edge = match kind.trim().trim_end_matches(';').trim() {
+                "edge" => true,
+                "library" => false,
+                other => bail!("`{name}`: kind `{other}` (want `library` or `edge`)"),
+            };
+            e.io = BTreeSet::new();
+            for word in io.trim().trim_end_matches('.').split(',').map(str::trim) {
+                match word {
+                    "none" => {}
+                    "files" | "processes" => {
+                        e.io.insert(word.to_string());
+                    }
+                    other => bail!("`{name}`: I/O `{other}` (want files, processes or none)"),
+                }
+            }
+            *kind_seen = true;
+        }
+    }
+    finish(current.take(), &mut out)?;
+    Ok(out)
+}
+
+/// The rules of the module docs, on parsed inputs.
+pub fn violations(entries: &BTreeMap<String, Entry>, packages: &[Package]) -> Vec<Violation> {
+    let mut out = Vec::new();
+    let names: BTreeSet<&str> = packages.iter().map(|p| p.name.as_str()).collect();
+    for name in entries.keys() {
+        if !names.contains(name.as_str()) {
+            out.push(Violation::UnknownEntry(name.clone()));
+        }
+    }
+    for p in packages {
+        let Some(e) = entries.get(&p.name) else {
+            out.push(Violation::NoEntry(p.name.clone()));
+            continue;
+        };
+        for d in p.workspace_deps.difference(&e.depends_on) {
+            out.push(Violation::UndeclaredDependency {
+                package: p.name.clone(),
+                dependency: d.clone(),
+            });
+        }
+        for d in e.depends_on.difference(&p.workspace_deps) {
+            out.push(Violation::StaleDependency {
+                package: p.name.clone(),
+                dependency: d.clone(),
+            });
+        }
+        if !e.edge && p.external_deps.contains("anyhow") {
+            out.push(Violation::AnyhowInLibrary(p.name.clone()));
+        }
+        for (kind, at) in &p.io_used {
+            if !e.io.contains(kind) {
+                out.push(Violation::UndeclaredIo {
+                    package: p.name.clone(),
+                    kind: kind.clone(),
+                    at: at.clone(),
+                });
+            }
+        }
+    }
+    out
+}
+
+/// The I/O kinds `source` (one file's text, up to its first `#[cfg(test)]`) uses: kind and line.
+pub fn io_in_source(source: &str) -> Vec<(&'static str, usize)> {
+    const PATTERNS: [(&str, &str); 6] = [
+        ("files", "std::fs"),
+        ("files", "fs::"),
+        ("files", "File::"),
+        ("files", "OpenOptions"),
+        ("processes", "std::process"),
+        ("processes", "Command::new"),
+    ];
+    let mut out: Vec<(&'static str, usize)> = Vec::new();
+    for (i, line) in source.lines().enumerate() {
+        if line.trim_start().starts_with("#[cfg(test)]") {
+            break;
+        }
+        let code = line.split("//").next().unwrap_or("");
+        for (kind, pat) in PATTERNS {
+            if code.contains(pat) && !out.iter().any(|(k, _)| *k == kind) {
+                out.push((kind, i + 1));
+            }
+        }
+    }
+    out
+}
+
+/// The workspace's packages from `cargo metadata`, with their sources scanned.
+///
+/// # Errors
+/// `cargo metadata` failing, or unreadable sources.
+pub fn workspace_packages(root: &Path) -> Result<Vec<Package>> {
+    let out = std::process::Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
+        .args([
+            "metadata",
+            "--format-version",
+            "1",
+            "--no-deps",
+            "--offline",
+        ])
+        .current_dir(root)
+        .output()
+        .context("running `cargo metadata`")?;
+    if !out.status.success() {
+        bail!("cargo metadata: {}", String::from_utf8_lossy(&out.stderr));
+    }
+    let meta: serde_json::Value =
+        serde_json::from_slice(&out.stdout).context("parsing `cargo metadata`")?;
+    let pkgs = meta["packages"].as_array().context("metadata: packages")?;
+    let members: BTreeSet<String> = pkgs
+        .iter()
+        .filter_map(|p| p["name"].as_str().map(str::to_string))
+        .collect();
+    let mut result = Vec::new();
+    for p in pkgs {
+        let name = p["name"].as_str().context("package name")?.to_string();
+        let mut package = Package {
+            name: name.clone(),
+            ..Default::default()
+        };
+        for d in p["dependencies"].as_array().into_iter().flatten() {
+            if !d["kind"].is_null() {
+                continue; // dev- and build-dependencies
+            }
+            let dep = d["name"].as_str().context("dependency name")?.to_string();
+            if members.contains(&dep) {
+                package.workspace_deps.insert(dep);
+            } else {
+                package.external_deps.insert(dep);
+            }
+        }
+        let manifest = PathBuf::from(p["manifest_path"].as_str().context("manifest path")?);
+        let src = manifest.parent().context("manifest dir")?.join("src");
+        let mut files = Vec::new();
+        collect_rs(&src, &mut files)?;
+        files.sort();
+        for f in files {
+            let fname = f.file_name().and_then(|s| s.to_str()).unwrap_or("");
+            if fname == "tests.rs" || fname.ends_with("_tests.rs") {
+                continue;
+            }
+            let text =
+                std::fs::read_to_string(&f).with_context(|| format!("reading {}", f.display()))?;
+            for (kind, line) in io_in_source(&text) {
+                let rel = f.strip_prefix(root).unwrap_or(&f).display().to_string();
+                package
+                    .io_used
+                    .entry(kind.to_string())
+                    .or_insert_with(|| format!("{rel}:{line}"));
+            }
+        }
+        result.push(package);
+    }
+    Ok(result)
+}
+
+fn collect_rs(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
+    if !dir.is_dir() {
+        return Ok(());
+    }
+    for e in std::fs::read_dir(dir).with_context(|| format!("listing {}", dir.display()))? {
+        let path = e?.path();
+        if path.is_dir() {
+            collect_rs(&path, out)?;
+        } else if path.extension().is_some_and(|x| x == "rs") {
+            out.push(path);
+        }
+    }
+    Ok(())
+}
+
+/// Every violation in the workspace at `root` against its `docs/architecture.md`.
+///
+/// # Errors
+/// The doc unreadable or malformed, or `cargo metadata` failing.
+pub fn check(root: &Path) -> Result<Vec<Violation>> {
+    let doc_path = root.join("docs/architecture.md");
+    let doc = std::fs::read_to_string(&doc_path)
+        .with_context(|| format!("reading {}", doc_path.display()))?;
+    let entries = parse_entries(&doc)?;
+    let packages = workspace_packages(root)?;
+    Ok(violations(&entries, &packages))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn architecture_doc_is_true() {
+        let v = check(&crate::reproduce::workspace_root()).expect("tidy check");
+        assert!(
+            v.is_empty(),
+            "docs/architecture.md disagrees with the workspace:\n{}",
+            v.iter()
+                .map(|v| format!("- {v}"))
+                .collect::<Vec<_>>()
+                .join("\n")
+        );
+    }
+
+    const DOC: &str = "# Architecture\n\n## Code map\n\n### `crates/alpha`\nOwns a.\n\
+        **Depends on:** no workspace crate.\n**Kind:** library; **I/O:** none.\n\n\
+        ### `crates/beta`\n**Depends on:** `alpha`.\n**Kind:** library; **I/O:** files.\n\n\
+        ### `xtask`\n**Depends on:** `alpha`, `beta`.\n**Kind:** edge; **I/O:** files, processes.\n\n\
+        ## Invariants\nprose\n";
+
+    fn pkg(name: &str, ws: &[&str], ext: &[&str], io: &[&str]) -> Package {
+        Package {
+            name: name.into(),
+            workspace_deps: ws.iter().map(|s| s.to_string()).collect(),
+            external_deps: ext.iter().map(|s| s.to_string()).collect(),
+            io_used: io
+                .iter()
+                .map(|k| (k.to_string(), "src/lib.rs:1".into()))
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn parses_entries() {
+        let e = parse_entries(DOC).unwrap();
+        assert_eq!(e.len(), 3);
+        assert!(e["alpha"].depends_on.is_empty() && !e["alpha"].edge && e["alpha"].io.is_empty());
+        assert_eq!(e["xtask"].depends_on.len(), 2);
+        assert!(e["xtask"].edge && e["xtask"].io.contains("processes"));
+        assert!(parse_entries("### `crates/x`\n**Depends on:** `y`.\n").is_err());
+        assert!(parse_entries(
+            "### `crates/x`\n**Depends on:** .\n**Kind:** odd; **I/O:** none.\n"
+        )
+        .is_err());
+    }
+
+    #[test]
+    fn every_rule_fires() {
+        let e = parse_entries(DOC).unwrap();
+        let ok = [
+            pkg("alpha", &[], &["faer"], &[]),
+            pkg("beta", &["alpha"], &[], &["files"]),
+            pkg(
+                "xtask",
+                &["alpha", "beta"],
+                &["anyhow"],
+                &["files", "processes"],
+            ),
+        ];
+        assert_eq!(violations(&e, &ok), vec![]);
+        let bad = [
+            pkg("alpha", &["beta"], &["anyhow"], &["processes"]),
+            pkg("beta", &[], &[], &["files"]),
+            pkg("gamma", &[], &[], &[]),
+        ];
+        let v = violations(&e, &bad);
+        for want in [
+            Violation::UnknownEntry("xtask".into()),
+            Violation::UndeclaredDependency {
+                package: "alpha".into(),
+                dependency: "beta".into(),
+            },
+            Violation::AnyhowInLibrary("alpha".into()),
+            Violation::UndeclaredIo {
+                package: "alpha".into(),
+                kind: "processes".into(),
+                at: "src/lib.rs:1".into(),
+            },
+            Violation::StaleDependency {
+                package: "beta".into(),
+                dependency: "alpha".into(),
+            },
+            Violation::NoEntry("gamma".into()),
+        ] {
+            assert!(v.contains(&want), "{want} not reported: {v:?}");
+        }
+        assert_eq!(v.len(), 6);
+    }
+
+    #[test]
+    fn finds_io_outside_tests_and_comments() {
+        let src = "use std::fs;\n// std::process in a comment\nfn f() {}\n#[cfg(test)]\nmod tests { use std::process::Command; }\n";
+        assert_eq!(io_in_source(src), vec![("files", 1)]);
+        assert_eq!(
+            io_in_source("let c = Command::new(\"pip\");"),
+            vec![("processes", 1)]
+        );
+    }
+}
