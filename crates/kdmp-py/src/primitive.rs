@@ -53,8 +53,27 @@ pub(crate) struct FitArgs {
     pub(crate) stream_given: bool,
 }
 
+/// The fit options whose value is a word (a string), not a number.
+const STRING_OPTIONS: [&str; 1] = ["kind"];
+
 /// One keyword value as TOML (which, unlike JSON, has infinities: `relift_tolerance=math.inf`).
 fn toml_value(key: &str, v: &Bound<'_, PyAny>) -> PyResult<toml::Value> {
+    // `kind="rhythmic"` (issue 14; the cycle's own parameters keep their defaults here). Only
+    // the options that take a word accept a string, and they accept nothing else.
+    let type_name = || {
+        v.get_type()
+            .name()
+            .map_or_else(|_| "?".into(), |n| n.to_string())
+    };
+    if STRING_OPTIONS.contains(&key) {
+        return match v.cast::<PyString>() {
+            Ok(_) => Ok(toml::Value::String(v.extract()?)),
+            Err(_) => Err(type_err(format!(
+                "{key}: expected a string, got {}",
+                type_name()
+            ))),
+        };
+    }
     if v.cast::<PyBool>().is_ok() {
         return Ok(toml::Value::Boolean(v.extract()?));
     }
@@ -67,15 +86,9 @@ fn toml_value(key: &str, v: &Bound<'_, PyAny>) -> PyResult<toml::Value> {
     if v.cast::<PyFloat>().is_ok() {
         return Ok(toml::Value::Float(v.extract()?));
     }
-    // `kind="rhythmic"` (issue 14; the cycle's own parameters keep their defaults here).
-    if v.cast::<PyString>().is_ok() {
-        return Ok(toml::Value::String(v.extract()?));
-    }
     Err(type_err(format!(
         "{key}: expected a number, got {}",
-        v.get_type()
-            .name()
-            .map_or_else(|_| "?".into(), |n| n.to_string())
+        type_name()
     )))
 }
 

@@ -84,3 +84,24 @@ def test_fit_is_deterministic_and_named_noise(model2, demos2):
     assert not np.array_equal(a.K, c.K)  # the name seeds the noisy copies
     d = model2.fit(demos2[1], name="other", noise_stream=a.params["noise_stream"], **noisy)
     np.testing.assert_array_equal(a.K, d.K)
+
+
+def test_rhythmic_kind_repeats_the_cycle(model2):
+    # One cycle of a closed figure (40 samples, period = the whole demo): the rhythmic fit
+    # repeats it with no amplitude loss, every generated cycle equal to the first.
+    p = 40
+    s = 2 * np.pi * np.arange(p) / p
+    cycle = np.stack([np.cos(s) + 0.3 * np.cos(2 * s), np.sin(s)], axis=1)
+    prim = model2.fit(cycle, dt=0.01, kind="rhythmic")
+    y = prim.generate(steps=5 * p)
+    assert y.shape == (5 * p, 2)
+    amp = [np.ptp(y[k * p:(k + 1) * p], axis=0) for k in range(5)]
+    np.testing.assert_allclose(amp[-1], amp[0], rtol=1e-6)
+    np.testing.assert_allclose(y[4 * p:5 * p], y[:p], atol=1e-6 * np.abs(cycle).max())
+    np.testing.assert_allclose(y[:p], cycle, atol=1e-6 * np.abs(cycle).max())
+    with pytest.raises(ValueError):
+        prim.step(cycle[0])
+    with pytest.raises(TypeError):
+        model2.fit(cycle, dt=0.01, kind=3)
+    with pytest.raises(ValueError):
+        model2.fit(cycle, dt=0.01, kind="periodic")
