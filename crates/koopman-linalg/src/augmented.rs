@@ -182,24 +182,48 @@ pub fn fit_dmd_augmented(
     })
 }
 
-/// The Gram route (see [`GRAM_MIN_RCOND`]): the fit and the equivalent pair `(L, C L^{-T})`, or
-/// `None` when it does not apply.
-///
-/// `G = L L^T` (Cholesky), `W = L^{-1} C^T` (so `Y2~ = W^T`), the singular values of `L` (those
-/// of the stacked `Y1`), and with every one kept and `rcond >= GRAM_MIN_RCOND`,
-/// `K = C G^{-1}`, i.e. `K^T = L^{-T} W` (the full-rank truncated fit `Y2 pinv(Y1)`).
+/// The Gram route of [`fit_dmd_augmented`]: the copies' Gram matrices accumulated block by
+/// block, then [`fit_dmd_gram`].
 fn gram_fit(
     clean: MatRef<'_, f64>,
     copies: MatRef<'_, f64>,
     weight: f64,
     truncation: Truncation,
 ) -> Option<(DmdFit, Mat<f64>, Mat<f64>)> {
-    let (m, n) = (clean.nrows(), clean.ncols());
-    let truncation = truncation.check().ok()?;
+    let m = clean.nrows();
+    let n = clean.ncols();
     let (g0, c0) = block_grams(clean, n);
     let (gn, cn) = block_grams(copies, n);
     let g = Mat::from_fn(m, m, |i, j| g0[(i, j)] + weight * gn[(i, j)]);
     let c = Mat::from_fn(m, m, |i, j| c0[(i, j)] + weight * cn[(i, j)]);
+    fit_dmd_gram(g.as_ref(), c.as_ref(), truncation)
+}
+
+/// `K = Y2 pinv(Y1)` from the Gram matrices `g = Y1 Y1^T` and `c = Y2 Y1^T` (both m x m) of
+/// any set of snapshot pairs, when [`GRAM_MIN_RCOND`] certifies it: the fit and the equivalent
+/// pair `(L, C L^{-T})` (same Gram matrices as the pairs, what `fit_dmd_stable_from` needs), or
+/// `None` when it does not apply (then fit the pairs themselves, e.g. with [`fit_dmd`]).
+///
+/// `G = L L^T` (Cholesky), `W = L^{-1} C^T` (so `Y2~ = W^T`), the singular values of `L` (those
+/// of `Y1`), and with every one kept by `truncation` and `rcond >= GRAM_MIN_RCOND`,
+/// `K = C G^{-1}`, i.e. `K^T = L^{-T} W` (the full-rank truncated fit `Y2 pinv(Y1)`).
+///
+/// # Panics
+/// If `g` and `c` are not both m x m (caller bug).
+#[track_caller]
+pub fn fit_dmd_gram(
+    g: MatRef<'_, f64>,
+    c: MatRef<'_, f64>,
+    truncation: Truncation,
+) -> Option<(DmdFit, Mat<f64>, Mat<f64>)> {
+    let m = g.nrows();
+    assert!(
+        g.ncols() == m && c.shape() == (m, m),
+        "fit_dmd_gram: G is {:?} and C {:?}, both must be square and alike",
+        g.shape(),
+        c.shape()
+    );
+    let truncation = truncation.check().ok()?;
     let l = match g.llt(Side::Lower) {
         Ok(f) => f.L().to_owned(),
         Err(_) => {

@@ -107,7 +107,9 @@ mod filter;
 pub mod stable;
 mod svd;
 
-pub use augmented::{fit_dmd_augmented, stacked_pairs, AugmentedFit, FitRoute, GRAM_MIN_RCOND};
+pub use augmented::{
+    fit_dmd_augmented, fit_dmd_gram, stacked_pairs, AugmentedFit, FitRoute, GRAM_MIN_RCOND,
+};
 pub use avx::clear_upper_avx_state;
 pub use dmd::{
     fit_dmd, fit_dmd_qr, fit_dmd_qr_shifted, fit_dmd_shifted, fit_dmd_with, DmdFit, FitMethod,

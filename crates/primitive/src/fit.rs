@@ -4,10 +4,7 @@
 use autoencoder::dense::Tape;
 use autoencoder::Autoencoder;
 use faer::linalg::matmul::matmul;
-use faer::linalg::triangular_solve::{
-    solve_lower_triangular_in_place, solve_upper_triangular_in_place,
-};
-use faer::{Accum, Mat, MatRef, Par, Side};
+use faer::{Accum, Mat, MatRef, Par};
 use koopman_linalg::{DmdFit, StableMethod, Truncation};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -25,10 +22,9 @@ use crate::{Error, Result};
 pub const MIN_SAMPLES: usize = 3;
 
 /// Smallest reciprocal condition number `sigma_min / sigma_max` of the stacked `Y1` for which
-/// `K` is solved through the Gram matrices (Cholesky of `G = Y1 Y1^T`, the `r x r` equivalent
-/// pair `(L, C L^{-T})`); below it, the truncated SVD of the stacked pairs. Squaring costs
-/// `~eps / rcond^2` relative accuracy, `<= ~1e-8` at this threshold (as in the training crate).
-pub const GRAM_MIN_RCOND: f64 = 1e-4;
+/// `K` is solved through the Gram matrices: koopman-linalg's (the one owner of the Gram route,
+/// `koopman_linalg::fit_dmd_gram`), re-exported here for the crate's docs.
+pub use koopman_linalg::GRAM_MIN_RCOND;
 
 /// How `K` was solved.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -298,7 +294,8 @@ impl Primitive {
     }
 }
 
-/// The Gram route: `(fit, L, C L^{-T})` or `None` when not certified (see [`GRAM_MIN_RCOND`]).
+/// The Gram route of the stacked pairs: `(fit, L, C L^{-T})` from their Gram matrices through
+/// `koopman_linalg::fit_dmd_gram`, or `None` when not certified ([`GRAM_MIN_RCOND`]).
 fn gram_fit(
     y1: MatRef<'_, f64>,
     y2: MatRef<'_, f64>,
@@ -323,26 +320,7 @@ fn gram_fit(
         1.0,
         Par::Seq,
     );
-    let out = (|| {
-        let l = g.llt(Side::Lower).ok()?.L().to_owned();
-        let mut w = c.transpose().to_owned();
-        solve_lower_triangular_in_place(l.as_ref(), w.as_mut(), Par::Seq);
-        let s = l.singular_values().ok()?;
-        let rcond = s.last().copied().unwrap_or(0.0) / s.first().copied().unwrap_or(0.0);
-        if truncation.kept_rank(&s) < r || !(rcond.is_finite() && rcond >= GRAM_MIN_RCOND) {
-            return None;
-        }
-        let y2e = w.transpose().to_owned();
-        solve_upper_triangular_in_place(l.transpose(), w.as_mut(), Par::Seq);
-        let fit = DmdFit {
-            k: w.transpose().to_owned(),
-            rank: r,
-            singular_values: s,
-        };
-        Some((fit, l, y2e))
-    })();
-    koopman_linalg::clear_upper_avx_state();
-    out
+    koopman_linalg::fit_dmd_gram(g.as_ref(), c.as_ref(), truncation)
 }
 
 #[cfg(test)]
