@@ -1,6 +1,7 @@
 //! The `kdmp` command line (through `kdmp_cli::run_from_args`, the binary's entry point) on a real
 //! LASA letter, end to end: train on GShape demo 1, fit demo 2 (a new demonstration) with the
-//! frozen encoder, generate from its own start and from a new one, evaluate both demos.
+//! frozen encoder (its movement primitive), generate from its own start, from a new one, and to a
+//! new goal slower and at a finer rate, evaluate both demos.
 
 use std::path::Path;
 
@@ -73,13 +74,13 @@ fn lasa_letter_train_fit_generate_eval() {
     let kf: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&k).unwrap()).unwrap();
     assert_eq!(kf["demo"], "GShape#2");
-    assert_eq!(kf["samples"], 100);
+    assert_eq!(kf["primitive"]["samples"], 100);
     assert_eq!(
         kf["subsample"], 10,
         "fit defaults to the training subsampling"
     );
 
-    // From the demo's own start: T - d = 80 samples near demo 2 (dataset units).
+    // From the demo's own start: the whole demo, T = 100 samples near demo 2 (dataset units).
     let gen = path("gen.csv");
     assert_eq!(
         kdmp(&[
@@ -94,7 +95,7 @@ fn lasa_letter_train_fit_generate_eval() {
         0
     );
     let rows = read_csv(&gen);
-    assert_eq!(rows.len(), 80);
+    assert_eq!(rows.len(), 100);
     assert!(rows
         .iter()
         .all(|r| r.len() == 3 && r.iter().all(|v| v.is_finite())));
@@ -136,6 +137,43 @@ fn lasa_letter_train_fit_generate_eval() {
     let v: serde_json::Value = serde_json::from_slice(&first.data).unwrap();
     assert_eq!(v["x"], serde_json::json!([-20.0, 5.0]));
     assert_eq!(mcap::MessageStream::new(&bytes).unwrap().count(), 150);
+
+    // A new start and goal, twice as slow, at twice the demo's rate, for 10 durations: the
+    // expected number of samples and arrival at the new goal (within 1 % of the distance).
+    let dt = kf["primitive"]["dt"].as_f64().unwrap();
+    let half = format!("{}", dt / 2.0);
+    let steps = 10 * 99 * 2 * 2 + 1;
+    let moved = path("moved.csv");
+    assert_eq!(
+        kdmp(&[
+            "generate",
+            "--model",
+            s(&model),
+            "--koopman",
+            s(&k),
+            "--start",
+            "-20,5",
+            "--goal",
+            "5,-3",
+            "--tau",
+            "2",
+            "--dt",
+            &half,
+            "--steps",
+            &steps.to_string(),
+            "--out",
+            s(&moved),
+        ]),
+        0
+    );
+    let rows = read_csv(&moved);
+    assert_eq!(rows.len(), steps);
+    assert_eq!((rows[0][1], rows[0][2]), (-20.0, 5.0));
+    assert!((rows[1][0] - rows[0][0] - dt / 2.0).abs() < 1e-9);
+    let last = &rows[steps - 1];
+    let miss = (last[1] - 5.0).hypot(last[2] + 3.0);
+    let span = 25.0f64.hypot(8.0);
+    assert!(miss <= 1e-2 * span, "final distance {miss} of {span}");
 
     // eval: one entry per demo; demo 1 is the training demo, demo 2 is not.
     for (index, train) in [("1", true), ("2", false)] {

@@ -3,7 +3,8 @@
 //! untrained, seeded encoder of the protocol's shape (42 -> 20), the convergence guarantee holds
 //! (the guarantee does not depend on the encoder): the fit contracts, the reconstruction starts
 //! at the demo's start and is at the goal after 10 durations, random starts and a pushed robot
-//! arrive, a new goal is reached with the shape similarity-transformed, and tau = 2 samples the
+//! arrive (exactly, from the demo's end on), a pushed robot is back near its motion within 25
+//! steps, a new goal is reached with the shape similarity-transformed, and tau = 2 samples the
 //! tau = 1 motion at half steps.
 
 use autoencoder::{Autoencoder, AutoencoderConfig};
@@ -51,6 +52,10 @@ fn every_letter_arrives_from_its_start_new_starts_goals_and_pushes() {
             .generate(&GenerateOptions::new(horizon))
             .expect("generate");
         assert_eq!([rec[(0, 0)], rec[(1, 0)]], x0, "{name}");
+        // Arrival: exactly at the goal from the demo's end on (the arrival blend).
+        for j in t - 1..horizon {
+            assert!(dist(&rec, j, &g) <= 1e-12 * unit, "{name}: sample {j}");
+        }
         let end = dist(&rec, horizon - 1, &g) / unit;
         assert!(
             end <= 1e-3,
@@ -79,6 +84,23 @@ fn every_letter_arrives_from_its_start_new_starts_goals_and_pushes() {
                 "{name} tau sample {j}"
             );
         }
+        // Closed loop following its commands, pushed by 10 % of the start distance at
+        // mid-motion: back within 2 % of the unpushed motion within 25 steps.
+        let mut s = p.stepper(&GenerateOptions::new(0)).expect("stepper");
+        let mut cur = x0.to_vec();
+        let mut back = None;
+        for j in 0..t - 1 {
+            cur = s.step(&cur).expect("step");
+            if j == t / 2 {
+                cur[1] += 0.1 * unit;
+            } else if j > t / 2 && back.is_none() && dist(&rec, j + 1, &cur) <= 0.02 * unit {
+                back = Some(j - t / 2);
+            }
+        }
+        let back = back.unwrap_or(usize::MAX);
+        // This untrained encoder needs 1 to 21 steps (the trained one's figure, the target of
+        // issue 13, is `cargo xtask primitives`' push task: docs/primitives.md).
+        assert!(back <= 25, "{name}: {back} steps to return after the push");
         // Closed loop from far starts and with a push: arrives.
         for start in [[x0[0] + unit, x0[1] - unit], [g[0] - 0.5, g[1] + 0.5]] {
             let mut s = p.stepper(&GenerateOptions::new(0)).expect("stepper");

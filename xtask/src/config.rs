@@ -34,6 +34,22 @@ pub struct ProtocolConfig {
     pub train_every: usize,
     /// Seed of the noisy initial conditions.
     pub seed: u64,
+    /// Largest `cond_r` of a pEDMD fit for the centred route of the noisy errors
+    /// (`protocol::ProtocolParams::centred_max_cond`; absent: its default).
+    #[serde(default = "default_centred_max_cond")]
+    pub centred_max_cond: f64,
+    /// Largest per-step total squared error the centred route certifies
+    /// (`protocol::ProtocolParams::certified_max_step_sum`; absent: its default).
+    #[serde(default = "default_certified_max_step_sum")]
+    pub certified_max_step_sum: f64,
+}
+
+fn default_centred_max_cond() -> f64 {
+    protocol::CENTRED_MAX_COND
+}
+
+fn default_certified_max_step_sum() -> f64 {
+    protocol::CERTIFIED_MAX_STEP_SUM
 }
 
 impl Default for ProtocolConfig {
@@ -55,6 +71,8 @@ impl ProtocolConfig {
             noise_truncation_sigmas: p.noise_truncation_sigmas,
             train_every: p.train_every,
             seed: p.seed,
+            centred_max_cond: p.centred_max_cond,
+            certified_max_step_sum: p.certified_max_step_sum,
         }
     }
 
@@ -75,6 +93,8 @@ impl ProtocolConfig {
             noise_truncation_sigmas: self.noise_truncation_sigmas,
             train_every: self.train_every,
             seed: self.seed,
+            centred_max_cond: self.centred_max_cond,
+            certified_max_step_sum: self.certified_max_step_sum,
         })
     }
 }
@@ -365,5 +385,24 @@ mod tests {
         text = text.replace("[evaluation]\n", "[evaluation]\nfilter_tolerance = 1.0\n");
         let err = toml::from_str::<ReproduceConfig>(&text).unwrap_err();
         assert!(err.to_string().contains("filter_tolerance"), "{err}");
+    }
+
+    #[test]
+    fn route_thresholds_default_when_absent_and_reach_the_protocol() {
+        // A config written before the two protocol thresholds were parameters still loads.
+        let text = ReproduceConfig::default().to_toml().unwrap();
+        let old: String = text
+            .lines()
+            .filter(|l| {
+                !l.starts_with("centred_max_cond") && !l.starts_with("certified_max_step_sum")
+            })
+            .map(|l| format!("{l}\n"))
+            .collect();
+        assert_ne!(old, text);
+        let back: ReproduceConfig = toml::from_str(&old).unwrap();
+        assert_eq!(back, ReproduceConfig::default());
+        let set = text.replace("centred_max_cond = 1000000.0", "centred_max_cond = 10.0");
+        let back: ReproduceConfig = toml::from_str(&set).unwrap();
+        assert_eq!(back.protocol.params().unwrap().centred_max_cond, 10.0);
     }
 }

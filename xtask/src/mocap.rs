@@ -257,7 +257,6 @@ impl Method {
 /// Data, training, fitting or output failures.
 pub fn run(args: MocapArgs) -> anyhow::Result<()> {
     let started = Instant::now();
-    training::prefer_single_threaded_candle();
     let out = args
         .out
         .clone()

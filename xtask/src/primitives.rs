@@ -4,7 +4,8 @@
 //! Distances are in units of the demo's start-goal distance `|x_0 - g|` (scaled units). Tasks:
 //! - `arrival`: the reconstruction from `x_0` for 10 demo durations: distance to the goal at the
 //!   demo's end (`end_distance`), the largest distance after it (`overshoot`), after 10x
-//!   (`distance_10x`), and `e_pred` (sum over the `T - 1` predicted samples of the MSE against
+//!   (`distance_10x`), the largest step of the motion over the demo's (`peak_speed_ratio`), and
+//!   `e_pred` (sum over the `T - 1` predicted samples of the MSE against
 //!   the demo; `e_pred_79`: over the protocol's `T - d - 1` steps);
 //! - `starts`: random starts (uniform in the box of twice the letter's bounding box, same
 //!   centre), demo goal, 10 durations; `failures` = starts not within 1 % of the goal;
@@ -58,6 +59,18 @@ pub struct PrimitivesArgs {
     /// Noise sigma of the aDMD primitive's K fit (`PrimitiveParams::noise_sigma`).
     #[arg(long)]
     pub noise_sigma: Option<f64>,
+    /// Arrival window of the aDMD primitive, a fraction of the demo's duration
+    /// (`PrimitiveParams::arrival_window`; 0 = no blend).
+    #[arg(long)]
+    pub arrival_window: Option<f64>,
+    /// Extra decay per demo sample of a closed-loop deviation (`PrimitiveParams::deviation_decay`;
+    /// 1 = by K alone).
+    #[arg(long)]
+    pub deviation_decay: Option<f64>,
+    /// Readout of the aDMD primitive: `rollout` (fitted to the demo's rollout) or `state-rows`
+    /// (`PrimitiveParams::readout`).
+    #[arg(long)]
+    pub readout: Option<String>,
 }
 
 /// One JSON row.
@@ -169,6 +182,7 @@ fn demo_at(demo: MatRef<'_, f64>, s: f64) -> Vec<f64> {
 #[derive(Debug, Clone, Default)]
 struct LetterOut {
     end_distance: f64,
+    peak_speed_ratio: f64,
     overshoot: f64,
     distance_10x: f64,
     e_pred: f64,
@@ -197,7 +211,7 @@ type Paths = Vec<Vec<(f64, f64)>>;
 
 /// The methods as generators of motions.
 enum Method {
-    Admd(Box<Primitive>, PrimitiveParams),
+    Admd(Box<Primitive>, Box<PrimitiveParams>),
     Dmp(Box<dmp::Dmp>),
     Pedmd(Box<poly_edmd::PolyEdmdModel>),
 }
@@ -285,6 +299,14 @@ fn evaluate(
     let rec = method.run_from(&x0, &g, horizon)?;
     let d_at = |x: MatRef<'_, f64>, j: usize, goal: &[f64]| dist(&col(x, j), goal);
     out.end_distance = d_at(rec.as_ref(), t - 1, &g) / unit;
+    // Largest step of the motion over the largest step of the demo (a blend or fit that
+    // rushes to the goal shows here).
+    let peak = |x: MatRef<'_, f64>, len: usize| -> f64 {
+        (1..len)
+            .map(|j| dist(&col(x, j), &col(x, j - 1)))
+            .fold(0.0, f64::max)
+    };
+    out.peak_speed_ratio = peak(rec.as_ref(), horizon) / peak(demo, t);
     out.overshoot = (t - 1..horizon)
         .map(|j| d_at(rec.as_ref(), j, &g))
         .fold(0.0, f64::max)
@@ -387,6 +409,21 @@ fn evaluate(
                 out.tau_err[q] = e;
                 None
             }
+            Method::Dmp(d) => {
+                // Another output rate: the same DMP integrated with output period rate dt.
+                let mut run = d.run(&x0, &g, rate * dt);
+                let mut x = Mat::<f64>::zeros(n, samples);
+                for i in 0..n {
+                    x[(i, 0)] = x0[i];
+                }
+                for k in 1..samples {
+                    let y = run.step();
+                    for i in 0..n {
+                        x[(i, k)] = y[i];
+                    }
+                }
+                Some(x)
+            }
             _ => None,
         };
         if let Some(x) = x {
@@ -424,7 +461,7 @@ fn evaluate(
                 } else {
                     let open = PrimitiveParams {
                         relift_tolerance: f64::INFINITY,
-                        ..params.clone()
+                        ..(**params).clone()
                     };
                     Primitive::fit_frozen(
                         match method {
@@ -445,6 +482,21 @@ fn evaluate(
                     if j == mid {
                         cur[0] += push[0];
                         cur[1] += push[1];
+                    }
+                }
+            }
+            Method::Dmp(d) if closed => {
+                // The DMP's own state is pushed; phase and velocity carry on.
+                let mut run = d.run(&x0, &g, dt);
+                for j in 0..horizon {
+                    for i in 0..n {
+                        traj[(i, j)] = cur[i];
+                    }
+                    cur = run.step().to_vec();
+                    if j == mid {
+                        cur[0] += push[0];
+                        cur[1] += push[1];
+                        run.set_position(&cur);
                     }
                 }
             }
@@ -506,7 +558,6 @@ fn default_model() -> Option<PathBuf> {
 /// Runs the task.
 #[allow(clippy::too_many_lines)]
 pub fn run(args: PrimitivesArgs) -> anyhow::Result<()> {
-    training::prefer_single_threaded_candle();
     let started = Instant::now();
     let config = ReproduceConfig::default();
     let (protocol, training_config) = checked(&config)?;
@@ -535,6 +586,19 @@ pub fn run(args: PrimitivesArgs) -> anyhow::Result<()> {
     if let Some(s) = args.settle_durations {
         base.settle_durations = s;
     }
+    if let Some(a) = args.arrival_window {
+        base.arrival_window = a;
+    }
+    if let Some(g) = args.deviation_decay {
+        base.deviation_decay = g;
+    }
+    if let Some(r) = &args.readout {
+        base.readout = match r.as_str() {
+            "rollout" => primitive::Readout::Rollout,
+            "state-rows" => primitive::Readout::StateRows,
+            other => bail!("--readout {other}: expected `rollout` or `state-rows`"),
+        };
+    }
     if let Some(s) = args.noise_sigma {
         base.noise_sigma = s;
     }
@@ -554,7 +618,7 @@ pub fn run(args: PrimitivesArgs) -> anyhow::Result<()> {
                         };
                         let p = Primitive::fit_frozen(frozen.clone(), demo, l.dt, &params.check()?)
                             .with_context(|| format!("{}: aDMD primitive fit", l.name))?;
-                        Method::Admd(Box::new(p), params)
+                        Method::Admd(Box::new(p), Box::new(params))
                     }
                     1 => Method::Dmp(Box::new(dmp::Dmp::fit(
                         demo,
@@ -613,6 +677,7 @@ pub fn run(args: PrimitivesArgs) -> anyhow::Result<()> {
         };
         push("arrival", "end_distance", f(&|o| o.end_distance));
         push("arrival", "overshoot", f(&|o| o.overshoot));
+        push("arrival", "peak_speed_ratio", f(&|o| o.peak_speed_ratio));
         push("arrival", "distance_10x", f(&|o| o.distance_10x));
         push("arrival", "e_pred", f(&|o| o.e_pred));
         push("arrival", "e_pred_79", f(&|o| o.e_pred_79));

@@ -133,7 +133,6 @@ fn noisy_fit_note(noisy: &training::EvalConfig) -> String {
 
 /// Runs the main job.
 pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
-    training::prefer_single_threaded_candle();
     if args.print_config {
         print!("{}", ReproduceConfig::default().to_toml()?);
         return Ok(());
@@ -567,8 +566,7 @@ pub(crate) fn admd_run_over(
             .evaluation
             .admd_settings(variant, config.truncation(), config.training.eval);
     let policy = settings.policy;
-    let evaluated =
-        training::eval::evaluate_letters_over(model, protocol, letters, &settings, horizon)?;
+    let evaluated = crate::admd::evaluate_letters(model, protocol, letters, &settings, horizon)?;
     let t = letters.first().map_or(0, |l| l.traj.ncols());
     let d = protocol.params().delays;
     let horizon_note = match horizon {
@@ -743,6 +741,8 @@ fn points(m: MatRef<'_, f64>) -> Vec<(f64, f64)> {
     (0..m.ncols()).map(|j| (m[(0, j)], m[(1, j)])).collect()
 }
 
+/// Writes every output of the run (Table 1, the literature metrics, Table 2 and the per-letter
+/// results) and logs them; returns the files written.
 fn write_outputs(
     out: &Path,
     letters: &[Letter],
@@ -751,7 +751,30 @@ fn write_outputs(
     log: &mut RunLog,
 ) -> anyhow::Result<Vec<PathBuf>> {
     let mut written = Vec::new();
-    // Table 1.
+    let rows = table1_rows(runs);
+    write_table1(out, runs, &rows, log, &mut written)?;
+    let metrics_rows = write_metrics(out, runs, log, &mut written)?;
+    let mut per_letter = Vec::new();
+    for run in runs {
+        per_letter.extend(write_letters(out, letters, run, config, log, &mut written)?);
+    }
+    let results = out.join("results.json");
+    std::fs::write(
+        &results,
+        serde_json::to_string_pretty(&json!({
+            "git_revision": git_revision(),
+            "config": serde_json::to_value(config)?,
+            "table1": rows,
+            "metrics": metrics_rows,
+            "letters": per_letter,
+        }))?,
+    )?;
+    written.push(results);
+    Ok(written)
+}
+
+/// The Table 1 rows of every method (train, unseen, all), labelled with its K fit and horizon.
+fn table1_rows(runs: &[MethodRun]) -> Vec<Table1Row> {
     let mut rows: Vec<Table1Row> = Vec::new();
     for run in runs {
         rows.extend(
@@ -769,14 +792,12 @@ fn write_outputs(
             }),
         );
     }
-    let mut md = String::from("# Table 1: errors per trajectory (kdmp protocol)\n\n");
-    let filters: Vec<(String, String)> = runs
-        .iter()
-        .map(|r| (r.method.clone(), format!("{:?}", r.policy)))
-        .collect();
-    md.push_str(&table1_markdown(&rows, &filters));
-    let diverged: Vec<String> = runs
-        .iter()
+    rows
+}
+
+/// The letters whose single or noisy reconstruction diverged, as `method letter: single, noisy`.
+fn diverged_letters(runs: &[MethodRun]) -> Vec<String> {
+    runs.iter()
         .flat_map(|run| {
             letter_errors(&run.results, run.has_lin)
                 .into_iter()
@@ -790,7 +811,24 @@ fn write_outputs(
                         .then(|| format!("{} {}: {}", run.method, l.letter, bad.join(", ")))
                 })
         })
+        .collect()
+}
+
+/// Writes `table1.md` (with the diverged letters) and `table1.json`, and logs the rows.
+fn write_table1(
+    out: &Path,
+    runs: &[MethodRun],
+    rows: &[Table1Row],
+    log: &mut RunLog,
+    written: &mut Vec<PathBuf>,
+) -> anyhow::Result<()> {
+    let mut md = String::from("# Table 1: errors per trajectory (kdmp protocol)\n\n");
+    let filters: Vec<(String, String)> = runs
+        .iter()
+        .map(|r| (r.method.clone(), format!("{:?}", r.policy)))
         .collect();
+    md.push_str(&table1_markdown(rows, &filters));
+    let diverged = diverged_letters(runs);
     if !diverged.is_empty() {
         md.push_str("\nDiverged (non-finite) letters:\n\n");
         for d in &diverged {
@@ -801,11 +839,20 @@ fn write_outputs(
     std::fs::write(&table1_md, &md)?;
     written.push(table1_md);
     let table1_json = out.join("table1.json");
-    std::fs::write(&table1_json, serde_json::to_string_pretty(&rows)?)?;
+    std::fs::write(&table1_json, serde_json::to_string_pretty(rows)?)?;
     written.push(table1_json);
     log.write("/tables/table1", &json!({ "rows": rows }))?;
+    Ok(())
+}
 
-    // The literature metrics.
+/// Writes `metrics.md` (the literature metrics of every method and letter group) and logs them;
+/// returns the rows for `results.json`.
+fn write_metrics(
+    out: &Path,
+    runs: &[MethodRun],
+    log: &mut RunLog,
+    written: &mut Vec<PathBuf>,
+) -> anyhow::Result<Vec<serde_json::Value>> {
     let mut metrics_rows = Vec::new();
     let mut mmd = String::from(
         "# LASA literature metrics (single reconstruction, dataset units)\n\n\
@@ -815,44 +862,9 @@ fn write_outputs(
     );
     for run in runs {
         for group in ["train", "unseen", "all"] {
-            let lits: Vec<&metrics::LiteratureMetrics> = run
-                .results
-                .iter()
-                .filter(|r| match group {
-                    "train" => r.train,
-                    "unseen" => !r.train,
-                    _ => true,
-                })
-                .filter_map(|r| r.literature.as_ref())
-                .collect();
-            let stat = |f: &dyn Fn(&metrics::LiteratureMetrics) -> f64| {
-                let values: Vec<Option<f64>> = lits.iter().map(|l| Some(f(l))).collect();
-                crate::report::summarise(&values)
-            };
-            let dtw = stat(&|l| l.dtw);
-            let swept = stat(&|l| l.swept_error_area);
-            let vel = stat(&|l| l.velocity_rmse);
-            let fin = stat(&|l| l.final_point_error);
-            let cell = |s: (Option<f64>, Option<f64>, usize, usize)| match (s.0, s.1) {
-                (Some(a), Some(b)) => format!("{a:.4} ({b:.4})"),
-                _ => "-".to_string(),
-            };
-            mmd.push_str(&format!(
-                "| {} | {group} | {} | {} | {} | {} | {} |\n",
-                run.method,
-                cell(dtw),
-                cell(swept),
-                cell(vel),
-                cell(fin),
-                lits.len()
-            ));
-            metrics_rows.push(json!({
-                "method": run.method, "letters": group, "n": lits.len(),
-                "dtw": {"mean": dtw.0, "median": dtw.1},
-                "swept_error_area": {"mean": swept.0, "median": swept.1},
-                "velocity_rmse": {"mean": vel.0, "median": vel.1},
-                "final_point_error": {"mean": fin.0, "median": fin.1},
-            }));
+            let (line, row) = metrics_row(run, group);
+            mmd.push_str(&line);
+            metrics_rows.push(row);
         }
     }
     mmd.push_str("\nSamples compared with the demonstration (`metrics::LiteratureMetrics`; the final point is the last of them):\n\n");
@@ -863,130 +875,202 @@ fn write_outputs(
     std::fs::write(&metrics_md, mmd)?;
     written.push(metrics_md);
     log.write("/tables/metrics", &json!({ "rows": metrics_rows }))?;
+    Ok(metrics_rows)
+}
 
-    // Table 2 plots, trajectories and eigenvalues in the log, per-letter results.
+/// One method's literature metrics over one letter group (`train`, `unseen` or `all`): the
+/// `metrics.md` line and the `results.json` row.
+fn metrics_row(run: &MethodRun, group: &str) -> (String, serde_json::Value) {
+    let lits: Vec<&metrics::LiteratureMetrics> = run
+        .results
+        .iter()
+        .filter(|r| match group {
+            "train" => r.train,
+            "unseen" => !r.train,
+            _ => true,
+        })
+        .filter_map(|r| r.literature.as_ref())
+        .collect();
+    let stat = |f: &dyn Fn(&metrics::LiteratureMetrics) -> f64| {
+        let values: Vec<Option<f64>> = lits.iter().map(|l| Some(f(l))).collect();
+        crate::report::summarise(&values)
+    };
+    let dtw = stat(&|l| l.dtw);
+    let swept = stat(&|l| l.swept_error_area);
+    let vel = stat(&|l| l.velocity_rmse);
+    let fin = stat(&|l| l.final_point_error);
+    let cell = |s: (Option<f64>, Option<f64>, usize, usize)| match (s.0, s.1) {
+        (Some(a), Some(b)) => format!("{a:.4} ({b:.4})"),
+        _ => "-".to_string(),
+    };
+    let line = format!(
+        "| {} | {group} | {} | {} | {} | {} | {} |\n",
+        run.method,
+        cell(dtw),
+        cell(swept),
+        cell(vel),
+        cell(fin),
+        lits.len()
+    );
+    let row = json!({
+        "method": run.method, "letters": group, "n": lits.len(),
+        "dtw": {"mean": dtw.0, "median": dtw.1},
+        "swept_error_area": {"mean": swept.0, "median": swept.1},
+        "velocity_rmse": {"mean": vel.0, "median": vel.1},
+        "final_point_error": {"mean": fin.0, "median": fin.1},
+    });
+    (line, row)
+}
+
+/// One method's letters: logs their trajectories and eigenvalues, draws its Table 2 grids and
+/// returns their `results.json` entries.
+fn write_letters(
+    out: &Path,
+    letters: &[Letter],
+    run: &MethodRun,
+    config: &ReproduceConfig,
+    log: &mut RunLog,
+    written: &mut Vec<PathBuf>,
+) -> anyhow::Result<Vec<serde_json::Value>> {
     let mut per_letter = Vec::new();
-    for run in runs {
-        let mut single_cells = Vec::new();
-        let mut noisy_cells = Vec::new();
-        for (i, letter) in letters.iter().enumerate() {
-            let original = letter.traj_dataset_units();
-            let single = letter.scaling.invert(run.single[i].as_ref());
-            let noisy: Vec<Mat<f64>> = run.noisy[i]
-                .iter()
-                .map(|m| letter.scaling.invert(m.as_ref()))
-                .collect();
-            log.trajectory(
-                &run.method,
-                &letter.name,
-                letter.train,
-                "original",
-                0,
-                original.as_ref(),
-            )?;
-            log.trajectory(
-                &run.method,
-                &letter.name,
-                letter.train,
-                "single",
-                0,
-                single.as_ref(),
-            )?;
-            for (j, m) in noisy.iter().enumerate() {
-                log.trajectory(
-                    &run.method,
-                    &letter.name,
-                    letter.train,
-                    "noisy",
-                    j,
-                    m.as_ref(),
-                )?;
-            }
-            let (before, after) = &run.eigenvalues[i];
-            for (stage, values) in [("before", before), ("after", after)] {
-                if values.is_empty() {
-                    continue;
-                }
-                let abs: Vec<f64> = values.iter().map(|z| z.norm()).collect();
-                log.write(
-                    "/koopman/eigenvalues",
-                    &json!({
-                        "method": run.method, "letter": letter.name, "stage": stage,
-                        "policy": format!("{:?}", run.policy),
-                        "re": values.iter().map(|z| z.re).collect::<Vec<_>>(),
-                        "im": values.iter().map(|z| z.im).collect::<Vec<_>>(),
-                        "spectral_radius": abs.iter().copied().fold(0.0, f64::max),
-                        "abs": abs,
-                    }),
-                )?;
-            }
-            let r = &run.results[i];
-            per_letter.push(json!({
-                "method": run.method,
-                "letter": letter.name,
-                "train": letter.train,
-                "scale": letter.scaling.factor,
-                "rank": r.rank,
-                "observables": r.observables,
-                "n_filtered": r.n_filtered,
-                "samples": r.samples,
-                "errors": serde_json::to_value(&letter_errors(std::slice::from_ref(r), run.has_lin)[0])?,
-                "literature": r.literature.as_ref().map(|l| json!({
-                    "dtw": l.dtw, "swept_error_area": l.swept_error_area,
-                    "velocity_rmse": l.velocity_rmse, "final_point_error": l.final_point_error,
-                })),
-                "eigenvalues_before": before.iter().map(|z| [z.re, z.im]).collect::<Vec<_>>(),
-                "eigenvalues_after": after.iter().map(|z| [z.re, z.im]).collect::<Vec<_>>(),
-                "original": points(original.as_ref()),
-                "single": points(single.as_ref()),
-                "noisy": noisy.iter().map(|m| points(m.as_ref())).collect::<Vec<_>>(),
-            }));
-            single_cells.push(LetterPlot {
-                name: letter.name.clone(),
-                train: letter.train,
-                original: points(original.as_ref()),
-                reconstructions: vec![points(single.as_ref())],
-            });
-            noisy_cells.push(LetterPlot {
-                name: letter.name.clone(),
-                train: letter.train,
-                original: points(original.as_ref()),
-                reconstructions: noisy.iter().map(|m| points(m.as_ref())).collect(),
-            });
-        }
-        let slug = plot_slug(&run.method);
-        let (png, svg) = draw_grid(
-            &out.join(format!("table2_{slug}_single")),
-            &format!(
-                "{}: single reconstructions (blue: demo; green: training letter; orange: unseen)",
-                run.method
-            ),
-            &single_cells,
-        )?;
-        written.extend([png, svg]);
-        let (png, svg) = draw_grid(
-            &out.join(format!("table2_{slug}_noisy")),
-            &format!(
-                "{}: {} noisy reconstructions per letter (sigma {})",
-                run.method, config.evaluation.plotted_noisy, config.protocol.noise_sigma
-            ),
-            &noisy_cells,
-        )?;
-        written.extend([png, svg]);
+    let mut single_cells = Vec::new();
+    let mut noisy_cells = Vec::new();
+    for (i, letter) in letters.iter().enumerate() {
+        let original = letter.traj_dataset_units();
+        let single = letter.scaling.invert(run.single[i].as_ref());
+        let noisy: Vec<Mat<f64>> = run.noisy[i]
+            .iter()
+            .map(|m| letter.scaling.invert(m.as_ref()))
+            .collect();
+        log_trajectories(log, run, letter, original.as_ref(), single.as_ref(), &noisy)?;
+        let (before, after) = &run.eigenvalues[i];
+        log_eigenvalues(log, run, letter, before, after)?;
+        let r = &run.results[i];
+        per_letter.push(json!({
+            "method": run.method,
+            "letter": letter.name,
+            "train": letter.train,
+            "scale": letter.scaling.factor,
+            "rank": r.rank,
+            "observables": r.observables,
+            "n_filtered": r.n_filtered,
+            "samples": r.samples,
+            "errors": serde_json::to_value(&letter_errors(std::slice::from_ref(r), run.has_lin)[0])?,
+            "literature": r.literature.as_ref().map(|l| json!({
+                "dtw": l.dtw, "swept_error_area": l.swept_error_area,
+                "velocity_rmse": l.velocity_rmse, "final_point_error": l.final_point_error,
+            })),
+            "eigenvalues_before": before.iter().map(|z| [z.re, z.im]).collect::<Vec<_>>(),
+            "eigenvalues_after": after.iter().map(|z| [z.re, z.im]).collect::<Vec<_>>(),
+            "original": points(original.as_ref()),
+            "single": points(single.as_ref()),
+            "noisy": noisy.iter().map(|m| points(m.as_ref())).collect::<Vec<_>>(),
+        }));
+        single_cells.push(LetterPlot {
+            name: letter.name.clone(),
+            train: letter.train,
+            original: points(original.as_ref()),
+            reconstructions: vec![points(single.as_ref())],
+        });
+        noisy_cells.push(LetterPlot {
+            name: letter.name.clone(),
+            train: letter.train,
+            original: points(original.as_ref()),
+            reconstructions: noisy.iter().map(|m| points(m.as_ref())).collect(),
+        });
     }
-    let results = out.join("results.json");
-    std::fs::write(
-        &results,
-        serde_json::to_string_pretty(&json!({
-            "git_revision": git_revision(),
-            "config": serde_json::to_value(config)?,
-            "table1": rows,
-            "metrics": metrics_rows,
-            "letters": per_letter,
-        }))?,
+    draw_table2(out, run, config, &single_cells, &noisy_cells, written)?;
+    Ok(per_letter)
+}
+
+/// Logs one letter's demonstration and its single and noisy reconstructions (dataset units).
+fn log_trajectories(
+    log: &mut RunLog,
+    run: &MethodRun,
+    letter: &Letter,
+    original: MatRef<'_, f64>,
+    single: MatRef<'_, f64>,
+    noisy: &[Mat<f64>],
+) -> anyhow::Result<()> {
+    log.trajectory(
+        &run.method,
+        &letter.name,
+        letter.train,
+        "original",
+        0,
+        original,
     )?;
-    written.push(results);
-    Ok(written)
+    log.trajectory(&run.method, &letter.name, letter.train, "single", 0, single)?;
+    for (j, m) in noisy.iter().enumerate() {
+        log.trajectory(
+            &run.method,
+            &letter.name,
+            letter.train,
+            "noisy",
+            j,
+            m.as_ref(),
+        )?;
+    }
+    Ok(())
+}
+
+/// Logs one letter's Koopman eigenvalues before and after the filter (none when empty).
+fn log_eigenvalues(
+    log: &mut RunLog,
+    run: &MethodRun,
+    letter: &Letter,
+    before: &[faer::c64],
+    after: &[faer::c64],
+) -> anyhow::Result<()> {
+    for (stage, values) in [("before", before), ("after", after)] {
+        if values.is_empty() {
+            continue;
+        }
+        let abs: Vec<f64> = values.iter().map(|z| z.norm()).collect();
+        log.write(
+            "/koopman/eigenvalues",
+            &json!({
+                "method": run.method, "letter": letter.name, "stage": stage,
+                "policy": format!("{:?}", run.policy),
+                "re": values.iter().map(|z| z.re).collect::<Vec<_>>(),
+                "im": values.iter().map(|z| z.im).collect::<Vec<_>>(),
+                "spectral_radius": abs.iter().copied().fold(0.0, f64::max),
+                "abs": abs,
+            }),
+        )?;
+    }
+    Ok(())
+}
+
+/// Draws one method's Table 2 grids (single and noisy reconstructions), PNG and SVG each.
+fn draw_table2(
+    out: &Path,
+    run: &MethodRun,
+    config: &ReproduceConfig,
+    single_cells: &[LetterPlot],
+    noisy_cells: &[LetterPlot],
+    written: &mut Vec<PathBuf>,
+) -> anyhow::Result<()> {
+    let slug = plot_slug(&run.method);
+    let (png, svg) = draw_grid(
+        &out.join(format!("table2_{slug}_single")),
+        &format!(
+            "{}: single reconstructions (blue: demo; green: training letter; orange: unseen)",
+            run.method
+        ),
+        single_cells,
+    )?;
+    written.extend([png, svg]);
+    let (png, svg) = draw_grid(
+        &out.join(format!("table2_{slug}_noisy")),
+        &format!(
+            "{}: {} noisy reconstructions per letter (sigma {})",
+            run.method, config.evaluation.plotted_noisy, config.protocol.noise_sigma
+        ),
+        noisy_cells,
+    )?;
+    written.extend([png, svg]);
+    Ok(())
 }
 
 /// The labelled variant scored over the paper's `N_d`-step horizon (fewer samples than `T`).

@@ -17,7 +17,7 @@
 //! letters. Outputs: `study.md` (the table) and `study.json` (every row) in the output directory,
 //! plus each retrained model under `models/`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
@@ -412,6 +412,7 @@ fn hankel_dmd(
                 weight,
                 config.truncation(),
                 koopman_linalg::FitRoute::Gram,
+                koopman_linalg::GramRoute::default(),
             )?;
             let k = if filter == FilterName::StableFit {
                 koopman_linalg::fit_dmd_stable_from(
@@ -502,17 +503,39 @@ fn fmt(v: Option<f64>) -> String {
     v.map_or_else(|| "-".to_string(), |x| format!("{x:.4}"))
 }
 
-/// Runs the study (see the module docs).
-pub fn run(args: StudyArgs) -> anyhow::Result<()> {
-    training::prefer_single_threaded_candle();
-    let started = Instant::now();
-    let mut base = match &args.config {
-        Some(path) => ReproduceConfig::from_file(path)?,
-        None => ReproduceConfig::default(),
-    };
-    if let Some(epochs) = args.epochs {
-        base.training.epochs = epochs;
+/// What every step of the study reads: the base configuration, its protocol, the letters, the
+/// output directory and the start time.
+struct Study {
+    base: ReproduceConfig,
+    base_valid: training::ValidRunConfig,
+    protocol: protocol::Protocol,
+    lasa: lasa::Lasa,
+    letters: Vec<protocol::Letter>,
+    out: PathBuf,
+    started: Instant,
+}
+
+impl Study {
+    /// Prints `what` on stderr, prefixed with the seconds since the study started.
+    fn say(&self, what: &str) {
+        eprintln!("[{:>6.1} s] {what}", self.started.elapsed().as_secs_f64());
     }
+
+    /// The base configuration's training data: its augmentation of the training letters.
+    fn base_training_data(&self) -> anyhow::Result<training::TrainingData> {
+        let set = self
+            .base
+            .augmentation
+            .training_set(&self.protocol, &self.lasa, &self.letters)?;
+        crate::augment::training_data(&set, self.protocol.params().delays)
+    }
+}
+
+/// Runs the study (see the module docs): load, reference rows, base model, evaluation options,
+/// training options, outputs.
+pub fn run(args: StudyArgs) -> anyhow::Result<()> {
+    let started = Instant::now();
+    let base = load_base_config(&args)?;
     let (protocol, base_valid) = checked(&base)?;
     let out = args
         .out
@@ -520,15 +543,67 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
         .unwrap_or_else(|| workspace_root().join("target").join("study"));
     std::fs::create_dir_all(out.join("models"))
         .with_context(|| format!("cannot create {}", out.display()))?;
-    let say = |what: &str| eprintln!("[{:>6.1} s] {what}", started.elapsed().as_secs_f64());
     let (lasa, letters) = load_letters(&protocol)?;
-    let mut rows = Vec::new();
+    let study = Study {
+        base,
+        base_valid,
+        protocol,
+        lasa,
+        letters,
+        out,
+        started,
+    };
+    let mut rows = reference_rows(&study.protocol, &study.letters, &study.base)?;
+    study.say("baselines evaluated");
 
-    // Reference rows.
+    let t = Instant::now();
+    let base_model = load_or_train_base(&study, &args)?;
+    rows.extend(base_rows(
+        &study,
+        &base_model,
+        args.from_checkpoint.is_none(),
+        t,
+    )?);
+    study.say("base model evaluated");
+
+    rows.extend(eval_option_rows(&study, &base_model)?);
+    study.say("evaluation options done");
+
+    if !args.eval_only {
+        rows.extend(train_option_rows(&study, &args)?);
+    }
+    write_outputs(&study.out, &study.base, &rows)?;
+    study.say(&format!(
+        "study written to {}",
+        study.out.join("study.md").display()
+    ));
+    Ok(())
+}
+
+/// The base configuration: `--config` (or the defaults) with the `--epochs` override.
+fn load_base_config(args: &StudyArgs) -> anyhow::Result<ReproduceConfig> {
+    let mut base = match &args.config {
+        Some(path) => ReproduceConfig::from_file(path)?,
+        None => ReproduceConfig::default(),
+    };
+    if let Some(epochs) = args.epochs {
+        base.training.epochs = epochs;
+    }
+    Ok(base)
+}
+
+/// The reference rows: pEDMD (plain and noise-augmented fit) of each degree, the DMP, and
+/// Hankel DMD under each K fit and filter.
+fn reference_rows(
+    protocol: &protocol::Protocol,
+    letters: &[protocol::Letter],
+    base: &ReproduceConfig,
+) -> anyhow::Result<Vec<StudyRow>> {
+    let mut rows = Vec::new();
     let policy = base.evaluation.policy(base.evaluation.pedmd_filter);
     for &degree in &base.evaluation.pedmd_degrees {
         let t = Instant::now();
-        let run = pedmd_run(&protocol, &letters, degree, policy, &base)?;
+        let run = pedmd_run(protocol, letters, degree, policy, base)?;
         rows.push(row(
             "reference",
             run.method.clone(),
@@ -545,11 +620,11 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
     for &degree in &base.evaluation.pedmd_degrees {
         let t = Instant::now();
         let run = pedmd_run_fit(
-            &protocol,
-            &letters,
+            protocol,
+            letters,
             degree,
             policy,
-            &base,
+            base,
             protocol::PedmdFit::Noisy(noisy_fit),
         )?;
         rows.push(row(
@@ -564,7 +639,7 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
         ));
     }
     let t = Instant::now();
-    let dmp = dmp_run(&protocol, &letters, &base)?;
+    let dmp = dmp_run(protocol, letters, base)?;
     rows.push(row(
         "reference",
         dmp.method.clone(),
@@ -582,7 +657,7 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
         (KFit::NoisyCodes, FilterName::StableFit, sigma),
     ] {
         let t = Instant::now();
-        let results = hankel_dmd(&protocol, &letters, &base, kfit, filter, sigma)?;
+        let results = hankel_dmd(protocol, letters, base, kfit, filter, sigma)?;
         let mut label = String::from("Hankel DMD (no encoder)");
         if kfit == KFit::NoisyCodes {
             label.push_str(&format!(", noisy-copies fit (sigma {sigma})"));
@@ -598,33 +673,57 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
             t.elapsed().as_secs_f64(),
         ));
     }
-    say("baselines evaluated");
+    Ok(rows)
+}
 
-    // Base model.
-    let t = Instant::now();
-    let base_model = match &args.from_checkpoint {
+/// The base model: loaded from `--from-checkpoint`, else trained (or continued with
+/// `--reuse-models`) into `<out>/models/base`.
+fn load_or_train_base(study: &Study, args: &StudyArgs) -> anyhow::Result<training::Trainer> {
+    let Study {
+        base,
+        lasa,
+        letters,
+        ..
+    } = study;
+    Ok(match &args.from_checkpoint {
         Some(path) => {
-            let set = base.augmentation.training_set(&protocol, &lasa, &letters)?;
-            let data = crate::augment::training_data(&set, protocol.params().delays)?;
-            training::Trainer::resume(&base_valid, data, path)
+            training::Trainer::resume(&study.base_valid, study.base_training_data()?, path)
                 .with_context(|| format!("cannot load {}", path.display()))?
         }
         None => {
-            say(&format!(
+            study.say(&format!(
                 "training the base model ({} epochs)",
                 base.training.epochs
             ));
             train_model(
-                &base,
-                &lasa,
-                &letters,
-                &out.join("models").join("base"),
+                base,
+                lasa,
+                letters,
+                &study.out.join("models").join("base"),
                 args.reuse_models,
             )?
         }
-    };
+    })
+}
+
+/// The base model's row (`retrained` unless it was loaded; its time counted from `started`,
+/// before loading or training it), the autoencoder-alone diagnostic and the untrained-encoder
+/// control.
+fn base_rows(
+    study: &Study,
+    base_model: &training::Trainer,
+    retrained: bool,
+    started: Instant,
+) -> anyhow::Result<Vec<StudyRow>> {
+    let Study {
+        base,
+        protocol,
+        letters,
+        ..
+    } = study;
+    let mut rows = Vec::new();
     let default = base.evaluation.admd_default();
-    let base_run = admd_run(base_model.model(), &protocol, &letters, &base, &default)?;
+    let base_run = admd_run(base_model.model(), protocol, letters, base, &default)?;
     rows.push(row(
         "base",
         format!(
@@ -638,12 +737,12 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
             default.filter.as_str(),
             default.noisy_fit_sigma
         ),
-        args.from_checkpoint.is_none(),
+        retrained,
         &base_run.results,
-        t.elapsed().as_secs_f64(),
+        started.elapsed().as_secs_f64(),
     ));
     let t = Instant::now();
-    let ae = autoencoder_only(base_model.model(), &protocol, &letters)?;
+    let ae = autoencoder_only(base_model.model(), protocol, letters)?;
     rows.push(row(
         "diagnostic",
         "base autoencoder alone: h(Psi(Phi(x^(d)_t))) against x_t (no K)".to_string(),
@@ -653,12 +752,8 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
     ));
     // Control: what the learnt observables add over random ones.
     let t = Instant::now();
-    let untrained = {
-        let set = base.augmentation.training_set(&protocol, &lasa, &letters)?;
-        let data = crate::augment::training_data(&set, protocol.params().delays)?;
-        training::Trainer::new(&base_valid, data)?
-    };
-    let run = admd_run(untrained.model(), &protocol, &letters, &base, &default)?;
+    let untrained = training::Trainer::new(&study.base_valid, study.base_training_data()?)?;
+    let run = admd_run(untrained.model(), protocol, letters, base, &default)?;
     rows.push(row(
         "diagnostic",
         "untrained encoder (the seed's initial weights), default evaluation".to_string(),
@@ -666,16 +761,22 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
         &run.results,
         t.elapsed().as_secs_f64(),
     ));
-    say("base model evaluated");
+    Ok(rows)
+}
 
-    // Evaluation options on the base model.
-    for variant in eval_variants(&base) {
+/// One row per evaluation option ([`eval_variants`]), on the base model.
+fn eval_option_rows(
+    study: &Study,
+    base_model: &training::Trainer,
+) -> anyhow::Result<Vec<StudyRow>> {
+    let mut rows = Vec::new();
+    for variant in eval_variants(&study.base) {
         let t = Instant::now();
         let (p, _) = checked(&variant.config)?;
         let run = admd_run(
             base_model.model(),
             &p,
-            &letters,
+            &study.letters,
             &variant.config,
             &variant.variant,
         )?;
@@ -687,62 +788,69 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
             t.elapsed().as_secs_f64(),
         ));
     }
-    say("evaluation options done");
+    Ok(rows)
+}
 
-    // Training options, `jobs` at a time.
-    if !args.eval_only {
-        let variants = train_variants(&base);
-        say(&format!(
-            "training {} variants, {} at a time",
-            variants.len(),
-            args.jobs
-        ));
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(args.jobs.max(1))
-            .build()
-            .context("thread pool")?;
-        let trained: Vec<anyhow::Result<StudyRow>> = pool.install(|| {
-            variants
-                .par_iter()
-                .enumerate()
-                .map(|(i, variant)| {
-                    let t = Instant::now();
-                    let dir = out.join("models").join(format!("variant-{i}"));
-                    let trainer =
-                        train_model(&variant.config, &lasa, &letters, &dir, args.reuse_models)
-                            .with_context(|| format!("{} = {}", variant.option, variant.value))?;
-                    let (p, _) = checked(&variant.config)?;
-                    let run = admd_run(
-                        trainer.model(),
-                        &p,
-                        &letters,
-                        &variant.config,
-                        &variant.config.evaluation.admd_default(),
-                    )?;
-                    let r = row(
-                        variant.option,
-                        variant.value.clone(),
-                        true,
-                        &run.results,
-                        t.elapsed().as_secs_f64(),
-                    );
-                    say(&format!(
-                        "{} = {}: unseen single {} noisy {}",
-                        r.option,
-                        r.value,
-                        fmt(r.unseen_single_mean),
-                        fmt(r.unseen_noisy_mean)
-                    ));
-                    Ok(r)
-                })
-                .collect()
-        });
-        for r in trained {
-            rows.push(r?);
-        }
-    }
+/// One row per training option ([`train_variants`]), each trained into
+/// `<out>/models/variant-N`, `--jobs` at a time; rows in variant order.
+fn train_option_rows(study: &Study, args: &StudyArgs) -> anyhow::Result<Vec<StudyRow>> {
+    let variants = train_variants(&study.base);
+    study.say(&format!(
+        "training {} variants, {} at a time",
+        variants.len(),
+        args.jobs
+    ));
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.jobs.max(1))
+        .build()
+        .context("thread pool")?;
+    let trained: Vec<anyhow::Result<StudyRow>> = pool.install(|| {
+        variants
+            .par_iter()
+            .enumerate()
+            .map(|(i, variant)| {
+                let t = Instant::now();
+                let dir = study.out.join("models").join(format!("variant-{i}"));
+                let trainer = train_model(
+                    &variant.config,
+                    &study.lasa,
+                    &study.letters,
+                    &dir,
+                    args.reuse_models,
+                )
+                .with_context(|| format!("{} = {}", variant.option, variant.value))?;
+                let (p, _) = checked(&variant.config)?;
+                let run = admd_run(
+                    trainer.model(),
+                    &p,
+                    &study.letters,
+                    &variant.config,
+                    &variant.config.evaluation.admd_default(),
+                )?;
+                let r = row(
+                    variant.option,
+                    variant.value.clone(),
+                    true,
+                    &run.results,
+                    t.elapsed().as_secs_f64(),
+                );
+                study.say(&format!(
+                    "{} = {}: unseen single {} noisy {}",
+                    r.option,
+                    r.value,
+                    fmt(r.unseen_single_mean),
+                    fmt(r.unseen_noisy_mean)
+                ));
+                Ok(r)
+            })
+            .collect()
+    });
+    trained.into_iter().collect()
+}
 
-    // Outputs.
+/// Writes `study.md` (the table, also printed) and `study.json` (the base configuration and
+/// every row) into `out`.
+fn write_outputs(out: &Path, base: &ReproduceConfig, rows: &[StudyRow]) -> anyhow::Result<()> {
     let mut md = String::from(
         "# aDMD generalisation study (`cargo xtask study`)\n\n\
          One option changed at a time from the base configuration; 7 training letters, scored on \
@@ -752,7 +860,7 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
          | option | value | retrained | train single mean | unseen single mean | unseen single median | unseen noisy mean | unseen noisy median | unseen diverged | seconds |\n\
          |---|---|---|---|---|---|---|---|---|---|\n",
     );
-    for r in &rows {
+    for r in rows {
         md.push_str(&format!(
             "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.0} |\n",
             r.option,
@@ -771,14 +879,10 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
     std::fs::write(
         out.join("study.json"),
         serde_json::to_string_pretty(&json!({
-            "config": serde_json::to_value(&base)?,
+            "config": serde_json::to_value(base)?,
             "rows": rows,
         }))?,
     )?;
     println!("{md}");
-    say(&format!(
-        "study written to {}",
-        out.join("study.md").display()
-    ));
     Ok(())
 }

@@ -6,14 +6,17 @@
 //! `checkpoint.safetensors` (every `checkpoint_every` epochs and at the end; weights, Adam state,
 //! epoch), `model.safetensors` (final weights + config), `eval.json` (every per-letter number).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use koopman_linalg::FilterPolicy;
-use protocol::{Group, LetterResult, Quantity, Stat, Summary};
-use training::{EvalSettings, KFit, RunConfig, Trainer, TrainingData, CHECKPOINT_FILE};
+use protocol::{Group, Letter, LetterResult, Protocol, Quantity, Stat, Summary};
+use training::{
+    EvalSettings, KFit, LossTerms, Reconstruction, RunConfig, Trainer, TrainingData,
+    ValidRunConfig, CHECKPOINT_FILE,
+};
 
 /// Arguments of `cargo xtask train`.
 #[derive(clap::Args, Debug)]
@@ -50,9 +53,38 @@ pub struct TrainArgs {
     pub state_fit_sigma: f64,
 }
 
-/// Runs the task.
+/// Every letter's result under one evaluation setting, labelled (e.g. `clean/none`).
+type SettingResults = (String, Vec<(LetterResult, Reconstruction)>);
+
+/// Runs the task: configuration, data, training, evaluation, report.
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
-    training::prefer_single_threaded_candle();
+    let config = load_config(&args)?;
+    if args.print_config {
+        print!("{}", config.to_toml());
+        return Ok(());
+    }
+    let config = config.check().context("invalid run configuration")?;
+    let (protocol, letters, data) = load_letters(&config)?;
+    let ck_path = args.out.join(CHECKPOINT_FILE);
+    let mut trainer = open_trainer(&args, &config, data, &ck_path)?;
+    print_run_header(&config, &trainer);
+    if !args.eval_only {
+        train(&args, &config, &mut trainer, &ck_path)?;
+    }
+    let clean = trainer.clean_loss()?;
+    print_clean_loss(trainer.epoch(), &clean);
+    let settings = eval_settings(&config, &protocol, args.state_fit_sigma);
+    let all = evaluate(&trainer, &protocol, &letters, &settings)?;
+    if !args.quiet {
+        print_per_letter(&letters, &all);
+    }
+    let json_settings = report_summary(&all);
+    write_eval_json(&args.out, trainer.epoch(), &clean, json_settings)
+}
+
+/// The run configuration: `--config` (or the built-in defaults) with the `--seed` and
+/// `--epochs` overrides applied; not yet checked.
+fn load_config(args: &TrainArgs) -> anyhow::Result<RunConfig> {
     let mut config = match &args.config {
         Some(path) => {
             let text = std::fs::read_to_string(path)
@@ -67,12 +99,12 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     if let Some(epochs) = args.epochs {
         config.epochs = epochs;
     }
-    if args.print_config {
-        print!("{}", config.to_toml());
-        return Ok(());
-    }
-    let config = config.check().context("invalid run configuration")?;
+    Ok(config)
+}
 
+/// Opens LASA, prepares the protocol's letters and the training data of its training letters;
+/// fails when the model's input dimension disagrees with the protocol's delay states.
+fn load_letters(config: &ValidRunConfig) -> anyhow::Result<(Protocol, Vec<Letter>, TrainingData)> {
     let lasa = lasa::Lasa::open_default().context("could not open the LASA dataset")?;
     let shapes = lasa
         .single_stroke()
@@ -90,19 +122,33 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             delays
         );
     }
-    let data = TrainingData::from_letters(&letters, delays)?;
+    let data = crate::admd::training_data(&letters, delays)?;
+    Ok((protocol, letters, data))
+}
+
+/// Creates `--out`, makes a fresh trainer or resumes `ck_path` (`--resume`, `--eval-only`),
+/// and writes `config.toml`.
+fn open_trainer(
+    args: &TrainArgs,
+    config: &ValidRunConfig,
+    data: TrainingData,
+    ck_path: &Path,
+) -> anyhow::Result<Trainer> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
-    let ck_path = args.out.join(CHECKPOINT_FILE);
-    let mut trainer = if args.resume || args.eval_only {
-        Trainer::resume(&config, data, &ck_path)
+    let trainer = if args.resume || args.eval_only {
+        Trainer::resume(config, data, ck_path)
             .with_context(|| format!("cannot resume from {}", ck_path.display()))?
     } else {
-        Trainer::new(&config, data)?
+        Trainer::new(config, data)?
     };
     std::fs::write(args.out.join("config.toml"), config.to_toml())
         .with_context(|| format!("cannot write {}/config.toml", args.out.display()))?;
+    Ok(trainer)
+}
 
+/// Prints the training letters, the model shape and the epoch budget.
+fn print_run_header(config: &ValidRunConfig, trainer: &Trainer) {
     println!(
         "aDMD: {} training letters ({}), {} delay states each, model {}-{:?}-{}, {} epochs from epoch {}",
         trainer.data().names().len(),
@@ -114,57 +160,76 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         config.epochs,
         trainer.epoch()
     );
-    if !args.eval_only {
-        let bar = ProgressBar::new(config.epochs as u64);
-        if args.quiet {
-            bar.set_draw_target(ProgressDrawTarget::hidden());
-        }
-        bar.set_style(
-            ProgressStyle::with_template(
-                "{elapsed_precise} [{bar:30}] epoch {pos}/{len} {per_sec} eta {eta} {msg}",
-            )
-            .expect("valid template")
-            .progress_chars("=> "),
-        );
-        bar.set_position(trainer.epoch() as u64);
-        let result = trainer.run(Some(&args.out), &mut |r| {
-            if r.epoch % 50 == 0 || r.epoch == config.epochs {
-                bar.set_position(r.epoch as u64);
-                let t = r.terms;
-                bar.set_message(format!(
-                    "L {:.4e} = lin {:.3e} + a*pred {:.3e} + recon {:.3e} + b*W {:.1e}",
-                    t.total,
-                    t.lin,
-                    config.loss.alpha * t.pred,
-                    t.recon,
-                    config.loss.beta * t.weight_norm
-                ));
-            }
-        });
-        bar.finish();
-        let summary = result.context("training stopped (the last good checkpoint is kept)")?;
-        println!(
-            "trained {} epochs in {:.1} s ({:.2} ms/epoch); checkpoint {}",
-            summary.epochs_run,
-            summary.seconds,
-            1e3 * summary.seconds / summary.epochs_run.max(1) as f64,
-            ck_path.display()
-        );
+}
+
+/// Trains up to the configuration's epoch budget behind a progress bar (hidden with `--quiet`),
+/// checkpointing into `--out`.
+fn train(
+    args: &TrainArgs,
+    config: &ValidRunConfig,
+    trainer: &mut Trainer,
+    ck_path: &Path,
+) -> anyhow::Result<()> {
+    let bar = ProgressBar::new(config.epochs as u64);
+    if args.quiet {
+        bar.set_draw_target(ProgressDrawTarget::hidden());
     }
-    let clean = trainer.clean_loss()?;
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] epoch {pos}/{len} {per_sec} eta {eta} {msg}",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    bar.set_position(trainer.epoch() as u64);
+    let result = trainer.run(Some(&args.out), &mut |r| {
+        if r.epoch % 50 == 0 || r.epoch == config.epochs {
+            bar.set_position(r.epoch as u64);
+            let t = r.terms;
+            bar.set_message(format!(
+                "L {:.4e} = lin {:.3e} + a*pred {:.3e} + recon {:.3e} + b*W {:.1e}",
+                t.total,
+                t.lin,
+                config.loss.alpha * t.pred,
+                t.recon,
+                config.loss.beta * t.weight_norm
+            ));
+        }
+    });
+    bar.finish();
+    let summary = result.context("training stopped (the last good checkpoint is kept)")?;
+    println!(
+        "trained {} epochs in {:.1} s ({:.2} ms/epoch); checkpoint {}",
+        summary.epochs_run,
+        summary.seconds,
+        1e3 * summary.seconds / summary.epochs_run.max(1) as f64,
+        ck_path.display()
+    );
+    Ok(())
+}
+
+/// Prints the loss terms on the clean training data at `epoch`.
+fn print_clean_loss(epoch: usize, clean: &LossTerms<f64>) {
     println!(
         "clean training loss at epoch {}: total {:.5e} | L_lin {:.5e} | L_pred {:.5e} | L_recon {:.5e} | ||W||^2 {:.4e}",
-        trainer.epoch(),
+        epoch,
         clean.total,
         clean.lin,
         clean.pred,
         clean.recon,
         clean.weight_norm
     );
+}
 
-    // Evaluation: every K-fit setting x filter policy.
+/// The evaluation settings, labelled: every K-fit setting x filter policy with the decoder
+/// readout, then the two state-inclusive ones (noisy-fit sigma `state_fit_sigma`).
+fn eval_settings(
+    config: &ValidRunConfig,
+    protocol: &Protocol,
+    state_fit_sigma: f64,
+) -> Vec<(String, EvalSettings)> {
     let tol = config.eval.filter_tol;
-    let settings: Vec<(String, EvalSettings)> = [KFit::Clean, KFit::NoisyCodes]
+    [KFit::Clean, KFit::NoisyCodes]
         .into_iter()
         .flat_map(|kfit| {
             [
@@ -206,7 +271,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                             policy: FilterPolicy::None,
                             truncation: protocol.params().truncation,
                             noisy: training::EvalConfig {
-                                noisy_fit_sigma: args.state_fit_sigma,
+                                noisy_fit_sigma: state_fit_sigma,
                                 ..config.eval
                             },
                             stable_rho_max,
@@ -216,16 +281,32 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                 },
             ),
         )
-        .collect();
+        .collect()
+}
+
+/// Evaluates every letter under every setting with the trained encoder, on a pool of 2 threads.
+fn evaluate(
+    trainer: &Trainer,
+    protocol: &Protocol,
+    letters: &[Letter],
+    settings: &[(String, EvalSettings)],
+) -> anyhow::Result<Vec<SettingResults>> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(2)
         .build()
         .context("thread pool")?;
     let started = Instant::now();
-    let mut all: Vec<(String, Vec<(LetterResult, training::Reconstruction)>)> = Vec::new();
-    for (label, s) in &settings {
-        let r =
-            pool.install(|| training::evaluate_letters(trainer.model(), &protocol, &letters, s))?;
+    let mut all: Vec<SettingResults> = Vec::new();
+    for (label, s) in settings {
+        let r = pool.install(|| {
+            crate::admd::evaluate_letters(
+                trainer.model(),
+                protocol,
+                letters,
+                s,
+                training::Horizon::Windows,
+            )
+        })?;
         all.push((label.clone(), r));
     }
     println!(
@@ -234,34 +315,46 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         settings.len(),
         started.elapsed().as_secs_f64()
     );
+    Ok(all)
+}
 
-    let fmt = |m: metrics::Measured| match m.sum() {
+/// Formats one E_pred value, or `diverged`.
+fn fmt_measured(m: metrics::Measured) -> String {
+    match m.sum() {
         Some(v) => format!("{v:>9.2e}"),
         None => format!("{:>9}", "diverged"),
-    };
-    if !args.quiet {
-        println!(
-            "\nPer-letter E_pred, single / noisy (rho = spectral radius of K: clean / noisy codes)"
+    }
+}
+
+/// Prints the per-letter table: split, spectral radii, E_pred single / noisy per setting.
+fn print_per_letter(letters: &[Letter], all: &[SettingResults]) {
+    let fmt = fmt_measured;
+    println!(
+        "\nPer-letter E_pred, single / noisy (rho = spectral radius of K: clean / noisy codes)"
+    );
+    print!("{:<11} {:>5} {:>13}", "letter", "split", "rho");
+    for (label, _) in all {
+        print!(" {:>19}", label);
+    }
+    println!();
+    for (i, l) in letters.iter().enumerate() {
+        print!(
+            "{:<11} {:>5} {:>6.3}/{:>6.3}",
+            l.name,
+            if l.train { "train" } else { "test" },
+            all[0].1[i].1.spectral_radius,
+            all[3].1[i].1.spectral_radius
         );
-        print!("{:<11} {:>5} {:>13}", "letter", "split", "rho");
-        for (label, _) in &all {
-            print!(" {:>19}", label);
+        for (_, r) in all {
+            print!(" {}/{}", fmt(r[i].0.single.pred), fmt(r[i].0.noisy.pred));
         }
         println!();
-        for (i, l) in letters.iter().enumerate() {
-            print!(
-                "{:<11} {:>5} {:>6.3}/{:>6.3}",
-                l.name,
-                if l.train { "train" } else { "test" },
-                all[0].1[i].1.spectral_radius,
-                all[3].1[i].1.spectral_radius
-            );
-            for (_, r) in &all {
-                print!(" {}/{}", fmt(r[i].0.single.pred), fmt(r[i].0.noisy.pred));
-            }
-            println!();
-        }
     }
+}
+
+/// Prints the summary table (mean, median, diverged of E_pred per split) and returns the
+/// `settings` object of `eval.json` (the summaries and every per-letter number).
+fn report_summary(all: &[SettingResults]) -> serde_json::Map<String, serde_json::Value> {
     println!("\nSummary: mean (median) E_pred over finite letters, [diverged]");
     println!(
         "{:<12} {:>28} {:>28} {:>28} {:>28}",
@@ -272,7 +365,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         _ => format!("- [{}]", s.diverged),
     };
     let mut json_settings = serde_json::Map::new();
-    for (label, r) in &all {
+    for (label, r) in all {
         let res: Vec<LetterResult> = r.iter().map(|(a, _)| a.clone()).collect();
         let row: Vec<Summary> = [
             (Group::Train, Quantity::SinglePred),
@@ -319,15 +412,25 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             }),
         );
     }
+    json_settings
+}
+
+/// Writes `<out>/eval.json`: the epoch, the clean loss and `json_settings`.
+fn write_eval_json(
+    out: &Path,
+    epoch: usize,
+    clean: &LossTerms<f64>,
+    json_settings: serde_json::Map<String, serde_json::Value>,
+) -> anyhow::Result<()> {
     let json = serde_json::json!({
-        "epoch": trainer.epoch(),
+        "epoch": epoch,
         "clean_loss": {
             "total": clean.total, "lin": clean.lin, "pred": clean.pred,
             "recon": clean.recon, "weight_norm": clean.weight_norm
         },
         "settings": json_settings,
     });
-    let eval_path = args.out.join("eval.json");
+    let eval_path = out.join("eval.json");
     std::fs::write(&eval_path, serde_json::to_string_pretty(&json)?)
         .with_context(|| format!("cannot write {}", eval_path.display()))?;
     println!("wrote {}", eval_path.display());

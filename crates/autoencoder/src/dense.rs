@@ -13,10 +13,10 @@
 //! native engine calls them directly. Everything runs on the calling thread (`Par::Seq`), and
 //! ELU uses a branch-free, vectorised `exp` (relative error below 1e-15, see [`exp_nonpos`]).
 
+use cpu_dispatch::clear_upper_avx_state;
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 
 use crate::config::Activation;
-use crate::elu::clear_upper_avx_state;
 
 /// `dst (+)= lhs rhs` on one thread, then `vzeroupper` (faer's AVX-512 kernels leave the upper
 /// register state dirty, which makes later SSE code on the thread, libm's `exp` included, many
@@ -288,44 +288,22 @@ fn col_sum(m: MatRef<'_, f64>, c: usize) -> f64 {
     }
 }
 
-/// `sum s` with 8 partial sums in a fixed order, compiled for the widest vector unit (same bits
-/// on every path).
-fn sum8(s: &[f64]) -> f64 {
-    #[inline(always)]
-    fn kernel(s: &[f64]) -> f64 {
-        let mut acc = [0.0; 8];
-        let mut chunks = s.chunks_exact(8);
-        for ch in &mut chunks {
-            for k in 0..8 {
-                acc[k] += ch[k];
-            }
-        }
-        acc.iter().sum::<f64>() + chunks.remainder().iter().sum::<f64>()
-    }
-    #[cfg(target_arch = "x86_64")]
-    {
-        #[target_feature(enable = "avx512f")]
-        fn avx512(s: &[f64]) -> f64 {
-            kernel(s)
-        }
-        #[target_feature(enable = "avx2")]
-        fn avx2(s: &[f64]) -> f64 {
-            kernel(s)
-        }
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU supports AVX-512F (checked above).
-            let r = unsafe { avx512(s) };
-            clear_upper_avx_state();
-            return r;
-        }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked above).
-            let r = unsafe { avx2(s) };
-            clear_upper_avx_state();
-            return r;
+cpu_dispatch::multiversion! {
+    /// `sum s` with 8 partial sums in a fixed order ([`sum8_kernel`]), compiled for the vector unit
+    /// [`cpu_dispatch::Isa::active`] picks (same bits on every path).
+    fn sum8(s: &[f64]) -> f64 => sum8_kernel
+}
+
+#[inline(always)]
+fn sum8_kernel(s: &[f64]) -> f64 {
+    let mut acc = [0.0; 8];
+    let mut chunks = s.chunks_exact(8);
+    for ch in &mut chunks {
+        for k in 0..8 {
+            acc[k] += ch[k];
         }
     }
-    kernel(s)
+    acc.iter().sum::<f64>() + chunks.remainder().iter().sum::<f64>()
 }
 
 /// `a = f(z)` elementwise.
@@ -370,72 +348,26 @@ pub fn activation_backward(
     }
 }
 
-/// ELU's backward `d = da` where `z > 0`, `da (a + alpha)` elsewhere, for the widest vector
-/// unit (elementwise, so every variant gives the same bits).
-fn elu_backward(da: &[f64], z: &[f64], a: &[f64], d: &mut [f64], alpha: f64) {
-    #[inline(always)]
-    fn kernel(da: &[f64], z: &[f64], a: &[f64], d: &mut [f64], alpha: f64) {
-        let it = d.iter_mut().zip(da.iter().zip(z.iter().zip(a)));
-        for (d, (&g, (&z, &a))) in it {
-            *d = if z > 0.0 { g } else { g * (a + alpha) };
-        }
-    }
-    #[cfg(target_arch = "x86_64")]
-    {
-        #[target_feature(enable = "avx512f")]
-        fn avx512(da: &[f64], z: &[f64], a: &[f64], d: &mut [f64], alpha: f64) {
-            kernel(da, z, a, d, alpha)
-        }
-        #[target_feature(enable = "avx2")]
-        fn avx2(da: &[f64], z: &[f64], a: &[f64], d: &mut [f64], alpha: f64) {
-            kernel(da, z, a, d, alpha)
-        }
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU supports AVX-512F (checked above).
-            unsafe { avx512(da, z, a, d, alpha) };
-            clear_upper_avx_state();
-            return;
-        }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked above).
-            unsafe { avx2(da, z, a, d, alpha) };
-            clear_upper_avx_state();
-            return;
-        }
-    }
-    kernel(da, z, a, d, alpha)
+cpu_dispatch::multiversion! {
+    /// ELU's backward `d = da` where `z > 0`, `da (a + alpha)` elsewhere
+    /// ([`elu_backward_kernel`]), for the vector unit [`cpu_dispatch::Isa::active`] picks
+    /// (elementwise, so every variant gives the same bits).
+    fn elu_backward(da: &[f64], z: &[f64], a: &[f64], d: &mut [f64], alpha: f64) => elu_backward_kernel
 }
 
-/// ELU: `a = z` for `z > 0`, `alpha (exp(z) - 1)` otherwise (the formula of candle and Flux).
-pub fn elu_forward(z: &[f64], a: &mut [f64], alpha: f64) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU supports AVX-512F (checked above).
-            unsafe { elu_avx512(z, a, alpha) };
-            clear_upper_avx_state();
-            return;
-        }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked above).
-            unsafe { elu_avx2(z, a, alpha) };
-            clear_upper_avx_state();
-            return;
-        }
+#[inline(always)]
+fn elu_backward_kernel(da: &[f64], z: &[f64], a: &[f64], d: &mut [f64], alpha: f64) {
+    let it = d.iter_mut().zip(da.iter().zip(z.iter().zip(a)));
+    for (d, (&g, (&z, &a))) in it {
+        *d = if z > 0.0 { g } else { g * (a + alpha) };
     }
-    elu_generic(z, a, alpha);
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn elu_avx512(z: &[f64], a: &mut [f64], alpha: f64) {
-    elu_generic(z, a, alpha);
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn elu_avx2(z: &[f64], a: &mut [f64], alpha: f64) {
-    elu_generic(z, a, alpha);
+cpu_dispatch::multiversion! {
+    /// ELU: `a = z` for `z > 0`, `alpha (exp(z) - 1)` otherwise (the formula of candle and Flux;
+    /// [`elu_generic`] on the vector unit [`cpu_dispatch::Isa::active`] picks, same bits on every
+    /// path).
+    pub fn elu_forward(z: &[f64], a: &mut [f64], alpha: f64) => elu_generic
 }
 
 #[inline(always)]
@@ -519,6 +451,33 @@ mod tests {
                 (a - want).abs() <= 2e-16 * want.abs().max(1.0),
                 "{z}: {a} vs {want}"
             );
+        }
+    }
+
+    #[test]
+    fn vector_paths_give_the_same_bits_as_the_baseline() {
+        // Every path this CPU has, forced in turn (cpu_dispatch::with_isa), against the kernels
+        // compiled for the baseline target.
+        let z: Vec<f64> = (0..1003)
+            .map(|i| ((i * 7919 % 1009) as f64 - 504.0) * 0.011)
+            .collect();
+        let da: Vec<f64> = z.iter().map(|v| (v * 3.1).sin()).collect();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let mut a0 = vec![0.0; z.len()];
+        elu_generic(&z, &mut a0, 0.7);
+        let mut d0 = vec![0.0; z.len()];
+        elu_backward_kernel(&da, &z, &a0, &mut d0, 0.7);
+        let s0 = sum8_kernel(&z);
+        for isa in cpu_dispatch::Isa::supported() {
+            cpu_dispatch::with_isa(isa, || {
+                let mut a = vec![0.0; z.len()];
+                elu_forward(&z, &mut a, 0.7);
+                assert_eq!(bits(&a), bits(&a0), "{isa:?}: elu forward");
+                let mut d = vec![0.0; z.len()];
+                elu_backward(&da, &z, &a0, &mut d, 0.7);
+                assert_eq!(bits(&d), bits(&d0), "{isa:?}: elu backward");
+                assert_eq!(sum8(&z).to_bits(), s0.to_bits(), "{isa:?}: sum8");
+            });
         }
     }
 }

@@ -11,6 +11,7 @@
 //! (measured, see the workspace's dependency notes).
 
 use candle_core::{CpuStorage, CustomOp1, CustomOp3, DType, Layout, Shape, Tensor};
+use cpu_dispatch::clear_upper_avx_state;
 
 /// ELU with a fused forward and backward; falls back to `Tensor::elu` for dtypes other than f32/f64.
 pub fn elu(x: &Tensor, alpha: f64) -> candle_core::Result<Tensor> {
@@ -18,23 +19,6 @@ pub fn elu(x: &Tensor, alpha: f64) -> candle_core::Result<Tensor> {
         DType::F64 | DType::F32 => x.contiguous()?.apply_op1(Elu { alpha }),
         _ => x.elu(alpha),
     }
-}
-
-/// Resets the upper halves of the AVX registers (`vzeroupper`) if the CPU has AVX; a no-op elsewhere.
-pub fn clear_upper_avx_state() {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx") {
-            // SAFETY: the CPU supports AVX (checked above), which is all `vzeroupper` needs.
-            unsafe { zeroupper() }
-        }
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx")]
-unsafe fn zeroupper() {
-    std::arch::x86_64::_mm256_zeroupper();
 }
 
 struct Elu {

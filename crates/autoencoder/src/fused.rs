@@ -11,11 +11,11 @@
 use std::sync::{Arc, Mutex};
 
 use candle_core::{CpuStorage, CustomOp2, Layout, Shape, Tensor};
+use cpu_dispatch::clear_upper_avx_state;
 use faer::{MatMut, MatRef};
 
 use crate::config::Activation;
 use crate::dense::{DenseMlp, Tape};
-use crate::elu::clear_upper_avx_state;
 
 /// The forward's tape, kept for the backward.
 type Cache = Arc<Mutex<Option<Tape>>>;

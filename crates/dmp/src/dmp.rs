@@ -4,6 +4,7 @@
 use faer::{Mat, MatRef};
 
 use crate::error::{Error, Result};
+use crate::integrate::{rk4_step, Rk4Scratch, Transformation, RK4_NODES};
 use crate::params::{DmpParams, FitMethod, ForcingScaling, ValidDmpParams};
 
 /// Fewest demo samples [`Dmp::fit`] accepts: the one-sided second-order second difference at
@@ -323,16 +324,54 @@ impl Dmp {
         at: ForcingAt,
     ) -> Mat<f64> {
         let n = self.dims();
-        let nb = self.params.n_basis;
-        let p = &self.params;
+        let mut run = self.run_at(y0, goal, self.dt, at);
+        let mut out = Mat::<f64>::zeros(n, steps);
+        let mut col = 0;
+        if include_start && steps > 0 {
+            for d in 0..n {
+                out[(d, 0)] = run.position()[d];
+            }
+            col = 1;
+        }
+        while col < steps {
+            run.step();
+            for d in 0..n {
+                out[(d, col)] = run.position()[d];
+            }
+            col += 1;
+        }
+        out
+    }
+
+    /// A closed-loop run of the DMP from rest-consistent initial conditions at `y0` towards
+    /// `goal`, advancing `dt_out` seconds per [`DmpRun::step`] (any output period: the DMP is a
+    /// continuous-time system, integrated by RK4 with `substeps` steps per `dt_out`). Its
+    /// position can be overwritten between steps ([`DmpRun::set_position`], a push); the
+    /// canonical phase and the velocity carry on. `run(y0, goal, dt)` stepped `steps - 1` times
+    /// gives exactly [`Dmp::rollout`].
+    ///
+    /// # Panics
+    /// If `y0` or `goal` does not have one entry per dimension, or `dt_out` is not finite and
+    /// positive (caller bugs).
+    #[track_caller]
+    pub fn run(&self, y0: &[f64], goal: &[f64], dt_out: f64) -> DmpRun<'_> {
+        self.check_len("y0", y0);
+        self.check_len("goal", goal);
+        assert!(
+            dt_out.is_finite() && dt_out > 0.0,
+            "Dmp::run: dt_out = {dt_out} must be finite and > 0"
+        );
+        self.run_at(y0, goal, dt_out, ForcingAt::Stage)
+    }
+
+    fn run_at(&self, y0: &[f64], goal: &[f64], dt_out: f64, at: ForcingAt) -> DmpRun<'_> {
+        let n = self.dims();
         let tau = self.tau;
         // Per-dimension forcing scale and start state z0 = tau * yd_0 (scaled like f).
         let scale: Vec<f64> = (0..n)
             .map(|d| if self.scaled[d] { goal[d] - y0[d] } else { 1.0 })
             .collect();
-        let mut x = 1.0;
-        let mut y = y0.to_vec();
-        let mut z: Vec<f64> = (0..n)
+        let z: Vec<f64> = (0..n)
             .map(|d| {
                 let r = if self.scaled[d] {
                     (goal[d] - y0[d]) / (self.goal[d] - self.start[d])
@@ -342,87 +381,128 @@ impl Dmp {
                 tau * self.start_velocity[d] * r
             })
             .collect();
-
-        let mut out = Mat::<f64>::zeros(n, steps);
-        let mut col = 0;
-        if include_start && steps > 0 {
-            for d in 0..n {
-                out[(d, 0)] = y[d];
-            }
-            col = 1;
-        }
-        let h = self.dt / p.substeps as f64;
-        let mut basis = vec![0.0; nb];
-        let mut f = vec![0.0; n];
-        let (mut ky, mut kz) = (vec![[0.0; 4]; n], vec![[0.0; 4]; n]);
-        let (mut ys, mut zs) = (vec![0.0; n], vec![0.0; n]);
-        let forcing = |xs: f64, basis: &mut [f64], f: &mut [f64]| {
-            normalised_basis(xs, &self.centres, &self.widths, basis);
-            for d in 0..n {
-                let mut acc = 0.0;
-                for (i, b) in basis.iter().enumerate() {
-                    acc += b * self.weights[(d, i)];
-                }
-                f[d] = scale[d] * acc;
-            }
-        };
-        #[cfg(test)]
-        let mut sample = 0usize;
-        while col < steps {
+        DmpRun {
+            dmp: self,
+            goal: goal.to_vec(),
+            scale,
+            x: 1.0,
+            y: y0.to_vec(),
+            z,
+            h: dt_out / self.params.substeps as f64,
+            basis: vec![0.0; self.params.n_basis],
+            scratch: Rk4Scratch::new(n),
+            at,
             #[cfg(test)]
-            let x_next = {
-                sample += 1;
-                (-p.alpha_x * sample as f64 * self.dt / tau).exp()
-            };
-            for _ in 0..p.substeps {
-                let mut kx = [0.0; 4];
-                for stage in 0..4 {
-                    let c = [0.0, 0.5, 0.5, 1.0][stage];
-                    let xs = if stage == 0 {
-                        x
-                    } else {
-                        x + c * h * kx[stage - 1]
-                    };
-                    for d in 0..n {
-                        if stage == 0 {
-                            ys[d] = y[d];
-                            zs[d] = z[d];
-                        } else {
-                            ys[d] = y[d] + c * h * ky[d][stage - 1];
-                            zs[d] = z[d] + c * h * kz[d][stage - 1];
-                        }
-                    }
-                    let x_forcing = match at {
-                        ForcingAt::Stage => xs,
-                        #[cfg(test)]
-                        ForcingAt::NextSample => x_next,
-                    };
-                    forcing(x_forcing, &mut basis, &mut f);
-                    kx[stage] = -p.alpha_x * xs / tau;
-                    for d in 0..n {
-                        ky[d][stage] = zs[d] / tau;
-                        kz[d][stage] =
-                            (p.alpha_z * (p.beta_z * (goal[d] - ys[d]) - zs[d]) + f[d]) / tau;
-                    }
-                }
-                x += h / 6.0 * (kx[0] + 2.0 * kx[1] + 2.0 * kx[2] + kx[3]);
-                for d in 0..n {
-                    y[d] += h / 6.0 * (ky[d][0] + 2.0 * ky[d][1] + 2.0 * ky[d][2] + ky[d][3]);
-                    z[d] += h / 6.0 * (kz[d][0] + 2.0 * kz[d][1] + 2.0 * kz[d][2] + kz[d][3]);
-                }
-            }
-            for d in 0..n {
-                out[(d, col)] = y[d];
-            }
-            col += 1;
+            sample: 0,
         }
-        out
     }
 
     /// [`Dmp::reconstruct`] with the one-step-ahead forcing trap (tests only).
     #[cfg(test)]
     pub(crate) fn reconstruct_one_step_ahead(&self, y0: &[f64], steps: usize) -> Mat<f64> {
         self.integrate(y0, &self.goal, steps, false, ForcingAt::NextSample)
+    }
+}
+
+/// A DMP run in closed loop ([`Dmp::run`]): the state `(x, y, z)` advanced one output period
+/// per [`DmpRun::step`].
+pub struct DmpRun<'a> {
+    dmp: &'a Dmp,
+    goal: Vec<f64>,
+    scale: Vec<f64>,
+    x: f64,
+    y: Vec<f64>,
+    z: Vec<f64>,
+    h: f64,
+    basis: Vec<f64>,
+    scratch: Rk4Scratch,
+    at: ForcingAt,
+    #[cfg(test)]
+    sample: usize,
+}
+
+impl DmpRun<'_> {
+    /// The current position `y`.
+    #[must_use]
+    pub fn position(&self) -> &[f64] {
+        &self.y
+    }
+
+    /// The canonical phase `x` (1 at the start, decaying to 0).
+    #[must_use]
+    pub fn phase(&self) -> f64 {
+        self.x
+    }
+
+    /// Overwrites the position (a push or a measured state); phase and velocity carry on.
+    ///
+    /// # Panics
+    /// If `y` does not have one entry per dimension (caller bug).
+    #[track_caller]
+    pub fn set_position(&mut self, y: &[f64]) {
+        self.dmp.check_len("y", y);
+        self.y.copy_from_slice(y);
+    }
+
+    /// Advances one output period and returns the new position.
+    pub fn step(&mut self) -> &[f64] {
+        let d = self.dmp;
+        let p = &d.params;
+        let n = d.dims();
+        let tau = d.tau;
+        let sys = Transformation {
+            alpha_z: p.alpha_z,
+            beta_z: p.beta_z,
+            tau,
+            goal: &self.goal,
+        };
+        let (scale, basis) = (&self.scale, &mut self.basis);
+        let forcing = |xs: f64, basis: &mut [f64], f: &mut [f64]| {
+            normalised_basis(xs, &d.centres, &d.widths, basis);
+            for dim in 0..n {
+                let mut acc = 0.0;
+                for (i, b) in basis.iter().enumerate() {
+                    acc += b * d.weights[(dim, i)];
+                }
+                f[dim] = scale[dim] * acc;
+            }
+        };
+        #[cfg(test)]
+        let x_next = {
+            self.sample += 1;
+            (-p.alpha_x * self.sample as f64 * d.dt / tau).exp()
+        };
+        let h = self.h;
+        let at = self.at;
+        for _ in 0..p.substeps {
+            // The canonical system rides along: its stage `s` is at `xs`, and the forcing
+            // term of that stage at the phase `xs`.
+            let x = self.x;
+            let mut kx = [0.0; 4];
+            rk4_step(
+                &sys,
+                h,
+                &mut self.y,
+                &mut self.z,
+                &mut self.scratch,
+                |stage, f| {
+                    let xs = if stage == 0 {
+                        x
+                    } else {
+                        x + RK4_NODES[stage] * h * kx[stage - 1]
+                    };
+                    let x_forcing = match at {
+                        ForcingAt::Stage => xs,
+                        #[cfg(test)]
+                        ForcingAt::NextSample => x_next,
+                    };
+                    forcing(x_forcing, basis, f);
+                    kx[stage] = -p.alpha_x * xs / tau;
+                },
+            );
+            self.x += h / 6.0 * (kx[0] + 2.0 * kx[1] + 2.0 * kx[2] + kx[3]);
+        }
+        &self.y
     }
 }
 
@@ -450,7 +530,7 @@ fn lwr(t: usize, centres: &[f64], widths: &[f64], alpha_x: f64, b: MatRef<'_, f6
 /// `lambda = r sigma_max(Phi)^2`, through the thin SVD `Phi = U S V^T`:
 /// `W = V diag(s / (s^2 + lambda)) U^T B`. For `r = 0` this is the minimum-norm solution,
 /// singular values `s <= eps max(T, nb) s_max` dropped (faer's pseudo-inverse rule).
-fn ridge_solve(phi: MatRef<'_, f64>, b: MatRef<'_, f64>, r: f64) -> Result<Mat<f64>> {
+pub(crate) fn ridge_solve(phi: MatRef<'_, f64>, b: MatRef<'_, f64>, r: f64) -> Result<Mat<f64>> {
     let svd = phi.thin_svd().map_err(|e| Error::FitFailed {
         dim: 0,
         reason: format!("SVD of the basis matrix failed: {e:?}"),

@@ -18,9 +18,7 @@
 //! DMP's time constant, so the phase is `x(t) = exp(-alpha_x t / tau)`.
 //! **`alpha_x`** defaults to `ln 100`, i.e. `x(tau) = 0.01`: the forcing term has decayed to
 //! 1 % of its scale at the end of the demo, so the spring alone settles the motion, while the
-//! late basis functions are not squeezed into a tiny range of `x`. On LASA (protocol below)
-//! `alpha_x` in `{1, 2, ln 100}` gives the same error (3.0e-5, 3.0e-5, 2.9e-5) and `alpha_z / 3 = 8.3`
-//! (`x(tau) = 2.4e-4`) a slightly worse 4.7e-5.
+//! late basis functions are not squeezed into a tiny range of `x`.
 //!
 //! **Basis.** `n_basis` centres evenly spaced *in time*: `c_i = exp(-alpha_x i / (n - 1))`
 //! (the phase at `t_i = i tau / (n - 1)`, `i = 0..n`), widths from the spacing,
@@ -48,21 +46,18 @@
 //! (default `regularisation = 1e-8`), solved through the thin SVD of `Phi`
 //! (`w = V diag(s / (s^2 + lambda)) U^T f`). The alternative [`FitMethod::Lwr`] is the
 //! classic per-basis locally weighted regression (eq. 2.14). Least squares is the default
-//! because it fits the sum of overlapping basis functions, not each one alone: on LASA it
-//! reproduces with 50 basis functions 60x better than LWR (2.9e-5 vs 1.8e-3), and LWR needs
-//! 200 basis functions to come close (7e-5). The rollout starts with the demo's velocity,
-//! `z0 = tau yd_0`.
+//! because it fits the sum of overlapping basis functions, not each one alone. The rollout
+//! starts with the demo's velocity, `z0 = tau yd_0`.
 //!
 //! # Integration ([`Dmp::rollout`], [`Dmp::reconstruct`])
 //!
 //! Classical RK4 on the full state `(x, y, z)`, `substeps` steps per sample period (default
 //! 4), with the forcing term evaluated **at each stage's own phase** `x`. The trap: a popular
 //! Python DMP library's RK4 evaluates the forcing term once, at the phase one step ahead, for
-//! all stages; that is a first-order error in `dt` that no number of substeps removes (in the
-//! tests it makes the reproduction error 3000x larger, with 4 or 64 substeps alike). The tests
-//! check fourth-order convergence against a 256-substep reference (error ratios 17.1, 16.5,
-//! 16.3 when halving the step). On LASA the default 4 substeps are within 1.9e-8 (max norm)
-//! of the 256-substep solution, far below the fit error.
+//! all stages; that is a first-order error in `dt` that no number of substeps removes. The
+//! tests check fourth-order convergence against a 256-substep reference and the size of the
+//! trap. The RK4 step of the transformation system `(y, z)` is one function shared with the
+//! rhythmic DMP; the discrete DMP integrates the canonical system `x` alongside it.
 //!
 //! Output conventions: [`Dmp::rollout`]`(y0, goal, steps)` returns n x `steps` states at times
 //! `0, dt, ..., (steps - 1) dt`, **column 0 = `y0`**. [`Dmp::reconstruct`]`(y0, steps)` uses
@@ -81,29 +76,16 @@
 //! change of the start flips or inflates the shape. What this crate does: a dimension whose
 //! `|g - y0|` is at most `min_goal_span` (default 1e-3) times the demo's largest excursion
 //! `max_k |y_k - y0|` in that dimension is fitted and replayed with scale 1 (shape kept in
-//! absolute units; [`Dmp::scaled_dims`] reports which). That fixes exact zeros only: 11 of
-//! the 26 LASA letters (scaled into [-1, 1]) have a span of 0.011 to 0.077 in one dimension
-//! (Sharpc: 0.011 in x), where a start perturbation of 0.05 changes that dimension's
-//! amplitude by up to several times (table below). [`ForcingScaling::Unit`] uses scale
-//! 1 everywhere: a new start or goal then only moves where the spring pulls.
+//! absolute units; [`Dmp::scaled_dims`] reports which). That fixes exact zeros only: a small
+//! but nonzero span still makes that dimension sensitive to the start.
+//! [`ForcingScaling::Unit`] uses scale 1 everywhere: a new start or goal then only moves where
+//! the spring pulls.
 //!
-//! # Measured on LASA
+//! # Measurements
 //!
-//! Protocol: demo 1 of each of the 26 single-stroke shapes, every 10th sample (T = 100), each
-//! shape scaled into [-1, 1] by the max |pos| over its 7 demos, the origin as the goal;
-//! E_pred = sum over the 99 predicted steps of the per-step MSE (mean over the 2 dims), mean
-//! over the 26 letters. Noisy: start perturbed by N(0, 0.05^2) truncated to +-0.1, 20 draws.
-//!
-//! | setting | E_pred clean | E_pred noisy |
-//! |---|---|---|
-//! | defaults (50 basis, LS, GoalSpan) | 2.9e-5 | 12.6 (Sharpc 216, Leaf_1 58) |
-//! | n_basis 10 / 25 / 100 | 5.4e-3 / 6.4e-5 / 3.1e-5 | |
-//! | `min_goal_span` 0.1 / 0.5 | 2.9e-5 | 0.21 / 0.074 |
-//! | [`ForcingScaling::Unit`] | 2.9e-5 | 0.018 |
-//! | [`FitMethod::Lwr`], 25 / 50 / 100 basis | 2.0e-2 / 1.8e-3 / 2.1e-4 | |
-//!
-//! Hence `n_basis = 50` (25 is twice as bad, 10 is 180x; more gains nothing). The
-//! regularisation is harmless up to 1e-6 (3.1e-5) and hurts from 1e-4 (2.1e-3).
+//! The numbers behind the defaults (basis size, fit method, `alpha_x`, substeps, regularisation,
+//! `min_goal_span`, measured on LASA) are in `docs/dmp.md`; the rhythmic DMP on the DeepMimic
+//! walking clips is in `docs/mocap.md`.
 //!
 //! # Rhythmic DMPs ([`Rhythmic`], module [`rhythmic`])
 //!
@@ -192,10 +174,11 @@
 
 mod dmp;
 pub mod error;
+mod integrate;
 pub mod params;
 pub mod rhythmic;
 
-pub use crate::dmp::{Dmp, MIN_SAMPLES};
+pub use crate::dmp::{Dmp, DmpRun, MIN_SAMPLES};
 pub use crate::error::{Error, Result};
 pub use crate::params::{DmpParams, FitMethod, ForcingScaling, ValidDmpParams};
 pub use crate::rhythmic::{Length, Period, Rhythmic, RhythmicParams, RolloutOptions};

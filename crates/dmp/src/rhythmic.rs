@@ -16,7 +16,9 @@ use std::f64::consts::PI;
 
 use faer::{Mat, MatRef};
 
+use crate::dmp::ridge_solve;
 use crate::error::{Error, Result};
+use crate::integrate::{rk4_step, Rk4Scratch, Transformation, RK4_NODES};
 
 /// Default number of von Mises basis functions per dimension.
 pub const DEFAULT_RHYTHMIC_N_BASIS: usize = 50;
@@ -333,35 +335,6 @@ pub fn detect_period(demo: MatRef<'_, f64>, threshold: f64) -> Result<usize> {
     })
 }
 
-/// Ridge least squares `argmin_W ||Phi W - B||^2 + lambda ||W||^2`, `lambda = r
-/// sigma_max(Phi)^2`, through the thin SVD (the discrete DMP's rule).
-fn ridge(phi: MatRef<'_, f64>, b: MatRef<'_, f64>, r: f64) -> Result<Mat<f64>> {
-    let svd = phi.thin_svd().map_err(|e| Error::FitFailed {
-        dim: 0,
-        reason: format!("SVD of the basis matrix failed: {e:?}"),
-    })?;
-    let s = svd.S().column_vector();
-    let k = s.nrows();
-    let smax = (0..k).fold(0.0f64, |m, i| m.max(s[i]));
-    let lambda = r * smax * smax;
-    let cut = f64::EPSILON * phi.nrows().max(phi.ncols()) as f64 * smax;
-    let mut scaled = svd.U().transpose() * b;
-    for i in 0..k {
-        let si = s[i];
-        let c = if lambda > 0.0 {
-            si / (si * si + lambda)
-        } else if si > cut {
-            1.0 / si
-        } else {
-            0.0
-        };
-        for j in 0..scaled.ncols() {
-            scaled[(i, j)] *= c;
-        }
-    }
-    Ok(svd.V() * scaled)
-}
-
 impl Rhythmic {
     /// Fits a rhythmic DMP to one period of `demo` (n x T, rows = dimensions, columns =
     /// samples `dt` seconds apart): the period from `period`, then the centre, amplitudes and
@@ -451,7 +424,7 @@ impl Rhythmic {
             centre.push(g);
             amplitude.push(r);
         }
-        let w = ridge(design.as_ref(), rhs.as_ref(), params.regularisation)?;
+        let w = ridge_solve(design.as_ref(), rhs.as_ref(), params.regularisation)?;
         let weights = w.transpose().to_owned();
         for d in 0..n {
             if (0..nb).any(|i| !weights[(d, i)].is_finite()) {
@@ -570,7 +543,6 @@ impl Rhythmic {
             };
         }
         let nb = self.params.n_basis;
-        let (az, bz) = (self.params.alpha_z, self.params.beta_z);
         let scale: Vec<f64> = self.amplitude.iter().map(|r| a * r).collect();
         let mut out = Mat::<f64>::zeros(n, steps);
         if steps == 0 {
@@ -582,16 +554,19 @@ impl Rhythmic {
         let sub = self.params.substeps;
         let hstep = self.dt / sub as f64;
         let mut basis = vec![0.0; nb];
-        let mut f = vec![0.0; n];
-        let (mut ky, mut kz) = (vec![[0.0; 4]; n], vec![[0.0; 4]; n]);
-        let (mut ys, mut zs) = (vec![0.0; n], vec![0.0; n]);
+        let mut scratch = Rk4Scratch::new(n);
+        let sys = Transformation {
+            alpha_z: self.params.alpha_z,
+            beta_z: self.params.beta_z,
+            tau,
+            goal: &g,
+        };
         let mut step = 0usize;
         for col in 1..steps {
             for _ in 0..sub {
                 let t0 = step as f64 * hstep;
-                for stage in 0..4 {
-                    let c = [0.0, 0.5, 0.5, 1.0][stage];
-                    let phi = o.phase + (t0 + c * hstep) / tau;
+                rk4_step(&sys, hstep, &mut y, &mut z, &mut scratch, |stage, f| {
+                    let phi = o.phase + (t0 + RK4_NODES[stage] * hstep) / tau;
                     normalised_von_mises(phi, &self.centres, self.width, &mut basis);
                     for d in 0..n {
                         let mut acc = 0.0;
@@ -599,21 +574,8 @@ impl Rhythmic {
                             acc += b * self.weights[(d, i)];
                         }
                         f[d] = scale[d] * acc;
-                        if stage == 0 {
-                            ys[d] = y[d];
-                            zs[d] = z[d];
-                        } else {
-                            ys[d] = y[d] + c * hstep * ky[d][stage - 1];
-                            zs[d] = z[d] + c * hstep * kz[d][stage - 1];
-                        }
-                        ky[d][stage] = zs[d] / tau;
-                        kz[d][stage] = (az * (bz * (g[d] - ys[d]) - zs[d]) + f[d]) / tau;
                     }
-                }
-                for d in 0..n {
-                    y[d] += hstep / 6.0 * (ky[d][0] + 2.0 * ky[d][1] + 2.0 * ky[d][2] + ky[d][3]);
-                    z[d] += hstep / 6.0 * (kz[d][0] + 2.0 * kz[d][1] + 2.0 * kz[d][2] + kz[d][3]);
-                }
+                });
                 step += 1;
             }
             for d in 0..n {

@@ -313,3 +313,40 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn a_run_steps_like_the_rollout_recovers_from_a_push_and_samples_any_rate() {
+    let demo = curve(200);
+    let dmp = Dmp::fit(demo.as_ref(), 0.01, &DmpParams::new().check().unwrap()).unwrap();
+    let (y0, g) = (col(&demo, 0), col(&demo, 199));
+    let r = dmp.rollout(&y0, &g, 400);
+    let mut run = dmp.run(&y0, &g, 0.01);
+    for j in 1..400 {
+        let y = run.step().to_vec();
+        // Same operations: the same bits.
+        assert_eq!(y, col(&r, j), "sample {j}");
+    }
+    // A push at mid-motion: the run continues from the pushed position and arrives.
+    let mut run = dmp.run(&y0, &g, 0.01);
+    for j in 1..2000 {
+        let mut y = run.step().to_vec();
+        if j == 100 {
+            y[0] += 0.1;
+            run.set_position(&y);
+        }
+    }
+    let end = run.position();
+    assert!((end[0] - g[0]).hypot(end[1] - g[1]) < 1e-6, "{end:?}");
+    // Ten times the output rate: every 10th sample close to the rollout's.
+    let mut run = dmp.run(&y0, &g, 0.001);
+    let mut worst = 0.0f64;
+    for j in 1..=1990 {
+        let y = run.step().to_vec();
+        if j % 10 == 0 {
+            let q = col(&r, j / 10);
+            worst = worst.max((y[0] - q[0]).hypot(y[1] - q[1]));
+        }
+    }
+    assert!(worst < 1e-6, "{worst}");
+    assert!(run.phase() < 1.0 && run.phase() > 0.0);
+}

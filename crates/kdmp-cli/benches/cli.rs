@@ -1,19 +1,18 @@
-//! Library timings of `kdmp fit` and `kdmp generate` on a small trained model.
+//! Library timings of `kdmp fit`, `kdmp generate` and `kdmp eval` on a small trained model.
 //!
 //! Setup: a 1000-sample planar spiral, a model trained for 50 epochs through `kdmp train`
-//! (defaults: d = 20, 42-[20, 20]-20). `kdmp_fit/t1000`: `fit_demo` with the default options
-//! (state-inclusive observables, 20 + 2 = 22; noisy codes with the default column budget 800:
-//! one noisy copy of weight 10 for the 980 delay states, then the stable fit);
-//! `kdmp_fit/t1000_copies10`: every one of the 10 copies (`noisy_columns: None`);
-//! `kdmp_fit/t1000_clean`: the clean-codes fit; `kdmp_fit/t1000_decoder`: the defaults with the
-//! decoder readout (20 codes); `kdmp_generate/steps1000`: `generate` of 1000 samples from the
-//! demo's own window with the default (state-inclusive) K file; `kdmp_generate/steps1000_decoder`:
-//! the same from the decoder K file (the rollout then decoded).
+//! (defaults: d = 20, 42-[20, 20]-20). `kdmp_fit/t1000`: `fit_demo` (the movement primitive,
+//! `primitive::Primitive::fit`) with the default parameters (no noisy copies);
+//! `kdmp_fit/t1000_noisy`: with `noise_sigma = 0.015` and the default column budget (1200: two
+//! copies of weight 5 for the 1020 padded windows); `kdmp_generate/steps1000`: `generate` of
+//! 1000 samples from the demo's start; `kdmp_generate/steps1000_goal_tau`: the same with a new
+//! start and goal, `tau = 2` and a 10x output rate; `kdmp_eval/t1000`: `evaluate_demo` with the
+//! default options (the paper's plain per-demo fit, state-inclusive, noisy codes, stable fit).
 
 use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use kdmp_cli::{fit_demo, generate, FitOptions, KFitName, Model, ReadoutName};
+use kdmp_cli::{evaluate_demo, fit_demo, generate, FitOptions, GenerateRequest, Model};
 
 fn spiral_csv(samples: usize) -> String {
     let mut s = String::from("t,x,y\n");
@@ -31,7 +30,7 @@ fn spiral_csv(samples: usize) -> String {
 }
 
 fn bench(c: &mut Criterion) {
-    training::prefer_single_threaded_candle();
+    prefer_single_threaded_candle();
     let dir = tempfile::tempdir().unwrap();
     let demo_path = dir.path().join("spiral.csv");
     std::fs::write(&demo_path, spiral_csv(1000)).unwrap();
@@ -51,45 +50,56 @@ fn bench(c: &mut Criterion) {
     let model = Model::load(&model_dir).unwrap();
     let demo = kdmp_cli::read_trajectory(&demo_path, &kdmp_cli::InputOptions::default()).unwrap();
     assert_eq!(demo.len(), 1000);
-    let options = FitOptions::default();
-    let clean = FitOptions {
-        kfit: KFitName::Clean,
-        ..FitOptions::default()
+    let params = primitive::PrimitiveParams::default();
+    let noisy = primitive::PrimitiveParams {
+        noise_sigma: 0.015,
+        ..primitive::PrimitiveParams::default()
     };
     let mut g = c.benchmark_group("kdmp_fit");
     g.bench_function("t1000", |b| {
-        b.iter(|| fit_demo(&model, &demo, &demo_path, 1, &options).unwrap())
+        b.iter(|| fit_demo(&model, &demo, &demo_path, 1, &params).unwrap())
     });
-    g.bench_function("t1000_clean", |b| {
-        b.iter(|| fit_demo(&model, &demo, &demo_path, 1, &clean).unwrap())
-    });
-    let all = FitOptions {
-        noisy_columns: None,
-        ..FitOptions::default()
-    };
-    g.bench_function("t1000_copies10", |b| {
-        b.iter(|| fit_demo(&model, &demo, &demo_path, 1, &all).unwrap())
-    });
-    let decoder = FitOptions {
-        readout: ReadoutName::Decoder,
-        ..FitOptions::default()
-    };
-    g.bench_function("t1000_decoder", |b| {
-        b.iter(|| fit_demo(&model, &demo, &demo_path, 1, &decoder).unwrap())
+    g.bench_function("t1000_noisy", |b| {
+        b.iter(|| fit_demo(&model, &demo, &demo_path, 1, &noisy).unwrap())
     });
     g.finish();
-    let k = fit_demo(&model, &demo, &demo_path, 1, &options).unwrap();
+    let k = fit_demo(&model, &demo, &demo_path, 1, &params).unwrap();
     let kpath = Path::new("spiral.k.json");
     let mut g = c.benchmark_group("kdmp_generate");
+    let own = GenerateRequest {
+        samples: Some(1000),
+        ..GenerateRequest::default()
+    };
     g.bench_function("steps1000", |b| {
-        b.iter(|| generate(&model, &k, kpath, None, 1000).unwrap())
+        b.iter(|| generate(&model, &k, kpath, &own).unwrap())
     });
-    let k_dec = fit_demo(&model, &demo, &demo_path, 1, &decoder).unwrap();
-    g.bench_function("steps1000_decoder", |b| {
-        b.iter(|| generate(&model, &k_dec, kpath, None, 1000).unwrap())
+    let moved = GenerateRequest {
+        start: Some(vec![1.2, 0.3]),
+        goal: Some(vec![0.2, -0.1]),
+        tau: Some(2.0),
+        dt: Some(0.001),
+        samples: Some(1000),
+    };
+    g.bench_function("steps1000_goal_tau", |b| {
+        b.iter(|| generate(&model, &k, kpath, &moved).unwrap())
+    });
+    g.finish();
+    let options = FitOptions::default();
+    let mut g = c.benchmark_group("kdmp_eval");
+    g.bench_function("t1000", |b| {
+        b.iter(|| evaluate_demo(&model, &demo, &demo_path, 1, &options).unwrap())
     });
     g.finish();
 }
 
 criterion_group!(benches, bench);
 criterion_main!(benches);
+
+/// Sets `RAYON_NUM_THREADS=1` unless the variable is already set: candle's CPU matmul splits its
+/// work over that many threads, and at this workspace's sizes one thread is the fastest (the
+/// `training` crate docs). Called at program start, before any rayon pool exists.
+fn prefer_single_threaded_candle() {
+    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        std::env::set_var("RAYON_NUM_THREADS", "1");
+    }
+}

@@ -14,8 +14,8 @@ use crate::model::{
     check_length, DemoRecord, Model, ModelMeta, CONFIG_FILE, META_FILE, MODEL_FORMAT,
 };
 use crate::motion::{
-    evaluate_demo, fit_demo, generate, DemoEval, FilterName, FitOptions, KFile, KFitName,
-    ReadoutName,
+    evaluate_demo, fit_demo, generate, DemoEval, FilterName, FitOptions, GenerateRequest, KFile,
+    KFitName, ReadoutName,
 };
 use crate::output::{write_atomic, write_trajectory};
 use crate::rhythmic::{
@@ -28,7 +28,7 @@ const EXAMPLES: &str = "\
 Example (7-D joint-space demos recorded as CSV with a `t` column):
   kdmp train --demos reach1.csv reach2.csv --delays 20 --out model/
   kdmp fit --model model/ --demo reach3.csv --out reach3.k.json
-  kdmp generate --model model/ --koopman reach3.k.json --start 0.1,0,0.3,-1.2,0,0.8,0 --out new.mcap
+  kdmp generate --model model/ --koopman reach3.k.json --start 0.1,0,0.3,-1.2,0,0.8,0 --goal 0,0,0,-1,0,1,0 --tau 2 --dt 0.001 --out new.mcap
   kdmp eval --model model/ --demos reach1.csv reach3.csv --json eval.json";
 
 /// `kdmp`: Koopman motion primitives from your own demonstrations.
@@ -53,26 +53,29 @@ pub enum Command {
         kdmp train --demos GShape.mat --demo-index 1 --subsample 10 --config run.toml --out model/"
     )]
     Train(TrainArgs),
-    /// Fit one demonstration's own Koopman matrix with the frozen encoder (one pseudo-inverse).
+    /// Fit one demonstration's movement primitive with the frozen encoder (the `primitive`
+    /// crate's, as the LASA runner and Python: goal-relative observables, a contracting K).
     #[command(
         after_help = "Example:\n  kdmp fit --model model/ --demo c.csv --out c.k.json\n  \
-        kdmp fit --model model/ --demo c.csv --out c_dec.k.json --readout decoder --filter stabilize\n\n\
-        Readouts (recorded in the K file, used by `kdmp generate`): state-inclusive (default) fits K \
-        on [Phi(x^(d)); x], m + n observables, and reads the state from the last n rows, no decoder; \
-        its noisy-fit sigma defaults to 0.015. decoder fits K on the m codes and decodes with Psi; \
-        its sigma defaults to the model's eval.noisy_fit_sigma (0.05). Each default is the sigma that \
-        readout measured best at on LASA's unseen letters; the stable fit (spectral radius <= 1) is \
-        the default for both, so generating past the demo's length stays bounded.\n\n\
+        kdmp fit --model model/ --demo c.csv --out c.k.json --params primitive.json --noisy-sigma 0.015\n\n\
+        The K file holds the self-contained primitive (goal, dt, scale factor, parameters, K, the \
+        frozen encoder): observables [Phi(w) - Phi(w_g); x - g] on the demo padded to start at rest \
+        and end at its goal, K capped at a spectral radius below 1, so every motion generated from it \
+        converges to its goal. --params FILE.json: fields of primitive::PrimitiveParams (defaults \
+        otherwise; scale_factor and noise_stream are set from the model and the demo's name); \
+        --noisy-sigma sets its noise_sigma. --readout, --kfit, --filter, --filter-tol and \
+        --noisy-columns are `kdmp eval`'s (the paper's plain per-demo fit).\n\n\
         --kind rhythmic: the demo is one cycle (or --period samples of it); writes a rhythmic K file \
         for `kdmp generate --cycles N [--tau T --amplitude A --phase P --start ...]`."
     )]
     Fit(FitArgs),
-    /// Roll out a fitted Koopman matrix and read the trajectory back (the K file's readout).
+    /// Generate the motion of a fitted primitive (K file): a new start, goal, time scale and rate.
     #[command(
         after_help = "Example:\n  kdmp generate --model model/ --koopman c.k.json --out c_gen.csv\n  \
-        kdmp generate --model model/ --koopman c.k.json --start 0.5,-0.2 --steps 300 --out new.mcap\n\n\
-        With --start, the demo's first delay window (its first d + 1 samples) is translated so that \
-        its first sample is the start; the motion then follows the window's own dynamics.\n\n\
+        kdmp generate --model model/ --koopman c.k.json --start 0.5,-0.2 --goal 0,0 --tau 2 --dt 0.001 --out new.mcap\n\n\
+        A discrete K file: the motion starts exactly at --start and arrives at --goal at the end of \
+        its duration (the demo's shape under the similarity transform taking the demo's start and \
+        goal to them), tau times the demo's duration, sampled every --dt.\n\n\
         A rhythmic K file (kdmp fit --kind rhythmic): kdmp generate --model model/ --koopman walk.k.json \
         --cycles 10 [--tau 0.5] [--amplitude 1.2] [--phase 1.57] [--start ...] --out walk10.csv; a \
         start off the cycle is drawn onto it."
@@ -171,6 +174,11 @@ pub struct FitArgs {
     /// Keep every K-th sample (default: the model's training subsampling).
     #[arg(long)]
     pub subsample: Option<usize>,
+    /// The primitive's parameters (discrete kind): a JSON object of `primitive::PrimitiveParams`
+    /// fields, the others at their defaults; `scale_factor` and `noise_stream` are set from the
+    /// model and the demo's name.
+    #[arg(long)]
+    pub params: Option<PathBuf>,
     /// How K is fitted.
     #[command(flatten)]
     pub k: FitFlags,
@@ -179,28 +187,32 @@ pub struct FitArgs {
     pub input: InputArgs,
 }
 
-/// The K-fitting flags shared by `kdmp fit` and `kdmp eval`.
+/// The K-fitting flags shared by `kdmp fit` and `kdmp eval` (`--readout`, `--kfit`,
+/// `--filter`, `--filter-tol`, `--noisy-columns`: `eval`'s only).
 #[derive(Debug, Args)]
 pub struct FitFlags {
     /// Observables and readout. state-inclusive: K is fitted on the codes with the current state
     /// appended, z = [Phi(x^(d)); x] (m + n observables), and the state is read from the last n
     /// rows of K^s z (no decoder); it generalises to demos unlike the training ones. decoder: K on
     /// the m codes, the state decoded by Psi (the paper's readout). Recorded in the K file.
-    #[arg(long, value_enum, default_value_t = ReadoutName::StateInclusive)]
-    pub readout: ReadoutName,
+    /// [default: state-inclusive]
+    #[arg(long, value_enum)]
+    pub readout: Option<ReadoutName>,
     /// Standard deviation of the noise-augmented copies of --kfit noisy (scaled units, on every
     /// delay-state component). Default: 0.015 for state-inclusive, the model's
     /// eval.noisy_fit_sigma (0.05 = the training sigma unless the config says otherwise) for
     /// decoder: the values each readout measured best at on LASA's unseen letters at T = 100.
-    /// On full-rate LASA (T = 1000) state-inclusive did better at 0.005.
+    /// On full-rate LASA (T = 1000) state-inclusive did better at 0.005. `kdmp fit`: the
+    /// primitive's noise_sigma (default 0).
     #[arg(long)]
     pub noisy_sigma: Option<f64>,
-    /// Codes each demo's K is fitted from.
-    #[arg(long, value_enum, default_value_t = KFitName::Noisy)]
-    pub kfit: KFitName,
+    /// Codes each demo's K is fitted from. [default: noisy]
+    #[arg(long, value_enum)]
+    pub kfit: Option<KFitName>,
     /// Eigenmode filter applied to K (modes with |lambda| > 1 + tol), or the stable fit.
-    #[arg(long, value_enum, default_value_t = FilterName::StableFit)]
-    pub filter: FilterName,
+    /// [default: stable-fit]
+    #[arg(long, value_enum)]
+    pub filter: Option<FilterName>,
     /// Filter tolerance (default: the model's eval.filter_tol).
     #[arg(long)]
     pub filter_tol: Option<f64>,
@@ -208,13 +220,13 @@ pub struct FitFlags {
     /// copies (clamped to 1..=D, D = the model's eval.noisy_fit_draws, default 10), each weighted
     /// D / k so the noisy pairs keep the weight of D copies. Default 800 = the protocol's 10
     /// copies x 80 states: exactly D copies at T = 100, one copy of weight 10 at T = 1000 (d = 20).
-    /// 0: always D copies.
-    #[arg(long, default_value_t = training::eval::DEFAULT_NOISY_COLUMN_BUDGET)]
-    pub noisy_columns: usize,
+    /// 0: always D copies. [default: 800]
+    #[arg(long)]
+    pub noisy_columns: Option<usize>,
     /// Which primitive: discrete (the demo's K, the K file) or rhythmic (the demo is one cycle:
     /// periodic Koopman modes on the unit circle at the harmonics of its base frequency, every
     /// other mode decaying onto the cycle; a rhythmic K file for `kdmp generate --cycles`).
-    /// The readout, kfit and filter flags apply to the discrete kind only.
+    /// The readout, kfit and filter flags apply to `kdmp eval` of the discrete kind only.
     #[arg(long, value_enum, default_value_t = KindName::Discrete)]
     pub kind: KindName,
     /// Rhythmic kind: the period in samples (after --subsample); default: the whole demo is
@@ -227,14 +239,32 @@ impl FitFlags {
     /// As the library's options.
     #[must_use]
     pub fn options(&self) -> FitOptions {
+        let d = FitOptions::default();
+        let columns = self
+            .noisy_columns
+            .unwrap_or(training::eval::DEFAULT_NOISY_COLUMN_BUDGET);
         FitOptions {
-            readout: self.readout,
+            readout: self.readout.unwrap_or(d.readout),
             noisy_sigma: self.noisy_sigma,
-            kfit: self.kfit,
-            filter: self.filter,
+            kfit: self.kfit.unwrap_or(d.kfit),
+            filter: self.filter.unwrap_or(d.filter),
             filter_tol: self.filter_tol,
-            noisy_columns: (self.noisy_columns > 0).then_some(self.noisy_columns),
+            noisy_columns: (columns > 0).then_some(columns),
         }
+    }
+
+    /// The first flag given that only `kdmp eval` takes (the paper's plain fit), if any.
+    #[must_use]
+    pub fn eval_only_flag(&self) -> Option<&'static str> {
+        [
+            ("--readout", self.readout.is_some()),
+            ("--kfit", self.kfit.is_some()),
+            ("--filter", self.filter.is_some()),
+            ("--filter-tol", self.filter_tol.is_some()),
+            ("--noisy-columns", self.noisy_columns.is_some()),
+        ]
+        .into_iter()
+        .find_map(|(name, given)| given.then_some(name))
     }
 }
 
@@ -247,19 +277,27 @@ pub struct GenerateArgs {
     /// K file from `kdmp fit`.
     #[arg(long)]
     pub koopman: PathBuf,
-    /// Start position X,Y,... (n values): the demo's first delay window is translated so its
-    /// first sample is here. Default: the demo's own window.
+    /// Start position X,Y,... (n values); default: the demo's. Discrete: the motion starts here
+    /// exactly (the demo's shape under the similarity transform of the new start and goal).
+    /// Rhythmic: a start off the cycle is drawn onto it.
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true, num_args = 1)]
     pub start: Option<Vec<f64>>,
-    /// Samples to generate, the start included (default: the demo's T - d; rhythmic: one
-    /// cycle).
+    /// Discrete K file: goal X,Y,... (n values) the motion arrives at; default: the demo's.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, num_args = 1)]
+    pub goal: Option<Vec<f64>>,
+    /// Discrete K file: output sample period (for example 0.001 for a 1 kHz loop from a 100 Hz
+    /// demo); default: the demo's.
+    #[arg(long, allow_hyphen_values = true)]
+    pub dt: Option<f64>,
+    /// Samples to generate, the start included (default: discrete, the motion's duration,
+    /// round((T - 1) tau dt_demo / dt) + 1; rhythmic, one cycle).
     #[arg(long, conflicts_with = "cycles")]
     pub steps: Option<usize>,
     /// Rhythmic K file: cycles to generate (the last sample closes the last cycle).
     #[arg(long)]
     pub cycles: Option<f64>,
-    /// Rhythmic K file: time scale, the period becomes tau times the demo's (0.5 = twice as
-    /// fast).
+    /// Time scale: the motion takes tau times the demo's duration (rhythmic: the period becomes
+    /// tau times the demo's); 0.5 = twice as fast.
     #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
     pub tau: f64,
     /// Rhythmic K file: amplitude factor about the cycle's centre.
@@ -314,9 +352,52 @@ fn read_demo(path: &Path, input: &InputArgs, subsample: usize) -> Result<Traject
     read_trajectory(path, &input.options())?.subsampled(subsample)
 }
 
+/// `kdmp train`: demos, configuration, data, trainer, model files, epochs, then the model.
 fn train(a: &TrainArgs, stop: &AtomicBool) -> Result<()> {
-    training::prefer_single_threaded_candle();
-    // 1. Every demo, checked, before anything is written.
+    let demos = read_train_demos(a)?;
+    let config = train_config(a, demos[0].dim())?;
+    let (data, meta) = training_data(a, &demos)?;
+    let dir = &a.out;
+    let ck_path = dir.join(CHECKPOINT_FILE);
+    let mut trainer = open_trainer(a, &config, data, &meta, &ck_path)?;
+    write_model_files(dir, &config, &meta)?;
+    eprintln!(
+        "training on {} demos (n = {}, d = {}, {} delay states, scale 1/{:.6}), model {}-{:?}-{}, \
+         epochs {} -> {}",
+        demos.len(),
+        meta.state_dim,
+        a.delays,
+        trainer.data().total_states(),
+        meta.scale_factor,
+        config.model.input_dim,
+        config.model.hidden,
+        config.model.latent_dim,
+        trainer.epoch(),
+        config.epochs
+    );
+    let started = Instant::now();
+    let first = trainer.epoch();
+    run_epochs(a, &config, &mut trainer, &ck_path, stop)?;
+    trainer.save_checkpoint(&ck_path)?;
+    trainer.model().save(dir.join(MODEL_FILE))?;
+    let clean = trainer.clean_loss()?;
+    println!(
+        "trained epochs {first} -> {} in {:.1} s; clean loss {:.4e} (lin {:.3e}, pred {:.3e}, \
+         recon {:.3e}); model in {}",
+        trainer.epoch(),
+        started.elapsed().as_secs_f64(),
+        clean.total,
+        clean.lin,
+        clean.pred,
+        clean.recon,
+        dir.display()
+    );
+    Ok(())
+}
+
+/// `kdmp train`'s step 1: every demo, read and checked (one dimension, long enough), before
+/// anything is written.
+fn read_train_demos(a: &TrainArgs) -> Result<Vec<Trajectory>> {
     let demos: Vec<Trajectory> = a
         .demos
         .iter()
@@ -334,7 +415,12 @@ fn train(a: &TrainArgs, stop: &AtomicBool) -> Result<()> {
         }
         check_length(path, demo, a.delays, a.subsample)?;
     }
-    // 2. The configuration.
+    Ok(demos)
+}
+
+/// `kdmp train`'s step 2: the run configuration (`--config`, else the defaults; `--epochs`,
+/// `--seed`), its `model.input_dim` set to `n (d + 1)` for demos of dimension `n`, checked.
+fn train_config(a: &TrainArgs, n: usize) -> Result<training::ValidRunConfig> {
     let mut config = match &a.config {
         Some(path) => {
             let text = std::fs::read_to_string(path).map_err(|source| Error::Read {
@@ -360,11 +446,15 @@ fn train(a: &TrainArgs, stop: &AtomicBool) -> Result<()> {
         );
     }
     config.model.input_dim = nd;
-    let config = config.check().map_err(|e| match &a.config {
+    config.check().map_err(|e| match &a.config {
         Some(p) => Error::input(p, e.to_string()),
         None => Error::usage(e.to_string()),
-    })?;
-    // 3. Scaling and data.
+    })
+}
+
+/// `kdmp train`'s step 3: the demos scaled together (by their largest absolute value) and
+/// delay-embedded, and the model directory's metadata.
+fn training_data(a: &TrainArgs, demos: &[Trajectory]) -> Result<(TrainingData, ModelMeta)> {
     let scaling = delay_coordinates::scale_by_max_abs(
         &demos.iter().map(|d| d.x.as_ref()).collect::<Vec<_>>(),
     )
@@ -378,7 +468,7 @@ fn train(a: &TrainArgs, stop: &AtomicBool) -> Result<()> {
     let data = TrainingData::from_trajectories(&views, a.delays)?;
     let meta = ModelMeta {
         format: MODEL_FORMAT.into(),
-        state_dim: n,
+        state_dim: demos[0].dim(),
         delays: a.delays,
         scale_factor: scaling.factor,
         scale_factor_bits: scaling.factor.to_bits(),
@@ -388,7 +478,7 @@ fn train(a: &TrainArgs, stop: &AtomicBool) -> Result<()> {
         demos: a
             .demos
             .iter()
-            .zip(&demos)
+            .zip(demos)
             .map(|(p, d)| DemoRecord {
                 name: d.name.clone(),
                 path: p.display().to_string(),
@@ -396,9 +486,20 @@ fn train(a: &TrainArgs, stop: &AtomicBool) -> Result<()> {
             })
             .collect(),
     };
+    Ok((data, meta))
+}
+
+/// `kdmp train`'s step 4: the trainer, resumed from the checkpoint (`--resume`, same demos,
+/// delays and subsampling as the first run) or new (the output directory holds no model).
+fn open_trainer(
+    a: &TrainArgs,
+    config: &training::ValidRunConfig,
+    data: TrainingData,
+    meta: &ModelMeta,
+    ck_path: &Path,
+) -> Result<Trainer> {
     let dir = &a.out;
-    let ck_path = dir.join(CHECKPOINT_FILE);
-    let mut trainer = if a.resume {
+    if a.resume {
         let old = ModelMeta::read(dir)?;
         let same = old.state_dim == meta.state_dim
             && old.delays == meta.delays
@@ -413,7 +514,7 @@ fn train(a: &TrainArgs, stop: &AtomicBool) -> Result<()> {
                     .into(),
             });
         }
-        Trainer::resume(&config, data, &ck_path)?
+        Ok(Trainer::resume(config, data, ck_path)?)
     } else {
         if dir.join(META_FILE).exists() || ck_path.exists() {
             return Err(Error::usage(format!(
@@ -421,32 +522,39 @@ fn train(a: &TrainArgs, stop: &AtomicBool) -> Result<()> {
                 dir.display()
             )));
         }
-        Trainer::new(&config, data)?
-    };
+        Ok(Trainer::new(config, data)?)
+    }
+}
+
+/// `kdmp train`'s step 5: the model directory with its configuration and metadata files.
+fn write_model_files(
+    dir: &Path,
+    config: &training::ValidRunConfig,
+    meta: &ModelMeta,
+) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|source| Error::Write {
-        file: dir.clone(),
+        file: dir.to_path_buf(),
         source,
     })?;
     write_atomic(&dir.join(CONFIG_FILE), config.to_toml().as_bytes())?;
     write_atomic(
         &dir.join(META_FILE),
-        serde_json::to_string_pretty(&meta)
+        serde_json::to_string_pretty(meta)
             .expect("metadata serialises")
             .as_bytes(),
-    )?;
+    )
+}
+
+/// `kdmp train`'s step 6: the epochs up to `config.epochs` with a progress bar, a checkpoint every
+/// `checkpoint_every` epochs; on Ctrl-C (`stop`) a checkpoint and [`Error::Interrupted`].
+fn run_epochs(
+    a: &TrainArgs,
+    config: &training::ValidRunConfig,
+    trainer: &mut Trainer,
+    ck_path: &Path,
+    stop: &AtomicBool,
+) -> Result<()> {
     let epochs = config.epochs;
-    eprintln!(
-        "training on {} demos (n = {n}, d = {}, {} delay states, scale 1/{:.6}), model {}-{:?}-{}, \
-         epochs {} -> {epochs}",
-        demos.len(),
-        a.delays,
-        trainer.data().total_states(),
-        scaling.factor,
-        nd,
-        config.model.hidden,
-        config.model.latent_dim,
-        trainer.epoch()
-    );
     let bar = if a.quiet {
         ProgressBar::hidden()
     } else {
@@ -460,8 +568,6 @@ fn train(a: &TrainArgs, stop: &AtomicBool) -> Result<()> {
         .progress_chars("=> "),
     );
     bar.set_position(trainer.epoch() as u64);
-    let started = Instant::now();
-    let first = trainer.epoch();
     let every = config.checkpoint_every;
     while trainer.epoch() < epochs {
         let report = trainer.step()?;
@@ -470,122 +576,114 @@ fn train(a: &TrainArgs, stop: &AtomicBool) -> Result<()> {
             bar.set_message(format!("loss {:.4e}", report.terms.total));
         }
         if every > 0 && report.epoch % every == 0 && report.epoch < epochs {
-            trainer.save_checkpoint(&ck_path)?;
+            trainer.save_checkpoint(ck_path)?;
         }
         if stop.load(Ordering::SeqCst) {
             bar.abandon();
-            trainer.save_checkpoint(&ck_path)?;
+            trainer.save_checkpoint(ck_path)?;
             return Err(Error::Interrupted {
                 epoch: report.epoch,
-                checkpoint: ck_path,
+                checkpoint: ck_path.to_path_buf(),
             });
         }
     }
     bar.finish_and_clear();
-    trainer.save_checkpoint(&ck_path)?;
-    trainer.model().save(dir.join(MODEL_FILE))?;
-    let clean = trainer.clean_loss()?;
-    println!(
-        "trained epochs {first} -> {} in {:.1} s; clean loss {:.4e} (lin {:.3e}, pred {:.3e}, \
-         recon {:.3e}); model in {}",
-        trainer.epoch(),
-        started.elapsed().as_secs_f64(),
-        clean.total,
-        clean.lin,
-        clean.pred,
-        clean.recon,
-        dir.display()
-    );
     Ok(())
 }
 
 fn fit(a: &FitArgs) -> Result<()> {
-    training::prefer_single_threaded_candle();
     let model = Model::load(&a.model)?;
     let subsample = a.subsample.unwrap_or(model.meta.subsample);
     let demo = read_demo(&a.demo, &a.input, subsample)?;
     if a.k.kind == KindName::Rhythmic {
         return fit_rhythmic_cmd(a, &model, &demo, subsample);
     }
-    let options = a.k.options();
+    if let Some(flag) = a.k.eval_only_flag() {
+        return Err(Error::usage(format!(
+            "{flag} is a flag of `kdmp eval` (the paper's plain fit); `kdmp fit` fits the \
+             movement primitive (set its parameters with --params FILE.json)"
+        )));
+    }
+    let mut params = match &a.params {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).map_err(|source| Error::Read {
+                file: path.clone(),
+                source,
+            })?;
+            serde_json::from_str::<primitive::PrimitiveParams>(&text)
+                .map_err(|e| Error::input(path, format!("invalid primitive parameters: {e}")))?
+        }
+        None => primitive::PrimitiveParams::default(),
+    };
+    if let Some(sigma) = a.k.noisy_sigma {
+        params.noise_sigma = sigma;
+    }
     let started = Instant::now();
-    let k = fit_demo(&model, &demo, &a.demo, subsample, &options)?;
+    let k = fit_demo(&model, &demo, &a.demo, subsample, &params)?;
     let seconds = started.elapsed().as_secs_f64();
     write_atomic(&a.out, k.to_json().as_bytes())?;
+    print_fit(&k, subsample, seconds, &a.out);
+    Ok(())
+}
+
+/// What `kdmp fit` prints about a discrete primitive.
+fn print_fit(k: &KFile, subsample: usize, seconds: f64, out_path: &Path) {
+    let p = &k.primitive;
+    let r = p.report();
+    let (n, obs) = (p.state_dim(), p.observables());
     let mut out = std::io::stdout().lock();
-    let m = k.observables();
-    let copies = match k.noisy_copies {
-        0 => String::new(),
+    let copies = match r.copies {
+        0 => "no noisy copies".to_string(),
         c => format!(
-            " ({c} noisy cop{} of weight {}, sigma {})",
+            "{c} noisy cop{} of weight {}, sigma {}",
             if c == 1 { "y" } else { "ies" },
-            model.config.eval.noisy_fit_draws as f64 / c as f64,
-            k.noisy_sigma.unwrap_or(f64::NAN)
+            r.copy_weight,
+            p.params().noise_sigma
         ),
-    };
-    let observables = match k.readout {
-        ReadoutName::StateInclusive => format!(
-            "state-inclusive observables [Phi(x^(d)); x], m + n = {} + {} = {m}; the state is \
-             read from the last {} rows (no decoder)",
-            k.latent_dim, k.state_dim, k.state_dim
-        ),
-        ReadoutName::Decoder => {
-            format!("decoder: observables the m = {m} codes Phi(x^(d)), the state decoded by Psi")
-        }
     };
     let _ = writeln!(
         out,
-        "{}: {} samples (subsample {subsample}, dt {}), K {m} x {m} from {} codes{copies} in {:.3} ms",
+        "{}: {} samples (subsample {subsample}, dt {}), primitive K {obs} x {obs} on \
+         [Phi(w) - Phi(w_g); x - g] ({} codes + {n} state rows; {} windows, {copies}) in {:.3} ms",
         k.demo,
-        k.samples,
-        k.dt,
-        k.kfit,
+        p.samples(),
+        p.dt(),
+        obs - n,
+        r.windows,
         1e3 * seconds
     );
-    let _ = writeln!(out, "readout: {observables}");
+    let goal: Vec<String> = p.goal().iter().map(|v| format!("{v}")).collect();
     let _ = writeln!(
         out,
-        "kept rank {} of {m} (truncation {:?}); singular values {:.3e} .. {:.3e}",
-        k.rank,
-        k.truncation,
-        k.singular_values.first().copied().unwrap_or(0.0),
-        k.singular_values.last().copied().unwrap_or(0.0)
+        "goal {} (the demo's last sample), scale factor {}",
+        goal.join(","),
+        p.params().scale_factor
     );
-    let _ = writeln!(out, "spectral radius {:.6}", k.spectral_radius);
+    let _ = writeln!(
+        out,
+        "kept rank {} of {obs} (rel_tol {:e}, {:?} route); spectral radius {:.6} unconstrained, \
+         cap rho_max {:.6}: {} eigenvalues clipped ({}); spectral radius {:.6}",
+        r.rank,
+        p.params().rel_tol,
+        r.route,
+        r.spectral_radius_unconstrained,
+        r.rho_max,
+        r.n_clipped,
+        r.stable_method,
+        p.spectral_radius()
+    );
     let _ = writeln!(out, "eigenvalues (by modulus):");
-    for (i, e) in k.eigenvalues.iter().enumerate() {
+    for (i, e) in p.eigenvalues().iter().enumerate() {
         let _ = writeln!(
             out,
             "  {:>3}  {:>+.6} {:>+.6}i   |{:.6}|",
             i + 1,
-            e.re,
-            e.im,
-            e.abs
+            e[0],
+            e[1],
+            e[0].hypot(e[1])
         );
     }
-    let f = &k.filter;
-    let _ = match f.policy {
-        FilterName::None => writeln!(out, "filter: none"),
-        FilterName::StableFit => writeln!(
-            out,
-            "stable fit (radius <= 1): {} of {m} eigenvalues clipped and re-fitted; spectral radius after {:.6}",
-            f.n_filtered, f.spectral_radius_after
-        ),
-        p => writeln!(
-            out,
-            "filter: {p:?} (|lambda| > 1 + {}): {} of {m} eigenvalues {}; spectral radius after {:.6}",
-            f.tol,
-            f.n_filtered,
-            if p == FilterName::Drop {
-                "removed"
-            } else {
-                "stabilised"
-            },
-            f.spectral_radius_after
-        ),
-    };
-    let _ = writeln!(out, "wrote {}", a.out.display());
-    Ok(())
+    let _ = writeln!(out, "wrote {}", out_path.display());
 }
 
 fn fit_rhythmic_cmd(a: &FitArgs, model: &Model, demo: &Trajectory, subsample: usize) -> Result<()> {
@@ -616,7 +714,6 @@ fn fit_rhythmic_cmd(a: &FitArgs, model: &Model, demo: &Trajectory, subsample: us
 }
 
 fn generate_cmd(a: &GenerateArgs) -> Result<()> {
-    training::prefer_single_threaded_candle();
     crate::output::Format::of(&a.out)?;
     let text = std::fs::read_to_string(&a.koopman).map_err(|source| Error::Read {
         file: a.koopman.clone(),
@@ -625,6 +722,12 @@ fn generate_cmd(a: &GenerateArgs) -> Result<()> {
     if is_rhythmic(&text) {
         let f = RhythmicFile::from_json(&text, &a.koopman)?;
         f.check_model(&Model::load(&a.model)?, &a.koopman)?;
+        if a.goal.is_some() || a.dt.is_some() {
+            return Err(Error::usage(format!(
+                "--goal and --dt need a discrete K file (`kdmp fit`); {} is a rhythmic one",
+                a.koopman.display()
+            )));
+        }
         let traj = generate_rhythmic(
             &f,
             &a.koopman,
@@ -654,28 +757,49 @@ fn generate_cmd(a: &GenerateArgs) -> Result<()> {
         );
         return Ok(());
     }
-    if a.cycles.is_some() || a.tau != 1.0 || a.amplitude != 1.0 || a.phase.is_some() {
+    if a.cycles.is_some() || a.amplitude != 1.0 || a.phase.is_some() {
         return Err(Error::usage(format!(
-            "--cycles, --tau, --amplitude and --phase need a rhythmic K file (`kdmp fit --kind \
+            "--cycles, --amplitude and --phase need a rhythmic K file (`kdmp fit --kind \
              rhythmic`); {} is a discrete one",
             a.koopman.display()
         )));
     }
     let model = Model::load(&a.model)?;
     let k = KFile::from_json(&text, &a.koopman)?;
-    let samples = a.steps.unwrap_or(k.samples - k.delays);
-    let traj = generate(&model, &k, &a.koopman, a.start.as_deref(), samples)?;
+    let traj = generate(
+        &model,
+        &k,
+        &a.koopman,
+        &GenerateRequest {
+            start: a.start.clone(),
+            goal: a.goal.clone(),
+            tau: Some(a.tau),
+            dt: a.dt,
+            samples: a.steps,
+        },
+    )?;
     write_trajectory(&a.out, &traj)?;
+    let last = traj.len() - 1;
+    let end: Vec<String> = (0..traj.dim())
+        .map(|i| format!("{:.6}", traj.x[(i, last)]))
+        .collect();
     println!(
-        "generated {} samples of {} (dt {}) from {}; wrote {}",
+        "generated {} samples of {} (dt {}, tau {}) from {} to {}; last sample {}; wrote {}",
         traj.len(),
         traj.dim(),
         traj.dt,
+        a.tau,
         if a.start.is_some() {
-            "the translated start window"
+            "the new start"
         } else {
-            "the demo's own start window"
+            "the demo's start"
         },
+        if a.goal.is_some() {
+            "the new goal"
+        } else {
+            "the demo's goal"
+        },
+        end.join(","),
         a.out.display()
     );
     Ok(())
@@ -740,7 +864,6 @@ fn eval_rhythmic(
 }
 
 fn eval(a: &EvalArgs) -> Result<()> {
-    training::prefer_single_threaded_candle();
     let model = Model::load(&a.model)?;
     let subsample = a.subsample.unwrap_or(model.meta.subsample);
     let options = a.k.options();

@@ -4,13 +4,50 @@
 //!
 //! ```text
 //! kdmp train    --demos PATH... [--config FILE.toml] [--delays 20] [--subsample 1] --out MODEL_DIR
-//! kdmp fit      --model MODEL_DIR --demo PATH --out K_FILE [--readout state-inclusive|decoder] [--kfit noisy|clean] [--noisy-sigma S] [--filter stable-fit|none|drop|stabilize] [--noisy-columns 800]
-//! kdmp generate --model MODEL_DIR --koopman K_FILE [--start X,Y,...] [--steps N] --out PATH
-//! kdmp eval     --model MODEL_DIR --demos PATH... [--readout ...] [the other fit flags] [--json FILE]
+//! kdmp fit      --model MODEL_DIR --demo PATH --out K_FILE [--params PRIMITIVE.json] [--noisy-sigma S]
+//! kdmp generate --model MODEL_DIR --koopman K_FILE [--start X,Y,...] [--goal X,Y,...] [--tau T] [--dt S] [--steps N] --out PATH
+//! kdmp eval     --model MODEL_DIR --demos PATH... [--readout state-inclusive|decoder] [--kfit noisy|clean] [--noisy-sigma S] [--filter stable-fit|none|drop|stabilize] [--noisy-columns 800] [--json FILE]
 //! kdmp fit      --model MODEL_DIR --demo PATH --out K_FILE --kind rhythmic [--period P]
 //! kdmp generate --model MODEL_DIR --koopman K_FILE --cycles N [--tau T] [--amplitude A] [--phase RAD] [--start X,Y,...] --out PATH
 //! kdmp eval     --model MODEL_DIR --demos PATH... --kind rhythmic [--period P] [--json FILE]
 //! ```
+//!
+//! Measured results of these options are in `docs/cli.md`.
+//!
+//! # One pipeline: `fit` and `generate` run the `primitive` crate
+//! `fit` (the discrete kind, the default) is `primitive::Primitive::fit` with the model's frozen
+//! encoder ([`fit_demo`]): the parameters are `primitive::PrimitiveParams` (defaults, or the
+//! fields given in `--params FILE.json`; `--noisy-sigma` sets `noise_sigma`), with
+//! `scale_factor` = the model's and `noise_stream` = `metrics::stream_for_name` of the demo's
+//! name ([`primitive_params`]), exactly as the LASA runner (`cargo xtask primitives`) and
+//! Python's `Model.fit` fit it. The observables are goal-relative,
+//! `z(w) = [Phi(w) - Phi(w_g); x_newest(w) - g]`, on the demo padded to start at rest and end at
+//! its goal `g` (its last sample), and `K` is capped at a spectral radius below 1, so the goal is
+//! an equilibrium and every generated motion converges to it (the argument is in the crate doc
+//! of `primitive`). The K file ([`KFile`], format [`motion::KFILE_FORMAT`]) holds the
+//! self-contained primitive: goal, `dt`, scale factor, parameters, `K`, its eigenvalues, the fit
+//! report and the frozen encoder. `generate` is `primitive::Primitive::generate` ([`generate`]):
+//! `--start` and `--goal` move the motion by the similarity transform taking the demo's start and
+//! goal to them (shape preserved, no mirroring; sample 0 is exactly the start), `--tau` plays it
+//! `tau` times slower (0.5 = twice as fast) and `--dt` sets the output period (fractional powers
+//! of `K`); the default length is the motion's duration, `round((T - 1) tau dt_demo / dt) + 1`
+//! samples ([`default_samples`]), and `--steps N` may run past it (the motion rests at the goal).
+//! K files of the bare-`K` format (`kdmp-koopman-v1`) are refused with a message to re-run
+//! `fit`.
+//!
+//! # `eval`: the paper's metrics of one demo
+//! `eval` fits each demo's `K = Y2 pinv(Y1)` the paper's way (not goal-relative:
+//! `training::ValidDemoFitParams::fit` through `training::evaluate_demo`, over the paper's
+//! `N_d`-step horizon) and reports `E_pred`, `E_lin` (single and over the protocol's noisy
+//! initial conditions) and the literature metrics; its flags ([`FitOptions`]) are the readout
+//! (`state-inclusive`, the default: `z = [Phi(x^(d)); x]`, the state read from the last `n`
+//! rows; `decoder`: the paper's `Psi`), the codes (`noisy`: the clean codes plus those of
+//! noise-augmented copies, [`STATE_INCLUSIVE_NOISY_SIGMA`] or the model's `eval.noisy_fit_sigma`
+//! by readout; `clean`), the filter (`stable-fit`, spectral radius <= 1, the protocol's default;
+//! `none`, `drop`, `stabilize`) and the noisy-copy column budget (`--noisy-columns`, default 800:
+//! a demo of `N` delay states draws `ceil(800 / N)` copies clamped to `1..=D`, each weighted
+//! `D / k`, `training::eval::noisy_copies`; 0: always `D`). These flags are `eval`'s only:
+//! `fit` refuses them.
 //!
 //! # Rhythmic kind (`--kind rhythmic`, issue 14)
 //! The demo is one cycle (or its first `--period` samples): `fit` builds the rhythmic
@@ -26,59 +63,12 @@
 //!
 //! # Maths
 //! A demo `x_0..x_{T-1}` (`n`-dimensional) is divided by the model's scale factor `c` and
-//! delay-embedded with `d` delays (`x^(d)_i = [x_i; ...; x_{i+d}]`, `n (d + 1)` values, `T - d`
-//! states). `train` fits the autoencoder (training crate: `Phi`, `Psi`, the loss with
-//! `K = Y2 pinv(Y1)` inside). `fit` computes the demo's observables `Y` (see Readouts) and fits
-//! its own `K = Y2 pinv(Y1)` (`training::fit_new_demo_observables`; default: the clean
-//! observables plus those of noise-augmented copies, `--kfit noisy`), by default through the
-//! stable fit (`--filter stable-fit`, spectral radius <= 1, the protocol's aDMD default), or
-//! eigenmode-filtered (`koopman_linalg::filtered_operator`). `generate` rolls out
-//! `z_s = K^s z_0` from the observables `z_0` of the start window and outputs `c` times the state
-//! read from `z_s`. `eval` reports the protocol's `E_pred`, `E_lin` (single and noisy starts,
-//! `training::evaluate_letter` with the same readout) and the literature metrics.
+//! delay-embedded with `d` delays (`x^(d)_i = [x_i; ...; x_{i+d}]`, `n (d + 1)` values). `train`
+//! fits the autoencoder (training crate: `Phi`, `Psi`, the loss with `K = Y2 pinv(Y1)` inside);
+//! `fit`, `generate` and `eval` use its frozen encoder as above.
 //!
-//! # Readouts (`--readout`, recorded in the K file)
-//! - `state-inclusive` (default): the observables are the codes with the current state
-//!   appended, `z = [Phi(x^(d)); x]` (`x` = the delay state's first `n` rows; `m + n`
-//!   observables, `training::observables`), `K` is `(m + n)` square and the state is the last
-//!   `n` rows of `z_s`, no decoder. As in polynomial eDMD, whose dictionary contains the state
-//!   itself, the state is a linear function of the observables, so the readout does not depend
-//!   on how well the decoder knows the demo. Measured by the lead on LASA's 19 letters unseen in
-//!   training (protocol `T = 100`, stable fit): mean single `E_pred` 0.0246 (noisy 0.038),
-//!   against 0.124 (noisy 0.133) with the decoder.
-//! - `decoder`: the paper's readout, `K` on the `m` codes, the state = the first `n` rows of
-//!   `Psi(z_s)`. K files written before this option existed read as `decoder`.
-//!
-//! `--noisy-sigma` (the standard deviation of the noise-augmented copies, scaled units) defaults
-//! per readout to the value each was measured best at on those unseen letters: 0.015 for
-//! state-inclusive ([`STATE_INCLUSIVE_NOISY_SIGMA`]), the model's `eval.noisy_fit_sigma`
-//! (default 0.05, the training sigma) for the decoder. These were tuned at LASA's `T = 100`
-//! (80 delay states, 10 noisy copies). Measured with this tool on five LASA shapes (a model
-//! trained on demo 1 of each, demos 1-3 evaluated, stable fit, mean single `E_pred` over the 15):
-//! at `T = 100` (subsample 10) state-inclusive 0.0147 at sigma 0.015 (0.0435 at 0.005, 0.079 at
-//! 0.05) against the decoder's 0.072; at full rate `T = 1000` state-inclusive 3.60 at 0.015 but
-//! 1.01 at 0.005 (every demo better than the decoder, 0.03x .. 0.70x) against the decoder's 4.82
-//! at 0.05 (28.5 at 0.005). For long, finely sampled demos try `--noisy-sigma 0.005`.
-//! The stable fit is the default for both:
-//! `--steps` may run past the demo's length, and a spectral radius <= 1 keeps any horizon
-//! bounded.
-//!
-//! A K file's size must match its readout (`p^2` entries, `p = m + n` or `m`) and its model
-//! (`state_dim`, `delays`, `latent_dim`, `scale_factor`); otherwise `generate` stops with a
-//! one-line error naming the field (exit code 2).
-//!
-//! # Noisy copies on long demos (`--noisy-columns`, default 800)
-//! The model's `eval.noisy_fit_draws = D` (default 10) copies are meant for the protocol's
-//! `T = 100` demos (80 delay states, 800 noisy columns). A demo of `N` delay states draws
-//! `k = ceil(800 / N)` copies, clamped to `1..=D` (`training::eval::noisy_copies`), and each
-//! copy's snapshot pairs get weight `D / k`, so the noisy pairs weigh as much as `D` copies (the
-//! same expected Gram matrices; only the Monte-Carlo average uses fewer draws). At `T = 100` this
-//! is exactly the protocol's fit; a 1000-sample demo (d = 20) gets one copy of weight 10 and fits
-//! in about a millisecond instead of ~8 ms. Measured on five LASA shapes at full rate (T = 1000,
-//! a model trained on demo 1 of each, demos 1-3 evaluated, decoder readout), `E_pred` of the single
-//! reconstruction with the rule is 0.89x .. 1.27x that of the 10-copy fit (mean 1.08x; the
-//! training demos 0.89x .. 1.15x, held-out demos up to 1.27x), while unweighted single copies
-//! gave 0.87x .. 3.7x (mean 2.0x). `--noisy-columns 0` always fits `D` copies.
+//! A K file must match its model (`state_dim`, `delays`, `latent_dim`, `scale_factor`);
+//! otherwise `generate` stops with a one-line error naming the field (exit code 2).
 //!
 //! # Model directory
 //! ```text
@@ -114,16 +104,9 @@
 //! # Outputs
 //! `.csv` (`t,<columns>`), `.json` (`{name, dt, columns, t, x: [[..] per sample]}`) or `.mcap`
 //! (channel `/kdmp/trajectory`, JSON schema, one message `{t, x: [..]}` per sample, log time = t;
-//! plot `/kdmp/trajectory.x[0]` in Foxglove). The K file is JSON ([`KFile`]): `readout`, `k`
-//! (row-major), `k_used` (after the filter), rank, singular values, eigenvalues, spectral radius,
-//! filter, kfit, noisy copies and sigma, the demo's first delay window and `dt`, so `generate`
-//! needs only the model and the K file. Every file is written to a temporary name and renamed ([`output::write_atomic`]).
-//!
-//! # Start translation rule
-//! `generate --start s` uses the demo's first delay window `w_0..w_d` shifted by `s - w_0`: the
-//! window keeps its shape (hence its velocity) and its first sample becomes `s`. Without
-//! `--start` the window is the demo's own. Sample 0 of the output is the window's first sample;
-//! `--steps N` gives `N` samples (default `T - d`, the span the demo's `K` was fitted on).
+//! plot `/kdmp/trajectory.x[0]` in Foxglove). The K file is JSON ([`KFile`]: the demo's name,
+//! columns, `t0`, subsampling and the primitive). Every file is written to a temporary name and
+//! renamed ([`output::write_atomic`]).
 //!
 //! # Exit codes
 //! 0 success; 2 input the user can fix (file, row, field, flag, model directory, config; also
@@ -161,7 +144,8 @@ pub use error::{Error, Result};
 pub use input::{read_trajectory, InputOptions, Trajectory};
 pub use model::{Model, ModelMeta};
 pub use motion::{
-    evaluate_demo, fit_demo, generate, FilterName, FitOptions, KFile, KFitName, ReadoutName,
+    check_primitive_model, default_samples, evaluate_demo, fit_demo, generate, primitive_params,
+    FilterName, FitOptions, GenerateRequest, KFile, KFitName, ReadoutName,
     STATE_INCLUSIVE_NOISY_SIGMA,
 };
 

@@ -1,21 +1,31 @@
-//! The library side of `fit`, `generate` and `eval`: a demonstration's own Koopman matrix from the
-//! frozen encoder ([`fit_demo`]), the K file ([`KFile`]), motion generation ([`generate`]) and the
-//! protocol's error metrics ([`evaluate_demo`]).
+//! The library side of `fit`, `generate` and `eval`.
+//!
+//! `fit` and `generate` (the discrete kind) run the movement primitive of the `primitive` crate,
+//! the same pipeline as the LASA runner (`cargo xtask primitives`) and Python's `Model.fit`:
+//! [`fit_demo`] is `primitive::Primitive::fit` with the model's frozen encoder and scale factor,
+//! stored self-contained in the K file ([`KFile`]: the primitive with its goal, `dt`, scale
+//! factor, parameters, `K` and the frozen encoder), and [`generate`] is
+//! `primitive::Primitive::generate` (new start and goal, `tau`, output `dt`). `eval`
+//! ([`evaluate_demo`]) reports the paper's metrics of one demo with the plain per-demo fit
+//! (`training::evaluate_demo`, options [`FitOptions`]).
 
 use std::path::Path;
 
-use candle_core::Tensor;
-use faer::{Mat, MatRef};
 use koopman_linalg::FilterPolicy;
+use primitive::{GenerateOptions, Kind, Primitive, PrimitiveParams};
 use serde::{Deserialize, Serialize};
-use training::{EvalSettings, KFit, TruncationConfig};
+use training::{EvalSettings, KFit};
 
 use crate::input::Trajectory;
 use crate::model::Model;
 use crate::{Error, Result};
 
 /// Format tag of [`KFile`].
-pub const KFILE_FORMAT: &str = "kdmp-koopman-v1";
+pub const KFILE_FORMAT: &str = "kdmp-primitive-1";
+
+/// Format tag of a bare-`K` file (a `K` rolled out from the demo's first window, with no
+/// primitive around it); such a file is refused with a message to re-run `kdmp fit`.
+pub const OLD_KFILE_FORMAT: &str = "kdmp-koopman-v1";
 
 /// Eigenmode filter applied to a fitted `K` (`--filter`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum, Default)]
@@ -86,8 +96,7 @@ pub enum ReadoutName {
     #[default]
     StateInclusive,
     /// The paper's readout: `K` (`m` square) rolls out the codes and the decoder maps them back,
-    /// the first `n` rows of `Psi(z_s)`. K files written before this option existed are of this
-    /// kind.
+    /// the first `n` rows of `Psi(z_s)`.
     Decoder,
 }
 
@@ -212,157 +221,32 @@ impl FitOptions {
     }
 }
 
-/// An eigenvalue.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Eigenvalue {
-    /// Real part.
-    pub re: f64,
-    /// Imaginary part.
-    pub im: f64,
-    /// Modulus.
-    pub abs: f64,
-}
-
-fn eigenvalues(k: MatRef<'_, f64>) -> Result<Vec<Eigenvalue>> {
-    Ok(to_eigenvalues(&koopman_linalg::eigenvalues(k)?))
-}
-
-fn to_eigenvalues(l: &[koopman_linalg::c64]) -> Vec<Eigenvalue> {
-    l.iter()
-        .map(|l| Eigenvalue {
-            re: l.re,
-            im: l.im,
-            abs: l.norm(),
-        })
-        .collect()
-}
-
-/// The delay embedding of the column-major `n x T` samples `x` as a zero-copy view: state `j`
-/// (`n (d + 1)` values, oldest first, as `delay_coordinates::embed`) is the contiguous run
-/// `x[j n .. (j + d + 1) n]`, so the states are columns of stride `n`.
-fn delay_view(x: &[f64], n: usize, d: usize) -> MatRef<'_, f64> {
-    let states = x.len() / n - d;
-    MatRef::from_column_major_slice_with_stride(
-        &x[..(states - 1) * n + n * (d + 1)],
-        n * (d + 1),
-        states,
-        n,
-    )
-}
-
-/// The filter applied by `fit`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FilterRecord {
-    /// Policy.
-    pub policy: FilterName,
-    /// Tolerance above 1.
-    pub tol: f64,
-    /// Eigenvalues removed or stabilised (a pair counts 2).
-    pub n_filtered: usize,
-    /// Eigenvalues of the filtered operator `k_used`.
-    pub eigenvalues_after: Vec<Eigenvalue>,
-    /// Spectral radius of `k_used`.
-    pub spectral_radius_after: f64,
-}
-
-/// The K file: a demonstration's Koopman matrix and everything `generate` needs besides the model.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The K file of the discrete kind: the demo's name, columns, start time and subsampling, and the
+/// self-contained `primitive::Primitive` (goal, `dt`, scale factor, parameters, `K`, eigenvalues,
+/// fit report and the frozen encoder), so `generate` needs nothing else.
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct KFile {
     /// [`KFILE_FORMAT`].
     pub format: String,
     /// The demonstration's name.
     pub demo: String,
-    /// The model's state dimension `n`.
-    pub state_dim: usize,
-    /// The model's delays `d`.
-    pub delays: usize,
-    /// The model's latent dimension `m` (`k` is `p x p`, `p` = [`KFile::observables`]).
-    pub latent_dim: usize,
-    /// The observables and readout `k` was fitted for: `state_inclusive` (`p = m + n`: the codes,
-    /// then the state) or `decoder` (`p = m`: the codes). Absent in files written before this
-    /// field existed: read as `decoder`, which is what they are.
-    #[serde(default = "decoder_readout")]
-    pub readout: ReadoutName,
-    /// The model's scale divisor.
-    pub scale_factor: f64,
-    /// Sampling step of the demo after subsampling.
-    pub dt: f64,
+    /// State column names.
+    pub columns: Vec<String>,
     /// Time of the demo's first sample.
     pub t0: f64,
     /// Subsampling step used.
     pub subsample: usize,
-    /// Samples of the demo after subsampling (`T`).
-    pub samples: usize,
-    /// State column names.
-    pub columns: Vec<String>,
-    /// The demo's first delay window, `d + 1` samples of `n` values, user units, oldest first.
-    pub window: Vec<Vec<f64>>,
-    /// The fitted `K = Y2 pinv(Y1)` on the observables, `p x p`, row-major.
-    pub k: Vec<f64>,
-    /// The operator `generate` uses (`k` after the filter), `p x p`, row-major.
-    pub k_used: Vec<f64>,
-    /// Kept rank of the pseudo-inverse.
-    pub rank: usize,
-    /// All singular values of `Y1`, descending.
-    pub singular_values: Vec<f64>,
-    /// Eigenvalues of `k`, by descending modulus.
-    pub eigenvalues: Vec<Eigenvalue>,
-    /// Spectral radius of `k`.
-    pub spectral_radius: f64,
-    /// The filter applied.
-    pub filter: FilterRecord,
-    /// `clean` or `noisy_codes`.
-    pub kfit: String,
-    /// Noise-augmented copies fitted besides the clean codes, each weighted
-    /// `eval.noisy_fit_draws / noisy_copies` (0 for `clean`; absent in files written before this
-    /// field existed: read as 0).
-    #[serde(default)]
-    pub noisy_copies: usize,
-    /// Standard deviation of those copies (scaled units; `None` for `clean`, and in files written
-    /// before this field existed).
-    #[serde(default)]
-    pub noisy_sigma: Option<f64>,
-    /// The pseudo-inverse truncation (the model's `truncation`).
-    pub truncation: TruncationConfig,
-}
-
-fn decoder_readout() -> ReadoutName {
-    ReadoutName::Decoder
-}
-
-fn row_major(m: MatRef<'_, f64>) -> Vec<f64> {
-    (0..m.nrows())
-        .flat_map(|i| (0..m.ncols()).map(move |j| m[(i, j)]))
-        .collect()
+    /// The fitted primitive (kind discrete).
+    pub primitive: Primitive,
 }
 
 impl KFile {
-    /// The number of observables `p`, the size of `k`: `latent_dim + state_dim` for
-    /// state-inclusive, `latent_dim` for the decoder readout.
-    #[must_use]
-    pub fn observables(&self) -> usize {
-        self.latent_dim + self.readout.state_rows(self.state_dim)
-    }
-
-    /// `k_used` as a matrix.
-    #[must_use]
-    pub fn k_used_mat(&self) -> Mat<f64> {
-        let p = self.observables();
-        Mat::from_fn(p, p, |i, j| self.k_used[i * p + j])
-    }
-
-    /// `k` as a matrix.
-    #[must_use]
-    pub fn k_mat(&self) -> Mat<f64> {
-        let p = self.observables();
-        Mat::from_fn(p, p, |i, j| self.k[i * p + j])
-    }
-
-    /// Parses a K file and checks its internal consistency.
+    /// Parses a K file.
     ///
     /// # Errors
-    /// [`Error::KFile`] naming the field.
+    /// [`Error::KFile`] naming the problem (an old-format file, invalid JSON or field, a
+    /// rhythmic primitive).
     pub fn from_json(text: &str, file: &Path) -> Result<Self> {
         let bad = |what: String| Error::KFile {
             file: file.to_path_buf(),
@@ -371,50 +255,23 @@ impl KFile {
         let raw: serde_json::Value =
             serde_json::from_str(text).map_err(|e| bad(format!("invalid JSON: {e}")))?;
         let format = raw.get("format").and_then(|f| f.as_str()).unwrap_or("");
+        if format == OLD_KFILE_FORMAT {
+            return Err(bad(format!(
+                "field `format` is `{OLD_KFILE_FORMAT}`, a K file of an earlier kdmp (a bare K);                  re-run `kdmp fit` to write a `{KFILE_FORMAT}` file"
+            )));
+        }
         if format != KFILE_FORMAT {
             return Err(bad(format!(
                 "field `format` is `{format}`, this kdmp reads `{KFILE_FORMAT}` (a file from `kdmp fit`)"
             )));
         }
+        if let Some(what) = raw.get("primitive").and_then(inconsistent) {
+            return Err(bad(format!("inconsistent primitive: {what}")));
+        }
         let k: KFile =
             serde_json::from_value(raw).map_err(|e| bad(format!("invalid field: {e}")))?;
-        let (m, p) = (k.latent_dim, k.observables());
-        if k.k.len() != p * p || k.k_used.len() != p * p {
-            let why = match k.readout {
-                ReadoutName::StateInclusive => format!(
-                    "readout `state_inclusive` with latent_dim {m} and state_dim {} needs \
-                     (m + n)^2 = {}",
-                    k.state_dim,
-                    p * p
-                ),
-                ReadoutName::Decoder => {
-                    format!(
-                        "readout `decoder` with latent_dim {m} needs m^2 = {}",
-                        p * p
-                    )
-                }
-            };
-            return Err(bad(format!(
-                "fields `k`/`k_used` have {}/{} entries, but {why}: the file's size does not \
-                 match its readout",
-                k.k.len(),
-                k.k_used.len(),
-            )));
-        }
-        if k.window.len() != k.delays + 1 || k.window.iter().any(|w| w.len() != k.state_dim) {
-            return Err(bad(format!(
-                "field `window` must hold d + 1 = {} samples of {} values",
-                k.delays + 1,
-                k.state_dim
-            )));
-        }
-        let finite = k
-            .k_used
-            .iter()
-            .chain(k.window.iter().flatten())
-            .all(|v| v.is_finite());
-        if !(finite && k.dt.is_finite() && k.dt > 0.0) {
-            return Err(bad("non-finite `k_used`, `window` or `dt`".into()));
+        if k.primitive.kind() != Kind::Discrete {
+            return Err(bad("the primitive must be of kind `discrete`".into()));
         }
         Ok(k)
     }
@@ -437,265 +294,275 @@ impl KFile {
         serde_json::to_string_pretty(self).expect("K file serialises")
     }
 
-    /// Checks that this K file was fitted with `model` (dimensions and scaling).
+    /// Checks that this K file was fitted with `model` (see [`check_primitive_model`]).
     ///
     /// # Errors
     /// [`Error::KFile`] naming the mismatching field and both values.
     pub fn check_model(&self, model: &Model, file: &Path) -> Result<()> {
-        let meta = &model.meta;
-        let checks = [
-            ("state_dim", self.state_dim as f64, meta.state_dim as f64),
-            ("delays", self.delays as f64, meta.delays as f64),
-            (
-                "latent_dim",
-                self.latent_dim as f64,
-                model.config.model.latent_dim as f64,
-            ),
-            ("scale_factor", self.scale_factor, meta.scale_factor),
-        ];
-        for (field, mine, theirs) in checks {
-            // A JSON number may come back one ulp off: relative tolerance 1e-12.
-            if !crate::model::rel_close(mine, theirs) {
-                return Err(Error::KFile {
-                    file: file.to_path_buf(),
-                    what: format!(
-                        "field `{field}` = {mine}, the model {} has {theirs}: fitted with another model",
-                        model.dir.display()
-                    ),
-                });
-            }
-        }
-        Ok(())
+        check_primitive_model(&self.primitive, model, file)
     }
 }
 
-/// Fits `demo`'s own Koopman matrix with the frozen encoder (one pseudo-inverse, then the
-/// filter). `demo` is in user units and already subsampled by `subsample` (recorded only).
+/// The first size that does not match in a serialised discrete primitive (so that a hand-edited
+/// K file is an error, not a panic): `state_dim` values in `start`, `goal` and `goal_scaled`,
+/// `m + n` in `z0` and `(m + n)^2` in `k` (`m` = `goal_code`'s length), the encoder's layers
+/// chained from `n (d + 1)` inputs to `m` outputs with as many weights as they need, and `n`
+/// coefficients per mode. `None` when every size matches (or a field is missing or of the wrong
+/// type: then serde's error names it).
+fn inconsistent(p: &serde_json::Value) -> Option<String> {
+    let len = |v: &serde_json::Value| v.as_array().map(Vec::len);
+    let n = p.get("state_dim")?.as_u64()? as usize;
+    let d = p.get("delays")?.as_u64()? as usize;
+    let m = len(p.get("goal_code")?)?;
+    if p.get("cycle").is_some_and(|c| !c.is_null()) {
+        return None;
+    }
+    for field in ["start", "goal", "goal_scaled"] {
+        if len(p.get(field)?)? != n {
+            return Some(format!("`{field}` must hold state_dim = {n} values"));
+        }
+    }
+    if len(p.get("z0")?)? != m + n {
+        return Some(format!("`z0` must hold m + n = {} values", m + n));
+    }
+    if len(p.get("k")?)? != (m + n) * (m + n) {
+        return Some(format!(
+            "`k` must hold (m + n)^2 = {} values",
+            (m + n) * (m + n)
+        ));
+    }
+    let enc = p.get("encoder")?;
+    let layers: Vec<(usize, usize)> = serde_json::from_value(enc.get("layers")?.clone()).ok()?;
+    let chained = layers.windows(2).all(|w| w[0].1 == w[1].0);
+    let (first, last) = (layers.first()?.0, layers.last()?.1);
+    if !chained || first != n * (d + 1) || last != m {
+        return Some(format!(
+            "the encoder's layers must take n (d + 1) = {} inputs to m = {m} codes",
+            n * (d + 1)
+        ));
+    }
+    let weights: usize = layers.iter().map(|&(i, o)| o * i + o).sum();
+    if len(enc.get("theta")?)? != weights {
+        return Some(format!("the encoder's `theta` must hold {weights} values"));
+    }
+    let modes = p.get("modal")?.get("modes")?.as_array()?;
+    for mode in modes {
+        if mode.get(2).and_then(len) != Some(n) {
+            return Some(format!("every mode must hold state_dim = {n} coefficients"));
+        }
+    }
+    None
+}
+
+/// Checks that a primitive was fitted with `model`: state dimension, delays, latent dimension
+/// (the frozen encoder's) and scale factor (bit for bit: the fit copied the model's).
 ///
 /// # Errors
-/// [`Error::DimMismatch`], [`Error::TooShort`], [`Error::Usage`] (filter tolerance), fit errors.
+/// [`Error::KFile`] naming the mismatching field and both values.
+pub fn check_primitive_model(p: &Primitive, model: &Model, file: &Path) -> Result<()> {
+    let meta = &model.meta;
+    let latent = p.observables() - p.state_dim();
+    let mismatch = if p.state_dim() != meta.state_dim {
+        Some((
+            "state_dim",
+            p.state_dim().to_string(),
+            meta.state_dim.to_string(),
+        ))
+    } else if p.delays() != meta.delays {
+        Some(("delays", p.delays().to_string(), meta.delays.to_string()))
+    } else if p.kind() == Kind::Discrete && latent != model.config.model.latent_dim {
+        Some((
+            "latent_dim",
+            latent.to_string(),
+            model.config.model.latent_dim.to_string(),
+        ))
+    } else if p.params().scale_factor.to_bits() != meta.scale_factor.to_bits() {
+        Some((
+            "scale_factor",
+            p.params().scale_factor.to_string(),
+            meta.scale_factor.to_string(),
+        ))
+    } else {
+        None
+    };
+    match mismatch {
+        Some((field, here, there)) => Err(Error::KFile {
+            file: file.to_path_buf(),
+            what: format!(
+                "{field} is {here} but the model's is {there}: the file was fitted with another model"
+            ),
+        }),
+        None => Ok(()),
+    }
+}
+
+/// Maps a primitive error on user input to exit code 2 ([`Error::Input`] naming `file`).
+pub(crate) fn prim(file: &Path, e: primitive::Error) -> Error {
+    use primitive::Error as E;
+    match e {
+        E::InvalidParameter { .. }
+        | E::DimMismatch { .. }
+        | E::WrongLength { .. }
+        | E::TooShort { .. }
+        | E::NonFinite { .. }
+        | E::DegenerateDemo { .. }
+        | E::DegenerateStartGoal { .. }
+        | E::Period(_)
+        | E::WrongKind { .. } => Error::input(file, e.to_string()),
+        other => Error::Primitive(other),
+    }
+}
+
+/// The primitive's parameters for `model` and one demo: `params` with `scale_factor` = the
+/// model's and `noise_stream` = `metrics::stream_for_name(name)` (as the LASA runner and Python
+/// seed each demo).
+///
+/// # Errors
+/// [`Error::Usage`] naming the first bad field.
+pub fn primitive_params(
+    model: &Model,
+    name: &str,
+    params: &PrimitiveParams,
+) -> Result<primitive::ValidPrimitiveParams> {
+    PrimitiveParams {
+        scale_factor: model.meta.scale_factor,
+        noise_stream: metrics::stream_for_name(name),
+        ..params.clone()
+    }
+    .check()
+    .map_err(|e| Error::usage(e.to_string()))
+}
+
+/// Fits `demo`'s movement primitive (kind discrete) with the model's frozen encoder:
+/// `primitive::Primitive::fit` with [`primitive_params`]. `demo` is in user units and already
+/// subsampled by `subsample` (recorded only).
+///
+/// # Errors
+/// [`Error::DimMismatch`], [`Error::TooShort`] against the model; [`Error::Usage`] for bad
+/// parameters; [`Error::Input`] for a demo the fit refuses (constant demo, ...); fit errors.
 pub fn fit_demo(
     model: &Model,
     demo: &Trajectory,
     file: &Path,
     subsample: usize,
-    options: &FitOptions,
+    params: &PrimitiveParams,
 ) -> Result<KFile> {
     model.check_demo(file, demo, subsample)?;
-    let settings = options.settings(model)?;
-    let d = model.meta.delays;
-    let n = model.meta.state_dim;
-    let scaling = model.meta.scaling()?;
-    let scaled = scaling.apply(demo.x.as_ref());
-    // The scaled samples, column-major and contiguous, viewed as delay states.
-    let mut samples = Vec::with_capacity(n * demo.len());
-    for j in 0..demo.len() {
-        samples.extend(scaled.col(j).iter().copied());
+    if params.kind != Kind::Discrete {
+        return Err(Error::usage(
+            "the K file of `kdmp fit` is of kind discrete (use --kind rhythmic for a cycle)",
+        ));
     }
-    let xd = delay_view(&samples, n, d);
-    let stream = metrics::stream_for_name(&demo.name);
-    let state_rows = options.readout.state_rows(n);
-    let (fit, stable, eigs) = match settings.stable_rho_max {
-        Some(rho_max) => {
-            let f = training::fit_new_demo_stable_observables(
-                &model.autoencoder,
-                xd,
-                state_rows,
-                settings.kfit,
-                settings.truncation,
-                &settings.noisy,
-                stream,
-                rho_max,
-                training::eval::FitRoute::Gram,
-            )?;
-            (f.demo, Some(f.stable), to_eigenvalues(&f.eigenvalues))
-        }
-        None => {
-            let fit = training::fit_new_demo_observables(
-                &model.autoencoder,
-                xd,
-                state_rows,
-                settings.kfit,
-                settings.truncation,
-                &settings.noisy,
-                stream,
-            )?;
-            let eigs = eigenvalues(fit.fit.k.as_ref())?;
-            (fit, None, eigs)
-        }
-    };
-    let k = fit.fit.k;
-    let spectral_radius = eigs.iter().map(|e| e.abs).fold(0.0, f64::max);
-    let (k_used, n_filtered) = match (stable, settings.policy) {
-        (Some(stable), _) => (stable.k, stable.n_clipped),
-        (None, FilterPolicy::None) => (k.clone(), 0),
-        (None, p) => koopman_linalg::filtered_operator(k.as_ref(), p)?,
-    };
-    let eigenvalues_after = if n_filtered == 0 {
-        eigs.clone()
-    } else {
-        eigenvalues(k_used.as_ref())?
-    };
-    let spectral_radius_after = eigenvalues_after.iter().map(|e| e.abs).fold(0.0, f64::max);
-    let tol = match settings.policy {
-        FilterPolicy::Drop { tol } | FilterPolicy::Stabilize { tol } => tol,
-        FilterPolicy::None => options.filter_tol.unwrap_or(model.config.eval.filter_tol),
-    };
+    let p = primitive_params(model, &demo.name, params)?;
+    let primitive = Primitive::fit(&model.autoencoder, demo.x.as_ref(), demo.dt, &p)
+        .map_err(|e| prim(file, e))?;
     Ok(KFile {
         format: KFILE_FORMAT.into(),
         demo: demo.name.clone(),
-        state_dim: n,
-        delays: d,
-        latent_dim: k.nrows() - state_rows,
-        readout: options.readout,
-        scale_factor: model.meta.scale_factor,
-        dt: demo.dt,
-        t0: demo.t[0],
-        subsample,
-        samples: demo.len(),
         columns: demo.columns.clone(),
-        window: (0..=d)
-            .map(|j| (0..n).map(|i| demo.x[(i, j)]).collect())
-            .collect(),
-        k: row_major(k.as_ref()),
-        k_used: row_major(k_used.as_ref()),
-        rank: fit.fit.rank,
-        singular_values: fit.fit.singular_values,
-        eigenvalues: eigs,
-        spectral_radius,
-        filter: FilterRecord {
-            policy: options.filter,
-            tol,
-            n_filtered,
-            eigenvalues_after,
-            spectral_radius_after,
-        },
-        kfit: match settings.kfit {
-            KFit::Clean => "clean".into(),
-            KFit::NoisyCodes => "noisy_codes".into(),
-        },
-        noisy_copies: match settings.kfit {
-            KFit::Clean => 0,
-            KFit::NoisyCodes => training::eval::noisy_copies(
-                xd.ncols(),
-                settings.noisy.noisy_fit_draws,
-                settings.noisy.noisy_fit_column_budget,
-            ),
-        },
-        noisy_sigma: match settings.kfit {
-            KFit::Clean => None,
-            KFit::NoisyCodes => Some(settings.noisy.noisy_fit_sigma),
-        },
-        truncation: model.config.truncation,
+        t0: demo.t.first().copied().unwrap_or(0.0),
+        subsample,
+        primitive,
     })
 }
 
-/// Generates `samples` samples (sample 0 = the start) from `kfile`'s operator.
-///
-/// The initial delay state is `kfile.window` (the demo's first `d + 1` samples); with `start`,
-/// that window translated so its first sample is `start` (every sample shifted by
-/// `start - window[0]`). Then `z_0` = the observables of `window / c` (`training::observables`:
-/// `Phi(window / c)`, with the window's first sample appended for
-/// [`ReadoutName::StateInclusive`]), `z_s = K_used^s z_0`, and sample `s` is `c` times the state
-/// read from `z_s`: its last `n` entries (state-inclusive), or the first `n` entries of
-/// `Psi(z_s)` (decoder); `c` = the model's scale factor.
+/// What `generate` makes of a K file: a new start and goal, the time scale, the output period and
+/// the number of samples.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct GenerateRequest {
+    /// New start (user units, `n` values); `None`: the demo's.
+    pub start: Option<Vec<f64>>,
+    /// New goal (user units, `n` values); `None`: the demo's.
+    pub goal: Option<Vec<f64>>,
+    /// Time scale (0.5 = twice as fast); `None`: 1.
+    pub tau: Option<f64>,
+    /// Output sample period; `None`: the demo's `dt`.
+    pub dt: Option<f64>,
+    /// Samples, the start included; `None`: [`default_samples`].
+    pub samples: Option<usize>,
+}
+
+/// The samples `generate` writes by default: the demo's duration `(T - 1) dt` played `tau` times
+/// slower at period `dt_out`, `round((T - 1) tau dt / dt_out) + 1` samples, so the last one is at
+/// the motion's end (the demo's own `T` at `tau = 1` and the demo's rate).
+#[must_use]
+pub fn default_samples(p: &Primitive, tau: f64, dt_out: f64) -> usize {
+    let duration = (p.samples().saturating_sub(1)) as f64 * tau * p.dt();
+    (duration / dt_out).round() as usize + 1
+}
+
+fn check_point(what: &str, v: &[f64], n: usize) -> Result<()> {
+    if v.len() != n {
+        return Err(Error::usage(format!(
+            "{what} has {} values, the model's state dimension is {n}",
+            v.len()
+        )));
+    }
+    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+        return Err(Error::usage(format!(
+            "{what} value {} is not finite",
+            i + 1
+        )));
+    }
+    Ok(())
+}
+
+/// Generates from `kfile`'s primitive (`primitive::Primitive::generate`): sample 0 is the start
+/// (exactly), the motion is the demo's shape under the similarity transform taking the demo's
+/// start and goal to the new ones, played `tau` times slower at period `dt`, and it converges to
+/// the goal (the primitive's contraction; see the `primitive` crate docs).
 ///
 /// # Errors
-/// [`Error::KFile`] if the K file belongs to another model, [`Error::Usage`] for a `start` of the
-/// wrong length or non-finite, or `samples == 0`, [`Error::Diverged`] for a non-finite result.
+/// [`Error::KFile`] if the K file belongs to another model; [`Error::Usage`] for a start or goal
+/// of the wrong length or non-finite, `samples == 0`, `tau` or `dt` not finite and positive;
+/// [`Error::Input`] (naming the K file) for a start equal to the goal; primitive errors.
 pub fn generate(
     model: &Model,
     kfile: &KFile,
     kfile_path: &Path,
-    start: Option<&[f64]>,
-    samples: usize,
+    req: &GenerateRequest,
 ) -> Result<Trajectory> {
     kfile.check_model(model, kfile_path)?;
-    let (n, d) = (kfile.state_dim, kfile.delays);
+    let p = &kfile.primitive;
+    let n = p.state_dim();
+    if let Some(s) = &req.start {
+        check_point("--start", s, n)?;
+    }
+    if let Some(g) = &req.goal {
+        check_point("--goal", g, n)?;
+    }
+    let tau = req.tau.unwrap_or(1.0);
+    if !(tau.is_finite() && tau > 0.0) {
+        return Err(Error::usage(format!("--tau {tau}: must be finite and > 0")));
+    }
+    let dt = req.dt.unwrap_or(p.dt());
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(Error::usage(format!("--dt {dt}: must be finite and > 0")));
+    }
+    let samples = req.samples.unwrap_or_else(|| default_samples(p, tau, dt));
     if samples == 0 {
         return Err(Error::usage("--steps must be >= 1"));
     }
-    let offset: Vec<f64> = match start {
-        None => vec![0.0; n],
-        Some(s) => {
-            if s.len() != n {
-                return Err(Error::usage(format!(
-                    "--start has {} values, the model's state dimension is {n}",
-                    s.len()
-                )));
-            }
-            if let Some(i) = s.iter().position(|v| !v.is_finite()) {
-                return Err(Error::usage(format!(
-                    "--start value {} is not finite",
-                    i + 1
-                )));
-            }
-            (0..n).map(|i| s[i] - kfile.window[0][i]).collect()
-        }
-    };
-    let c = model.meta.scale_factor;
-    let state = Mat::from_fn(n * (d + 1), 1, |r, _| {
-        let (j, i) = (r / n, r % n);
-        (kfile.window[j][i] + offset[i]) / c
-    });
-    let state_rows = kfile.readout.state_rows(n);
-    let z0 = training::observables(&model.autoencoder, state.as_ref(), state_rows)?;
-    let z0: Vec<f64> = (0..z0.nrows()).map(|i| z0[(i, 0)]).collect();
-    let k = kfile.k_used_mat();
-    let steps = samples - 1;
-    let z = koopman_linalg::rollout(k.as_ref(), &z0, steps);
-    koopman_linalg::clear_upper_avx_state();
-    let mut x = Mat::<f64>::zeros(n, samples);
-    for i in 0..n {
-        // Exactly the start when given (w_0 + (s - w_0) can differ from s by an ulp).
-        x[(i, 0)] = start.map_or(kfile.window[0][i], |s| s[i]);
-    }
-    if steps > 0 && state_rows > 0 {
-        // State-inclusive: the state rows of z_s, no decoder.
-        let m = kfile.latent_dim;
-        for s in 0..steps {
-            for i in 0..n {
-                x[(i, s + 1)] = c * z[(m + i, s)];
-            }
-        }
-    } else if steps > 0 {
-        let m = z.nrows();
-        let mut v = Vec::with_capacity(m * steps);
-        for s in 0..steps {
-            for i in 0..m {
-                let val = z[(i, s)];
-                if !val.is_finite() {
-                    return Err(Error::Diverged {
-                        step: s + 1,
-                        spectral_radius: kfile.filter.spectral_radius_after,
-                    });
-                }
-                v.push(val);
-            }
-        }
-        let t = Tensor::from_vec(v, (steps, m), model.autoencoder.device())?;
-        let decoded = model.autoencoder.decode(&t)?.to_vec2::<f64>()?;
-        for (s, row) in decoded.iter().enumerate() {
-            for i in 0..n {
-                x[(i, s + 1)] = c * row[i];
-            }
-        }
-    }
-    for j in 0..samples {
-        if (0..n).any(|i| !x[(i, j)].is_finite()) {
-            return Err(Error::Diverged {
-                step: j,
-                spectral_radius: kfile.filter.spectral_radius_after,
-            });
+    let mut x = p
+        .generate(&GenerateOptions {
+            start: req.start.clone(),
+            goal: req.goal.clone(),
+            tau,
+            dt: Some(dt),
+            samples,
+        })
+        .map_err(|e| prim(kfile_path, e))?;
+    if let Some(s) = &req.start {
+        // Exactly the start (the similarity transform of the demo's start can be an ulp off).
+        for (i, &v) in s.iter().enumerate() {
+            x[(i, 0)] = v;
         }
     }
     Ok(Trajectory {
         name: format!("{}-generated", kfile.demo),
         columns: kfile.columns.clone(),
-        t: (0..samples)
-            .map(|j| kfile.t0 + j as f64 * kfile.dt)
-            .collect(),
-        dt: kfile.dt,
+        t: (0..samples).map(|j| kfile.t0 + j as f64 * dt).collect(),
+        dt,
         x,
     })
 }
@@ -736,13 +603,14 @@ pub struct DemoEval {
 }
 
 /// The protocol's metrics for one demonstration (already subsampled): its own `K` from the frozen
-/// encoder, the single reconstruction from its first delay state and the noisy ones from the
+/// encoder (the paper's plain per-demo fit, `training::evaluate_demo` over the paper's horizon
+/// `training::Horizon::Windows`), the single reconstruction from its first delay state and the noisy ones from the
 /// protocol's perturbed initial conditions (`protocol::ProtocolParams::default()` with the model's
 /// delays), then `E_pred`, `E_lin` and the literature metrics against the demo's first `T - d`
 /// samples.
 ///
 /// # Errors
-/// As [`fit_demo`]; evaluation errors.
+/// [`Error::DimMismatch`], [`Error::TooShort`], [`Error::Usage`] (options); evaluation errors.
 pub fn evaluate_demo(
     model: &Model,
     demo: &Trajectory,
@@ -752,6 +620,7 @@ pub fn evaluate_demo(
 ) -> Result<DemoEval> {
     model.check_demo(file, demo, subsample)?;
     let settings = options.settings(model)?;
+    // The protocol's noisy initial conditions (its documented defaults; nothing of LASA).
     let protocol = protocol::ProtocolParams {
         delays: model.meta.delays,
         ..protocol::ProtocolParams::default()
@@ -760,16 +629,20 @@ pub fn evaluate_demo(
     .map_err(|e| Error::usage(format!("protocol: {e}")))?;
     let scaling = model.meta.scaling()?;
     let train = model.meta.demos.iter().any(|r| r.name == demo.name);
-    let letter = protocol::Letter {
-        name: demo.name.clone(),
-        index: 0,
-        train,
-        traj: scaling.apply(demo.x.as_ref()),
-        scaling,
-        dt: demo.dt,
-    };
-    let (result, rec) =
-        training::evaluate_letter(&model.autoencoder, &protocol, &letter, &settings)?;
+    let traj = scaling.apply(demo.x.as_ref());
+    let (result, rec) = training::evaluate_demo(
+        &model.autoencoder,
+        &training::Demo {
+            name: &demo.name,
+            traj: traj.as_ref(),
+            delays: model.meta.delays,
+            scaling: &scaling,
+            dt: demo.dt,
+            sampler: protocol.sampler(),
+        },
+        &settings,
+        training::Horizon::Windows,
+    )?;
     let span = rec.single.ncols();
     let a = scaling.invert(rec.single.as_ref());
     let b = demo.x.as_ref().subcols(0, span);
@@ -805,15 +678,23 @@ mod tests {
     use super::*;
 
     #[test]
-    fn delay_view_is_the_delay_embedding() {
-        let x = Mat::from_fn(3, 12, |i, j| (10 * j + i) as f64 + 0.5);
-        let flat: Vec<f64> = (0..12)
-            .flat_map(|j| (0..3).map(move |i| (10 * j + i) as f64 + 0.5))
-            .collect();
-        for d in [0, 1, 4, 10] {
-            let want = delay_coordinates::embed(x.as_ref(), d).expect("embeds");
-            let got = delay_view(&flat, 3, d);
-            assert_eq!(got.to_owned(), want, "d = {d}");
-        }
+    fn default_samples_span_the_motion() {
+        // A demo of 31 samples at dt 0.05 (1.5 s): 31 samples at tau 1, 61 at tau 2, 601 at
+        // tau 2 and a 10x output rate, 16 at tau 0.5.
+        let demo = faer::Mat::from_fn(2, 31, |i, j| {
+            let u = j as f64 / 30.0;
+            if i == 0 {
+                1.0 - u
+            } else {
+                (3.0 * u).sin() * (1.0 - u)
+            }
+        });
+        let enc = primitive::FrozenEncoder::identity(8).expect("encoder");
+        let params = PrimitiveParams::default().check().expect("params");
+        let p = Primitive::fit_frozen(enc, demo.as_ref(), 0.05, &params).expect("fits");
+        assert_eq!(default_samples(&p, 1.0, 0.05), 31);
+        assert_eq!(default_samples(&p, 2.0, 0.05), 61);
+        assert_eq!(default_samples(&p, 2.0, 0.005), 601);
+        assert_eq!(default_samples(&p, 0.5, 0.05), 16);
     }
 }

@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::input::Trajectory;
 use crate::model::Model;
+use crate::motion::prim;
 use crate::{Error, Result};
 
 /// `format` field of a rhythmic K file.
@@ -86,34 +87,7 @@ impl RhythmicFile {
     /// # Errors
     /// [`Error::KFile`] naming the mismatching field and both values.
     pub fn check_model(&self, model: &Model, file: &Path) -> Result<()> {
-        let p = &self.primitive;
-        let meta = &model.meta;
-        let mismatch = if p.state_dim() != meta.state_dim {
-            Some((
-                "state_dim",
-                p.state_dim().to_string(),
-                meta.state_dim.to_string(),
-            ))
-        } else if p.delays() != meta.delays {
-            Some(("delays", p.delays().to_string(), meta.delays.to_string()))
-        } else if p.params().scale_factor.to_bits() != meta.scale_factor.to_bits() {
-            Some((
-                "scale_factor",
-                p.params().scale_factor.to_string(),
-                meta.scale_factor.to_string(),
-            ))
-        } else {
-            None
-        };
-        match mismatch {
-            Some((field, here, there)) => Err(Error::KFile {
-                file: file.to_path_buf(),
-                what: format!(
-                    "{field} is {here} but the model's is {there}: the file was fitted with another model"
-                ),
-            }),
-            None => Ok(()),
-        }
+        crate::motion::check_primitive_model(&self.primitive, model, file)
     }
 }
 
@@ -139,23 +113,6 @@ fn params(model: &Model, period: Option<usize>) -> Result<primitive::ValidPrimit
     }
     .check()
     .map_err(|e| Error::usage(e.to_string()))
-}
-
-/// Maps a primitive error on user input to exit code 2.
-fn prim(file: &Path, e: primitive::Error) -> Error {
-    use primitive::Error as E;
-    match e {
-        E::InvalidParameter { .. }
-        | E::DimMismatch { .. }
-        | E::WrongLength { .. }
-        | E::TooShort { .. }
-        | E::NonFinite { .. }
-        | E::DegenerateDemo { .. }
-        | E::DegenerateStartGoal { .. }
-        | E::Period(_)
-        | E::WrongKind { .. } => Error::input(file, e.to_string()),
-        other => Error::Primitive(other),
-    }
 }
 
 /// Fits the rhythmic primitive of `demo` (one period = all its samples, or `period`).

@@ -156,9 +156,10 @@ fn fit_then_generate_round_trip() {
     ])
     .unwrap();
     let kf = crate::KFile::read(&k).unwrap();
-    assert_eq!(kf.latent_dim, 6);
-    assert_eq!(kf.window.len(), 4);
-    assert_eq!(kf.samples, 30);
+    let p = &kf.primitive;
+    assert_eq!((p.state_dim(), p.delays(), p.observables()), (2, 3, 6 + 2));
+    assert_eq!(p.samples(), 30);
+    assert!(p.spectral_radius() < 1.0);
     let out = f.path("gen.csv");
     run(&[
         "generate",
@@ -328,7 +329,7 @@ fn k_file_from_another_model_is_rejected() {
     .unwrap();
     let text = std::fs::read_to_string(&k).unwrap();
     let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
-    v["scale_factor"] = serde_json::json!(3.0);
+    v["primitive"]["params"]["scale_factor"] = serde_json::json!(3.0);
     let k2 = f.path("other2.k.json");
     std::fs::write(&k2, v.to_string()).unwrap();
     let out = f.path("other.csv");
@@ -395,11 +396,12 @@ fn interrupted_training_leaves_a_checkpoint_and_resumes() {
     assert!(Model::load(&dir).is_ok());
 }
 
-/// A K file is used only with its model and readout: model A (6 codes, n = 2) and model B (8
-/// codes) make K files of the same size 8 x 8 (A state-inclusive, B decoder), each refused by the
-/// other model naming `latent_dim`; an old K file without `readout` reads as decoder.
+/// A K file is used only with its model: model A (6 codes, n = 2) and model B (8 codes) make
+/// primitives each refused by the other model naming `latent_dim`; a K file of the earlier
+/// format (a bare K) is refused with a one-line message to re-fit; `kdmp eval`'s flags are
+/// refused by `kdmp fit`.
 #[test]
-fn k_files_of_each_readout_only_work_with_their_model() {
+fn k_files_only_work_with_their_model() {
     let f = fixture();
     let tmp = tempfile::tempdir().unwrap();
     let b_model = tmp.path().join("model_b");
@@ -418,38 +420,29 @@ fn k_files_of_each_readout_only_work_with_their_model() {
         s(&b_model),
     ])
     .unwrap();
-    let fit = |model: &Path, readout: &str, out: &Path| {
+    let fit = |model: &Path, out: &Path| {
         run(&[
             "fit",
             "--model",
             s(model),
             "--demo",
             s(&f.path("b.csv")),
-            "--readout",
-            readout,
             "--out",
             s(out),
         ])
     };
-    let a_si = tmp.path().join("a_si.k.json");
-    let b_dec = tmp.path().join("b_dec.k.json");
-    fit(&f.model(), "state-inclusive", &a_si).unwrap();
-    fit(&b_model, "decoder", &b_dec).unwrap();
+    let ka_path = tmp.path().join("a.k.json");
+    let kb_path = tmp.path().join("b.k.json");
+    fit(&f.model(), &ka_path).unwrap();
+    fit(&b_model, &kb_path).unwrap();
     let (ka, kb) = (
-        crate::KFile::read(&a_si).unwrap(),
-        crate::KFile::read(&b_dec).unwrap(),
+        crate::KFile::read(&ka_path).unwrap(),
+        crate::KFile::read(&kb_path).unwrap(),
     );
-    assert_eq!(
-        (ka.readout, ka.latent_dim, ka.observables()),
-        (crate::ReadoutName::StateInclusive, 6, 8)
-    );
-    assert_eq!(
-        (kb.readout, kb.latent_dim, kb.observables()),
-        (crate::ReadoutName::Decoder, 8, 8)
-    );
-    assert_eq!(ka.k.len(), kb.k.len());
+    assert_eq!(ka.primitive.observables(), 6 + 2);
+    assert_eq!(kb.primitive.observables(), 8 + 2);
     let out = tmp.path().join("gen.csv");
-    for (model, k, mine, theirs) in [(&b_model, &a_si, 6, 8), (&f.model(), &b_dec, 8, 6)] {
+    for (model, k, mine, theirs) in [(&b_model, &ka_path, 6, 8), (&f.model(), &kb_path, 8, 6)] {
         let e = run(&[
             "generate",
             "--model",
@@ -462,16 +455,15 @@ fn k_files_of_each_readout_only_work_with_their_model() {
         .unwrap_err();
         let msg = e.to_string();
         assert!(
-            msg.contains(&format!("field `latent_dim` = {mine}, the model"))
-                && msg.contains(&format!("has {theirs}"))
+            msg.contains(&format!("latent_dim is {mine} but the model's is {theirs}"))
                 && !msg.contains('\n'),
             "{msg}"
         );
         assert_eq!(e.exit_code(), 2);
         assert!(!out.exists());
     }
-    // Each works with its own model; the state-inclusive start is the window's first sample.
-    for (model, k) in [(&f.model(), &a_si), (&b_model, &b_dec)] {
+    // Each works with its own model.
+    for (model, k) in [(&f.model(), &ka_path), (&b_model, &kb_path)] {
         run(&[
             "generate",
             "--model",
@@ -483,28 +475,46 @@ fn k_files_of_each_readout_only_work_with_their_model() {
         ])
         .unwrap();
     }
-    // A K file written before `readout` and `noisy_sigma` existed is a decoder K file.
-    let mut v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&b_dec).unwrap()).unwrap();
-    let obj = v.as_object_mut().unwrap();
-    obj.remove("readout");
-    obj.remove("noisy_sigma");
+    // A K file of the earlier format.
     let old = tmp.path().join("old.k.json");
-    std::fs::write(&old, v.to_string()).unwrap();
-    let k_old = crate::KFile::read(&old).unwrap();
-    assert_eq!(k_old.readout, crate::ReadoutName::Decoder);
-    assert_eq!(k_old.noisy_sigma, None);
-    let model = Model::load(&b_model).unwrap();
-    let g_old = crate::generate(&model, &k_old, &old, None, 10).unwrap();
-    let g_new = crate::generate(&model, &kb, &b_dec, None, 10).unwrap();
-    assert_eq!(g_old.x, g_new.x);
+    std::fs::write(
+        &old,
+        serde_json::json!({"format": crate::motion::OLD_KFILE_FORMAT, "k": [1.0]}).to_string(),
+    )
+    .unwrap();
+    let e = crate::KFile::read(&old).unwrap_err();
+    assert!(
+        e.to_string().contains("re-run `kdmp fit`") && !e.to_string().contains('\n'),
+        "{e}"
+    );
+    assert_eq!(e.exit_code(), 2);
+    // `kdmp eval`'s flags on `kdmp fit`.
+    for flag in [
+        ["--readout", "decoder"],
+        ["--filter", "none"],
+        ["--kfit", "clean"],
+    ] {
+        let e = run(&[
+            "fit",
+            "--model",
+            s(&f.model()),
+            "--demo",
+            s(&f.path("b.csv")),
+            flag[0],
+            flag[1],
+            "--out",
+            s(&out),
+        ])
+        .unwrap_err();
+        assert!(e.to_string().contains(flag[0]), "{e}");
+        assert_eq!(e.exit_code(), 2);
+    }
 }
 
-/// The state-inclusive readout of the start window reproduces the window's first sample
-/// exactly, and every later sample is the state rows of `K^s z_0`; the noisy-fit sigma defaults
-/// per readout and `--noisy-sigma` overrides it.
+/// `kdmp eval`'s noisy-fit sigma defaults per readout and `--noisy-sigma` overrides it;
+/// `kdmp fit` / `generate` are the primitive crate's fit and generation.
 #[test]
-fn state_inclusive_generation_reads_the_state_rows() {
+fn eval_options_per_readout_and_fit_is_the_primitives() {
     let f = fixture();
     let model = Model::load(&f.model()).unwrap();
     let demo = crate::read_trajectory(&f.path("a.csv"), &crate::InputOptions::default()).unwrap();
@@ -528,29 +538,134 @@ fn state_inclusive_generation_reads_the_state_rows() {
     let e = bad.settings(&model).unwrap_err();
     assert!(e.to_string().contains("--noisy-sigma -1"), "{e}");
     assert_eq!(e.exit_code(), 2);
+    // `kdmp fit` is the primitive crate's fit with the model's scale factor and the demo's
+    // noise stream, and `generate` its generation: the library and the CLI run one pipeline.
     let path = f.path("a.csv");
-    let k = crate::fit_demo(&model, &demo, &path, 1, &opts).unwrap();
-    assert_eq!(k.noisy_sigma, Some(crate::STATE_INCLUSIVE_NOISY_SIGMA));
-    let g = crate::generate(&model, &k, &path, None, 7).unwrap();
-    // Rolled out by hand: z_0 = [Phi(w / c); w_0 / c], x_s = c (K^s z_0)[6..8].
-    let c = model.meta.scale_factor;
-    let w = faer::Mat::from_fn(8, 1, |r, _| k.window[r / 2][r % 2] / c);
-    let mut z = training::observables(&model.autoencoder, w.as_ref(), 2).unwrap();
-    assert_eq!(z.nrows(), 8);
-    let kk = k.k_used_mat();
-    for s in 0..7 {
+    let params = primitive::PrimitiveParams::default();
+    let k = crate::fit_demo(&model, &demo, &path, 1, &params).unwrap();
+    let valid = crate::primitive_params(&model, &demo.name, &params).unwrap();
+    assert_eq!(valid.get().scale_factor, model.meta.scale_factor);
+    assert_eq!(
+        valid.get().noise_stream,
+        metrics::stream_for_name(&demo.name)
+    );
+    let direct =
+        primitive::Primitive::fit(&model.autoencoder, demo.x.as_ref(), demo.dt, &valid).unwrap();
+    assert_eq!(k.primitive, direct);
+    let g = crate::generate(&model, &k, &path, &crate::GenerateRequest::default()).unwrap();
+    assert_eq!(g.len(), demo.len());
+    let want = direct
+        .generate(&primitive::GenerateOptions::new(demo.len()))
+        .unwrap();
+    assert_eq!(g.x, want);
+    assert_eq!((g.x[(0, 0)], g.x[(1, 0)]), (demo.x[(0, 0)], demo.x[(1, 0)]));
+}
+
+/// `kdmp generate --start --goal --tau --dt` on a discrete K file: the expected number of
+/// samples (the motion's duration at the output rate, or `--steps`), sample 0 exactly at the
+/// start, the last within 0.1 % of the start-goal distance of the new goal after 10 durations,
+/// and the values the primitive generates.
+#[test]
+fn generate_with_a_new_start_goal_tau_and_rate_arrives() {
+    let f = fixture();
+    let k = f.path("goal.k.json");
+    run(&[
+        "fit",
+        "--model",
+        s(&f.model()),
+        "--demo",
+        s(&f.path("a.csv")),
+        "--out",
+        s(&k),
+    ])
+    .unwrap();
+    let kf = crate::KFile::read(&k).unwrap();
+    let (start, goal) = ([1.5, -0.5], [0.3, 0.2]);
+    let read = |out: &Path| {
+        crate::input::parse_csv(&std::fs::read_to_string(out).unwrap(), out, None).unwrap()
+    };
+    let model = f.model();
+    let gen = |out: &Path, steps: Option<&str>| {
+        let mut args = vec![
+            "generate",
+            "--model",
+            s(&model),
+            "--koopman",
+            s(&k),
+            "--start",
+            "1.5,-0.5",
+            "--goal",
+            "0.3,0.2",
+            "--tau",
+            "2",
+            "--dt",
+            "0.025",
+            "--out",
+            s(out),
+        ];
+        if let Some(n) = steps {
+            args.extend(["--steps", n]);
+        }
+        run(&args)
+    };
+    // Default length: the demo's 29 steps of 0.05 played twice as slow at 0.025: 117 samples.
+    let out = f.path("goal_default.csv");
+    gen(&out, None).unwrap();
+    let g = read(&out);
+    assert_eq!((g.dim(), g.len()), (2, 117));
+    assert_eq!(crate::default_samples(&kf.primitive, 2.0, 0.025), 117);
+    assert_eq!((g.x[(0, 0)], g.x[(1, 0)]), (start[0], start[1]));
+    assert!((g.t[1] - g.t[0] - 0.025).abs() < 1e-12);
+    // Ten durations: arrived.
+    let out = f.path("goal_long.csv");
+    gen(&out, Some("1161")).unwrap();
+    let g = read(&out);
+    assert_eq!((g.dim(), g.len()), (2, 1161));
+    let span = (start[0] - goal[0]).hypot(start[1] - goal[1]);
+    let last = g.len() - 1;
+    let miss = (g.x[(0, last)] - goal[0]).hypot(g.x[(1, last)] - goal[1]);
+    assert!(miss <= 1e-3 * span, "final distance {miss} of {span}");
+    let want = kf
+        .primitive
+        .generate(&primitive::GenerateOptions {
+            start: Some(start.to_vec()),
+            goal: Some(goal.to_vec()),
+            tau: 2.0,
+            dt: Some(0.025),
+            samples: 1161,
+        })
+        .unwrap();
+    for j in 1..g.len() {
         for i in 0..2 {
-            let want = c * z[(6 + i, 0)];
-            let got = g.x[(i, s)];
-            // Sample 0 is copied; later ones differ from this product only by summation order.
             assert!(
-                (got - want).abs() <= 1e-9 * (1.0 + want.abs()),
-                "sample {s}, row {i}: {got} vs {want}"
+                (g.x[(i, j)] - want[(i, j)]).abs() <= 1e-12 * (1.0 + want[(i, j)].abs()),
+                "sample {j}"
             );
         }
-        z = &kk * &z;
     }
-    assert_eq!((g.x[(0, 0)], g.x[(1, 0)]), (demo.x[(0, 0)], demo.x[(1, 0)]));
+    // Bad values are one-line usage errors; nothing is written.
+    let bad = f.path("goal_bad.csv");
+    for (flag, value, msg) in [
+        ("--goal", "1,2,3", "--goal has 3 values"),
+        ("--tau", "0", "--tau 0"),
+        ("--dt", "-1", "--dt -1"),
+    ] {
+        let e = run(&[
+            "generate",
+            "--model",
+            s(&f.model()),
+            "--koopman",
+            s(&k),
+            flag,
+            value,
+            "--out",
+            s(&bad),
+        ])
+        .unwrap_err();
+        assert!(e.to_string().contains(msg), "{e}");
+        assert_eq!(e.exit_code(), 2);
+        assert!(!bad.exists());
+    }
 }
 
 /// One cycle of a 2-D periodic motion (two harmonics), `t,q1,q2`, 32 samples.

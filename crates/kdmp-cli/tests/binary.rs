@@ -150,7 +150,7 @@ fn help_shows_examples() {
 #[test]
 fn seven_d_train_fit_generate_eval() {
     let st = setup();
-    // fit the held-out demo: its own K from the frozen encoder.
+    // fit the held-out demo: its movement primitive from the frozen encoder.
     let k = st.path("reach3.k.json");
     let out = ok(&kdmp(&[
         "fit",
@@ -165,19 +165,22 @@ fn seven_d_train_fit_generate_eval() {
         "kept rank",
         "spectral radius",
         "eigenvalues",
-        "stable fit (radius <= 1)",
+        "rho_max",
+        "goal",
     ] {
         assert!(out.contains(want), "{want}: {out}");
     }
     let kf: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&k).unwrap()).unwrap();
-    // The default readout is state-inclusive: 16 codes + the 7 joint values.
-    assert_eq!(kf["readout"], "state_inclusive");
-    assert_eq!(kf["k"].as_array().unwrap().len(), 23 * 23);
-    assert_eq!(kf["eigenvalues"].as_array().unwrap().len(), 23);
-    assert!(out.contains("m + n = 16 + 7 = 23"), "{out}");
+    // Goal-relative observables: 16 codes + the 7 joint values; K contracting.
+    let p = &kf["primitive"];
+    assert_eq!(p["k"].as_array().unwrap().len(), 23 * 23);
+    assert_eq!(p["modal"]["eigenvalues"].as_array().unwrap().len(), 23);
+    assert!(p["modal"]["spectral_radius"].as_f64().unwrap() < 1.0);
+    assert_eq!(p["goal"].as_array().unwrap().len(), DIMS);
+    assert!(out.contains("16 codes + 7 state rows"), "{out}");
 
-    // generate from the demo's own start: T - d samples, close to the demo.
+    // generate from the demo's own start: the whole demo, T samples, close to it.
     let gen = st.path("reach3_gen.csv");
     ok(&kdmp(&[
         "generate",
@@ -189,11 +192,11 @@ fn seven_d_train_fit_generate_eval() {
         s(&gen),
     ]));
     let rows = read_csv(&gen, "t,q1,");
-    assert_eq!(rows.len(), SAMPLES - DELAYS);
+    assert_eq!(rows.len(), SAMPLES);
     let (rms, _) = rms_vs_demo(&rows, &st.demo(3));
     eprintln!("rms error of the generated motion: {rms}");
-    // The joints span about 2.6 rad; measured rms 0.058 after 400 epochs (seed 1) with the
-    // decoder readout, 0.0069 with the default state-inclusive one.
+    // The joints span about 2.6 rad (the bound of the K files before the primitive, kept);
+    // measured rms 1.1e-4 with the primitive after 400 epochs (seed 1).
     assert!(rms < 0.25, "rms error of the generated motion {rms}");
 
     // generate from a new start as MCAP: the first sample is the start.
@@ -289,72 +292,77 @@ fn rms_vs_demo(rows: &[Vec<f64>], demo: &Path) -> (f64, f64) {
     ((sq / count).sqrt(), (sq0 / count).sqrt())
 }
 
-/// fit -> generate with each readout, on a training demo and the held-out one.
+/// fit -> generate (the primitive) on a training demo and the held-out one, close to each demo;
+/// eval with each readout on both (the readout and its default noisy-fit sigma recorded).
 #[test]
 fn both_readouts_round_trip() {
     let st = setup();
+    for demo in [0, 3] {
+        let k = st.path(&format!("rt_{demo}.k.json"));
+        ok(&kdmp(&[
+            "fit",
+            "--model",
+            s(&st.model()),
+            "--demo",
+            s(&st.demo(demo)),
+            "--out",
+            s(&k),
+        ]));
+        let gen = st.path(&format!("rt_{demo}.csv"));
+        ok(&kdmp(&[
+            "generate",
+            "--model",
+            s(&st.model()),
+            "--koopman",
+            s(&k),
+            "--out",
+            s(&gen),
+        ]));
+        let rows = read_csv(&gen, "t,q1,");
+        assert_eq!(rows.len(), SAMPLES);
+        let (rms, still) = rms_vs_demo(&rows, &st.demo(demo));
+        eprintln!("primitive demo {demo}: rms {rms:.4} (staying at the start: {still:.4})");
+        // Bounds of the K files before the primitive, kept: under 0.1 rad (4% of the ~2.6 rad
+        // joint span) and at least 5x better than the motionless baseline; measured 1e-4 on
+        // both demos (staying at the start: 0.57 and 0.83).
+        assert!(rms < 0.1 && rms < still / 5.0, "demo {demo}: rms {rms}");
+        // The goal: the demo's last sample, reached.
+        let demo_rows = read_csv(&st.demo(demo), "t,q1,");
+        let (a, b) = (&rows[SAMPLES - 1], &demo_rows[SAMPLES - 1]);
+        let miss = (1..=DIMS)
+            .map(|i| (a[i] - b[i]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        assert!(miss < 0.05, "demo {demo}: final distance {miss}");
+    }
     for readout in ["state-inclusive", "decoder"] {
-        for demo in [0, 3] {
-            let k = st.path(&format!("rt_{readout}_{demo}.k.json"));
-            let out = ok(&kdmp(&[
-                "fit",
-                "--model",
-                s(&st.model()),
-                "--demo",
-                s(&st.demo(demo)),
-                "--readout",
-                readout,
-                "--out",
-                s(&k),
-            ]));
-            let kf: serde_json::Value =
-                serde_json::from_str(&std::fs::read_to_string(&k).unwrap()).unwrap();
-            let (p, sigma) = if readout == "decoder" {
-                assert!(
-                    out.contains("readout: decoder: observables the m = 16 codes"),
-                    "{out}"
-                );
-                (16, 0.05)
-            } else {
-                assert!(out.contains("state-inclusive observables"), "{out}");
-                (23, 0.015)
-            };
-            assert_eq!(kf["readout"], readout.replace('-', "_"));
-            assert_eq!(kf["k"].as_array().unwrap().len(), p * p);
-            assert_eq!(kf["noisy_sigma"].as_f64(), Some(sigma));
-            assert!(out.contains(&format!("sigma {sigma}")), "{out}");
-            let gen = st.path(&format!("rt_{readout}_{demo}.csv"));
-            ok(&kdmp(&[
-                "generate",
-                "--model",
-                s(&st.model()),
-                "--koopman",
-                s(&k),
-                "--out",
-                s(&gen),
-            ]));
-            let rows = read_csv(&gen, "t,q1,");
-            assert_eq!(rows.len(), SAMPLES - DELAYS);
-            let (rms, still) = rms_vs_demo(&rows, &st.demo(demo));
-            eprintln!("{readout} demo {demo}: rms {rms:.4} (staying at the start: {still:.4})");
-            // Measured after 400 epochs (seed 1): state-inclusive 0.027 (demo 0) and 0.0069
-            // (held-out demo 3), decoder 0.029 and 0.058; staying at the start 0.57 and 0.83.
-            // Bounds: under 0.1 rad (4% of the ~2.6 rad joint span, 1.7x the worst measured) and
-            // at least 5x better than the motionless baseline; the held-out demo with the
-            // state-inclusive readout, the case it is the default for, under 0.03 (4x measured).
-            assert!(
-                rms < 0.1 && rms < still / 5.0,
-                "{readout} demo {demo}: rms {rms}"
-            );
-            if readout == "state-inclusive" && demo == 3 {
-                assert!(rms < 0.03, "held-out demo, state-inclusive: rms {rms}");
-            }
+        let json = st.path(&format!("rt_{readout}.json"));
+        ok(&kdmp(&[
+            "eval",
+            "--model",
+            s(&st.model()),
+            "--demos",
+            s(&st.demo(0)),
+            s(&st.demo(3)),
+            "--readout",
+            readout,
+            "--json",
+            s(&json),
+        ]));
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        assert_eq!(v["readout"], readout.replace('-', "_"));
+        let sigma = if readout == "decoder" { 0.05 } else { 0.015 };
+        assert_eq!(v["noisy_sigma"].as_f64(), Some(sigma));
+        for d in v["demos"].as_array().unwrap() {
+            let e = d["single_pred"].as_f64().expect("finite E_pred");
+            assert!(e.is_finite() && e < 5.0, "{readout}: E_pred {e}");
         }
     }
 }
 
-/// A K file whose size does not match its readout, or a K file used with another model: exit 2,
-/// one line naming the field.
+/// A hand-edited K file (sizes that do not match), a K file of another model, a K file of the
+/// earlier format, or an eval flag given to fit: exit 2, one line naming the field.
 #[test]
 fn k_file_of_the_wrong_size_exits_2() {
     let st = setup();
@@ -369,8 +377,7 @@ fn k_file_of_the_wrong_size_exits_2() {
         s(&k),
     ]));
     let text = std::fs::read_to_string(&k).unwrap();
-    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
-    assert_eq!(v["readout"], "state_inclusive");
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
     let gen = st.path("size.csv");
     let generate = |kfile: &Path| {
         kdmp(&[
@@ -383,35 +390,58 @@ fn k_file_of_the_wrong_size_exits_2() {
             s(&gen),
         ])
     };
-    // The 23 x 23 state-inclusive K relabelled as a decoder K (which needs 16 x 16).
-    v["readout"] = serde_json::json!("decoder");
-    let relabelled = st.path("relabelled.k.json");
-    std::fs::write(&relabelled, v.to_string()).unwrap();
-    let err = fails_with_2(&generate(&relabelled));
+    let edited = |name: &str, edit: &dyn Fn(&mut serde_json::Value)| {
+        let mut w = v.clone();
+        edit(&mut w["primitive"]);
+        let path = st.path(name);
+        std::fs::write(&path, w.to_string()).unwrap();
+        fails_with_2(&generate(&path))
+    };
+    // K with one entry too few.
+    let err = edited("short_k.k.json", &|p| {
+        p["k"].as_array_mut().unwrap().pop();
+    });
     assert!(
-        err.contains("relabelled.k.json")
-            && err.contains("529/529 entries")
-            && err.contains("m^2 = 256"),
+        err.contains("short_k.k.json") && err.contains("(m + n)^2 = 529"),
         "{err}"
     );
-    // Without the field (a file from before it existed) it reads as decoder: the same error.
-    v.as_object_mut().unwrap().remove("readout");
-    let old = st.path("old_layout.k.json");
-    std::fs::write(&old, v.to_string()).unwrap();
+    // An encoder of another input size.
+    let err = edited("encoder.k.json", &|p| {
+        p["delays"] = serde_json::json!(DELAYS + 1);
+    });
+    assert!(err.contains("n (d + 1) = 49"), "{err}");
+    // Consistent in itself, but of another model: another scale factor.
+    let err = edited("other_model.k.json", &|p| {
+        p["params"]["scale_factor"] = serde_json::json!(3.0);
+    });
+    assert!(
+        err.contains("scale_factor is 3") && err.contains("another model"),
+        "{err}"
+    );
+    // The earlier format (a bare K).
+    let old = st.path("old_format.k.json");
+    std::fs::write(
+        &old,
+        serde_json::json!({"format": "kdmp-koopman-v1", "k": [1.0]}).to_string(),
+    )
+    .unwrap();
     let err = fails_with_2(&generate(&old));
-    assert!(err.contains("readout `decoder`"), "{err}");
-    // Consistent in itself, but of another model: a decoder K of 23 codes.
-    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
-    v["latent_dim"] = serde_json::json!(23);
-    v["readout"] = serde_json::json!("decoder");
-    let other = st.path("other_model.k.json");
-    std::fs::write(&other, v.to_string()).unwrap();
-    let err = fails_with_2(&generate(&other));
-    assert!(
-        err.contains("`latent_dim` = 23") && err.contains("has 16"),
-        "{err}"
-    );
+    assert!(err.contains("re-run `kdmp fit`"), "{err}");
     assert!(!gen.exists());
+    // `kdmp eval`'s flags are refused by `kdmp fit`.
+    let err = fails_with_2(&kdmp(&[
+        "fit",
+        "--model",
+        s(&st.model()),
+        "--demo",
+        s(&st.demo(1)),
+        "--readout",
+        "decoder",
+        "--out",
+        s(&st.path("refused.k.json")),
+    ]));
+    assert!(err.contains("--readout is a flag of `kdmp eval`"), "{err}");
+    assert!(!st.path("refused.k.json").exists());
 }
 
 #[test]
@@ -700,7 +730,7 @@ fn lasa_letter_through_the_binary() {
         .skip(1)
         .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
         .collect();
-    assert_eq!(rows.len(), 80, "T - d samples");
+    assert_eq!(rows.len(), 100, "T samples: the whole demo");
     let demo = &lasa.shape("GShape").unwrap().demos[1].pos;
     let mut sq = 0.0;
     for (j, r) in rows.iter().enumerate() {

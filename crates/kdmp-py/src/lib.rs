@@ -38,7 +38,7 @@
 //!   re-attaches every 100 ms to run Python's signal handlers, so Ctrl-C writes a checkpoint and
 //!   raises `KeyboardInterrupt` naming it (`kdmp.train(..., out=DIR, resume=True)` continues).
 //! - **Threads**: importing sets `RAYON_NUM_THREADS=1` unless set
-//!   (`training::prefer_single_threaded_candle`, as the CLI does); training uses the run
+//!   (as the CLI does: candle's matmul is fastest on one thread at these sizes); training uses the run
 //!   configuration's `threads`.
 //!
 //! # Build
@@ -238,7 +238,7 @@ fn lasa_names(single_stroke: bool) -> Vec<&'static str> {
 /// The native module `kdmp._kdmp`.
 #[pymodule]
 fn _kdmp(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    training::prefer_single_threaded_candle();
+    prefer_single_threaded_candle();
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("KdmpError", m.py().get_type::<KdmpError>())?;
     m.add_class::<Model>()?;
@@ -252,4 +252,13 @@ fn _kdmp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(primitive::_time_generate, m)?)?;
     m.add_function(wrap_pyfunction!(primitive::_time_step, m)?)?;
     Ok(())
+}
+
+/// Sets `RAYON_NUM_THREADS=1` unless the variable is already set: candle's CPU matmul splits its
+/// work over that many threads, and at this workspace's sizes one thread is the fastest (the
+/// `training` crate docs). Called at program start, before any rayon pool exists.
+pub(crate) fn prefer_single_threaded_candle() {
+    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        std::env::set_var("RAYON_NUM_THREADS", "1");
+    }
 }

@@ -8,7 +8,7 @@ use pyo3::types::PyDict;
 
 use crate::errors::{type_err, value};
 
-/// The K-fit options every fit takes (`kdmp fit`'s flags).
+/// The K-fit options of `kdmp.eval` (`kdmp eval`'s flags: the paper's plain per-demo fit).
 pub(crate) const FIT_KEYS: [&str; 7] = [
     "subsample",
     "readout",

@@ -54,11 +54,12 @@ pub(crate) struct FitArgs {
 }
 
 /// The fit options whose value is a word (a string), not a number.
-const STRING_OPTIONS: [&str; 1] = ["kind"];
+const STRING_OPTIONS: [&str; 3] = ["kind", "readout", "noise_targets"];
 
 /// One keyword value as TOML (which, unlike JSON, has infinities: `relift_tolerance=math.inf`).
 fn toml_value(key: &str, v: &Bound<'_, PyAny>) -> PyResult<toml::Value> {
-    // `kind="rhythmic"` (issue 14; the cycle's own parameters keep their defaults here). Only
+    // `kind="rhythmic"`, `readout="state_rows"`, `noise_targets="input"` (the cycle's own
+    // parameters keep their defaults here). Only
     // the options that take a word accept a string, and they accept nothing else.
     let type_name = || {
         v.get_type()

@@ -133,7 +133,7 @@ fn usage(what: impl Into<String>) -> Error {
 
 /// The training proper (no GIL held).
 fn run(req: TrainRequest) -> Result<ModelInner, Stop> {
-    training::prefer_single_threaded_candle();
+    crate::prefer_single_threaded_candle();
     let TrainRequest {
         demos,
         delays,

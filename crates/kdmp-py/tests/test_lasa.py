@@ -34,13 +34,18 @@ def test_lasa_letter_end_to_end(lasa_dir, run_kdmp, tmp_path):
     np.testing.assert_allclose(far[-1], [-2.0, 3.0], atol=1e-6)
 
     # The CLI reads the same .mat file (the same fetch and checksum route): its own fit of the
-    # Python-trained model names the demo as Python was told to, with the same 100 samples.
+    # Python-trained model names the demo as Python was told to, with the same 100 samples
+    # and the same primitive.
     mat = lasa_dir / "GShape.mat"
     k = tmp_path / "g.k.json"
     run_kdmp("fit", "--model", out, "--demo", mat, "--demo-index", 1, "--out", k)
     want = json.loads(k.read_text())
-    assert want["demo"] == "GShape#1" and want["samples"] == 100
-    np.testing.assert_array_equal(np.array(want["window"]), x[: 10 * 21 : 10])
+    assert want["format"] == "kdmp-primitive-1" and want["demo"] == "GShape#1"
+    cli = want["primitive"]
+    assert cli["samples"] == 100
+    np.testing.assert_array_equal(np.array(cli["start"]), x[0])
+    # One pipeline: the CLI's primitive is Python's (same model, demo, name and defaults).
+    np.testing.assert_allclose(np.array(cli["k"]).reshape(prim.K.shape), prim.K, rtol=1e-12, atol=1e-14)
 
     res = kdmp.eval(model, [(t, x), kdmp.lasa.load("GShape", demo=3, data_dir=lasa_dir)],
                     names=["GShape#1", "GShape#3"])

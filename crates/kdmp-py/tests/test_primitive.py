@@ -27,6 +27,24 @@ def test_reconstruction_covers_the_demo_and_arrives(prim, demos2):
     assert prim.report["rank"] >= 1 and prim.params["scale_factor"] > 0
 
 
+def test_arrival_is_exact_and_the_readout_and_blend_are_options(model2, prim, demos2):
+    x = demos2[0]
+    y = prim.generate()
+    # The arrival blend: exactly at the goal at the demo's end and after.
+    np.testing.assert_array_equal(y[-1], x[-1])
+    assert prim.params["readout"] == "rollout" and prim.params["arrival_window"] > 0
+    rows = model2.fit(x, dt=0.01, readout="state_rows", arrival_window=0.0, deviation_decay=1.0)
+    assert rows.params["readout"] == "state_rows"
+    # Without the blend the rollout only converges: not yet at the goal at the demo's end.
+    assert np.abs(rows.generate()[-1] - x[-1]).max() > 0
+    with pytest.raises(TypeError):
+        model2.fit(x, dt=0.01, readout=1)
+    with pytest.raises(ValueError):
+        model2.fit(x, dt=0.01, readout="decoder")
+    with pytest.raises(ValueError):
+        model2.fit(x, dt=0.01, deviation_decay=0.0)
+
+
 def test_new_start_and_goal(prim, demos2):
     x = demos2[0]
     start, goal = x[0] + [0.3, -0.2], x[-1] + [0.5, 0.5]

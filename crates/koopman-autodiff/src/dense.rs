@@ -4,13 +4,14 @@
 //! call the same functions, so both paths give the same numbers.
 //!
 //! Every function here runs on the calling thread (`Par::Seq`) and ends with
-//! [`crate::clear_upper_avx_state`]. Gradients are *accumulated* (`+=`) into caller buffers, which
+//! [`cpu_dispatch::clear_upper_avx_state`]. Gradients are *accumulated* (`+=`) into caller buffers, which
 //! may have any strides.
 
+use cpu_dispatch::clear_upper_avx_state;
 use faer::{MatMut, MatRef};
 
 use crate::fit::{self, FitCache};
-use crate::{clear_upper_avx_state, FitMethod, KoopmanFitConfig, Result};
+use crate::{FitMethod, KoopmanFitConfig, Result};
 
 /// The forward state of `K = Y2 pinv_r(Y1)`: `K`, the kept rank, the method and the
 /// factorisation the backward pass needs (a few m x m matrices; `V` on the SVD path).

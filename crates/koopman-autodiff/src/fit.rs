@@ -4,6 +4,7 @@
 //! `C = Y2 Y1^T`, `Q = U_r diag(1/lam_r) U_r^T` (the rank-r pseudo-inverse of `W`), so that
 //! `pinv_r(Y1) = Y1^T Q` and `K = C Q`.
 
+use cpu_dispatch::clear_upper_avx_state;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::evd::{self_adjoint_evd, self_adjoint_evd_scratch, ComputeEigenvectors};
 use faer::linalg::matmul::matmul;
@@ -11,8 +12,10 @@ use faer::linalg::svd::{svd, svd_scratch, ComputeSvdVectors};
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 
 use crate::error::{Error, Result};
-use crate::params::{kept_rank, FitMethod, KoopmanFitConfig, Solver, TruncatedGradient};
-use crate::{clear_upper_avx_state, Truncation};
+use crate::params::{
+    kept_rank, FitMethod, KoopmanFitConfig, KoopmanFitParams, Solver, TruncatedGradient,
+};
+use crate::Truncation;
 
 /// `dst (+)= alpha * lhs * rhs`, sequential.
 #[inline]
@@ -251,7 +254,9 @@ fn rank_zero(t: Truncation, sigma_max: f64) -> Error {
     }
 }
 
-/// Forward pass: `K = Y2 pinv_r(Y1)` with the factorisation chosen by `cfg`.
+/// Forward pass: `K = Y2 pinv_r(Y1)` with the factorisation chosen by `cfg`: the solver tiers in
+/// order ([`cholesky_tier`], [`qr_tier`], [`gram_eigen_tier`] unless [`skips_eigen`], [`svd_tier`]),
+/// the first that applies giving the fit.
 pub(crate) fn forward(
     y1: MatRef<'_, f64>,
     y2: MatRef<'_, f64>,
@@ -273,11 +278,36 @@ pub(crate) fn forward(
     // on the Gram paths; directly on the data for the SVD-only solver.
     let t = prm.truncation;
     let c2 = prm.gram_max_cond * prm.gram_max_cond;
-    let want_gram = matches!(
-        prm.solver,
-        Solver::Auto | Solver::Cholesky | Solver::GramEigen
-    );
-    let (w, c) = if want_gram {
+    let (w, c) = gram_inputs(y1, y2, prm.solver)?;
+    // Tiers 1 and 1b only when the truncation provably keeps all m singular values.
+    let may_keep_all = m <= n && !matches!(t, Truncation::Rank(r) if r < m);
+    let chol_q = match cholesky_tier(&w, &c, &prm, (m, n), may_keep_all, c2)? {
+        Tier1::Done(fit) => return Ok(fit),
+        Tier1::Uncertified(q) => Some(q),
+        Tier1::NotApplicable => None,
+    };
+    if let Some(fit) = qr_tier(y1, y2, &prm, may_keep_all)? {
+        return Ok(fit);
+    }
+    let skip_eigen = skips_eigen(&w, chol_q.as_ref(), &prm, c2);
+    if !skip_eigen && matches!(prm.solver, Solver::Auto | Solver::GramEigen) {
+        if let Some(fit) = gram_eigen_tier(&w, &c, &prm, (m, n), c2)? {
+            return Ok(fit);
+        }
+    }
+    svd_tier(y1, y2, &prm)
+}
+
+/// The Gram matrices `W = Y1 Y1^T` and `C = Y2 Y1^T` when `solver` may use them (else empty),
+/// and the check that the inputs are finite.
+fn gram_inputs(
+    y1: MatRef<'_, f64>,
+    y2: MatRef<'_, f64>,
+    solver: Solver,
+) -> Result<(Mat<f64>, Mat<f64>)> {
+    let m = y1.nrows();
+    let want_gram = matches!(solver, Solver::Auto | Solver::Cholesky | Solver::GramEigen);
+    if want_gram {
         let w = mul(y1, y1.transpose());
         let c = mul(y2, y1.transpose());
         if !(0..m).all(|i| w[(i, i)].is_finite()) {
@@ -286,7 +316,7 @@ pub(crate) fn forward(
         if !all_finite(c.as_ref()) {
             return Err(Error::NonFinite { what: "Y2" });
         }
-        (w, c)
+        Ok((w, c))
     } else {
         if !all_finite(y1) {
             return Err(Error::NonFinite { what: "Y1" });
@@ -294,13 +324,36 @@ pub(crate) fn forward(
         if !all_finite(y2) {
             return Err(Error::NonFinite { what: "Y2" });
         }
-        (Mat::zeros(0, 0), Mat::zeros(0, 0))
-    };
+        Ok((Mat::zeros(0, 0), Mat::zeros(0, 0)))
+    }
+}
 
-    // Tier 1: Cholesky, when the truncation provably keeps all m singular values.
-    let may_keep_all = m <= n && !matches!(t, Truncation::Rank(r) if r < m);
-    // Tier 1's `W^{-1}` when W is positive definite but not certified well conditioned.
-    let mut chol_q = None;
+/// What the Cholesky tier ([`cholesky_tier`]) concluded.
+// Returned once per forward pass and unpacked at once, so the size difference costs nothing.
+#[allow(clippy::large_enum_variant)]
+enum Tier1 {
+    /// The fit.
+    Done(FitCache),
+    /// `W` is positive definite but not certified well conditioned: its inverse, for the
+    /// eigen-skip test ([`skips_eigen`]).
+    Uncertified(Mat<f64>),
+    /// The tier did not apply (or `W` is not numerically positive definite).
+    NotApplicable,
+}
+
+/// Tier 1: `K = C W^{-1}` by Cholesky, when the truncation provably keeps all m singular values
+/// (`may_keep_all`) and `W` is certified well conditioned (`cond(W) <= c2`, or forced by
+/// [`Solver::Cholesky`]).
+fn cholesky_tier(
+    w: &Mat<f64>,
+    c: &Mat<f64>,
+    prm: &KoopmanFitParams,
+    shape: (usize, usize),
+    may_keep_all: bool,
+    c2: f64,
+) -> Result<Tier1> {
+    let (m, n) = shape;
+    let t = prm.truncation;
     if matches!(prm.solver, Solver::Auto | Solver::Cholesky) && may_keep_all {
         if let Some(q) = cholesky_inverse(w.as_ref()) {
             // Certified bounds: lam_max <= (sum lam^4)^(1/4) = ||W^2||_F^(1/2) and
@@ -315,13 +368,13 @@ pub(crate) fn forward(
             let conditioned = lam_max_ub <= c2 * lam_min_lb;
             if keeps_all && (conditioned || prm.solver == Solver::Cholesky) {
                 let k = mul(c.as_ref(), q.as_ref());
-                return Ok(FitCache {
+                return Ok(Tier1::Done(FitCache {
                     k,
                     rank: m,
                     method: FitMethod::Cholesky,
                     factor: Factor::Cholesky { q },
                     gradient: prm.gradient,
-                });
+                }));
             }
             if prm.solver == Solver::Cholesky {
                 return Err(Error::SolverUnavailable {
@@ -329,8 +382,8 @@ pub(crate) fn forward(
                     why: format!("cannot certify that {t:?} keeps all {m} singular values"),
                 });
             }
-            // Kept for the eigen-skip test below (after the QR tier, which usually succeeds).
-            chol_q = Some(q);
+            // Kept for the eigen-skip test (after the QR tier, which usually succeeds).
+            return Ok(Tier1::Uncertified(q));
         } else if prm.solver == Solver::Cholesky {
             return Err(Error::SolverUnavailable {
                 solver: "Cholesky",
@@ -343,9 +396,20 @@ pub(crate) fn forward(
             why: format!("{t:?} on a {m}x{n} Y1 may discard singular values"),
         });
     }
+    Ok(Tier1::NotApplicable)
+}
 
-    // Tier 1b: Householder QR of [Y1^T | Y2^T] (no Gram matrix, error ~ eps cond(Y1) like the
-    // SVD), when its certified singular-value bounds prove that the truncation keeps all m.
+/// Tier 1b: Householder QR of `[Y1^T | Y2^T]` (no Gram matrix, error ~ eps cond(Y1) like the
+/// SVD), when its certified singular-value bounds prove that the truncation keeps all m.
+/// `None`: fall through to the next tier.
+fn qr_tier(
+    y1: MatRef<'_, f64>,
+    y2: MatRef<'_, f64>,
+    prm: &KoopmanFitParams,
+    may_keep_all: bool,
+) -> Result<Option<FitCache>> {
+    let (m, n) = y1.shape();
+    let t = prm.truncation;
     if matches!(prm.solver, Solver::Auto | Solver::Qr) && may_keep_all {
         if let Some(f) = crate::qr::fit(y1, y2) {
             let (lo, hi) = (f.sigma_min_lb, f.sigma_max_ub);
@@ -356,13 +420,13 @@ pub(crate) fn forward(
                     Truncation::Rank(_) => true,
                 };
             if keeps_all {
-                return Ok(FitCache {
+                return Ok(Some(FitCache {
                     k: f.k,
                     rank: m,
                     method: FitMethod::Qr,
                     factor: Factor::Qr(f.factor),
                     gradient: prm.gradient,
-                });
+                }));
             }
         }
         if prm.solver == Solver::Qr {
@@ -377,9 +441,14 @@ pub(crate) fn forward(
             why: format!("{t:?} on a {m}x{n} Y1 may discard singular values"),
         });
     }
+    Ok(None)
+}
 
-    // Eigen skip, with tier 1's factorisation (computed only when the QR tier did not apply).
-    let skip_eigen = match &chol_q {
+/// Whether the Gram eigen-decomposition can be skipped (same result, less work), from tier 1's
+/// factorisation (computed only when the QR tier did not apply).
+fn skips_eigen(w: &Mat<f64>, chol_q: Option<&Mat<f64>>, prm: &KoopmanFitParams, c2: f64) -> bool {
+    let t = prm.truncation;
+    match chol_q {
         None => false,
         Some(q) => {
             // Rayleigh quotients bound lam_max from below and lam_min from above
@@ -398,60 +467,75 @@ pub(crate) fn forward(
             // (c2 <= 1e10 keeps 1/c2 far above the eigenvalues' rounding floor, ~1e-15 lam_max.)
             prm.solver == Solver::Auto && ill && thr_fails && c2 <= 1e10
         }
-    };
+    }
+}
 
-    // Tier 2: eigen-decomposition of the Gram matrix.
-    if !skip_eigen && matches!(prm.solver, Solver::Auto | Solver::GramEigen) {
-        let (u, mut lam) = sym_eig_desc(w.as_ref())?;
-        for l in &mut lam {
-            *l = l.max(0.0);
-        }
-        let sigma: Vec<f64> = lam.iter().map(|l| l.sqrt()).collect();
-        let r = kept_rank(&sigma[..m.min(n)], t);
-        if r == 0 {
+/// Tier 2: eigen-decomposition of the Gram matrix `W`, when the kept part is well conditioned
+/// and a tolerance threshold lies well above the eigenvalue noise floor (or forced by
+/// [`Solver::GramEigen`]). `None`: fall through to the SVD.
+fn gram_eigen_tier(
+    w: &Mat<f64>,
+    c: &Mat<f64>,
+    prm: &KoopmanFitParams,
+    shape: (usize, usize),
+    c2: f64,
+) -> Result<Option<FitCache>> {
+    let (m, n) = shape;
+    let t = prm.truncation;
+    let (u, mut lam) = sym_eig_desc(w.as_ref())?;
+    for l in &mut lam {
+        *l = l.max(0.0);
+    }
+    let sigma: Vec<f64> = lam.iter().map(|l| l.sqrt()).collect();
+    let r = kept_rank(&sigma[..m.min(n)], t);
+    if r == 0 {
+        return Err(rank_zero(t, sigma[0]));
+    }
+    let lam1 = lam[0];
+    // The kept part must be well conditioned, and a tolerance threshold must lie well above
+    // the eigenvalue noise floor eps * lam1 (so that the kept/discarded decision is reliable).
+    let kept_ok = lam[r - 1] * c2 >= lam1;
+    let thr_ok = r == m
+        || match t {
+            Truncation::RelTol(tol) => tol * tol * c2 >= 1.0,
+            Truncation::AbsTol(a) => a * a * c2 >= lam1,
+            Truncation::Rank(_) => true,
+        };
+    if prm.solver == Solver::GramEigen || (kept_ok && thr_ok) {
+        if lam[r - 1] <= 0.0 {
             return Err(rank_zero(t, sigma[0]));
         }
-        let lam1 = lam[0];
-        // The kept part must be well conditioned, and a tolerance threshold must lie well above
-        // the eigenvalue noise floor eps * lam1 (so that the kept/discarded decision is reliable).
-        let kept_ok = lam[r - 1] * c2 >= lam1;
-        let thr_ok = r == m
-            || match t {
-                Truncation::RelTol(tol) => tol * tol * c2 >= 1.0,
-                Truncation::AbsTol(a) => a * a * c2 >= lam1,
-                Truncation::Rank(_) => true,
-            };
-        if prm.solver == Solver::GramEigen || (kept_ok && thr_ok) {
-            if lam[r - 1] <= 0.0 {
-                return Err(rank_zero(t, sigma[0]));
+        let cu = mul(c.as_ref(), u.as_ref());
+        // K = (C U_r) diag(1/lam_r) U_r^T
+        let mut cu_scaled = cu.subcols(0, r).to_owned();
+        for j in 0..r {
+            let inv = 1.0 / lam[j];
+            for i in 0..m {
+                cu_scaled[(i, j)] *= inv;
             }
-            let cu = mul(c.as_ref(), u.as_ref());
-            // K = (C U_r) diag(1/lam_r) U_r^T
-            let mut cu_scaled = cu.subcols(0, r).to_owned();
-            for j in 0..r {
-                let inv = 1.0 / lam[j];
-                for i in 0..m {
-                    cu_scaled[(i, j)] *= inv;
-                }
-            }
-            let k = mul(cu_scaled.as_ref(), u.subcols(0, r).transpose());
-            let chat = mul(u.transpose(), cu.as_ref());
-            return Ok(FitCache {
-                k,
-                rank: r,
-                method: FitMethod::GramEigen,
-                factor: Factor::Spectral(Spectral {
-                    u,
-                    lam,
-                    chat,
-                    svd: None,
-                }),
-                gradient: prm.gradient,
-            });
         }
+        let k = mul(cu_scaled.as_ref(), u.subcols(0, r).transpose());
+        let chat = mul(u.transpose(), cu.as_ref());
+        return Ok(Some(FitCache {
+            k,
+            rank: r,
+            method: FitMethod::GramEigen,
+            factor: Factor::Spectral(Spectral {
+                u,
+                lam,
+                chat,
+                svd: None,
+            }),
+            gradient: prm.gradient,
+        }));
     }
+    Ok(None)
+}
 
-    // Tier 3: SVD of Y1.
+/// Tier 3: thin SVD of `Y1` (any truncation).
+fn svd_tier(y1: MatRef<'_, f64>, y2: MatRef<'_, f64>, prm: &KoopmanFitParams) -> Result<FitCache> {
+    let m = y1.nrows();
+    let t = prm.truncation;
     let (u, s, v) = svd_y1(y1)?;
     let p = s.len();
     let r = kept_rank(&s, t);

@@ -104,7 +104,7 @@
 //!   are used in place without copies.
 //! * faer's AVX-512 kernels leave the upper AVX state dirty, which makes later libm calls on the
 //!   same thread (candle's `exp`/`elu`) ~15-35x slower; every `cpu_fwd`/`bwd` ends with
-//!   [`clear_upper_avx_state`] (`vzeroupper`, re-exported from koopman-linalg). The bench `avx_trap/elu_after_fit` guards this.
+//!   [`cpu_dispatch::clear_upper_avx_state`] (`vzeroupper`). The bench `avx_trap/elu_after_fit` guards this.
 //! * [`dense`] exposes the same forward and backward numerics on faer matrices, without candle
 //!   (`fit_forward[_shifted]`, `fit_backward[_shifted]` accumulating into caller buffers,
 //!   `rollout_forward`, `rollout_backward`); the candle ops call them, and so does the training
@@ -154,7 +154,7 @@ pub use params::{
     FitMethod, KoopmanFitConfig, KoopmanFitParams, Solver, TruncatedGradient, DEFAULT_GRAM_MAX_COND,
 };
 
-pub use koopman_linalg::{clear_upper_avx_state, Truncation};
+pub use koopman_linalg::Truncation;
 
 use candle_core::Tensor;
 

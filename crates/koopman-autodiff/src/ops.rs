@@ -5,12 +5,13 @@ use std::sync::{Arc, Mutex};
 
 use candle_core::backend::BackendStorage;
 use candle_core::{CpuStorage, CustomOp2, Layout, Shape, Storage, Tensor};
+use cpu_dispatch::clear_upper_avx_state;
 use faer::{Mat, MatRef};
 
 use crate::error::Error;
 use crate::fit::{self, FitCache};
 use crate::params::KoopmanFitConfig;
-use crate::{clear_upper_avx_state, rollout as ro};
+use crate::rollout as ro;
 
 /// A strided view of a 2-D (or 1-D, as a column) CPU f64 tensor, or an owned copy when the
 /// strides cannot be expressed as a faer view.

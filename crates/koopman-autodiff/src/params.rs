@@ -131,24 +131,24 @@ impl KoopmanFitConfig {
     }
 }
 
+/// [`Truncation::check`] (koopman-linalg's one check of a truncation) with its error mapped
+/// into [`Error::InvalidTruncation`].
 pub(crate) fn check_truncation(t: Truncation) -> Result<()> {
-    match t {
-        Truncation::RelTol(r) if !(r.is_finite() && r >= 0.0) => Err(Error::InvalidTruncation {
-            what: "RelTol",
-            value: r,
-            expected: "finite and >= 0",
+    match t.check() {
+        Ok(_) => Ok(()),
+        Err(koopman_linalg::Error::InvalidParameter { what, value, why }) => {
+            Err(Error::InvalidTruncation {
+                what: what.trim_start_matches("Truncation::"),
+                value,
+                expected: why.trim_start_matches("must be "),
+            })
+        }
+        // `Truncation::check` reports nothing else; kept total rather than panicking.
+        Err(_) => Err(Error::InvalidTruncation {
+            what: "truncation",
+            value: f64::NAN,
+            expected: "a valid truncation",
         }),
-        Truncation::AbsTol(a) if !(a.is_finite() && a >= 0.0) => Err(Error::InvalidTruncation {
-            what: "AbsTol",
-            value: a,
-            expected: "finite and >= 0",
-        }),
-        Truncation::Rank(0) => Err(Error::InvalidTruncation {
-            what: "Rank",
-            value: 0.0,
-            expected: ">= 1",
-        }),
-        _ => Ok(()),
     }
 }
 

@@ -40,6 +40,7 @@
 //! every path gives the same bits (tested on each path the CPU has). At
 //! m = 20 and N ~ 80 it takes a few microseconds where faer's SVD took ~130 us.
 
+use cpu_dispatch::{clear_upper_avx_state, Isa};
 use faer::{Mat, MatMut, MatRef};
 
 /// `K`, the orthonormal factorisation for the backward pass, and the certified singular-value
@@ -180,7 +181,7 @@ pub(crate) fn fit(y1: MatRef<'_, f64>, y2: MatRef<'_, f64>) -> Option<QrFit> {
         } else {
             MatMut::from_column_major_slice_mut(&mut a[k * m * n..(k + 1) * m * n], n, m)
                 .copy_from(src);
-            crate::clear_upper_avx_state();
+            clear_upper_avx_state();
         }
     }
     // m reflectors reduce Y1^T (giving R11) and, applied to Y2^T, give R12 = (Y2 Q1)^T and the
@@ -659,36 +660,9 @@ fn householder_avx2(a: &mut [f64], n: usize, w: usize, m: usize, taus: &mut [f64
     )
 }
 
-/// The vector unit [`householder_fast`] uses.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Isa {
-    /// Plain loops (whatever the baseline target vectorises).
-    Scalar,
-    /// AVX2 intrinsics.
-    Avx2,
-    /// AVX-512F intrinsics.
-    Avx512,
-}
-
-impl Isa {
-    /// The widest one this CPU has.
-    fn detect() -> Self {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                return Isa::Avx512;
-            }
-            if std::arch::is_x86_feature_detected!("avx2") {
-                return Isa::Avx2;
-            }
-        }
-        Isa::Scalar
-    }
-}
-
-/// [`householder_kernel`] for the widest available vector unit (same bits on every path).
+/// [`householder_kernel`] on the vector unit [`Isa::active`] picks (same bits on every path).
 fn householder_fast(a: &mut [f64], n: usize, w: usize, m: usize, taus: &mut [f64]) {
-    householder_on(Isa::detect(), a, n, w, m, taus)
+    householder_on(Isa::active(), a, n, w, m, taus)
 }
 
 /// [`householder_kernel`] on `isa`, which the CPU must have (checked; falls back to the plain
@@ -696,16 +670,16 @@ fn householder_fast(a: &mut [f64], n: usize, w: usize, m: usize, taus: &mut [f64
 fn householder_on(isa: Isa, a: &mut [f64], n: usize, w: usize, m: usize, taus: &mut [f64]) {
     #[cfg(target_arch = "x86_64")]
     {
-        if isa == Isa::Avx512 && std::arch::is_x86_feature_detected!("avx512f") {
+        if isa == Isa::Avx512 && isa.is_supported() {
             // SAFETY: the CPU supports AVX-512F (checked above).
             unsafe { householder_avx512(a, n, w, m, taus) };
-            crate::clear_upper_avx_state();
+            clear_upper_avx_state();
             return;
         }
-        if isa == Isa::Avx2 && std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked above).
+        if isa == Isa::Avx2 && isa.is_supported() {
+            // SAFETY: the CPU supports AVX2 and FMA (checked above).
             unsafe { householder_avx2(a, n, w, m, taus) };
-            crate::clear_upper_avx_state();
+            clear_upper_avx_state();
             return;
         }
     }
@@ -726,16 +700,7 @@ mod tests {
     #[test]
     fn vector_paths_give_the_same_bits_as_the_scalar_kernel() {
         // Every path this CPU supports, forced in turn (an AVX-512 machine also checks AVX2).
-        let mut isas = vec![Isa::Scalar];
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx2") {
-                isas.push(Isa::Avx2);
-            }
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                isas.push(Isa::Avx512);
-            }
-        }
+        let isas = Isa::supported();
         eprintln!("Householder paths checked: {isas:?}");
         for (n, m) in [(79, 20), (980, 20), (13, 5), (8, 8), (30, 7)] {
             let a0 = data(n, 2 * m);

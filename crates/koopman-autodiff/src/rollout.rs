@@ -31,43 +31,16 @@ pub(crate) fn forward(k: MatRef<'_, f64>, z0: &[f64], steps: usize) -> Mat<f64> 
     z
 }
 
-/// Defines `$name(args)` calling the `#[inline(always)]` kernel `$kernel` compiled for the widest
-/// available vector unit (AVX-512F, AVX2, or the baseline). The kernels are plain loops that the
-/// compiler vectorises; no FMA contraction happens (Rust never fuses `a * b + c`), so every
-/// variant gives the same bits.
-macro_rules! multiversion {
-    ($name:ident, $kernel:ident, ($($arg:ident: $ty:ty),*)) => {
-        fn $name($($arg: $ty),*) {
-            #[cfg(target_arch = "x86_64")]
-            {
-                #[target_feature(enable = "avx512f")]
-                unsafe fn avx512($($arg: $ty),*) {
-                    $kernel($($arg),*)
-                }
-                #[target_feature(enable = "avx2")]
-                unsafe fn avx2($($arg: $ty),*) {
-                    $kernel($($arg),*)
-                }
-                if std::arch::is_x86_feature_detected!("avx512f") {
-                    // SAFETY: the CPU supports AVX-512F (checked above).
-                    unsafe { avx512($($arg),*) };
-                    crate::clear_upper_avx_state();
-                    return;
-                }
-                if std::arch::is_x86_feature_detected!("avx2") {
-                    // SAFETY: the CPU supports AVX2 (checked above).
-                    unsafe { avx2($($arg),*) };
-                    crate::clear_upper_avx_state();
-                    return;
-                }
-            }
-            $kernel($($arg),*)
-        }
-    };
+cpu_dispatch::multiversion! {
+    /// [`forward_kernel`] on the vector unit [`cpu_dispatch::Isa::active`] picks (plain loops that
+    /// the compiler vectorises; no FMA contraction happens, so every path gives the same bits).
+    fn forward_fast(kc: &[f64], m: usize, z0: &[f64], z: &mut [f64]) => forward_kernel
 }
-
-multiversion!(forward_fast, forward_kernel, (kc: &[f64], m: usize, z0: &[f64], z: &mut [f64]));
-multiversion!(backward_fast, backward_kernel, (ktc: &[f64], m: usize, a: &mut [f64], dz0: &mut [f64]));
+cpu_dispatch::multiversion! {
+    /// [`backward_kernel`] on the vector unit [`cpu_dispatch::Isa::active`] picks (same bits on
+    /// every path).
+    fn backward_fast(ktc: &[f64], m: usize, a: &mut [f64], dz0: &mut [f64]) => backward_kernel
+}
 
 /// `z[s] = K z[s-1]` (`z[-1] = z0`), all column-major contiguous, `kc` = K column-major. Four
 /// partial sums over the columns of K (combined in a fixed order) shorten the dependency chain.
@@ -301,21 +274,26 @@ mod tests {
             );
             forward_general(&kc, m, &z0, &mut general);
             forward_kernel(&kc, m, &z0, &mut kernel);
-            forward_fast(&kc, m, &z0, &mut fast);
             assert_eq!(general, kernel, "forward m = {m}");
-            assert_eq!(general, fast, "forward (dispatched) m = {m}");
+            // Every vector path this CPU has, forced in turn.
+            for isa in cpu_dispatch::Isa::supported() {
+                cpu_dispatch::with_isa(isa, || forward_fast(&kc, m, &z0, &mut fast));
+                assert_eq!(general, fast, "forward ({isa:?}) m = {m}");
+            }
 
             let g: Vec<f64> = general.iter().map(|v| 0.5 - v).collect();
-            let (mut a_general, mut a_kernel, mut a_fast) = (g.clone(), g.clone(), g.clone());
-            let (mut d_general, mut d_kernel, mut d_fast) =
-                (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
+            let (mut a_general, mut a_kernel) = (g.clone(), g.clone());
+            let (mut d_general, mut d_kernel) = (vec![0.0; m], vec![0.0; m]);
             backward_general(&kc, m, &mut a_general, &mut d_general);
             backward_kernel(&kc, m, &mut a_kernel, &mut d_kernel);
-            backward_fast(&kc, m, &mut a_fast, &mut d_fast);
             assert_eq!(a_general, a_kernel, "backward adjoints m = {m}");
             assert_eq!(d_general, d_kernel, "backward dz0 m = {m}");
-            assert_eq!(a_general, a_fast, "backward adjoints (dispatched) m = {m}");
-            assert_eq!(d_general, d_fast, "backward dz0 (dispatched) m = {m}");
+            for isa in cpu_dispatch::Isa::supported() {
+                let (mut a_fast, mut d_fast) = (g.clone(), vec![0.0; m]);
+                cpu_dispatch::with_isa(isa, || backward_fast(&kc, m, &mut a_fast, &mut d_fast));
+                assert_eq!(a_general, a_fast, "backward adjoints ({isa:?}) m = {m}");
+                assert_eq!(d_general, d_fast, "backward dz0 ({isa:?}) m = {m}");
+            }
         }
     }
 

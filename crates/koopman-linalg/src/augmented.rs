@@ -10,20 +10,20 @@
 //! whenever their conditioning certifies it ([`GRAM_MIN_RCOND`]); otherwise by the truncated SVD
 //! of the stack ([`fit_dmd`], [`FitRoute::Stack`], the reference algorithm).
 
+use cpu_dispatch::clear_upper_avx_state;
 use faer::linalg::matmul::matmul;
 use faer::linalg::triangular_solve::{
     solve_lower_triangular_in_place, solve_upper_triangular_in_place,
 };
 use faer::{Accum, Mat, MatRef, Par, Side};
 
-use crate::avx::clear_upper_avx_state;
 use crate::dmd::{fit_dmd, DmdFit};
 use crate::error::{Error, Result};
 use crate::svd::Truncation;
 
 /// Smallest reciprocal condition number `sigma_min / sigma_max` of the stacked `Y1` (computed
 /// as the singular values of its Gram factor `L`) for which [`fit_dmd_augmented`] keeps the Gram
-/// route.
+/// route: the default of [`GramRoute::min_rcond`].
 ///
 /// The Gram route factors `G = L L^T` (Cholesky) and uses the *equivalent* `m x m` pair
 /// `Y1~ = L`, `Y2~ = C L^{-T}` (`Y1~ Y1~^T = G`, `Y2~ Y1~^T = C`): `K = C G^{-1}`, the singular
@@ -38,10 +38,48 @@ use crate::svd::Truncation;
 /// `< m`), the fit is the truncated SVD of the stacked pairs.
 pub const GRAM_MIN_RCOND: f64 = 1e-4;
 
+/// The parameter of the Gram route of [`fit_dmd_augmented`] and [`fit_dmd_gram`]: when the
+/// Gram matrices are trusted instead of the stacked pairs' SVD.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GramRoute {
+    /// Smallest reciprocal condition number `sigma_min / sigma_max` of `Y1` (the singular values
+    /// of the Gram factor `L`) for which the Gram route is kept; finite, in `[0, 1]`. Default
+    /// [`GRAM_MIN_RCOND`] (`1e-4`: `K` then within about `1e-8` relative of the stack's SVD fit;
+    /// see there). `0` keeps the Gram route whenever the Cholesky factorisation succeeds and
+    /// nothing is truncated; `1` keeps it only for a perfectly conditioned `Y1` (in practice: always
+    /// the stack's SVD).
+    pub min_rcond: f64,
+}
+
+impl Default for GramRoute {
+    fn default() -> Self {
+        Self {
+            min_rcond: GRAM_MIN_RCOND,
+        }
+    }
+}
+
+impl GramRoute {
+    /// The parameter, validated.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming `min_rcond` when it is not finite or not in `[0, 1]`.
+    pub fn check(self) -> Result<Self> {
+        if !(self.min_rcond.is_finite() && (0.0..=1.0).contains(&self.min_rcond)) {
+            return Err(Error::InvalidParameter {
+                what: "min_rcond",
+                value: self.min_rcond,
+                why: "must be finite and in [0, 1]",
+            });
+        }
+        Ok(self)
+    }
+}
+
 /// Which algorithm fits `K` from the augmented snapshot pairs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FitRoute {
-    /// Requested: the Gram route when [`GRAM_MIN_RCOND`] certifies it, else [`FitRoute::Stack`];
+    /// Requested: the Gram route when [`GramRoute::min_rcond`] certifies it, else [`FitRoute::Stack`];
     /// reported: the Gram route was used.
     Gram,
     /// The truncated SVD of the stacked snapshot pairs (the reference algorithm).
@@ -125,18 +163,20 @@ pub fn stacked_pairs(
 /// `i N .. (i + 1) N`; `c = 0` allowed: the plain shifted fit), `weight` the weight of each
 /// copy's pairs (finite, `> 0`). `route = FitRoute::Stack` forces the reference algorithm; with
 /// no copies the stack route is always used (one block has no stack to avoid, and keeps the
-/// SVD's `eps * cond` accuracy).
+/// SVD's `eps * cond` accuracy). `gram` is when the Gram route is trusted
+/// ([`GramRoute::default`]: `min_rcond` = [`GRAM_MIN_RCOND`]).
 ///
 /// # Errors
 /// [`Error::EmptyInput`] for `N < 2`; [`Error::ShapeMismatch`] if `copies` has other rows or a
-/// column count that is not a multiple of `N`; [`Error::InvalidParameter`] for a bad `weight`;
-/// then as [`fit_dmd`] (non-finite data, rank zero, ...).
+/// column count that is not a multiple of `N`; [`Error::InvalidParameter`] for a bad `weight`
+/// or `gram` ([`GramRoute::check`]); then as [`fit_dmd`] (non-finite data, rank zero, ...).
 pub fn fit_dmd_augmented(
     clean: MatRef<'_, f64>,
     copies: MatRef<'_, f64>,
     weight: f64,
     truncation: Truncation,
     route: FitRoute,
+    gram: GramRoute,
 ) -> Result<AugmentedFit> {
     let (m, n) = (clean.nrows(), clean.ncols());
     if n < 2 {
@@ -162,8 +202,9 @@ pub fn fit_dmd_augmented(
             why: "must be finite and > 0",
         });
     }
+    let gram = gram.check()?;
     if route == FitRoute::Gram && copies.ncols() > 0 {
-        if let Some((fit, y1, y2)) = gram_fit(clean, copies, weight, truncation) {
+        if let Some((fit, y1, y2)) = gram_fit(clean, copies, weight, truncation, gram) {
             return Ok(AugmentedFit {
                 fit,
                 y1,
@@ -189,6 +230,7 @@ fn gram_fit(
     copies: MatRef<'_, f64>,
     weight: f64,
     truncation: Truncation,
+    gram: GramRoute,
 ) -> Option<(DmdFit, Mat<f64>, Mat<f64>)> {
     let m = clean.nrows();
     let n = clean.ncols();
@@ -196,16 +238,18 @@ fn gram_fit(
     let (gn, cn) = block_grams(copies, n);
     let g = Mat::from_fn(m, m, |i, j| g0[(i, j)] + weight * gn[(i, j)]);
     let c = Mat::from_fn(m, m, |i, j| c0[(i, j)] + weight * cn[(i, j)]);
-    fit_dmd_gram(g.as_ref(), c.as_ref(), truncation)
+    fit_dmd_gram(g.as_ref(), c.as_ref(), truncation, gram)
 }
 
 /// `K = Y2 pinv(Y1)` from the Gram matrices `g = Y1 Y1^T` and `c = Y2 Y1^T` (both m x m) of
-/// any set of snapshot pairs, when [`GRAM_MIN_RCOND`] certifies it: the fit and the equivalent
+/// any set of snapshot pairs, when `gram` ([`GramRoute::min_rcond`], default [`GRAM_MIN_RCOND`])
+/// certifies it: the fit and the equivalent
 /// pair `(L, C L^{-T})` (same Gram matrices as the pairs, what `fit_dmd_stable_from` needs), or
-/// `None` when it does not apply (then fit the pairs themselves, e.g. with [`fit_dmd`]).
+/// `None` when it does not apply (then fit the pairs themselves, e.g. with [`fit_dmd`]; also
+/// for an invalid `truncation` or `gram`, which the caller checks for its error).
 ///
 /// `G = L L^T` (Cholesky), `W = L^{-1} C^T` (so `Y2~ = W^T`), the singular values of `L` (those
-/// of `Y1`), and with every one kept by `truncation` and `rcond >= GRAM_MIN_RCOND`,
+/// of `Y1`), and with every one kept by `truncation` and `rcond >= gram.min_rcond`,
 /// `K = C G^{-1}`, i.e. `K^T = L^{-T} W` (the full-rank truncated fit `Y2 pinv(Y1)`).
 ///
 /// # Panics
@@ -215,6 +259,7 @@ pub fn fit_dmd_gram(
     g: MatRef<'_, f64>,
     c: MatRef<'_, f64>,
     truncation: Truncation,
+    gram: GramRoute,
 ) -> Option<(DmdFit, Mat<f64>, Mat<f64>)> {
     let m = g.nrows();
     assert!(
@@ -224,6 +269,7 @@ pub fn fit_dmd_gram(
         c.shape()
     );
     let truncation = truncation.check().ok()?;
+    let gram = gram.check().ok()?;
     let l = match g.llt(Side::Lower) {
         Ok(f) => f.L().to_owned(),
         Err(_) => {
@@ -236,7 +282,7 @@ pub fn fit_dmd_gram(
     let s = l.singular_values().ok()?;
     let rcond = s.last().copied().unwrap_or(0.0) / s.first().copied().unwrap_or(0.0);
     // A NaN ratio (non-finite data) falls back too.
-    let certified = rcond.is_finite() && rcond >= GRAM_MIN_RCOND;
+    let certified = rcond.is_finite() && rcond >= gram.min_rcond;
     if truncation.kept_rank(&s) < m || !certified {
         clear_upper_avx_state();
         return None;
@@ -284,6 +330,7 @@ mod tests {
                 weight,
                 Truncation::default_rel(),
                 FitRoute::Gram,
+                GramRoute::default(),
             )
             .expect("fits");
             assert_eq!(g.route, FitRoute::Gram);
@@ -300,6 +347,7 @@ mod tests {
                 weight,
                 Truncation::default_rel(),
                 FitRoute::Stack,
+                GramRoute::default(),
             )
             .unwrap();
             assert_eq!(stack.fit.k, reference.k);
@@ -316,6 +364,7 @@ mod tests {
             1.0,
             Truncation::default_rel(),
             FitRoute::Gram,
+            GramRoute::default(),
         )
         .unwrap();
         let plain = crate::fit_dmd_shifted(clean.as_ref(), Truncation::default_rel()).unwrap();
@@ -327,7 +376,8 @@ mod tests {
                 bad,
                 1.0,
                 Truncation::default_rel(),
-                FitRoute::Gram
+                FitRoute::Gram,
+                GramRoute::default(),
             ),
             Err(Error::ShapeMismatch { .. })
         ));
@@ -336,8 +386,44 @@ mod tests {
             copies.as_ref(),
             0.0,
             Truncation::default_rel(),
-            FitRoute::Gram
+            FitRoute::Gram,
+            GramRoute::default(),
         )
         .is_err());
+    }
+
+    #[test]
+    fn min_rcond_chooses_the_route_and_is_checked() {
+        let (clean, copies) = data(60, 3);
+        let fit = |min_rcond: f64| {
+            fit_dmd_augmented(
+                clean.as_ref(),
+                copies.as_ref(),
+                1.0,
+                Truncation::default_rel(),
+                FitRoute::Gram,
+                GramRoute { min_rcond },
+            )
+        };
+        assert_eq!(fit(GRAM_MIN_RCOND).unwrap().route, FitRoute::Gram);
+        assert_eq!(fit(0.0).unwrap().route, FitRoute::Gram);
+        // A min_rcond of 1 forces the stack's SVD.
+        assert_eq!(fit(1.0).unwrap().route, FitRoute::Stack);
+        for bad in [-1e-3, 1.5, f64::NAN, f64::INFINITY] {
+            assert!(matches!(
+                fit(bad),
+                Err(Error::InvalidParameter {
+                    what: "min_rcond",
+                    ..
+                })
+            ));
+        }
+        // The same choice through the Gram matrices themselves.
+        let (y1, y2) = stacked_pairs(clean.as_ref(), copies.as_ref(), 1.0);
+        let g = y1.as_ref() * y1.transpose();
+        let c = y2.as_ref() * y1.transpose();
+        let t = Truncation::default_rel();
+        assert!(fit_dmd_gram(g.as_ref(), c.as_ref(), t, GramRoute::default()).is_some());
+        assert!(fit_dmd_gram(g.as_ref(), c.as_ref(), t, GramRoute { min_rcond: 1.0 }).is_none());
     }
 }

@@ -1,9 +1,9 @@
 //! DMD / eDMD fit `K = Y2 pinv(Y1)`, by truncated SVD (default) or by normal equations.
 
+use cpu_dispatch::clear_upper_avx_state;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::{Accum, Conj, Mat, MatRef, Par};
 
-use crate::avx::clear_upper_avx_state;
 use crate::error::{check_matrix, Error, Result};
 use crate::svd::{thin_svd, ThinSvd, Truncation};
 
@@ -128,64 +128,6 @@ pub fn fit_dmd_qr_shifted(y: MatRef<'_, f64>, t: Truncation) -> Result<DmdFit> {
     fit_dmd_qr(y1, y2, t)
 }
 
-/// Householder reflector of `x` (LAPACK `dlarfg` convention): returns `(beta, tau)` and overwrites
-/// `x[1..]` with `v[1..]` (`v[0] = 1`) so that `(I - tau v v^T) x = beta e_1`. `tau = 0` (identity)
-/// when `x[1..]` is zero. The norm is computed on `x / max|x|`, so it cannot overflow.
-fn householder(x: &mut [f64]) -> (f64, f64) {
-    let alpha = x[0];
-    let scale = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    if scale == 0.0 {
-        return (0.0, 0.0);
-    }
-    let inv_scale = 1.0 / scale;
-    let tail: f64 = x[1..]
-        .iter()
-        .map(|v| (v * inv_scale) * (v * inv_scale))
-        .sum();
-    if tail == 0.0 {
-        return (alpha, 0.0);
-    }
-    let a = alpha * inv_scale;
-    let norm = scale * (a * a + tail).sqrt();
-    let beta = if alpha >= 0.0 { -norm } else { norm };
-    let tau = (beta - alpha) / beta;
-    let inv = 1.0 / (alpha - beta);
-    for v in &mut x[1..] {
-        *v *= inv;
-    }
-    (beta, tau)
-}
-
-/// `sum_i a_i b_i` with 8 independent partial sums (not latency-bound on one accumulator).
-#[inline]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut acc = [0.0f64; 8];
-    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for l in 0..8 {
-            acc[l] += x[l] * y[l];
-        }
-    }
-    let mut s = ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
-    for (x, y) in ra.iter().zip(rb) {
-        s += x * y;
-    }
-    s
-}
-
-/// Applies `I - tau v v^T` (`v = [1; tail]`) to the column `c` (same length as `v`).
-#[inline]
-fn apply_reflector(tail: &[f64], tau: f64, c: &mut [f64]) {
-    let (c0, rest) = c.split_first_mut().expect("non-empty column");
-    let w = *c0 + dot(tail, rest);
-    let tw = tau * w;
-    *c0 -= tw;
-    for (x, v) in rest.iter_mut().zip(tail) {
-        *x -= tw * v;
-    }
-}
-
 fn fit_qr(y1: MatRef<'_, f64>, y2: MatRef<'_, f64>, t: Truncation) -> Result<DmdFit> {
     let t = t.check()?;
     let (m1, m2, n) = (y1.nrows(), y2.nrows(), y1.ncols());
@@ -202,65 +144,8 @@ fn fit_qr(y1: MatRef<'_, f64>, y2: MatRef<'_, f64>, t: Truncation) -> Result<Dmd
     };
     let (mut a, mut b) = (transpose(y1), transpose(y2));
     // Householder QR of Y1^T in place; the same reflectors applied to Y2^T give Q^T Y2^T.
-    let rt = householder_qr_dispatch(&mut a, &mut b, n, m1);
+    let rt = crate::qr::householder_qr_apply(&mut a, &mut b, n, m1);
     finish_qr_fit(rt, &b, n, m2, t)
-}
-
-/// The Householder QR loop of [`fit_qr`], compiled for AVX-512F, AVX2+FMA... via runtime
-/// dispatch (the same source; no reassociation or contraction differs, so every path gives
-/// bit-identical results) and portably.
-fn householder_qr_dispatch(a: &mut [f64], b: &mut [f64], n: usize, m1: usize) -> Mat<f64> {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU supports AVX-512F (checked just above), the only requirement of a
-            // `#[target_feature(enable = "avx512f")]` function; the body is safe Rust.
-            return unsafe { householder_qr_avx512(a, b, n, m1) };
-        }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: as above, for AVX2.
-            return unsafe { householder_qr_avx2(a, b, n, m1) };
-        }
-    }
-    householder_qr(a, b, n, m1)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-fn householder_qr_avx512(a: &mut [f64], b: &mut [f64], n: usize, m1: usize) -> Mat<f64> {
-    householder_qr(a, b, n, m1)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn householder_qr_avx2(a: &mut [f64], b: &mut [f64], n: usize, m1: usize) -> Mat<f64> {
-    householder_qr(a, b, n, m1)
-}
-
-/// Householder QR of the column-major `n x m1` matrix `a` in place, the reflectors also applied to
-/// the column-major `n x m2` matrix `b`; returns `R^T` (`m1 x m1`, lower triangular).
-#[inline(always)]
-fn householder_qr(a: &mut [f64], b: &mut [f64], n: usize, m1: usize) -> Mat<f64> {
-    let mut rt = Mat::<f64>::zeros(m1, m1); // R^T, lower triangular
-    for p in 0..m1 {
-        let (done, rest) = a.split_at_mut((p + 1) * n);
-        let col = &mut done[p * n + p..(p + 1) * n];
-        let (beta, tau) = householder(col);
-        rt[(p, p)] = beta;
-        let tail = &col[1..];
-        for (q, cq) in rest.chunks_exact_mut(n).enumerate() {
-            if tau != 0.0 {
-                apply_reflector(tail, tau, &mut cq[p..]);
-            }
-            rt[(p + 1 + q, p)] = cq[p];
-        }
-        if tau != 0.0 {
-            for cb in b.chunks_exact_mut(n) {
-                apply_reflector(tail, tau, &mut cb[p..]);
-            }
-        }
-    }
-    rt
 }
 
 /// The rest of [`fit_qr`] from `R^T` and `Q^T Y2^T` (the first `m1` rows of the columns of `b`).

@@ -1,11 +1,11 @@
 //! Eigendecomposition of a real Koopman matrix, modal amplitudes and propagation (direct and modal).
 
+use cpu_dispatch::clear_upper_avx_state;
 use faer::diag::Diag;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::evd::ComputeEigenvectors;
 use faer::{c64, Mat, MatRef, Par};
 
-use crate::avx::clear_upper_avx_state;
 use crate::error::{check_matrix, check_slice, Error, Result};
 
 /// Eigendecomposition `K V = V diag(lambda)` of a real square `K`.

@@ -31,7 +31,8 @@ pub enum Error {
         /// Its columns.
         cols: usize,
     },
-    /// The truncation kept no singular value (zero matrix, or a tolerance above sigma_max, or `Rank(0)`).
+    /// The truncation kept no singular value (a zero matrix, or an absolute tolerance above sigma_max;
+    /// `Rank(0)` and `RelTol(>= 1)` are rejected earlier by [`crate::Truncation::check`]).
     #[error("truncation {truncation:?} keeps rank 0 (largest singular value {sigma_max:e})")]
     RankZero {
         /// The truncation that was applied.

@@ -16,11 +16,13 @@
 //! The fit is computed as `K = (Y2 V_r diag(1/s_r)) U_r^T` without forming `Y1^+`. The kept rank and
 //! all singular values are returned ([`DmdFit`]). [`fit_dmd_qr`] computes the same fit (to
 //! rounding) through a Householder QR of `Y1^T` and the SVD of the small triangular factor,
-//! cheaper for short, wide `Y1`.
+//! cheaper for short, wide `Y1`. The Householder kernels live in one module (`qr`; also
+//! [`householder_r`], the triangular factor alone), and [`Truncation::check`] is the one
+//! validation of a truncation (other crates call it and map its error).
 //!
 //! **Noise-augmented fit** ([`fit_dmd_augmented`]): the least-squares `K` over a trajectory's
 //! clean snapshot pairs plus those of perturbed copies (drawn by the caller), by Gram matrices
-//! accumulated copy by copy when certified ([`GRAM_MIN_RCOND`]), else by the stack's SVD.
+//! accumulated copy by copy when certified ([`GramRoute`], default [`GRAM_MIN_RCOND`]), else by the stack's SVD.
 //!
 //! **Modes.** `K V = V diag(lambda)` ([`eigen`]); for an initial state `z_0` the amplitudes solve
 //! `V a = z_0` ([`Eigen::amplitudes`]) and
@@ -62,7 +64,8 @@
 //!   (`2 Re(a_j lambda_j^m v_j)` per pair): results are real by construction, not by discarding an
 //!   imaginary part.
 //! * After faer matmul/SVD kernels, scalar libm calls on the same thread can become ~35x slower until
-//!   `vzeroupper`; [`clear_upper_avx_state`] does that and is called at the end of [`thin_svd`],
+//!   `vzeroupper`; [`clear_upper_avx_state`] (owned by the `cpu-dispatch` crate, re-exported here)
+//!   does that and is called at the end of [`thin_svd`],
 //!   [`pinv`], [`fit_dmd`] (and variants) and [`eigen`].
 //! * Errors are typed ([`Error`]): non-finite or empty input, shape mismatches, invalid tolerances,
 //!   rank 0 after truncation, non-convergence, singular eigenvector matrices.
@@ -99,18 +102,21 @@
 #![deny(missing_docs)]
 
 mod augmented;
-mod avx;
 mod dmd;
 mod eigen;
 pub mod error;
 mod filter;
+mod qr;
 pub mod stable;
 mod svd;
 
 pub use augmented::{
-    fit_dmd_augmented, fit_dmd_gram, stacked_pairs, AugmentedFit, FitRoute, GRAM_MIN_RCOND,
+    fit_dmd_augmented, fit_dmd_gram, stacked_pairs, AugmentedFit, FitRoute, GramRoute,
+    GRAM_MIN_RCOND,
 };
-pub use avx::clear_upper_avx_state;
+/// The AVX upper-state fix, re-exported from its owner [`cpu_dispatch`] (for the callers of this crate
+/// that run faer themselves).
+pub use cpu_dispatch::clear_upper_avx_state;
 pub use dmd::{
     fit_dmd, fit_dmd_qr, fit_dmd_qr_shifted, fit_dmd_shifted, fit_dmd_with, DmdFit, FitMethod,
 };
@@ -118,6 +124,7 @@ pub use eigen::{eigen, eigenvalues, rollout, rollout_modal, spectral_radius, Eig
 pub use error::{Error, Result};
 pub use faer::c64;
 pub use filter::{filtered_operator, filtered_rollout, FilterPolicy, FilteredRollout};
+pub use qr::householder_r;
 pub use stable::{
     fit_dmd_stable, fit_dmd_stable_from, fit_dmd_stable_shifted, StableFit, StableMethod,
     STABLE_MAX_ITER, STABLE_STEP_TOL,

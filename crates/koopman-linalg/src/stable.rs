@@ -64,9 +64,9 @@
 //! "Memory-efficient learning of stable linear dynamical systems for prediction and control" (NeurIPS),
 //! which also optimise the eigenvectors.
 
+use cpu_dispatch::clear_upper_avx_state;
 use faer::{Accum, Mat, MatRef, Par};
 
-use crate::avx::clear_upper_avx_state;
 use crate::dmd::{fit_dmd, shifted_pair, DmdFit};
 use crate::eigen::{eigen, lu_solve_seq, spectral_radius, Block};
 use crate::error::{Error, Result};
@@ -247,14 +247,19 @@ fn stable_impl(
     // f(theta) = theta^T H theta - 2 rhs^T theta (+ ||Y2||^2); grad = 2 (H theta - rhs), Lipschitz
     // constant 2 l_max(H), so the 1/L step is theta - (H theta - rhs) / l_max.
     let l_max = spectral_radius(h.as_ref())?;
-    let hv = |v: &[f64]| -> Vec<f64> {
-        (0..n)
-            .map(|k| (0..n).map(|l| h[(k, l)] * v[l]).sum::<f64>())
-            .collect()
+    // H row-major: the loop's products read it contiguously (same sums, same order, as
+    // `sum_l H[k, l] v[l]`).
+    let h_rows: Vec<f64> = (0..n * n).map(|q| h[(q / n, q % n)]).collect();
+    let hv_into = |v: &[f64], out: &mut [f64]| {
+        for (k, o) in out.iter_mut().enumerate() {
+            let row = &h_rows[k * n..(k + 1) * n];
+            *o = (0..n).map(|l| row[l] * v[l]).sum::<f64>();
+        }
     };
-    let obj = |v: &[f64]| -> f64 {
-        let hvv = hv(v);
-        (0..n).map(|k| v[k] * hvv[k] - 2.0 * rhs[k] * v[k]).sum()
+    let mut hbuf = vec![0.0; n];
+    let mut obj = |v: &[f64]| -> f64 {
+        hv_into(v, &mut hbuf);
+        (0..n).map(|k| v[k] * hbuf[k] - 2.0 * rhs[k] * v[k]).sum()
     };
     let mut method = StableMethod::Clipped;
     let mut k_out = None;
@@ -263,31 +268,34 @@ fn stable_impl(
         let theta0 = theta.clone();
         // Monotone FISTA (Beck & Teboulle 2009, "Fast gradient-based algorithms for constrained total
         // variation image denoising and deblurring", MFISTA): accelerated projected gradient whose
-        // iterate x_k never increases f.
+        // iterate x_k never increases f. Buffers are reused across iterations.
         let mut f_x = obj(&theta);
         let mut yk = theta.clone();
         let mut tk = 1.0f64;
+        let mut hy = vec![0.0; n];
+        let mut z = vec![0.0; n];
+        let mut x_new = vec![0.0; n];
         for _ in 0..STABLE_MAX_ITER {
-            let hy = hv(&yk);
-            let mut z: Vec<f64> = (0..n).map(|k| yk[k] - step * (hy[k] - rhs[k])).collect();
+            hv_into(&yk, &mut hy);
+            for k in 0..n {
+                z[k] = yk[k] - step * (hy[k] - rhs[k]);
+            }
             project(&mut z, &blocks, rho_max);
             let gap = norm(z.iter().zip(&yk).map(|(a, b)| a - b));
             let f_z = obj(&z);
-            let x_new = if f_z <= f_x {
+            if f_z <= f_x {
                 f_x = f_z;
-                z.clone()
+                x_new.copy_from_slice(&z);
             } else {
-                theta.clone()
-            };
+                x_new.copy_from_slice(&theta);
+            }
             let t_next = 0.5 * (1.0 + (1.0 + 4.0 * tk * tk).sqrt());
-            yk = (0..n)
-                .map(|k| {
-                    x_new[k]
-                        + (tk / t_next) * (z[k] - x_new[k])
-                        + ((tk - 1.0) / t_next) * (x_new[k] - theta[k])
-                })
-                .collect();
-            theta = x_new;
+            for k in 0..n {
+                yk[k] = x_new[k]
+                    + (tk / t_next) * (z[k] - x_new[k])
+                    + ((tk - 1.0) / t_next) * (x_new[k] - theta[k]);
+            }
+            std::mem::swap(&mut theta, &mut x_new);
             tk = t_next;
             if gap <= STABLE_STEP_TOL * norm(theta.iter().copied()).max(1.0) {
                 break;

@@ -1,22 +1,22 @@
 //! Thin SVD and the truncated Moore-Penrose pseudo-inverse.
 
+use cpu_dispatch::clear_upper_avx_state;
 use faer::diag::Diag;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::svd::ComputeSvdVectors;
 use faer::{Accum, Mat, MatRef, Par};
 
-use crate::avx::clear_upper_avx_state;
 use crate::error::{check_matrix, Error, Result};
 
 /// Which singular values a truncated pseudo-inverse keeps. Singular values are sorted descending,
 /// `sigma_1 = sigma_max`; exactly-zero singular values are never kept.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Truncation {
-    /// Keep `sigma_j > rel * sigma_max` (`rel` finite, `>= 0`).
+    /// Keep `sigma_j > rel * sigma_max` (`rel` finite, `0 <= rel < 1`).
     RelTol(f64),
     /// Keep `sigma_j > abs` (`abs` finite, `>= 0`).
     AbsTol(f64),
-    /// Keep the first `r` (fewer if the matrix has fewer nonzero singular values).
+    /// Keep the first `r >= 1` (fewer if the matrix has fewer nonzero singular values).
     Rank(usize),
 }
 
@@ -38,21 +38,27 @@ impl Truncation {
         Truncation::RelTol(Self::DEFAULT_REL_TOL)
     }
 
-    /// Validates the tolerance.
+    /// Validates the truncation: the one check of a [`Truncation`] in the workspace (poly-edmd's
+    /// and koopman-autodiff's parameter checks call it and map the error into their own types).
+    /// Valid: `RelTol(r)` with `r` finite and `0 <= r < 1`, `AbsTol(a)` with `a` finite and
+    /// `>= 0`, `Rank(k)` with `k >= 1`; the others (negative or non-finite tolerances, and
+    /// `RelTol(r >= 1)` and `Rank(0)`, which can keep no singular value) are rejected.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`] if a tolerance is negative or not finite.
+    /// [`Error::InvalidParameter`] naming the variant (`what`: `"Truncation::RelTol"`, ...), its
+    /// value and the admissible range (`why`).
     pub fn check(self) -> Result<Self> {
-        match self {
-            Truncation::RelTol(t) | Truncation::AbsTol(t) if !(t.is_finite() && t >= 0.0) => {
-                Err(Error::InvalidParameter {
-                    what: "truncation tolerance",
-                    value: t,
-                    why: "must be finite and >= 0",
-                })
+        let (what, value, why) = match self {
+            Truncation::RelTol(r) if !(r.is_finite() && (0.0..1.0).contains(&r)) => {
+                ("Truncation::RelTol", r, "must be finite, >= 0 and < 1")
             }
-            t => Ok(t),
-        }
+            Truncation::AbsTol(a) if !(a.is_finite() && a >= 0.0) => {
+                ("Truncation::AbsTol", a, "must be finite and >= 0")
+            }
+            Truncation::Rank(0) => ("Truncation::Rank", 0.0, "must be >= 1"),
+            t => return Ok(t),
+        };
+        Err(Error::InvalidParameter { what, value, why })
     }
 
     /// Number of the descending singular values `s` this truncation keeps.

@@ -97,10 +97,25 @@ fn truncation_rules_keep_the_right_rank() {
     }
     assert_eq!(Truncation::Rank(4).kept_rank(&[2.0, 1.0, 0.0]), 2);
     assert_eq!(Truncation::default(), Truncation::RelTol(1e-10));
-    assert!(matches!(
-        pinv(a.as_ref(), Truncation::Rank(0)),
-        Err(Error::RankZero { .. })
-    ));
+    // Truncations that can keep nothing are invalid parameters (Truncation::check), not rank 0.
+    for t in [
+        Truncation::Rank(0),
+        Truncation::RelTol(1.0),
+        Truncation::AbsTol(f64::NAN),
+    ] {
+        assert!(
+            matches!(pinv(a.as_ref(), t), Err(Error::InvalidParameter { .. })),
+            "{t:?}"
+        );
+        assert!(t.check().is_err(), "{t:?}");
+    }
+    for t in [
+        Truncation::Rank(1),
+        Truncation::RelTol(0.0),
+        Truncation::AbsTol(0.0),
+    ] {
+        assert_eq!(t.check().unwrap(), t);
+    }
     assert!(matches!(
         pinv(a.as_ref(), Truncation::RelTol(-1.0)),
         Err(Error::InvalidParameter { .. })
@@ -198,6 +213,29 @@ fn check_qr_fit(y1: MatRef<'_, f64>, y2: MatRef<'_, f64>, t: Truncation) {
     let tol = 100.0 * EPS * size * cond * svd.k.norm_max().max(1.0);
     let d = diff(qr.k.as_ref(), svd.k.as_ref());
     assert!(d <= tol, "K differs by {d} > {tol} (cond {cond:e})");
+}
+
+#[test]
+fn qr_fit_gives_the_same_bits_on_every_vector_path() {
+    // Every path this CPU has, forced in turn (cpu_dispatch::with_isa).
+    for (m, n, seed) in [(20, 980, 31), (7, 13, 32), (1, 5, 33)] {
+        let y = random(m, n + 1, seed);
+        let (y1, y2) = (y.subcols(0, n), y.subcols(1, n));
+        let want = fit_dmd_qr(y1, y2, Truncation::default_rel()).unwrap();
+        for isa in cpu_dispatch::Isa::supported() {
+            let got = cpu_dispatch::with_isa(isa, || {
+                fit_dmd_qr(y1, y2, Truncation::default_rel()).unwrap()
+            });
+            let bits = |m: &Mat<f64>| -> Vec<u64> {
+                (0..m.ncols())
+                    .flat_map(|j| (0..m.nrows()).map(move |i| (i, j)))
+                    .map(|(i, j)| m[(i, j)].to_bits())
+                    .collect()
+            };
+            assert_eq!(bits(&got.k), bits(&want.k), "{isa:?}: m {m} n {n}");
+            assert_eq!(got.singular_values, want.singular_values, "{isa:?}");
+        }
+    }
 }
 
 #[test]

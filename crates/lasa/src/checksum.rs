@@ -1,39 +1,27 @@
 //! Committed SHA-256 sums of the 30 files (`datasets/lasa.sha256`, embedded at compile time).
 
-use sha2::{Digest, Sha256};
+use dataset_fetch::Manifest;
 
 /// The text of `datasets/lasa.sha256` (`sha256  Name.mat` per line, as written by `sha256sum`).
 pub const SHA256_FILE: &str = include_str!("../../../datasets/lasa.sha256");
 
+/// [`SHA256_FILE`] as the manifest the fetch routes check members against.
+pub(crate) const MANIFEST: Manifest = Manifest::new(SHA256_FILE, "datasets/lasa.sha256");
+
 /// The committed lower-case hex SHA-256 of `file_name` (e.g. `"Angle.mat"`), if it is listed.
 pub fn expected_sha256(file_name: &str) -> Option<&'static str> {
-    SHA256_FILE.lines().find_map(|line| {
-        let mut it = line.split_whitespace();
-        let sum = it.next()?;
-        let name = it.next()?.trim_start_matches('*');
-        (name == file_name).then_some(sum)
-    })
+    MANIFEST.expected(file_name)
 }
 
 /// Lower-case hex SHA-256 of `bytes`.
 pub fn sha256_hex(bytes: &[u8]) -> String {
-    let digest = Sha256::digest(bytes);
-    let mut s = String::with_capacity(64);
-    for b in digest {
-        s.push_str(&format!("{b:02x}"));
-    }
-    s
+    dataset_fetch::sha256_hex(bytes)
 }
 
 /// `Ok(())` if `bytes` hash to the committed sum of `file_name`, else `Err((expected, actual))`.
-/// A file name absent from the sum file gives `expected = "<not listed>"`.
+/// A file name absent from the sum file gives `expected = "<not listed in datasets/lasa.sha256>"`.
 pub(crate) fn verify(file_name: &str, bytes: &[u8]) -> Result<(), (String, String)> {
-    let actual = sha256_hex(bytes);
-    match expected_sha256(file_name) {
-        Some(e) if e == actual => Ok(()),
-        Some(e) => Err((e.to_string(), actual)),
-        None => Err(("<not listed in datasets/lasa.sha256>".to_string(), actual)),
-    }
+    MANIFEST.verify(file_name, bytes)
 }
 
 #[cfg(test)]

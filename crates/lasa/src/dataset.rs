@@ -2,31 +2,22 @@
 
 use std::fs;
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
 use std::time::Instant;
 
-use crate::checksum::verify;
-use crate::fetch::{default_routes, fetch_files, FetchReport, Route};
+use dataset_fetch::needed_files;
+
+use crate::checksum::{verify, MANIFEST};
+use crate::fetch::{default_routes, fetch_files, FetchReport, Route, FETCH_LOCK};
 use crate::{is_shape_name, parse_mat, single_stroke_names, Error, Result, Shape, SHAPE_NAMES};
 
 /// Environment variable naming the cache directory (used by [`Lasa::open_default`]).
 pub const DATA_DIR_ENV: &str = "KDMP_DATA_DIR";
 
-/// Serialises fetches within one process (parallel tests share a cache and download once).
-static FETCH_LOCK: Mutex<()> = Mutex::new(());
-
 /// The default cache directory: `$KDMP_DATA_DIR` if set and non-empty, else
-/// `<workspace>/datasets/lasa` (resolved at compile time from this crate's location).
+/// `<workspace>/datasets/lasa` (resolved at compile time from the workspace's location).
 pub fn default_dir() -> PathBuf {
-    match std::env::var_os(DATA_DIR_ENV) {
-        Some(d) if !d.is_empty() => PathBuf::from(d),
-        _ => {
-            let manifest = Path::new(env!("CARGO_MANIFEST_DIR"));
-            // crates/lasa -> workspace root.
-            let root = manifest.ancestors().nth(2).unwrap_or(manifest);
-            root.join("datasets").join("lasa")
-        }
-    }
+    dataset_fetch::env_dir(DATA_DIR_ENV)
+        .unwrap_or_else(|| dataset_fetch::workspace_datasets_dir("lasa"))
 }
 
 /// What [`Lasa::open_with`] does with a cached file whose SHA-256 is wrong.
@@ -67,24 +58,6 @@ pub struct Lasa {
     report: FetchReport,
 }
 
-enum Scan {
-    Missing,
-    Corrupt { expected: String, actual: String },
-    Ok,
-}
-
-fn scan(dir: &Path, file: &str) -> Result<Scan> {
-    let path = dir.join(file);
-    match fs::read(&path) {
-        Ok(bytes) => Ok(match verify(file, &bytes) {
-            Ok(()) => Scan::Ok,
-            Err((expected, actual)) => Scan::Corrupt { expected, actual },
-        }),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Scan::Missing),
-        Err(source) => Err(Error::Io { path, source }),
-    }
-}
-
 impl Lasa {
     /// Opens `dir` with the default options: creates it if needed, fetches missing files
     /// through [`default_routes`], verifies every file's SHA-256 (no network if all 30 are
@@ -102,43 +75,10 @@ impl Lasa {
     pub fn open_with(dir: impl AsRef<Path>, options: &OpenOptions) -> Result<Lasa> {
         let dir = dir.as_ref().to_path_buf();
         let start = Instant::now();
-        fs::create_dir_all(&dir).map_err(|source| Error::Io {
-            path: dir.clone(),
-            source,
-        })?;
-        let mut needed = Vec::new();
-        for name in SHAPE_NAMES {
-            let file = format!("{name}.mat");
-            match scan(&dir, &file)? {
-                Scan::Ok => {}
-                Scan::Missing => needed.push(file),
-                Scan::Corrupt { expected, actual } => match options.on_corrupt {
-                    OnCorrupt::Error => {
-                        return Err(Error::ChecksumMismatch {
-                            path: dir.join(&file),
-                            expected,
-                            actual,
-                        })
-                    }
-                    OnCorrupt::Refetch => needed.push(file),
-                },
-            }
-        }
-        // Held until the fetch is done, so that threads of one process fetch once.
-        let _guard = if needed.is_empty() {
-            None
-        } else {
-            let guard = FETCH_LOCK.lock().unwrap_or_else(|p| p.into_inner());
-            // Another thread may have fetched while we waited.
-            let mut still = Vec::new();
-            for file in needed {
-                if !matches!(scan(&dir, &file)?, Scan::Ok) {
-                    still.push(file);
-                }
-            }
-            needed = still;
-            Some(guard)
-        };
+        let files = SHAPE_NAMES.iter().map(|name| format!("{name}.mat"));
+        let refetch = options.on_corrupt == OnCorrupt::Refetch;
+        // The guard is held until the fetch is done, so that threads of one process fetch once.
+        let (needed, _guard) = needed_files(&dir, files, &MANIFEST, refetch, &FETCH_LOCK)?;
         let report = fetch_files(&dir, &needed, &options.routes, start)?;
         Ok(Lasa { dir, report })
     }

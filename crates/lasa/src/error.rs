@@ -109,13 +109,24 @@ pub enum Error {
     Fetch(#[from] FetchError),
 }
 
-/// One failed fetch route.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct RouteFailure {
-    /// Human-readable description of the route (what was run or read).
-    pub route: String,
-    /// Why it failed.
-    pub reason: String,
+/// One failed fetch route (the `dataset-fetch` crate's type).
+pub use dataset_fetch::RouteFailure;
+
+impl From<dataset_fetch::CacheError> for Error {
+    fn from(e: dataset_fetch::CacheError) -> Self {
+        match e {
+            dataset_fetch::CacheError::Io { path, source } => Error::Io { path, source },
+            dataset_fetch::CacheError::Corrupt {
+                path,
+                expected,
+                actual,
+            } => Error::ChecksumMismatch {
+                path,
+                expected,
+                actual,
+            },
+        }
+    }
 }
 
 /// Every route failed: lists each with its failure and says how to place the files by hand.

@@ -110,35 +110,17 @@ fn dtw_wavefront(a: MatRef<'_, f64>, b: MatRef<'_, f64>, na: usize, nb: usize, d
     wavefront_dispatch(&ac, &br, na, nb, dim)
 }
 
-fn wavefront_dispatch(ac: &[f64], br: &[f64], na: usize, nb: usize, dim: usize) -> f64 {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU supports AVX-512F (checked just above), the only requirement of a
-            // `#[target_feature(enable = "avx512f")]` function; its body is safe Rust.
-            return unsafe { wavefront_avx512(ac, br, na, nb, dim) };
-        }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above), the only requirement of a
-            // `#[target_feature(enable = "avx2")]` function; its body is safe Rust.
-            return unsafe { wavefront_avx2(ac, br, na, nb, dim) };
-        }
-    }
-    wavefront_portable(ac, br, na, nb, dim)
-}
-
-/// [`wavefront_portable`] compiled for AVX-512F (8-lane `sqrt`/`min`; the same correctly rounded
-/// operations, so bit-identical results).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-fn wavefront_avx512(ac: &[f64], br: &[f64], na: usize, nb: usize, dim: usize) -> f64 {
-    wavefront_portable(ac, br, na, nb, dim)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn wavefront_avx2(ac: &[f64], br: &[f64], na: usize, nb: usize, dim: usize) -> f64 {
-    wavefront_portable(ac, br, na, nb, dim)
+cpu_dispatch::multiversion! {
+    /// [`wavefront_portable`] on the vector unit [`cpu_dispatch::Isa::active`] picks (8-lane
+    /// `sqrt`/`min` on AVX-512F; the same correctly rounded operations on every path, so
+    /// bit-identical results).
+    fn wavefront_dispatch(
+        ac: &[f64],
+        br: &[f64],
+        na: usize,
+        nb: usize,
+        dim: usize,
+    ) -> f64 => wavefront_portable
 }
 
 /// Exact minimum of two non-NaN values (the DTW inputs are finite, so no NaN can arise: sums of
@@ -500,13 +482,17 @@ mod tests {
                 let t = j as f64 / nb as f64;
                 curve(t + 0.05 * (6.0 * t).sin(), r) + 1e-3 * rnd()
             });
-            let got = dtw_distance(a.as_ref(), b.as_ref()).unwrap();
             let want = dtw_rows(a.as_ref(), b.as_ref());
-            assert_eq!(
-                got.to_bits(),
-                want.to_bits(),
-                "close {dim} x {na} vs {nb}: {got} vs {want}"
-            );
+            // Every vector path this CPU has, forced in turn.
+            for isa in cpu_dispatch::Isa::supported() {
+                let got = cpu_dispatch::with_isa(isa, || dtw_distance(a.as_ref(), b.as_ref()));
+                let got = got.unwrap();
+                assert_eq!(
+                    got.to_bits(),
+                    want.to_bits(),
+                    "{isa:?}: close {dim} x {na} vs {nb}: {got} vs {want}"
+                );
+            }
             let a = Mat::from_fn(dim, na, |_, _| rnd());
             let b = Mat::from_fn(dim, nb, |_, _| rnd());
             let got = dtw_distance(a.as_ref(), b.as_ref()).unwrap();

@@ -390,39 +390,17 @@ impl BatchErrorAccumulator {
 /// Rows per register block of [`accumulate_sq`].
 const SQ_BLOCK: usize = 16;
 
-/// `step_sq[b] = sum_j (cols[j][b] - truth[j])^2`, summed over `j` in ascending order from `0.0`
-/// (one rounded multiply and one rounded add per term, as the plain loop), register-blocked over
-/// `SQ_BLOCK` rows. Compiled for AVX-512F, AVX2 (runtime checks) and portably; all paths perform
-/// the same operations, so the results are bit-identical.
-fn accumulate_sq(step_sq: &mut [f64], cols: &[&[f64]], truth: &[f64]) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU supports AVX-512F (checked just above), the only requirement of a
-            // `#[target_feature(enable = "avx512f")]` function; its body is safe Rust.
-            unsafe { accumulate_sq_avx512(step_sq, cols, truth) };
-            return;
-        }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above), the only requirement of a
-            // `#[target_feature(enable = "avx2")]` function; its body is safe Rust.
-            unsafe { accumulate_sq_avx2(step_sq, cols, truth) };
-            return;
-        }
-    }
-    accumulate_sq_portable(step_sq, cols, truth);
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-fn accumulate_sq_avx512(step_sq: &mut [f64], cols: &[&[f64]], truth: &[f64]) {
-    accumulate_sq_portable(step_sq, cols, truth);
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn accumulate_sq_avx2(step_sq: &mut [f64], cols: &[&[f64]], truth: &[f64]) {
-    accumulate_sq_portable(step_sq, cols, truth);
+cpu_dispatch::multiversion! {
+    /// `step_sq[b] = sum_j (cols[j][b] - truth[j])^2`, summed over `j` in ascending order from
+    /// `0.0` (one rounded multiply and one rounded add per term, as the plain loop),
+    /// register-blocked over `SQ_BLOCK` rows. Compiled for the vector unit
+    /// [`cpu_dispatch::Isa::active`] picks; all paths perform the same operations, so the results
+    /// are bit-identical.
+    fn accumulate_sq(
+        step_sq: &mut [f64],
+        cols: &[&[f64]],
+        truth: &[f64],
+    ) => accumulate_sq_portable
 }
 
 #[inline(always)]
@@ -638,23 +616,31 @@ mod tests {
                 _ => ((b * 7 + j * 3 + m) % 11) as f64 * 0.17 - 0.8,
             })
         };
-        let mut blocked = BatchErrorAccumulator::new(batch);
-        let mut strided = BatchErrorAccumulator::new(batch);
         let mut single = vec![ErrorAccumulator::new(); batch];
         for (m, t) in truth.iter().enumerate() {
             let p = step(m);
-            blocked.push(p.as_ref(), t);
-            let pt = p.transpose().to_owned();
-            strided.push(pt.as_ref().transpose(), t);
             for (b, acc) in single.iter_mut().enumerate() {
                 let row: Vec<f64> = (0..width).map(|j| p[(b, j)]).collect();
                 acc.push(&row, t);
             }
         }
         let want: Vec<Measured> = single.iter().map(ErrorAccumulator::finish).collect();
-        assert_eq!(blocked.finish(), want);
-        assert_eq!(strided.finish(), want);
         assert!(want[20].is_diverged() && want[33].is_diverged() && !want[19].is_diverged());
+        // Every vector path of the blocked kernel this CPU has, forced in turn.
+        for isa in cpu_dispatch::Isa::supported() {
+            let mut blocked = BatchErrorAccumulator::new(batch);
+            let mut strided = BatchErrorAccumulator::new(batch);
+            cpu_dispatch::with_isa(isa, || {
+                for (m, t) in truth.iter().enumerate() {
+                    let p = step(m);
+                    blocked.push(p.as_ref(), t);
+                    let pt = p.transpose().to_owned();
+                    strided.push(pt.as_ref().transpose(), t);
+                }
+            });
+            assert_eq!(blocked.finish(), want, "{isa:?}");
+            assert_eq!(strided.finish(), want, "{isa:?}");
+        }
     }
 
     #[test]

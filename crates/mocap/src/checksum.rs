@@ -1,40 +1,28 @@
 //! Committed SHA-256 sums of the 20 clips (`datasets/mocap.sha256`, embedded at compile time).
 
-use sha2::{Digest, Sha256};
+use dataset_fetch::Manifest;
 
 /// The text of `datasets/mocap.sha256` (`sha256  relative/path.txt` per line, as written by
 /// `sha256sum` run inside the motions folder).
 pub const SHA256_FILE: &str = include_str!("../../../datasets/mocap.sha256");
 
+/// [`SHA256_FILE`] as the manifest the fetch routes check clips against.
+pub(crate) const MANIFEST: Manifest = Manifest::new(SHA256_FILE, "datasets/mocap.sha256");
+
 /// The committed lower-case hex SHA-256 of the clip file `rel_path` (e.g.
 /// `"humanoid3d_walk.txt"` or `"walker/0walk_forward.txt"`), if it is listed.
 pub fn expected_sha256(rel_path: &str) -> Option<&'static str> {
-    SHA256_FILE.lines().find_map(|line| {
-        let mut it = line.split_whitespace();
-        let sum = it.next()?;
-        let name = it.next()?.trim_start_matches('*');
-        (name == rel_path).then_some(sum)
-    })
+    MANIFEST.expected(rel_path)
 }
 
 /// Lower-case hex SHA-256 of `bytes`.
 pub fn sha256_hex(bytes: &[u8]) -> String {
-    let digest = Sha256::digest(bytes);
-    let mut s = String::with_capacity(64);
-    for b in digest {
-        s.push_str(&format!("{b:02x}"));
-    }
-    s
+    dataset_fetch::sha256_hex(bytes)
 }
 
 /// `Ok(())` if `bytes` hash to the committed sum of `rel_path`, else `Err((expected, actual))`.
 pub(crate) fn verify(rel_path: &str, bytes: &[u8]) -> Result<(), (String, String)> {
-    let actual = sha256_hex(bytes);
-    match expected_sha256(rel_path) {
-        Some(e) if e == actual => Ok(()),
-        Some(e) => Err((e.to_string(), actual)),
-        None => Err(("<not listed in datasets/mocap.sha256>".to_string(), actual)),
-    }
+    MANIFEST.verify(rel_path, bytes)
 }
 
 #[cfg(test)]

@@ -2,12 +2,13 @@
 
 use std::fs;
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
 use std::time::Instant;
 
-use crate::checksum::verify;
+use dataset_fetch::needed_files;
+
+use crate::checksum::{verify, MANIFEST};
 use crate::clip::{parse_clip, Clip, ParseOptions};
-use crate::fetch::{default_routes, fetch_files, FetchReport, Route};
+use crate::fetch::{default_routes, fetch_files, FetchReport, Route, FETCH_LOCK};
 use crate::{clip_file, is_clip_name, Error, Result, CLIP_NAMES, WALKING_CLIPS};
 
 /// Environment variable naming the cache directory of the clips (first choice of
@@ -18,24 +19,13 @@ pub const MOCAP_DIR_ENV: &str = "KDMP_MOCAP_DIR";
 /// subfolder when [`MOCAP_DIR_ENV`] is not set.
 pub const DATA_DIR_ENV: &str = "KDMP_DATA_DIR";
 
-/// Serialises fetches within one process (parallel tests share a cache and download once).
-static FETCH_LOCK: Mutex<()> = Mutex::new(());
-
 /// The default cache directory: `$KDMP_MOCAP_DIR` if set and non-empty, else
 /// `$KDMP_DATA_DIR/mocap` if that is set and non-empty, else `<workspace>/datasets/mocap`
-/// (resolved at compile time from this crate's location).
+/// (resolved at compile time from the workspace's location).
 pub fn default_dir() -> PathBuf {
-    let var = |name: &str| std::env::var_os(name).filter(|v| !v.is_empty());
-    if let Some(d) = var(MOCAP_DIR_ENV) {
-        return PathBuf::from(d);
-    }
-    if let Some(d) = var(DATA_DIR_ENV) {
-        return PathBuf::from(d).join("mocap");
-    }
-    let manifest = Path::new(env!("CARGO_MANIFEST_DIR"));
-    // crates/mocap -> workspace root.
-    let root = manifest.ancestors().nth(2).unwrap_or(manifest);
-    root.join("datasets").join("mocap")
+    dataset_fetch::env_dir(MOCAP_DIR_ENV)
+        .or_else(|| dataset_fetch::env_dir(DATA_DIR_ENV).map(|d| d.join("mocap")))
+        .unwrap_or_else(|| dataset_fetch::workspace_datasets_dir("mocap"))
 }
 
 /// What [`Mocap::open_with`] does with a cached file whose SHA-256 is wrong.
@@ -79,24 +69,6 @@ pub struct Mocap {
     parse: ParseOptions,
 }
 
-enum Scan {
-    Missing,
-    Corrupt { expected: String, actual: String },
-    Ok,
-}
-
-fn scan(dir: &Path, rel: &str) -> Result<Scan> {
-    let path = dir.join(rel);
-    match fs::read(&path) {
-        Ok(bytes) => Ok(match verify(rel, &bytes) {
-            Ok(()) => Scan::Ok,
-            Err((expected, actual)) => Scan::Corrupt { expected, actual },
-        }),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Scan::Missing),
-        Err(source) => Err(Error::Io { path, source }),
-    }
-}
-
 impl Mocap {
     /// Opens `dir` with the default options: creates it if needed, fetches missing files
     /// through [`default_routes`], verifies every file's SHA-256 (no network if all 20 are
@@ -114,42 +86,10 @@ impl Mocap {
     pub fn open_with(dir: impl AsRef<Path>, options: &OpenOptions) -> Result<Mocap> {
         let dir = dir.as_ref().to_path_buf();
         let start = Instant::now();
-        fs::create_dir_all(&dir).map_err(|source| Error::Io {
-            path: dir.clone(),
-            source,
-        })?;
-        let mut needed = Vec::new();
-        for name in CLIP_NAMES {
-            let rel = clip_file(name);
-            match scan(&dir, &rel)? {
-                Scan::Ok => {}
-                Scan::Missing => needed.push(rel),
-                Scan::Corrupt { expected, actual } => match options.on_corrupt {
-                    OnCorrupt::Error => {
-                        return Err(Error::ChecksumMismatch {
-                            path: dir.join(&rel),
-                            expected,
-                            actual,
-                        })
-                    }
-                    OnCorrupt::Refetch => needed.push(rel),
-                },
-            }
-        }
-        let _guard = if needed.is_empty() {
-            None
-        } else {
-            let guard = FETCH_LOCK.lock().unwrap_or_else(|p| p.into_inner());
-            // Another thread may have fetched while we waited.
-            let mut still = Vec::new();
-            for rel in needed {
-                if !matches!(scan(&dir, &rel)?, Scan::Ok) {
-                    still.push(rel);
-                }
-            }
-            needed = still;
-            Some(guard)
-        };
+        let files = CLIP_NAMES.iter().map(|name| clip_file(name));
+        let refetch = options.on_corrupt == OnCorrupt::Refetch;
+        // The guard is held until the fetch is done, so that threads of one process fetch once.
+        let (needed, _guard) = needed_files(&dir, files, &MANIFEST, refetch, &FETCH_LOCK)?;
         let report = fetch_files(&dir, &needed, &options.routes, start)?;
         Ok(Mocap {
             dir,

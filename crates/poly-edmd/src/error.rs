@@ -25,6 +25,9 @@ pub enum Error {
     /// The truncation parameter is not usable (negative, non-finite, relative tolerance >= 1, rank 0).
     #[error("invalid truncation {0}")]
     InvalidTruncation(String),
+    /// `qr_fit_max_cond` is below 1 or NaN.
+    #[error("invalid qr_fit_max_cond {0}: must be >= 1 (not NaN)")]
+    InvalidQrFitMaxCond(f64),
     /// The trajectory has fewer than two samples, so there is no snapshot pair to fit.
     #[error("need at least 2 samples to fit a Koopman matrix, got {0}")]
     TooFewSamples(usize),

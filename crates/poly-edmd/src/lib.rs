@@ -20,7 +20,8 @@
 //! lifted space (e.g. the mean and centred factor of an ensemble, as the protocol's noisy
 //! evaluation uses).
 //! The fit takes the QR route (`koopman_linalg::fit_dmd_qr`) unless it is ill conditioned
-//! ([`QR_FIT_MAX_COND`]), where the reference SVD of `Y1` is used.
+//! (`cond_r` above [`PolyEdmdParams::qr_fit_max_cond`], default [`QR_FIT_MAX_COND`]), where the
+//! reference SVD of `Y1` is used.
 //!
 //! # Example
 //! ```
@@ -44,6 +45,7 @@
 
 pub mod dictionary;
 pub mod error;
+mod kernels;
 pub mod model;
 
 pub use dictionary::{

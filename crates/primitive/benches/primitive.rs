@@ -2,7 +2,8 @@
 //! `primitive/fit` (2-D, T = 100, d = 20, the default encoder 42 -> 20 -> 20 -> 20),
 //! `primitive/step` (7-D, d = 20: one closed-loop step), `primitive/generate_1000` (2-D, 1000
 //! samples), and `dmp/fit`, `dmp/step` (one RK4 sample: a 2-sample rollout), `dmp/rollout_1000`.
-//! Random encoders: the cost does not depend on the weights.
+//! Random encoders (seeded): the fit's cost depends on the weights only through its route (this
+//! one takes the truncated SVD of the stacked pairs and the stable re-fit, the dearer routes).
 
 use std::hint::black_box;
 

@@ -5,7 +5,7 @@ use autoencoder::dense::Tape;
 use autoencoder::Autoencoder;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
-use koopman_linalg::{DmdFit, StableMethod, Truncation};
+use koopman_linalg::{DmdFit, GramRoute, StableMethod, Truncation};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::encoder::FrozenEncoder;
 use crate::error::check_finite;
-use crate::params::{NoiseTargets, ValidPrimitiveParams};
+use crate::params::{NoiseTargets, Readout, ValidPrimitiveParams};
 use crate::primitive::{Modal, Primitive};
 use crate::similarity::norm;
 use crate::{Error, Result};
@@ -23,14 +23,16 @@ pub const MIN_SAMPLES: usize = 3;
 
 /// Smallest reciprocal condition number `sigma_min / sigma_max` of the stacked `Y1` for which
 /// `K` is solved through the Gram matrices: koopman-linalg's (the one owner of the Gram route,
-/// `koopman_linalg::fit_dmd_gram`), re-exported here for the crate's docs.
+/// `koopman_linalg::fit_dmd_gram`), re-exported here for the crate's docs: the default of
+/// `PrimitiveParams::gram_min_rcond`.
 pub use koopman_linalg::GRAM_MIN_RCOND;
 
 /// How `K` was solved.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum FitRoute {
-    /// Cholesky of the Gram matrix (certified by [`GRAM_MIN_RCOND`]).
+    /// Cholesky of the Gram matrix (certified by `PrimitiveParams::gram_min_rcond`, default
+    /// [`GRAM_MIN_RCOND`]).
     Gram,
     /// Truncated SVD of the stacked snapshot pairs.
     Stack,
@@ -235,7 +237,10 @@ impl Primitive {
         )?;
         let z0: Vec<f64> = (0..r).map(|i| z_of(0, i)).collect();
         let truncation = Truncation::RelTol(p.rel_tol);
-        let (fit, ey1, ey2, route) = match gram_fit(y1.as_ref(), y2.as_ref(), truncation) {
+        let gram = GramRoute {
+            min_rcond: p.gram_min_rcond,
+        };
+        let (fit, ey1, ey2, route) = match gram_fit(y1.as_ref(), y2.as_ref(), truncation, gram) {
             Some((fit, l, w)) => (fit, l, w, FitRoute::Gram),
             None => {
                 let fit = koopman_linalg::fit_dmd(y1.as_ref(), y2.as_ref(), truncation)?;
@@ -266,7 +271,12 @@ impl Primitive {
             copy_weight: weight,
             windows,
         };
-        let modal = Modal::new(k.as_ref(), &z0, m, n, p.max_mode_condition)?;
+        let readout = match p.readout {
+            Readout::StateRows => None,
+            Readout::Rollout => Some(fit_readout(k.as_ref(), &z0, xs.as_ref(), &gs, m, p)?),
+        };
+        let c_mat = readout_matrix(readout.as_deref(), m, n);
+        let modal = Modal::new(k.as_ref(), &z0, c_mat.as_ref(), p.max_mode_condition)?;
         let rho = modal.spectral_radius;
         if rho.is_nan() || rho >= 1.0 {
             return Err(Error::NotContracting { rho, bound: 1.0 });
@@ -289,17 +299,104 @@ impl Primitive {
             start_distance,
             report,
             modal,
+            readout,
             cycle: None,
         })
     }
 }
 
+/// The readout `C` (`n x (m + n)`, row-major): `readout` or the state rows `[0 I_n]`.
+pub(crate) fn readout_matrix(readout: Option<&[f64]>, m: usize, n: usize) -> Mat<f64> {
+    let r = m + n;
+    match readout {
+        Some(c) => Mat::from_fn(n, r, |i, q| c[i * r + q]),
+        None => Mat::from_fn(n, r, |i, q| if q == m + i { 1.0 } else { 0.0 }),
+    }
+}
+
+/// The rollout readout (crate docs, "Readout"): with `z_k = K^k z_0` for
+/// `k = 0 .. T + tail - 1` and targets `y_k = x_k / c - g / c` (`0` after the demo),
+/// `C = (Y Z^T + lambda C0) (Z Z^T + lambda I)^{-1}`, `lambda = ridge tr(Z Z^T) / r`.
+fn fit_readout(
+    k: MatRef<'_, f64>,
+    z0: &[f64],
+    xs: MatRef<'_, f64>,
+    gs: &[f64],
+    m: usize,
+    p: &crate::PrimitiveParams,
+) -> Result<Vec<f64>> {
+    let (tail_durations, ridge, arrival_window) =
+        (p.readout_tail_durations, p.readout_ridge, p.arrival_window);
+    let (n, t) = (xs.nrows(), xs.ncols());
+    let r = m + n;
+    let tail = (tail_durations * (t - 1) as f64).ceil() as usize;
+    let len = t + tail;
+    // The rollout z_k = K^k z_0 (plain loops: 22 x 22 products are too small for matmul), and
+    // the normal equations A = Z B^2 Z^T, W = Z B Y^T accumulated sample by sample.
+    let kr: Vec<f64> = (0..r * r).map(|q| k[(q / r, q % r)]).collect();
+    let mut cur = z0.to_vec();
+    let mut next = vec![0.0; r];
+    let mut zk = vec![0.0; r];
+    let mut a = Mat::<f64>::zeros(r, r);
+    let mut b = Mat::<f64>::zeros(r, n);
+    for j in 0..len {
+        let keep = if j < t {
+            1.0 - crate::primitive::blend(arrival_window, t, j as f64)
+        } else {
+            1.0
+        };
+        for i in 0..r {
+            zk[i] = keep * cur[i];
+        }
+        for u in 0..r {
+            for q in 0..r {
+                a[(u, q)] += zk[u] * zk[q];
+            }
+        }
+        if j < t {
+            for i in 0..n {
+                let y = xs[(i, j)] - gs[i];
+                for u in 0..r {
+                    b[(u, i)] += zk[u] * y;
+                }
+            }
+        }
+        for (i, v) in next.iter_mut().enumerate() {
+            *v = kr[i * r..(i + 1) * r]
+                .iter()
+                .zip(&cur)
+                .map(|(x, y)| x * y)
+                .sum();
+        }
+        std::mem::swap(&mut cur, &mut next);
+    }
+    let lambda = ridge * (0..r).map(|i| a[(i, i)]).sum::<f64>() / r as f64;
+    for i in 0..r {
+        a[(i, i)] += lambda;
+    }
+    for i in 0..n {
+        b[(m + i, i)] += lambda;
+    }
+    let llt = a.llt(faer::Side::Lower).map_err(|_| Error::NonFinite {
+        what: "rollout readout",
+        index: 0,
+    });
+    koopman_linalg::clear_upper_avx_state();
+    let ct = faer::linalg::solvers::Solve::solve(&llt?, b.as_ref());
+    koopman_linalg::clear_upper_avx_state();
+    let c: Vec<f64> = (0..n * r).map(|q| ct[(q % r, q / r)]).collect();
+    check_finite("rollout readout", &c)?;
+    Ok(c)
+}
+
 /// The Gram route of the stacked pairs: `(fit, L, C L^{-T})` from their Gram matrices through
-/// `koopman_linalg::fit_dmd_gram`, or `None` when not certified ([`GRAM_MIN_RCOND`]).
+/// `koopman_linalg::fit_dmd_gram`, or `None` when not certified by `gram`
+/// (`PrimitiveParams::gram_min_rcond`, default [`GRAM_MIN_RCOND`]).
 fn gram_fit(
     y1: MatRef<'_, f64>,
     y2: MatRef<'_, f64>,
     truncation: Truncation,
+    gram: GramRoute,
 ) -> Option<(DmdFit, Mat<f64>, Mat<f64>)> {
     let r = y1.nrows();
     let mut g = Mat::<f64>::zeros(r, r);
@@ -320,7 +417,7 @@ fn gram_fit(
         1.0,
         Par::Seq,
     );
-    koopman_linalg::fit_dmd_gram(g.as_ref(), c.as_ref(), truncation)
+    koopman_linalg::fit_dmd_gram(g.as_ref(), c.as_ref(), truncation, gram)
 }
 
 #[cfg(test)]

@@ -29,7 +29,7 @@
 //! the clean pairs and those of `noisy_copies` copies of the windows with `N(0, noise_sigma^2)`
 //! on every component (the noise-augmented fit of `docs/protocol.md`, which makes `K` robust to
 //! states off the demo), solved through the Gram matrices when certified
-//! ([`fit::GRAM_MIN_RCOND`]) or the truncated SVD of the stacked pairs. Then, if its spectral
+//! (`PrimitiveParams::gram_min_rcond`, default [`fit::GRAM_MIN_RCOND`]) or the truncated SVD of the stacked pairs. Then, if its spectral
 //! radius exceeds
 //!
 //! ```text
@@ -41,15 +41,41 @@
 //! re-fitted by constrained least squares, eigenvectors fixed). The fit fails with
 //! [`Error::NotContracting`] unless the computed `rho(K) < 1`.
 //!
-//! **Readout.** The state is read linearly from the last `n` observables:
-//! `x = g + c C z`, `C = [0 I_n]`.
+//! **Readout.** The state is read linearly from the observables, `x = g + c C z`. With
+//! [`Readout::StateRows`], `C = C0 = [0 I_n]` (the last `n` observables). With
+//! [`Readout::Rollout`] (the default), `C` is fitted to what generation actually computes, the
+//! demo's own rollout `z_k = K^k z_0`: with targets `y_k = (x_k - g) / c` on the demo
+//! (`k < T`) and `0` on a tail of `readout_tail_durations` durations resting at the goal,
+//!
+//! ```text
+//! C = argmin_C  sum_k |(1 - beta_k) C z_k - y_k|^2 + lambda |C - C0|^2
+//!   = (Y B Z^T + lambda C0) (Z B^2 Z^T + lambda I)^{-1}   (B = diag(1 - beta_k), 1 on the tail)
+//! ```
+//!
+//! (`lambda = readout_ridge tr(Z Z^T) / (m + n)`; `beta` is the arrival blend below). The
+//! one-step least-squares `K` minimises the one-step error; the readout then minimises the
+//! multi-step error of the rollout over the modes `K` has (the "optimal amplitudes" of DMD,
+//! per state coordinate), which is where the one-step fit's errors accumulate. `C z = 0` at
+//! `z = 0`, so the goal stays an equilibrium of the readout.
+//!
+//! **Arrival.** The output is blended onto the goal over the last `arrival_window` of the
+//! demo's duration: `x(s) = g + (1 - beta(s)) c C z(s)`, `beta` the quintic smoothstep
+//! ([`Primitive::arrival_blend`]; zero velocity and acceleration change at both ends of the
+//! window), `beta = 1` from the demo's end `s = T - 1` on. Every motion is therefore exactly at
+//! its goal at the demo's end (scaled by `tau`) and stays there, whatever the start. This is
+//! the DMP's device (a phase-gated forcing term that vanishes, leaving the goal attractor) on a
+//! Koopman rollout: the rollout alone only converges asymptotically (`rho(K) < 1`, below), and
+//! its slow modes (`rho` near `0.986` per step on LASA) leave it a few per cent from the goal at
+//! the demo's end, then overshoot. The readout is fitted through the blend, so the motion
+//! before the window is unchanged and inside it the fit accounts for the pull.
 //!
 //! **The convergence guarantee.** (1) The goal is an equilibrium: `z(w_g) = 0` and `K 0 = 0`
 //! for any linear `K`, so the motion resting at `g` stays there. (2) Every rollout converges to
 //! it: `rho(K) < 1` implies `K^k -> 0` (Gelfand: `||K^k||^(1/k) -> rho(K)`), so for **every**
 //! initial observable vector `z_0` — the demo's start, any other start, a pushed state —
 //! `z_k = K^k z_0 -> 0` geometrically, at a rate that is eventually `rho(K)^k` up to a
-//! polynomial factor, and the readout `x_k = g + c C z_k -> g`. No condition on the start or the
+//! polynomial factor, and the readout `x_k = g + c C z_k -> g` (and from the demo's end on, the arrival blend
+//! makes `x = g` exactly). No condition on the start or the
 //! encoder is needed; the argument is about the linear rollout, which is what [`Primitive::
 //! generate`] computes. (3) The similarity transform below is an affine bijection fixing
 //! `S(g) = g'`, so the transformed motion converges to `g'`. (4) In closed loop
@@ -83,21 +109,33 @@
 //! whose eigenvalues `lambda^p ((1 - f) + f lambda)` still have modulus `< 1`. Integer `h`
 //! always uses exact powers in the stepper.
 //!
-//! **Closed loop.** A [`Stepper`] carries a lifted state `z_k` and the history of measured
-//! states. [`Stepper::step`]`(observed)` maps the measurement into the demo frame (`S^{-1}`)
-//! and compares it with the state it expected, `g + c C z_k`. If they differ by more than
-//! `relift_tolerance` times the demo's extent (a push, or the first step), it **re-lifts**:
-//! the delay window at demo spacing is rebuilt from the measured history (linear
-//! interpolation in time when the control period is not the demo's; before the first
-//! measurement, the first one, at rest) and `z_k = z(w_measured)`. Otherwise it keeps `z_k`
-//! and replaces its state rows by the measurement, `C z_k = x_measured - g`. Then
-//! `z_{k+1} = A_h z_k` and the command is `S(g + c C z_{k+1})`. The guarantee: between
-//! re-lifts the loop is the linear system `z_{k+1} = A_h (z_k + [0; e_k])` driven by the
-//! tracking error `e_k` (`|e_k|` below the tolerance), which with `rho(A_h) < 1` is
-//! input-to-state stable: it converges to the goal when the error vanishes and stays within a
-//! bound proportional to the tolerance otherwise; a re-lift restarts it from the measured
-//! window. So a pushed robot continues from where it is and arrives, as long as pushes stop.
-//! Re-lifting at every step (`relift_tolerance = 0`) is a nonlinear feedback through the
+//! **Closed loop.** A [`Stepper`] carries a lifted state `z_k = z_nom,k + e_k` and the history
+//! of measured states. `z_nom` is the nominal rollout (from the first lift, the start's
+//! window); `e` the deviation from it that measurements introduce. [`Stepper::step`]`(observed)`
+//! maps the measurement into the demo frame (`S^{-1}`) and compares it with the last command.
+//! If they differ by more than `relift_tolerance` times the demo's extent (a push, or the first
+//! step), it **re-lifts**: the delay window at demo spacing is rebuilt from the measured history
+//! (linear interpolation in time when the control period is not the demo's; before the first
+//! measurement, the first one, at rest), `z_k = z(w_measured)`, corrected so that it reads out
+//! the measurement, `z_k += P (x_measured - g - C z_k)` with `P = C^T (C C^T)^{-1}` (the
+//! minimum-norm correction; `[0; I]` for the state rows). Otherwise it only corrects,
+//! `z_k += P (x_measured - x_commanded)`, which is zero when the robot followed the command.
+//! Then
+//!
+//! ```text
+//! z_nom,k+1 = A_h z_nom,k,   e_k+1 = gamma^h A_h e_k,   command = S(g + (1 - beta) c C z_k+1)
+//! ```
+//!
+//! with `gamma = deviation_decay` in `(0, 1]`: a push decays at `gamma rho(K)` per demo sample
+//! instead of `rho(K)`, so a pushed robot returns to its path within a few steps even when `K`
+//! has slow modes (`gamma = 1`: the pushed state evolves by `K` alone). The guarantee: the pair
+//! `(z_nom, e)` evolves by the block-diagonal linear map `diag(A_h, gamma^h A_h)`, of spectral
+//! radius `rho(A_h) < 1`, driven between re-lifts by the tracking error `P (x_measured -
+//! x_commanded)` (below the tolerance): input-to-state stable, so it converges to the goal when
+//! the error vanishes and stays within a bound proportional to the tolerance otherwise; a
+//! re-lift restarts `e` from the measured window. And from the demo's end on the command is `g`
+//! (the blend). So a pushed robot continues from where it is and arrives, as long as pushes
+//! stop. Re-lifting at every step (`relift_tolerance = 0`) is a nonlinear feedback through the
 //! encoder with no such guarantee (it can diverge far from the demo: tested).
 //!
 //! # Rhythmic kind (issue 14)
@@ -238,8 +276,8 @@ pub mod similarity;
 pub use encoder::FrozenEncoder;
 pub use error::{Error, Result};
 pub use fit::{FitReport, FitRoute, MIN_SAMPLES};
-pub use params::{NoiseTargets, PrimitiveParams, ValidPrimitiveParams};
-pub use primitive::{GenerateOptions, Modal, Primitive, Stepper};
+pub use params::{NoiseTargets, PrimitiveParams, Readout, ValidPrimitiveParams};
+pub use primitive::{GenerateOptions, Modal, Primitive, Stepper, READOUT_PINV_REL_TOL};
 pub use rhythmic::{
     mean_amplitude, per_cycle_stats, Cycle, CycleParams, CyclePeriod, CycleStats, Kind, Rhythm,
 };

@@ -18,6 +18,18 @@ pub enum NoiseTargets {
     Input,
 }
 
+/// How the state is read from the lifted observables `z` (see the crate docs, "Readout").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Readout {
+    /// `x = g + c C0 z` with `C0 = [0 I_n]`: the state rows of the observables.
+    StateRows,
+    /// `x = g + c C z` with `C` the ridge least-squares readout of the demo's own rollout
+    /// `K^k z_0` over the demo and a tail resting at the goal (the default).
+    #[default]
+    Rollout,
+}
+
 /// Every numerical choice of [`crate::Primitive::fit`], with its default (`Default`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -31,6 +43,12 @@ pub struct PrimitiveParams {
     /// singular values of the stacked `Y1` below `rel_tol * sigma_max` are cut. Default `1e-10`
     /// (the protocol's, `docs/protocol.md`).
     pub rel_tol: f64,
+    /// Smallest reciprocal condition number `sigma_min / sigma_max` of the stacked `Y1` for
+    /// which `K` is fitted from the Gram matrices (`koopman_linalg::fit_dmd_gram`,
+    /// `koopman_linalg::GramRoute::min_rcond`) rather than the truncated SVD of the stacked pairs.
+    /// In `[0, 1]`; 1 forces the SVD in practice. Default [`koopman_linalg::GRAM_MIN_RCOND`]
+    /// (`1e-4`).
+    pub gram_min_rcond: f64,
     /// Noise-augmented copies of the demo's delay windows whose snapshot pairs are stacked with
     /// the clean pairs (errors-in-variables regularisation of `K`). Default 10 (the protocol's).
     pub noisy_copies: usize,
@@ -79,6 +97,29 @@ pub struct PrimitiveParams {
     /// `0`: re-lift at every step (no convergence guarantee in closed loop); infinity: never.
     /// Default `1e-3`.
     pub relift_tolerance: f64,
+    /// How the state is read from the observables (see [`Readout`]). Default
+    /// [`Readout::Rollout`].
+    pub readout: Readout,
+    /// Tail of the rollout readout's fit, in demo durations `(T - 1) dt`: samples after the
+    /// demo's end whose target is the goal. Default 1.
+    pub readout_tail_durations: f64,
+    /// Ridge of the rollout readout, relative to the mean diagonal of the rollout's Gram
+    /// matrix: `C = argmin sum_k |C z_k - y_k|^2 + lambda |C - C0|^2`,
+    /// `lambda = readout_ridge * tr(Z Z^T) / (m + n)`, so `C` stays near the state rows where
+    /// the rollout does not determine it. Default `1e-6`.
+    pub readout_ridge: f64,
+    /// Arrival window, as a fraction of the demo's duration: over the last
+    /// `arrival_window (T - 1)` demo samples the output is blended onto the goal,
+    /// `x = g + (1 - beta(s)) (x_K(s) - g)` with `beta` a quintic smoothstep from 0 to 1, so every
+    /// motion is exactly at the goal from the demo's end on ([`crate::Primitive::arrival_blend`],
+    /// crate docs, "Arrival"). In `[0, 1]`; 0: no blend (the rollout's own convergence only).
+    /// Default 0.05 (measured, `docs/primitives.md`).
+    pub arrival_window: f64,
+    /// Extra decay per demo sample, `gamma` in `(0, 1]`, of a closed-loop deviation from the
+    /// nominal rollout: [`crate::Stepper`] carries `z = z_nom + e` with `z_nom <- A z_nom` and
+    /// `e <- gamma^h A e` (crate docs, "Closed loop"). 1: the pushed state evolves by `K` alone.
+    /// Default 0.8 (measured, `docs/primitives.md`).
+    pub deviation_decay: f64,
     /// Relative size below which a start-goal distance counts as zero (a degenerate demo or a
     /// new start equal to the new goal), relative to the demo's extent. Default `1e-9`.
     pub min_span: f64,
@@ -90,6 +131,7 @@ impl Default for PrimitiveParams {
             kind: Kind::Discrete,
             cycle: CycleParams::default(),
             rel_tol: 1e-10,
+            gram_min_rcond: koopman_linalg::GRAM_MIN_RCOND,
             noisy_copies: 10,
             noise_sigma: 0.0,
             noise_targets: NoiseTargets::Both,
@@ -103,6 +145,11 @@ impl Default for PrimitiveParams {
             max_mode_condition: 1e8,
             min_span: 1e-9,
             relift_tolerance: 1e-3,
+            readout: Readout::Rollout,
+            deviation_decay: 0.8,
+            arrival_window: 0.05,
+            readout_tail_durations: 1.0,
+            readout_ridge: 1e-6,
         }
     }
 }
@@ -136,6 +183,13 @@ impl PrimitiveParams {
         let p = self;
         if !(p.rel_tol.is_finite() && p.rel_tol >= 0.0 && p.rel_tol < 1.0) {
             return Err(bad("rel_tol", p.rel_tol, "must be finite and in [0, 1)"));
+        }
+        if !(p.gram_min_rcond.is_finite() && (0.0..=1.0).contains(&p.gram_min_rcond)) {
+            return Err(bad(
+                "gram_min_rcond",
+                p.gram_min_rcond,
+                "must be finite and in [0, 1]",
+            ));
         }
         if !(p.noise_sigma.is_finite() && p.noise_sigma >= 0.0) {
             return Err(bad("noise_sigma", p.noise_sigma, "must be finite and >= 0"));
@@ -179,6 +233,30 @@ impl PrimitiveParams {
                 "relift_tolerance",
                 p.relift_tolerance,
                 "must be >= 0 (infinity allowed)",
+            ));
+        }
+        if !(p.readout_tail_durations.is_finite() && p.readout_tail_durations >= 0.0) {
+            return Err(bad(
+                "readout_tail_durations",
+                p.readout_tail_durations,
+                "must be finite and >= 0",
+            ));
+        }
+        if !(p.deviation_decay > 0.0 && p.deviation_decay <= 1.0) {
+            return Err(bad(
+                "deviation_decay",
+                p.deviation_decay,
+                "must be in (0, 1]",
+            ));
+        }
+        if !(0.0..=1.0).contains(&p.arrival_window) {
+            return Err(bad("arrival_window", p.arrival_window, "must be in [0, 1]"));
+        }
+        if !(p.readout_ridge.is_finite() && p.readout_ridge > 0.0) {
+            return Err(bad(
+                "readout_ridge",
+                p.readout_ridge,
+                "must be finite and > 0",
             ));
         }
         p.cycle.check()?;
@@ -256,6 +334,20 @@ mod tests {
                     ..Default::default()
                 },
                 "noisy_column_budget",
+            ),
+            (
+                PrimitiveParams {
+                    gram_min_rcond: 1.5,
+                    ..Default::default()
+                },
+                "gram_min_rcond",
+            ),
+            (
+                PrimitiveParams {
+                    gram_min_rcond: f64::NAN,
+                    ..Default::default()
+                },
+                "gram_min_rcond",
             ),
         ];
         for (p, field) in cases {

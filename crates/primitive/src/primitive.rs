@@ -44,6 +44,9 @@ pub struct Primitive {
     pub(crate) start_distance: f64,
     pub(crate) report: FitReport,
     pub(crate) modal: Modal,
+    /// The readout `C` (`n x (m + n)`, row-major; `None`: the state rows `[0 I_n]`).
+    #[serde(default)]
+    pub(crate) readout: Option<Vec<f64>>,
     /// The rhythmic kind's cycle (`None`: discrete).
     #[serde(default)]
     pub(crate) cycle: Option<crate::rhythmic::Cycle>,
@@ -99,12 +102,11 @@ impl Modal {
     pub(crate) fn new(
         k: MatRef<'_, f64>,
         z0: &[f64],
-        m: usize,
-        n: usize,
+        readout: MatRef<'_, f64>,
         max_condition: f64,
     ) -> Result<Self> {
-        let rho = koopman_linalg::spectral_radius(k)?;
-        let unusable = |eigenvalues: Vec<[f64; 2]>| Modal {
+        let n = readout.nrows();
+        let unusable = |eigenvalues: Vec<[f64; 2]>, rho: f64| Modal {
             eigenvalues,
             spectral_radius: rho,
             condition: f64::INFINITY,
@@ -112,9 +114,11 @@ impl Modal {
             modes: Vec::new(),
         };
         let Ok(eig) = koopman_linalg::eigen(k) else {
+            let rho = koopman_linalg::spectral_radius(k)?;
             let ev = koopman_linalg::eigenvalues(k)?;
-            return Ok(unusable(ev.iter().map(|l| [l.re, l.im]).collect()));
+            return Ok(unusable(ev.iter().map(|l| [l.re, l.im]).collect(), rho));
         };
+        let rho = eig.spectral_radius();
         let eigenvalues: Vec<[f64; 2]> = eig.eigenvalues.iter().map(|l| [l.re, l.im]).collect();
         let r = eig.dim();
         let w = Mat::from_fn(r, r, |i, j| {
@@ -131,12 +135,12 @@ impl Modal {
             _ => f64::INFINITY,
         };
         if condition.is_nan() || condition > max_condition {
-            let mut u = unusable(eigenvalues);
+            let mut u = unusable(eigenvalues, rho);
             u.condition = condition;
             return Ok(u);
         }
         let Ok(a) = eig.amplitudes(z0) else {
-            let mut u = unusable(eigenvalues);
+            let mut u = unusable(eigenvalues, rho);
             u.condition = condition;
             return Ok(u);
         };
@@ -149,8 +153,16 @@ impl Modal {
             let weight = if l.im > 0.0 { 2.0 } else { 1.0 };
             let coef = (0..n)
                 .map(|i| {
-                    let v = eig.modes[(m + i, j)];
-                    cmul([aj.re, aj.im], [v.re, v.im])
+                    let mut v = [0.0, 0.0];
+                    for q in 0..r {
+                        let cq = readout[(i, q)];
+                        if cq != 0.0 {
+                            let e = eig.modes[(q, j)];
+                            v[0] += cq * e.re;
+                            v[1] += cq * e.im;
+                        }
+                    }
+                    cmul([aj.re, aj.im], v)
                 })
                 .collect();
             modes.push(([l.re, l.im], weight, coef));
@@ -378,6 +390,18 @@ impl Primitive {
         Ok(h)
     }
 
+    /// The arrival blend `beta(s)` at demo time `s` (demo samples): 0 before the blend window
+    /// `[(1 - a) (T - 1), T - 1]` (`a = arrival_window`), 1 after it, and the quintic
+    /// smoothstep `6 u^5 - 15 u^4 + 10 u^3` of the window's fraction `u` inside it (zero first
+    /// and second derivatives at both ends). `a = 0`: no blend.
+    #[must_use]
+    pub fn arrival_blend(&self, s: f64) -> f64 {
+        if self.cycle.is_some() {
+            return 0.0;
+        }
+        blend(self.params.arrival_window, self.samples, s)
+    }
+
     /// For a rhythmic primitive: [`Primitive::generate_rhythmic`] with [`crate::Rhythm::default`]
     /// (`goal` is then the cycle's centre). For a discrete one:
     ///
@@ -439,9 +463,11 @@ impl Primitive {
             let m = r - n;
             let mut states = Mat::<f64>::zeros(n, last + 1);
             let mut z = Mat::from_fn(r, 1, |i, _| self.z0[i]);
+            let cm = crate::fit::readout_matrix(self.readout.as_deref(), m, n);
             for s in 0..=last {
+                let x = &cm * &z;
                 for i in 0..n {
-                    states[(i, s)] = z[(m + i, 0)];
+                    states[(i, s)] = x[(i, 0)];
                 }
                 z = &k * &z;
             }
@@ -461,8 +487,9 @@ impl Primitive {
         let mut x = vec![0.0; n];
         let mut y = vec![0.0; n];
         for k in 0..opts.samples {
+            let keep = 1.0 - self.arrival_blend(k as f64 * h);
             for i in 0..n {
-                x[i] = demo_frame[(i, k)];
+                x[i] = self.goal[i] + keep * (demo_frame[(i, k)] - self.goal[i]);
             }
             sim.apply(&x, &mut y);
             for i in 0..n {
@@ -554,6 +581,23 @@ impl Primitive {
         let n = self.state_dim;
         let c = self.params.scale_factor;
         let x0: Vec<f64> = self.start.iter().map(|v| v / c).collect();
+        let m = r - n;
+        // The minimum-norm correction of z that makes its readout the measurement:
+        // P = C^T (C C^T)^{-1} (`None`: the state rows, replaced directly).
+        let cm = crate::fit::readout_matrix(self.readout.as_deref(), m, n);
+        let pm = if self.readout.is_none() {
+            cm.transpose().to_owned()
+        } else {
+            let cct = &cm * cm.transpose();
+            let inv = koopman_linalg::pinv(
+                cct.as_ref(),
+                koopman_linalg::Truncation::RelTol(READOUT_PINV_REL_TOL),
+            )?;
+            koopman_linalg::clear_upper_avx_state();
+            cm.transpose() * &inv.pinv
+        };
+        let readout = (0..n * r).map(|q| cm[(q / r, q % r)]).collect();
+        let correction = (0..r * n).map(|q| pm[(q / n, q % n)]).collect();
         let mut history = VecDeque::new();
         history.push_back((0.0, x0));
         Ok(Stepper {
@@ -568,12 +612,39 @@ impl Primitive {
             window: vec![0.0; n * (self.delays + 1)],
             z: vec![0.0; r],
             x: vec![0.0; n],
+            command: vec![0.0; n],
+            nominal: vec![0.0; r],
+            decay: self.params.deviation_decay.powf(h),
+            readout,
+            correction,
             started: false,
             started_lift: false,
             relifts: 0,
         })
     }
 }
+
+/// The arrival blend of window `a` for a demo of `samples` samples at demo time `s`
+/// ([`Primitive::arrival_blend`]).
+pub(crate) fn blend(a: f64, samples: usize, s: f64) -> f64 {
+    if a == 0.0 {
+        return 0.0;
+    }
+    let end = (samples - 1) as f64;
+    let u = (s - (1.0 - a) * end) / (a * end);
+    if u <= 0.0 {
+        0.0
+    } else if u >= 1.0 {
+        1.0
+    } else {
+        (u * u * u * (u * (6.0 * u - 15.0) + 10.0)).clamp(0.0, 1.0)
+    }
+}
+
+/// Relative truncation of the pseudo-inverse of `C C^T` in the stepper's correction
+/// `P = C^T (C C^T)^+` (`C` has full row rank near the state rows `[0 I]`; the cut only guards
+/// a degenerate fitted readout).
+pub const READOUT_PINV_REL_TOL: f64 = 1e-12;
 
 /// Observables of a scaled window `w` into `z` (length `m + n`).
 pub(crate) fn lift_into(p: &Primitive, mlp: &DenseMlp, w: &[f64], tape: &mut Tape, z: &mut [f64]) {
@@ -604,6 +675,17 @@ pub struct Stepper {
     window: Vec<f64>,
     z: Vec<f64>,
     x: Vec<f64>,
+    /// The nominal lifted state `z_nom` (the rollout from the first lift).
+    nominal: Vec<f64>,
+    /// `gamma^h`: the deviation's extra decay per control step.
+    decay: f64,
+    /// The last command, scaled demo frame (what the robot is expected to be at).
+    command: Vec<f64>,
+    /// The readout `C` (`n x r`, row-major).
+    readout: Vec<f64>,
+    /// `P = C^T (C C^T)^{-1}` (`r x n`, row-major): the minimum-norm change of `z` that moves
+    /// its readout by a given state error (`[0; I]` for the state rows).
+    correction: Vec<f64>,
     started: bool,
     started_lift: bool,
     relifts: usize,
@@ -694,29 +776,80 @@ impl Stepper {
         let m = p.encoder.latent_dim();
         let r = m + n;
         // Expected state: the state rows of the lifted state carried from the last step.
+        // Expected state: the last command.
         let gap = (0..n)
-            .map(|i| (self.z[m + i] + p.goal_scaled[i] - xs_now(&self.history)[i]).powi(2))
+            .map(|i| (self.command[i] - xs_now(&self.history)[i]).powi(2))
             .sum::<f64>()
             .sqrt();
         let tol = p.params.relift_tolerance * p.extent / c;
         if !self.started_lift || gap > tol {
             lift_into(p, &self.mlp, &self.window, &mut self.tape, &mut self.z);
+            // A re-lift after the first: make the lifted state read out the measurement,
+            // z += P (x - C z) (the first lift is the fit's own z_0 at the demo's start).
+            let x = xs_now(&self.history);
+            let first = !self.started_lift;
+            let e: Vec<f64> = (0..n)
+                .map(|i| {
+                    let cz: f64 = self.readout[i * r..(i + 1) * r]
+                        .iter()
+                        .zip(&self.z)
+                        .map(|(a, b)| a * b)
+                        .sum();
+                    x[i] - p.goal_scaled[i] - cz
+                })
+                .collect();
+            for (q, zq) in self.z.iter_mut().enumerate() {
+                if first {
+                    break;
+                }
+                *zq += self.correction[q * n..(q + 1) * n]
+                    .iter()
+                    .zip(&e)
+                    .map(|(a, b)| a * b)
+                    .sum::<f64>();
+            }
+            if first {
+                self.nominal.copy_from_slice(&self.z);
+            }
             self.relifts += 1;
             self.started_lift = true;
         } else {
+            // z += P (x_measured - x_commanded): zero when the robot followed the command.
             let x = xs_now(&self.history);
-            for ((zi, xi), gi) in self.z[m..].iter_mut().zip(x).zip(&p.goal_scaled) {
-                *zi = xi - gi;
+            let e: Vec<f64> = (0..n).map(|i| x[i] - self.command[i]).collect();
+            for (q, zq) in self.z.iter_mut().enumerate() {
+                *zq += self.correction[q * n..(q + 1) * n]
+                    .iter()
+                    .zip(&e)
+                    .map(|(a, b)| a * b)
+                    .sum::<f64>();
             }
         }
+        // z = z_nom + e: z_nom <- A z_nom, e <- gamma^h A e (crate docs, "Closed loop").
         let mut next = vec![0.0; r];
-        for (i, v) in next.iter_mut().enumerate() {
+        let mut nom = vec![0.0; r];
+        for i in 0..r {
             let row = &self.a[i * r..(i + 1) * r];
-            *v = row.iter().zip(&self.z).map(|(a, z)| a * z).sum();
+            next[i] = row.iter().zip(&self.z).map(|(a, z)| a * z).sum();
+            nom[i] = row.iter().zip(&self.nominal).map(|(a, z)| a * z).sum();
         }
-        self.z.copy_from_slice(&next);
+        if self.decay == 1.0 {
+            self.z.copy_from_slice(&next);
+        } else {
+            for i in 0..r {
+                self.z[i] = nom[i] + self.decay * (next[i] - nom[i]);
+            }
+        }
+        self.nominal.copy_from_slice(&nom);
+        let keep = 1.0 - p.arrival_blend((self.steps + 1) as f64 * self.h);
         for i in 0..n {
-            self.x[i] = c * (p.goal_scaled[i] + self.z[m + i]);
+            let cz: f64 = self.readout[i * r..(i + 1) * r]
+                .iter()
+                .zip(&self.z)
+                .map(|(a, b)| a * b)
+                .sum();
+            self.command[i] = p.goal_scaled[i] + keep * cz;
+            self.x[i] = c * self.command[i];
         }
         self.sim.apply(&self.x, out);
         self.steps += 1;

@@ -526,6 +526,7 @@ impl Primitive {
             start_distance,
             report,
             modal: Modal::designed(eigenvalues, 1.0),
+            readout: None,
             cycle: Some(cycle),
         })
     }

@@ -364,3 +364,145 @@ fn bad_demos_are_errors() {
         Err(Error::DegenerateDemo { .. })
     ));
 }
+
+#[test]
+fn arrival_blend_pins_every_motion_to_the_goal_from_the_demo_end() {
+    let demo = spiral(60);
+    let p = fit(&demo, 4);
+    let g = p.goal().to_vec();
+    // From the demo's start, from another start and to another goal, twice as slow.
+    let cases = [
+        GenerateOptions::new(300),
+        GenerateOptions {
+            start: Some(vec![1.5, -0.7]),
+            ..GenerateOptions::new(300)
+        },
+        GenerateOptions {
+            goal: Some(vec![0.3, 0.2]),
+            tau: 2.0,
+            ..GenerateOptions::new(600)
+        },
+    ];
+    for opts in &cases {
+        let x = p.generate(opts).expect("generate");
+        let goal = opts.goal.clone().unwrap_or_else(|| g.clone());
+        let end = (59.0 * opts.tau).round() as usize;
+        for j in end..x.ncols() {
+            assert!(dist(&x, j, &goal) < 1e-12, "sample {j} of {opts:?}");
+        }
+        // Before the window the blend is off: the motion is not yet at the goal.
+        let before = (0.9 * 59.0 * opts.tau) as usize;
+        assert!(dist(&x, before, &goal) > 1e-3);
+    }
+    assert_eq!(p.arrival_blend(0.0), 0.0);
+    assert_eq!(p.arrival_blend(59.0), 1.0);
+    let mid = p.arrival_blend(59.0 * (1.0 - 0.5 * p.params().arrival_window));
+    assert!((mid - 0.5).abs() < 1e-12, "{mid}");
+    // No blend: the rollout's own (asymptotic) convergence only.
+    let params = PrimitiveParams {
+        arrival_window: 0.0,
+        ..Default::default()
+    }
+    .check()
+    .expect("params");
+    let q = Primitive::fit(&model(2, 4), demo.as_ref(), 0.01, &params).expect("fit");
+    let x = q.generate(&GenerateOptions::new(60)).expect("generate");
+    assert!(dist(&x, 59, &g) > 1e-9);
+}
+
+#[test]
+fn rollout_readout_fits_the_demo_at_least_as_well_as_the_state_rows() {
+    let demo = spiral(60);
+    let err = |readout: crate::Readout| -> f64 {
+        let params = PrimitiveParams {
+            readout,
+            arrival_window: 0.0,
+            readout_ridge: 1e-12,
+            ..Default::default()
+        }
+        .check()
+        .expect("params");
+        let p = Primitive::fit(&model(2, 4), demo.as_ref(), 0.01, &params).expect("fit");
+        // The demo and one duration resting at the goal: the readout's objective.
+        let x = p.generate(&GenerateOptions::new(119)).expect("generate");
+        (0..119)
+            .map(|j| {
+                let k = j.min(59);
+                dist(&x, j, &[demo[(0, k)], demo[(1, k)]]).powi(2)
+            })
+            .sum::<f64>()
+    };
+    let (rows, rollout) = (err(crate::Readout::StateRows), err(crate::Readout::Rollout));
+    // The least-squares readout minimises this error (up to a tiny ridge).
+    assert!(rollout < rows, "rollout {rollout} state rows {rows}");
+}
+
+#[test]
+fn deviation_decay_shortens_push_recovery_and_keeps_arrival() {
+    let demo = spiral(60);
+    // Steps after a push at step 20 until the commands are back within 1e-3 of the unpushed
+    // run's, for a given gamma; the final distance to the goal.
+    let recovery = |gamma: f64| -> (usize, f64) {
+        let params = PrimitiveParams {
+            deviation_decay: gamma,
+            ..Default::default()
+        }
+        .check()
+        .expect("params");
+        let p = Primitive::fit(&model(2, 4), demo.as_ref(), 0.01, &params).expect("fit");
+        let x = p.generate(&GenerateOptions::new(400)).expect("generate");
+        let mut s = p.stepper(&GenerateOptions::new(0)).expect("stepper");
+        let mut cur = vec![1.0, 0.0];
+        let mut back = None;
+        for j in 0..399 {
+            cur = s.step(&cur).expect("step");
+            if j == 20 {
+                cur[1] += 0.1;
+            }
+            if j > 20 && back.is_none() && dist(&x, j + 1, &cur) < 1e-3 {
+                back = Some(j - 20);
+            }
+        }
+        (back.unwrap_or(usize::MAX), cur[0].hypot(cur[1]))
+    };
+    let (slow, end_slow) = recovery(1.0);
+    let (fast, end_fast) = recovery(0.5);
+    assert!(fast < slow, "gamma 0.5: {fast} steps, gamma 1: {slow}");
+    assert!(fast <= 15, "{fast}");
+    assert!(end_slow < 1e-12 && end_fast < 1e-12);
+    for bad in [0.0, 1.5, f64::NAN] {
+        let r = PrimitiveParams {
+            deviation_decay: bad,
+            ..Default::default()
+        }
+        .check();
+        assert!(matches!(
+            r,
+            Err(Error::InvalidParameter {
+                field: "deviation_decay",
+                ..
+            })
+        ));
+    }
+}
+
+#[test]
+fn gram_min_rcond_chooses_the_route() {
+    // A min_rcond of 0 keeps the Gram route whenever the Cholesky factorisation succeeds; 1
+    // forces the truncated SVD of the stacked pairs.
+    let demo = spiral(80);
+    let route = |gram_min_rcond: f64| {
+        let params = PrimitiveParams {
+            gram_min_rcond,
+            ..Default::default()
+        }
+        .check()
+        .expect("params");
+        Primitive::fit(&model(2, 5), demo.as_ref(), 0.01, &params)
+            .expect("fit")
+            .report()
+            .route
+    };
+    assert_eq!(route(0.0), crate::fit::FitRoute::Gram);
+    assert_eq!(route(1.0), crate::fit::FitRoute::Stack);
+}

@@ -55,7 +55,7 @@ pub use error::{Error, Result};
 pub use evaluate::{
     evaluate_pedmd, evaluate_pedmd_fit, evaluate_pedmd_with_reconstructions,
     evaluate_pedmd_with_reconstructions_fit, fit_pedmd_letter, literature_metrics, Errors,
-    LetterResult, PedmdFit, PedmdReconstructions, CENTRED_MAX_COND,
+    LetterResult, PedmdFit, PedmdReconstructions, CENTRED_MAX_COND, CERTIFIED_MAX_STEP_SUM,
 };
 pub use params::{Letter, Protocol, ProtocolParams, DEFAULT_SEED, DEFAULT_TRUNCATION};
 pub use summary::{diverged_letters, Group, Quantity, Stat, Summary};

@@ -6,6 +6,7 @@ use koopman_linalg::Truncation;
 use metrics::{NoisyIcParams, NoisyIcSampler};
 
 use crate::error::{Error, Result};
+use crate::evaluate::{CENTRED_MAX_COND, CERTIFIED_MAX_STEP_SUM};
 
 /// Default pseudo-inverse truncation: keep `sigma_j > 1e-10 * sigma_max` (see `docs/protocol.md`).
 pub const DEFAULT_TRUNCATION: Truncation = Truncation::RelTol(1e-10);
@@ -13,7 +14,8 @@ pub const DEFAULT_TRUNCATION: Truncation = Truncation::RelTol(1e-10);
 /// Default seed of the noisy initial conditions (an arbitrary fixed value).
 pub const DEFAULT_SEED: u64 = 20_260_101;
 
-/// Unchecked protocol parameters. `Default` gives the documented protocol (`docs/protocol.md`).
+/// Unchecked protocol parameters. `Default` gives the documented protocol (`docs/protocol.md`);
+/// build others with `ProtocolParams { field: value, ..Default::default() }`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ProtocolParams {
     /// Shapes evaluated, in order (default: the 26 single-stroke shapes in file-name order).
@@ -37,6 +39,16 @@ pub struct ProtocolParams {
     pub train_every: usize,
     /// Seed of the noisy initial conditions (default [`DEFAULT_SEED`]).
     pub seed: u64,
+    /// Largest `cond_r = s_1 / s_r` (kept singular values of a pEDMD fit's `Y1`) for which
+    /// `evaluate_pedmd` computes the noisy errors by the centred route; above it every noisy
+    /// initial condition is rolled out (default [`CENTRED_MAX_COND`] = `1e6`, see there; finite,
+    /// `>= 1`; `1` sends every fit to the explicit route in practice).
+    pub centred_max_cond: f64,
+    /// Largest per-step total squared error over the noisy reconstructions up to which the
+    /// centred route certifies that none diverged; above it the explicit route types each
+    /// reconstruction (default and maximum [`CERTIFIED_MAX_STEP_SUM`] = `1e250`, the margin below
+    /// `f64` overflow that keeps the certificate sound; `> 0`).
+    pub certified_max_step_sum: f64,
 }
 
 impl Default for ProtocolParams {
@@ -55,6 +67,8 @@ impl Default for ProtocolParams {
             noise_truncation_sigmas: 2.0,
             train_every: 4,
             seed: DEFAULT_SEED,
+            centred_max_cond: CENTRED_MAX_COND,
+            certified_max_step_sum: CERTIFIED_MAX_STEP_SUM,
         }
     }
 }
@@ -72,8 +86,9 @@ impl ProtocolParams {
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] for an empty or duplicated shape list, a name that is not a
-    /// LASA shape, `subsample == 0`, `train_every == 0`, an invalid truncation, or invalid noise
-    /// parameters.
+    /// LASA shape, `subsample == 0`, `train_every == 0`, an invalid truncation, invalid noise
+    /// parameters, `centred_max_cond` not finite or `< 1`, or `certified_max_step_sum` not in
+    /// `(0, CERTIFIED_MAX_STEP_SUM]`.
     pub fn check(self) -> Result<Protocol> {
         if self.shapes.is_empty() {
             return Err(invalid("shapes", "[]", "need at least one shape"));
@@ -91,6 +106,22 @@ impl ProtocolParams {
         }
         if self.train_every == 0 {
             return Err(invalid("train_every", 0, "must be >= 1"));
+        }
+        if !(self.centred_max_cond.is_finite() && self.centred_max_cond >= 1.0) {
+            return Err(invalid(
+                "centred_max_cond",
+                self.centred_max_cond,
+                "must be finite and >= 1",
+            ));
+        }
+        if !(self.certified_max_step_sum > 0.0
+            && self.certified_max_step_sum <= CERTIFIED_MAX_STEP_SUM)
+        {
+            return Err(invalid(
+                "certified_max_step_sum",
+                self.certified_max_step_sum,
+                "must be in (0, 1e250]",
+            ));
         }
         poly_edmd::check_truncation(self.truncation).map_err(|_| {
             invalid(
@@ -277,6 +308,26 @@ mod tests {
             },
             ProtocolParams {
                 noise_sigma: -0.1,
+                ..d()
+            },
+            ProtocolParams {
+                centred_max_cond: 0.5,
+                ..d()
+            },
+            ProtocolParams {
+                centred_max_cond: f64::NAN,
+                ..d()
+            },
+            ProtocolParams {
+                certified_max_step_sum: 0.0,
+                ..d()
+            },
+            ProtocolParams {
+                certified_max_step_sum: 1e300,
+                ..d()
+            },
+            ProtocolParams {
+                certified_max_step_sum: f64::NAN,
                 ..d()
             },
         ] {

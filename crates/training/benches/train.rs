@@ -21,13 +21,21 @@ fn letters(subsample: usize) -> (protocol::Protocol, Vec<protocol::Letter>) {
 
 fn trainer(subsample: usize) -> Trainer {
     let (protocol, letters) = letters(subsample);
-    let data = TrainingData::from_letters(&letters, protocol.params().delays).expect("data");
+    let data = TrainingData::from_trajectories(
+        &letters
+            .iter()
+            .filter(|l| l.train)
+            .map(|l| (l.name.clone(), l.traj.as_ref()))
+            .collect::<Vec<_>>(),
+        protocol.params().delays,
+    )
+    .expect("data");
     let config = RunConfig::default().check().expect("config");
     Trainer::new(&config, data).expect("trainer")
 }
 
 fn bench(c: &mut Criterion) {
-    training::prefer_single_threaded_candle();
+    prefer_single_threaded_candle();
     let mut g = c.benchmark_group("train_epoch");
     let mut t100 = trainer(10);
     g.bench_function("t100", |b| b.iter(|| t100.step().expect("epoch")));
@@ -40,14 +48,27 @@ fn bench(c: &mut Criterion) {
     let model = t100.model();
     let xd = delay_coordinates::embed(letters[1].traj.as_ref(), protocol.params().delays)
         .expect("embed");
+    let params = training::DemoFitParams {
+        truncation: protocol.params().truncation,
+        ..Default::default()
+    }
+    .check()
+    .expect("params");
     let mut g = c.benchmark_group("fit_new_demo");
     g.bench_function("t100", |b| {
-        b.iter(|| {
-            training::fit_new_demo(model, xd.as_ref(), protocol.params().truncation).expect("fit")
-        })
+        b.iter(|| params.fit(model, xd.as_ref()).expect("fit"))
     });
     g.finish();
 }
 
 criterion_group!(benches, bench);
 criterion_main!(benches);
+
+/// Sets `RAYON_NUM_THREADS=1` unless the variable is already set: candle's CPU matmul splits its
+/// work over that many threads, and at this workspace's sizes one thread is the fastest (the
+/// `training` crate docs). Called at program start, before any rayon pool exists.
+fn prefer_single_threaded_candle() {
+    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        std::env::set_var("RAYON_NUM_THREADS", "1");
+    }
+}

@@ -7,12 +7,19 @@ use candle_core::Tensor;
 use training::{RunConfig, Trainer, TrainingData};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    training::prefer_single_threaded_candle();
+    prefer_single_threaded_candle();
     let lasa = lasa::Lasa::open_default()?;
     let shapes = lasa.single_stroke()?;
     let protocol = protocol::ProtocolParams::default().check()?;
     let letters = protocol.prepare(&shapes)?;
-    let data = TrainingData::from_letters(&letters, protocol.params().delays)?;
+    let data = TrainingData::from_trajectories(
+        &letters
+            .iter()
+            .filter(|l| l.train)
+            .map(|l| (l.name.clone(), l.traj.as_ref()))
+            .collect::<Vec<_>>(),
+        protocol.params().delays,
+    )?;
     let config = RunConfig::default().check()?;
     let mut trainer = Trainer::new(&config, data.clone())?;
     for _ in 0..50 {
@@ -71,7 +78,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 1.0,
                 Par::Seq,
             );
-            autoencoder::elu::clear_upper_avx_state();
+            koopman_linalg::clear_upper_avx_state();
             let s: f64 = z
                 .col_iter()
                 .map(|c| c.iter().map(|v| (-v.abs()).exp_m1()).sum::<f64>())
@@ -147,4 +154,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         trainer.step().unwrap();
     });
     Ok(())
+}
+
+/// Sets `RAYON_NUM_THREADS=1` unless the variable is already set: candle's CPU matmul splits its
+/// work over that many threads, and at this workspace's sizes one thread is the fastest (the
+/// `training` crate docs). Called at program start, before any rayon pool exists.
+fn prefer_single_threaded_candle() {
+    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        std::env::set_var("RAYON_NUM_THREADS", "1");
+    }
 }

@@ -81,19 +81,6 @@ impl TrainingData {
         Self::from_delay_mats(&views)
     }
 
-    /// The protocol's training letters (`letter.train`), embedded with the protocol's delays.
-    ///
-    /// # Errors
-    /// As [`TrainingData::from_trajectories`]; [`Error::Data`] if no letter is a training letter.
-    pub fn from_letters(letters: &[protocol::Letter], delays: usize) -> Result<Self> {
-        let trajs: Vec<(String, MatRef<'_, f64>)> = letters
-            .iter()
-            .filter(|l| l.train)
-            .map(|l| (l.name.clone(), l.traj.as_ref()))
-            .collect();
-        Self::from_trajectories(&trajs, delays)
-    }
-
     /// Trajectory names, in order.
     pub fn names(&self) -> &[String] {
         &self.names

@@ -269,7 +269,7 @@ fn copy(mut dst: MatMut<'_, f64>, src: MatRef<'_, f64>) {
         return;
     }
     dst.copy_from(src);
-    koopman_autodiff::clear_upper_avx_state();
+    cpu_dispatch::clear_upper_avx_state();
 }
 
 /// The loss and its gradient on faer, with reusable workspaces (see the module docs).
@@ -619,35 +619,12 @@ fn traj_backward(
     kd::fit_backward_shifted(fit, yl, t.dk.as_ref(), dy.transpose_mut());
 }
 
-/// `g = scale (a - b)` and the return value `sum (a - b)^2`, with 8 independent partial sums
-/// (combined in a fixed order) so that the reduction is not one serial chain of additions.
-/// Compiled for the widest vector unit (the sums are explicit, so every variant gives the same
-/// bits).
-fn residual(a: &[f64], b: &[f64], g: &mut [f64], scale: f64) -> f64 {
-    #[cfg(target_arch = "x86_64")]
-    {
-        #[target_feature(enable = "avx512f")]
-        fn avx512(a: &[f64], b: &[f64], g: &mut [f64], scale: f64) -> f64 {
-            residual_kernel(a, b, g, scale)
-        }
-        #[target_feature(enable = "avx2")]
-        fn avx2(a: &[f64], b: &[f64], g: &mut [f64], scale: f64) -> f64 {
-            residual_kernel(a, b, g, scale)
-        }
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU supports AVX-512F (checked above).
-            let r = unsafe { avx512(a, b, g, scale) };
-            koopman_autodiff::clear_upper_avx_state();
-            return r;
-        }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked above).
-            let r = unsafe { avx2(a, b, g, scale) };
-            koopman_autodiff::clear_upper_avx_state();
-            return r;
-        }
-    }
-    residual_kernel(a, b, g, scale)
+cpu_dispatch::multiversion! {
+    /// `g = scale (a - b)` and the return value `sum (a - b)^2` ([`residual_kernel`]: 8
+    /// independent partial sums, combined in a fixed order, so that the reduction is not one
+    /// serial chain of additions), on the vector unit [`cpu_dispatch::Isa::active`] picks (the
+    /// sums are explicit, so every variant gives the same bits).
+    fn residual(a: &[f64], b: &[f64], g: &mut [f64], scale: f64) -> f64 => residual_kernel
 }
 
 #[inline(always)]
@@ -754,6 +731,26 @@ mod tests {
     use autoencoder::AutoencoderConfig;
     use koopman_autodiff::FitMethod;
 
+    #[test]
+    fn residual_gives_the_same_bits_on_every_vector_path() {
+        // Every path this CPU has, forced in turn, against the kernel compiled for the baseline.
+        for n in [0, 1, 7, 8, 803] {
+            let a: Vec<f64> = (0..n).map(|i| (i as f64 * 0.731).sin()).collect();
+            let b: Vec<f64> = (0..n).map(|i| (i as f64 * 0.277).cos() / 3.0).collect();
+            let mut g0 = vec![0.0; n];
+            let s0 = residual_kernel(&a, &b, &mut g0, 0.3);
+            for isa in cpu_dispatch::Isa::supported() {
+                let mut g = vec![0.0; n];
+                let s = cpu_dispatch::with_isa(isa, || residual(&a, &b, &mut g, 0.3));
+                assert_eq!(s.to_bits(), s0.to_bits(), "{isa:?}: n {n}");
+                assert!(
+                    g.iter().zip(&g0).all(|(x, y)| x.to_bits() == y.to_bits()),
+                    "{isa:?}"
+                );
+            }
+        }
+    }
+
     /// The protocol's 7 training letters at T = 100 (80 delay states of dimension 42 each), as
     /// in the benchmark.
     fn letters() -> TrainingData {
@@ -766,7 +763,15 @@ mod tests {
         .check()
         .expect("protocol");
         let letters = protocol.prepare(&shapes).expect("letters");
-        TrainingData::from_letters(&letters, protocol.params().delays).expect("data")
+        TrainingData::from_trajectories(
+            &letters
+                .iter()
+                .filter(|l| l.train)
+                .map(|l| (l.name.clone(), l.traj.as_ref()))
+                .collect::<Vec<_>>(),
+            protocol.params().delays,
+        )
+        .expect("data")
     }
 
     /// The candle reference: terms and the flat gradient of `total`.

@@ -73,7 +73,15 @@ fn letters() -> TrainingData {
         .check()
         .expect("protocol");
     let letters = protocol.prepare(&shapes).expect("letters");
-    TrainingData::from_letters(&letters, protocol.params().delays).expect("data")
+    TrainingData::from_trajectories(
+        &letters
+            .iter()
+            .filter(|l| l.train)
+            .map(|l| (l.name.clone(), l.traj.as_ref()))
+            .collect::<Vec<_>>(),
+        protocol.params().delays,
+    )
+    .expect("data")
 }
 
 /// One derivative compared.

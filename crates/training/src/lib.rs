@@ -25,11 +25,14 @@
 //! - A NaN/Inf loss term or gradient stops training with [`Error::NonFiniteLoss`] /
 //!   [`Error::NonFiniteGradient`] (epoch and term), before the step, so the last checkpoint on disk
 //!   is the last good state.
-//! - Evaluation ([`eval`]): each letter gets its own `K` from one pseudo-inverse of its own codes
-//!   ([`fit_new_demo`]), clean or noise-augmented ([`KFit`]; the noisy copies' pairs enter through
+//! - Evaluation ([`eval`]): each demo gets its own `K` from one pseudo-inverse of its own codes
+//!   ([`DemoFitParams`] -> [`DemoFitParams::check`] -> [`ValidDemoFitParams::fit`], the one
+//!   entry point of the paper's per-demo fit), clean or noise-augmented ([`KFit`]; the noisy copies' pairs enter through
 //!   their Gram matrices when well conditioned), plain or stable, with an optional eigenmode
 //!   filter; the observables are the codes or, with [`Readout::StateInclusive`], the codes plus the
-//!   current state ([`observables`]), read out through the decoder, a linear map or the state rows.
+//!   current state ([`observables`]), read out through the decoder, a linear map or the state rows;
+//!   [`evaluate_demo`] scores one demo over a [`Horizon`] with no knowledge of LASA (the letter
+//!   loops of the tables live in `xtask::admd`).
 //! - Engines ([`RunConfig::engine`]): by default the [`NativeEngine`] ([`engine`]) computes the
 //!   loss **and** its exact gradient with respect to the flat parameter vector in one pass on faer
 //!   (encoder on the stacked states of each of two fixed trajectory groups, per-trajectory fit and
@@ -44,9 +47,11 @@
 //! - Threads: the native engine splits the trajectories into two fixed groups (the first
 //!   `ceil(L/2)`, then the rest), each running its whole pipeline on its own buffers, on a pool of
 //!   [`RunConfig::threads`] (1 or 2) threads; the groups' sums are added in group order, so one
-//!   and two threads give bit-identical results. candle's own gemm is slower on 2 threads at these
-//!   sizes (call [`prefer_single_threaded_candle`] at program start: it does not limit the
-//!   engine's pool). The evaluation runs letters in parallel on rayon's current pool.
+//!   and two threads give bit-identical results. candle's CPU matmul (gemm) splits its work over
+//!   `RAYON_NUM_THREADS` threads (default: all cores) and is slower on 2 threads than on 1 at
+//!   these sizes (a 20 x 20 product: 0.8 us vs 16 us), so the programs of this workspace set
+//!   `RAYON_NUM_THREADS=1` at start unless it is set; the variable does not limit the engine's
+//!   pool. The evaluation runs letters in parallel on rayon's current pool.
 //! - Speed: on the native path each MLP runs once forward and once backward per epoch and group
 //!   on that group's trajectories stacked; on the candle path once on all trajectories, as one
 //!   fused op per MLP (autoencoder crate).
@@ -66,7 +71,7 @@
 //! let summary = trainer.run(None, &mut |_| {})?;
 //! assert_eq!(summary.final_epoch, 5);
 //! let demo = delay_coordinates::embed(traj.as_ref(), 4)?;
-//! let fit = training::fit_new_demo(trainer.model(), demo.as_ref(), koopman_linalg::Truncation::RelTol(1e-10))?;
+//! let fit = training::DemoFitParams::default().check()?.fit(trainer.model(), demo.as_ref())?;
 //! assert_eq!(fit.fit.k.nrows(), 6);
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
@@ -90,14 +95,11 @@ pub use data::{noise_rng, TrainingData};
 pub use engine::{Engine, NativeEngine};
 pub use error::{Error, Result};
 pub use eval::{
-    evaluate_letter, evaluate_letters, fit_new_demo, fit_new_demo_observables, fit_new_demo_stable,
-    fit_new_demo_stable_observables, fit_new_demo_with, observables, DemoFit, EvalSettings, KFit,
-    Readout, Reconstruction,
+    evaluate_demo, observables, Demo, DemoErrors, DemoFit, DemoFitParams, DemoResult, EvalSettings,
+    Horizon, KFit, Readout, Reconstruction, StableDemoFit, StateRows, ValidDemoFitParams,
 };
 pub use loss::{batch_loss, LossTerms};
-pub use trainer::{
-    prefer_single_threaded_candle, EpochReport, RunSummary, Trainer, CHECKPOINT_FILE, MODEL_FILE,
-};
+pub use trainer::{EpochReport, RunSummary, Trainer, CHECKPOINT_FILE, MODEL_FILE};
 
 #[cfg(test)]
 mod tests;

@@ -205,11 +205,12 @@ fn fit_new_demo_recovers_an_exactly_linear_latent_system() -> Result<()> {
         x[(0, j)] = c * x[(0, j - 1)] - s * x[(1, j - 1)];
         x[(1, j)] = s * x[(0, j - 1)] + c * x[(1, j - 1)];
     }
-    let fit = fit_new_demo(
-        &model,
-        x.as_ref(),
-        koopman_linalg::Truncation::RelTol(1e-10),
-    )?;
+    let fit = DemoFitParams {
+        truncation: koopman_linalg::Truncation::RelTol(1e-10),
+        ..DemoFitParams::default()
+    }
+    .check()?
+    .fit(&model, x.as_ref())?;
     let want = [[c, -s], [s, c]];
     for (i, row) in want.iter().enumerate() {
         for (j, &w) in row.iter().enumerate() {
@@ -222,14 +223,15 @@ fn fit_new_demo_recovers_an_exactly_linear_latent_system() -> Result<()> {
         noisy_fit_sigma: 1e-3,
         ..EvalConfig::default()
     };
-    let noisy = fit_new_demo_with(
-        &model,
-        x.as_ref(),
-        KFit::NoisyCodes,
-        koopman_linalg::Truncation::RelTol(1e-10),
-        &ev,
-        9,
-    )?;
+    let noisy = DemoFitParams {
+        kfit: KFit::NoisyCodes,
+        truncation: koopman_linalg::Truncation::RelTol(1e-10),
+        noisy: ev,
+        stream: 9,
+        ..DemoFitParams::default()
+    }
+    .check()?
+    .fit(&model, x.as_ref())?;
     assert!((noisy.fit.k[(0, 0)] - c).abs() < 1e-2);
     Ok(())
 }

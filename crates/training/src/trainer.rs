@@ -27,19 +27,6 @@ pub struct EpochReport {
     pub terms: LossTerms<f64>,
 }
 
-/// Sets `RAYON_NUM_THREADS=1` unless the variable is already set.
-///
-/// candle's CPU matmul (gemm) splits work over `RAYON_NUM_THREADS` threads (default: all cores) and
-/// at these sizes 2 threads are slower than 1 (a 20 x 20 product: 0.8 us vs 16 us, see the
-/// workspace's dependency notes). Call it at program start, before any rayon pool exists; the
-/// native engine uses its own pool of `RunConfig::threads` threads (at most the cores;
-/// [`NativeEngine::with_threads`]).
-pub fn prefer_single_threaded_candle() {
-    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
-        std::env::set_var("RAYON_NUM_THREADS", "1");
-    }
-}
-
 /// A training run in progress.
 pub struct Trainer {
     config: ValidRunConfig,

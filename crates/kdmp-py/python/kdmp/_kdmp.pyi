@@ -112,7 +112,12 @@ class Model:
           ``rho_max = settle_residual ** (1 / (settle_durations (T - 1)))``,
           ``max_mode_condition`` (fractional powers through the eigenvectors below it),
           ``relift_tolerance`` (closed-loop re-lifting threshold, relative to the demo's
-          extent) and ``min_span``. ``scale_factor`` is the model's. ``kind="rhythmic"``
+          extent), ``readout`` (``"rollout"``, the default: fitted to the demo's rollout, or
+          ``"state_rows"``) with ``readout_tail_durations`` and ``readout_ridge``,
+          ``arrival_window`` (the fraction of the duration over which the motion is blended
+          onto its goal; 0 = none), ``deviation_decay`` (extra decay per demo sample of a
+          closed-loop deviation; 1 = by K alone), ``noise_targets`` (``"both"`` or ``"input"``)
+          and ``min_span``. ``scale_factor`` is the model's. ``kind="rhythmic"``
           (issue 14): the demo is one cycle; ``generate`` then repeats it (``steps`` samples)
           and draws a ``start`` onto it; ``step`` is for the discrete kind only.
 
