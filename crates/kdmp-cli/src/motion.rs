@@ -257,7 +257,8 @@ impl KFile {
         let format = raw.get("format").and_then(|f| f.as_str()).unwrap_or("");
         if format == OLD_KFILE_FORMAT {
             return Err(bad(format!(
-                "field `format` is `{OLD_KFILE_FORMAT}`, a K file of an earlier kdmp (a bare K);                  re-run `kdmp fit` to write a `{KFILE_FORMAT}` file"
+                "field `format` is `{OLD_KFILE_FORMAT}`, a K file of an earlier kdmp (a bare K); \
+                 re-run `kdmp fit` to write a `{KFILE_FORMAT}` file"
             )));
         }
         if format != KFILE_FORMAT {
@@ -265,11 +266,10 @@ impl KFile {
                 "field `format` is `{format}`, this kdmp reads `{KFILE_FORMAT}` (a file from `kdmp fit`)"
             )));
         }
-        if let Some(what) = raw.get("primitive").and_then(inconsistent) {
-            return Err(bad(format!("inconsistent primitive: {what}")));
-        }
         let k: KFile =
             serde_json::from_value(raw).map_err(|e| bad(format!("invalid field: {e}")))?;
+        // A hand-edited or truncated file is an error, not a panic.
+        k.primitive.validate().map_err(|e| bad(e.to_string()))?;
         if k.primitive.kind() != Kind::Discrete {
             return Err(bad("the primitive must be of kind `discrete`".into()));
         }
@@ -301,57 +301,6 @@ impl KFile {
     pub fn check_model(&self, model: &Model, file: &Path) -> Result<()> {
         check_primitive_model(&self.primitive, model, file)
     }
-}
-
-/// The first size that does not match in a serialised discrete primitive (so that a hand-edited
-/// K file is an error, not a panic): `state_dim` values in `start`, `goal` and `goal_scaled`,
-/// `m + n` in `z0` and `(m + n)^2` in `k` (`m` = `goal_code`'s length), the encoder's layers
-/// chained from `n (d + 1)` inputs to `m` outputs with as many weights as they need, and `n`
-/// coefficients per mode. `None` when every size matches (or a field is missing or of the wrong
-/// type: then serde's error names it).
-fn inconsistent(p: &serde_json::Value) -> Option<String> {
-    let len = |v: &serde_json::Value| v.as_array().map(Vec::len);
-    let n = p.get("state_dim")?.as_u64()? as usize;
-    let d = p.get("delays")?.as_u64()? as usize;
-    let m = len(p.get("goal_code")?)?;
-    if p.get("cycle").is_some_and(|c| !c.is_null()) {
-        return None;
-    }
-    for field in ["start", "goal", "goal_scaled"] {
-        if len(p.get(field)?)? != n {
-            return Some(format!("`{field}` must hold state_dim = {n} values"));
-        }
-    }
-    if len(p.get("z0")?)? != m + n {
-        return Some(format!("`z0` must hold m + n = {} values", m + n));
-    }
-    if len(p.get("k")?)? != (m + n) * (m + n) {
-        return Some(format!(
-            "`k` must hold (m + n)^2 = {} values",
-            (m + n) * (m + n)
-        ));
-    }
-    let enc = p.get("encoder")?;
-    let layers: Vec<(usize, usize)> = serde_json::from_value(enc.get("layers")?.clone()).ok()?;
-    let chained = layers.windows(2).all(|w| w[0].1 == w[1].0);
-    let (first, last) = (layers.first()?.0, layers.last()?.1);
-    if !chained || first != n * (d + 1) || last != m {
-        return Some(format!(
-            "the encoder's layers must take n (d + 1) = {} inputs to m = {m} codes",
-            n * (d + 1)
-        ));
-    }
-    let weights: usize = layers.iter().map(|&(i, o)| o * i + o).sum();
-    if len(enc.get("theta")?)? != weights {
-        return Some(format!("the encoder's `theta` must hold {weights} values"));
-    }
-    let modes = p.get("modal")?.get("modes")?.as_array()?;
-    for mode in modes {
-        if mode.get(2).and_then(len) != Some(n) {
-            return Some(format!("every mode must hold state_dim = {n} coefficients"));
-        }
-    }
-    None
 }
 
 /// Checks that a primitive was fitted with `model`: state dimension, delays, latent dimension

@@ -73,6 +73,11 @@ impl RhythmicFile {
                 ),
             });
         }
+        // A hand-edited or truncated file is an error, not a panic.
+        f.primitive.validate().map_err(|e| Error::KFile {
+            file: file.to_path_buf(),
+            what: e.to_string(),
+        })?;
         Ok(f)
     }
 

@@ -402,7 +402,7 @@ fn k_file_of_the_wrong_size_exits_2() {
         p["k"].as_array_mut().unwrap().pop();
     });
     assert!(
-        err.contains("short_k.k.json") && err.contains("(m + n)^2 = 529"),
+        err.contains("short_k.k.json") && err.contains("`k` holds 528 values, 529 expected"),
         "{err}"
     );
     // An encoder of another input size.

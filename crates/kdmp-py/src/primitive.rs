@@ -434,6 +434,9 @@ impl Primitive {
         let v = crate::arrays::json_value(&obj)?;
         let p: primitive::Primitive =
             serde_json::from_value(v).map_err(|e| value(format!("not a kdmp primitive: {e}")))?;
+        // A hand-edited text is a ValueError, not a panic.
+        p.validate()
+            .map_err(|e| value(format!("not a kdmp primitive: {e}")))?;
         Ok(Self {
             p,
             stepper: Mutex::new(None),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import pickle
 
 import numpy as np
@@ -89,6 +90,11 @@ def test_pickle_and_json_round_trip(prim):
     np.testing.assert_array_equal(back.K, prim.K)
     np.testing.assert_array_equal(back.generate(steps=50), prim.generate(steps=50))
     again = kdmp.Primitive.from_json(prim.to_json())
+    # A hand-edited text whose parts do not fit together is a ValueError, not a crash.
+    broken = json.loads(prim.to_json())
+    broken["k"] = broken["k"][:-1]
+    with pytest.raises(ValueError, match="inconsistent primitive"):
+        kdmp.Primitive.from_json(json.dumps(broken))
     np.testing.assert_array_equal(again.eigenvalues, prim.eigenvalues)
 
 

@@ -18,6 +18,30 @@ pub struct FrozenEncoder {
 }
 
 impl FrozenEncoder {
+    /// Checks that the layers chain from `input_dim` inputs to `latent_dim` codes and that
+    /// `theta` holds exactly their weights and biases (a stored encoder, [`crate::Primitive::validate`]).
+    pub(crate) fn check_shape(&self, input_dim: usize, latent_dim: usize) -> Result<()> {
+        let chained = self.layers.windows(2).all(|w| w[0].1 == w[1].0);
+        let ends = (
+            self.layers.first().map(|l| l.0),
+            self.layers.last().map(|l| l.1),
+        );
+        if !chained || ends != (Some(input_dim), Some(latent_dim)) {
+            return Err(crate::Error::Inconsistent(format!(
+                "the encoder's layers {:?} must chain from n (d + 1) = {input_dim} inputs to m = {latent_dim} codes",
+                self.layers
+            )));
+        }
+        let weights: usize = self.layers.iter().map(|&(i, o)| o * i + o).sum();
+        if self.theta.len() != weights {
+            return Err(crate::Error::Inconsistent(format!(
+                "the encoder's theta holds {} values, its layers need {weights}",
+                self.theta.len()
+            )));
+        }
+        crate::error::check_finite("the encoder's theta", &self.theta)
+    }
+
     /// Copies `model`'s encoder weights.
     ///
     /// # Errors

@@ -104,6 +104,10 @@ pub enum Error {
     /// The encoder's weights could not be read.
     #[error("encoder: {0}")]
     Encoder(String),
+    /// A stored primitive (a K file, a pickle) whose parts do not fit together: sizes that do
+    /// not match or non-finite values (a hand-edited or truncated file).
+    #[error("inconsistent primitive: {0}")]
+    Inconsistent(String),
     /// A linear-algebra failure.
     #[error(transparent)]
     Linalg(#[from] koopman_linalg::Error),

@@ -8,6 +8,8 @@
 //!
 //! [`PrimitiveParams`] -> [`PrimitiveParams::check`] -> [`Primitive::fit`]`(model, demo, dt,
 //! params)` -> [`Primitive::generate`] / [`Primitive::stepper`] + [`Stepper::step`].
+//! A primitive is serialisable (serde); one read back from storage (a K file, a pickle) is
+//! checked by [`Primitive::validate`] before use.
 //!
 //! # Maths
 //!

@@ -390,6 +390,76 @@ impl Primitive {
         Ok(h)
     }
 
+    /// Checks that the parts of a stored primitive fit together (call it after deserialising
+    /// a K file or any other stored primitive; [`Primitive::fit`]'s output always passes): the
+    /// parameters pass [`PrimitiveParams::check`], `start`, `goal` and `goal_scaled` hold `n`
+    /// values, `z0` `m + n` and `K` `(m + n)^2` (`m` = `goal_code`'s length), a fitted readout
+    /// `n (m + n)`, every mode `n` coefficients, the encoder chains from `n (d + 1)` inputs to `m`
+    /// codes with exactly its weights, every value is finite, and the spectral radius is below 1
+    /// (discrete kind).
+    ///
+    /// # Errors
+    /// [`Error::Inconsistent`] naming the first part that does not fit; [`Error::NonFinite`];
+    /// [`Error::InvalidParameter`] for bad stored parameters.
+    pub fn validate(&self) -> Result<()> {
+        self.params.check()?;
+        let (n, m) = (self.state_dim, self.goal_code.len());
+        let r = m + n;
+        let bad = |what: &str, got: usize, want: usize| -> Result<()> {
+            if got == want {
+                Ok(())
+            } else {
+                Err(Error::Inconsistent(format!(
+                    "`{what}` holds {got} values, {want} expected (state_dim n = {n}, m = {m})"
+                )))
+            }
+        };
+        if n == 0 || self.samples < crate::fit::MIN_SAMPLES {
+            return Err(Error::Inconsistent(format!(
+                "state_dim = {n} and samples = {} (at least 1 and {})",
+                self.samples,
+                crate::fit::MIN_SAMPLES
+            )));
+        }
+        bad("start", self.start.len(), n)?;
+        bad("goal", self.goal.len(), n)?;
+        bad("goal_scaled", self.goal_scaled.len(), n)?;
+        bad("z0", self.z0.len(), r)?;
+        bad("k", self.k.len(), r * r)?;
+        if let Some(c) = &self.readout {
+            bad("readout", c.len(), n * r)?;
+            check_finite("readout", c)?;
+        }
+        for (what, v) in [
+            ("start", &self.start),
+            ("goal", &self.goal),
+            ("goal_scaled", &self.goal_scaled),
+            ("goal_code", &self.goal_code),
+            ("z0", &self.z0),
+            ("k", &self.k),
+        ] {
+            check_finite(what, v)?;
+        }
+        for (_, _, coef) in &self.modal.modes {
+            bad("a mode's coefficients", coef.len(), n)?;
+        }
+        self.encoder.check_shape(n * (self.delays + 1), m)?;
+        if !(self.dt.is_finite() && self.dt > 0.0) {
+            return Err(Error::Inconsistent(format!("dt = {} must be > 0", self.dt)));
+        }
+        if let Some(cycle) = &self.cycle {
+            cycle.check_shape(r, n)?;
+        }
+        let rho = self.modal.spectral_radius;
+        if self.cycle.is_none() && (rho.is_nan() || rho >= 1.0) {
+            return Err(Error::NotContracting {
+                rho: self.modal.spectral_radius,
+                bound: 1.0,
+            });
+        }
+        Ok(())
+    }
+
     /// The arrival blend `beta(s)` at demo time `s` (demo samples): 0 before the blend window
     /// `[(1 - a) (T - 1), T - 1]` (`a = arrival_window`), 1 after it, and the quintic
     /// smoothstep `6 u^5 - 15 u^4 + 10 u^3` of the window's fraction `u` inside it (zero first
@@ -785,30 +855,16 @@ impl Stepper {
         if !self.started_lift || gap > tol {
             lift_into(p, &self.mlp, &self.window, &mut self.tape, &mut self.z);
             // A re-lift after the first: make the lifted state read out the measurement,
-            // z += P (x - C z) (the first lift is the fit's own z_0 at the demo's start).
-            let x = xs_now(&self.history);
-            let first = !self.started_lift;
-            let e: Vec<f64> = (0..n)
-                .map(|i| {
-                    let cz: f64 = self.readout[i * r..(i + 1) * r]
-                        .iter()
-                        .zip(&self.z)
-                        .map(|(a, b)| a * b)
-                        .sum();
-                    x[i] - p.goal_scaled[i] - cz
-                })
-                .collect();
-            for (q, zq) in self.z.iter_mut().enumerate() {
-                if first {
-                    break;
-                }
-                *zq += self.correction[q * n..(q + 1) * n]
-                    .iter()
-                    .zip(&e)
-                    .map(|(a, b)| a * b)
-                    .sum::<f64>();
-            }
-            if first {
+            // z += P (x - g - C z) (the first lift is the fit's own z_0 at the demo's start).
+            if self.started_lift {
+                let x = xs_now(&self.history);
+                let e: Vec<f64> = (0..n)
+                    .map(|i| {
+                        x[i] - p.goal_scaled[i] - dot(&self.readout[i * r..(i + 1) * r], &self.z)
+                    })
+                    .collect();
+                correct(&mut self.z, &self.correction, &e);
+            } else {
                 self.nominal.copy_from_slice(&self.z);
             }
             self.relifts += 1;
@@ -817,13 +873,7 @@ impl Stepper {
             // z += P (x_measured - x_commanded): zero when the robot followed the command.
             let x = xs_now(&self.history);
             let e: Vec<f64> = (0..n).map(|i| x[i] - self.command[i]).collect();
-            for (q, zq) in self.z.iter_mut().enumerate() {
-                *zq += self.correction[q * n..(q + 1) * n]
-                    .iter()
-                    .zip(&e)
-                    .map(|(a, b)| a * b)
-                    .sum::<f64>();
-            }
+            correct(&mut self.z, &self.correction, &e);
         }
         // z = z_nom + e: z_nom <- A z_nom, e <- gamma^h A e (crate docs, "Closed loop").
         let mut next = vec![0.0; r];
@@ -843,11 +893,7 @@ impl Stepper {
         self.nominal.copy_from_slice(&nom);
         let keep = 1.0 - p.arrival_blend((self.steps + 1) as f64 * self.h);
         for i in 0..n {
-            let cz: f64 = self.readout[i * r..(i + 1) * r]
-                .iter()
-                .zip(&self.z)
-                .map(|(a, b)| a * b)
-                .sum();
+            let cz = dot(&self.readout[i * r..(i + 1) * r], &self.z);
             self.command[i] = p.goal_scaled[i] + keep * cz;
             self.x[i] = c * self.command[i];
         }
@@ -862,6 +908,20 @@ impl Stepper {
         }
         Ok(())
     }
+}
+
+/// `z += P e` (`P` row-major `r x n`): the minimum-norm change of the lifted state that moves
+/// its readout by `e`.
+fn correct(z: &mut [f64], p: &[f64], e: &[f64]) {
+    let n = e.len();
+    for (q, zq) in z.iter_mut().enumerate() {
+        *zq += dot(&p[q * n..(q + 1) * n], e);
+    }
+}
+
+/// `sum_i a_i b_i`, in order.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 /// The history's state at time `t` (linear in time; clamped to its first and last entries).

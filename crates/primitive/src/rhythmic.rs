@@ -187,6 +187,30 @@ pub struct Cycle {
 }
 
 impl Cycle {
+    /// Checks a stored cycle against `r` observables and `n` state rows
+    /// ([`crate::Primitive::validate`]).
+    pub(crate) fn check_shape(&self, r: usize, n: usize) -> crate::Result<()> {
+        let ok = self.period >= 2
+            && self.harmonics.len() == self.modes.len()
+            && self
+                .harmonics
+                .iter()
+                .all(|&k| k >= 1 && 2 * k <= self.period)
+            && self.modes.iter().all(|m| m.len() == r)
+            && self.joint_amplitude.len() == n
+            && self.rho.is_finite()
+            && self.rho < 1.0;
+        if ok {
+            Ok(())
+        } else {
+            Err(crate::Error::Inconsistent(format!(
+                "the cycle (period {}, {} harmonics) does not fit r = {r} observables and n = {n} states",
+                self.period,
+                self.harmonics.len()
+            )))
+        }
+    }
+
     /// The period `P` in demo samples.
     #[must_use]
     pub fn period(&self) -> usize {

@@ -506,3 +506,77 @@ fn gram_min_rcond_chooses_the_route() {
     assert_eq!(route(0.0), crate::fit::FitRoute::Gram);
     assert_eq!(route(1.0), crate::fit::FitRoute::Stack);
 }
+
+#[test]
+fn a_stored_primitive_is_validated_and_a_tampered_one_is_an_error() {
+    let demo = spiral(60);
+    let p = fit(&demo, 4);
+    p.validate().expect("a fitted primitive is consistent");
+    let rhythmic = {
+        let cycle = Mat::from_fn(2, 40, |i, j| {
+            let a = std::f64::consts::TAU * j as f64 / 40.0;
+            if i == 0 {
+                a.cos()
+            } else {
+                0.5 * a.sin()
+            }
+        });
+        let params = PrimitiveParams {
+            kind: crate::Kind::Rhythmic,
+            ..Default::default()
+        }
+        .check()
+        .expect("params");
+        Primitive::fit(&model(2, 4), cycle.as_ref(), 0.02, &params).expect("rhythmic fit")
+    };
+    rhythmic
+        .validate()
+        .expect("a rhythmic primitive is consistent");
+    let json = serde_json::to_value(&p).expect("serialise");
+    let tamper = |f: &dyn Fn(&mut serde_json::Value)| -> Error {
+        let mut v = json.clone();
+        f(&mut v);
+        let q: Primitive = serde_json::from_value(v).expect("still deserialises");
+        q.validate().expect_err("tampered")
+    };
+    type Edit = Box<dyn Fn(&mut serde_json::Value)>;
+    let cases: Vec<(&str, Edit)> = vec![
+        (
+            "`k`",
+            Box::new(|v| {
+                v["k"].as_array_mut().unwrap().pop();
+            }),
+        ),
+        (
+            "`readout`",
+            Box::new(|v| {
+                v["readout"].as_array_mut().unwrap().push(1.0.into());
+            }),
+        ),
+        (
+            "`goal`",
+            Box::new(|v| {
+                v["goal"].as_array_mut().unwrap().push(1.0.into());
+            }),
+        ),
+        (
+            "encoder",
+            Box::new(|v| {
+                v["encoder"]["theta"].as_array_mut().unwrap().pop();
+            }),
+        ),
+    ];
+    for (what, f) in &cases {
+        match tamper(f.as_ref()) {
+            Error::Inconsistent(msg) => assert!(msg.contains(what), "{what}: {msg}"),
+            other => panic!("{what}: {other:?}"),
+        }
+    }
+    assert!(matches!(
+        tamper(&|v| v["params"]["arrival_window"] = 2.0.into()),
+        Error::InvalidParameter {
+            field: "arrival_window",
+            ..
+        }
+    ));
+}

@@ -134,6 +134,28 @@ impl TruncationConfig {
             koopman_linalg::Truncation::Rank(r) => TruncationConfig::Rank(r),
         }
     }
+
+    /// Validates the truncation with [`koopman_linalg::Truncation::check`], the one owner of that
+    /// rule, and names the TOML field in the error.
+    ///
+    /// # Errors
+    /// [`Error::InvalidConfig`] naming `truncation.rel_tol`, `truncation.abs_tol` or
+    /// `truncation.rank`.
+    fn check(self) -> Result<()> {
+        match self.linalg().check() {
+            Ok(_) => Ok(()),
+            Err(koopman_linalg::Error::InvalidParameter { .. }) => Err(match self {
+                TruncationConfig::RelTol(r) => {
+                    invalid("truncation.rel_tol", r, "must be in [0, 1)")
+                }
+                TruncationConfig::AbsTol(a) => {
+                    invalid("truncation.abs_tol", a, "must be finite and >= 0")
+                }
+                TruncationConfig::Rank(k) => invalid("truncation.rank", k, "must be >= 1"),
+            }),
+            Err(e) => Err(e.into()),
+        }
+    }
 }
 
 /// How the evaluation fits each letter's `K` from the frozen encoder's codes.
@@ -348,18 +370,7 @@ impl RunConfig {
                 "must be finite and >= 0",
             ));
         }
-        match self.truncation {
-            TruncationConfig::RelTol(r) if !(r.is_finite() && (0.0..1.0).contains(&r)) => {
-                return Err(invalid("truncation.rel_tol", r, "must be in [0, 1)"));
-            }
-            TruncationConfig::AbsTol(a) if !nonneg(a) => {
-                return Err(invalid("truncation.abs_tol", a, "must be finite and >= 0"));
-            }
-            TruncationConfig::Rank(0) => {
-                return Err(invalid("truncation.rank", 0, "must be >= 1"));
-            }
-            _ => {}
-        }
+        self.truncation.check()?;
         if !(1..=2).contains(&self.threads) {
             return Err(invalid(
                 "threads",
