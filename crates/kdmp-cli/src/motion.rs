@@ -347,18 +347,10 @@ pub fn check_primitive_model(p: &Primitive, model: &Model, file: &Path) -> Resul
 
 /// Maps a primitive error on user input to exit code 2 ([`Error::Input`] naming `file`).
 pub(crate) fn prim(file: &Path, e: primitive::Error) -> Error {
-    use primitive::Error as E;
-    match e {
-        E::InvalidParameter { .. }
-        | E::DimMismatch { .. }
-        | E::WrongLength { .. }
-        | E::TooShort { .. }
-        | E::NonFinite { .. }
-        | E::DegenerateDemo { .. }
-        | E::DegenerateStartGoal { .. }
-        | E::Period(_)
-        | E::WrongKind { .. } => Error::input(file, e.to_string()),
-        other => Error::Primitive(other),
+    if e.is_caller_input() {
+        Error::input(file, e.to_string())
+    } else {
+        Error::Primitive(e)
     }
 }
 

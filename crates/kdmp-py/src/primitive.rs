@@ -22,20 +22,13 @@ use crate::model::ModelInner;
 /// A `primitive::Error` as a Python exception: the caller's input (`ValueError`), a diverged
 /// output (`FloatingPointError`), or a failure of the fit ([`KdmpError`]).
 pub(crate) fn prim_to_py(e: &primitive::Error) -> PyErr {
-    use primitive::Error as E;
     let msg = e.to_string();
-    match e {
-        E::InvalidParameter { .. }
-        | E::DimMismatch { .. }
-        | E::WrongLength { .. }
-        | E::TooShort { .. }
-        | E::NonFinite { .. }
-        | E::DegenerateDemo { .. }
-        | E::DegenerateStartGoal { .. }
-        | E::Period(_)
-        | E::WrongKind { .. } => value(msg),
-        E::Diverged { .. } => pyo3::exceptions::PyFloatingPointError::new_err(msg),
-        _ => KdmpError::new_err(msg),
+    if e.is_caller_input() {
+        value(msg)
+    } else if matches!(e, primitive::Error::Diverged { .. }) {
+        pyo3::exceptions::PyFloatingPointError::new_err(msg)
+    } else {
+        KdmpError::new_err(msg)
     }
 }
 

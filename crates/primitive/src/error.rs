@@ -113,6 +113,28 @@ pub enum Error {
     Linalg(#[from] koopman_linalg::Error),
 }
 
+impl Error {
+    /// Whether the error is about what the caller gave (parameters, a demo, a start or goal,
+    /// an observation, a stored primitive), so a program reports it as bad input rather than as
+    /// a failure of the fit: the one classification the CLI and the Python package share.
+    #[must_use]
+    pub fn is_caller_input(&self) -> bool {
+        matches!(
+            self,
+            Error::InvalidParameter { .. }
+                | Error::DimMismatch { .. }
+                | Error::WrongLength { .. }
+                | Error::TooShort { .. }
+                | Error::NonFinite { .. }
+                | Error::DegenerateDemo { .. }
+                | Error::DegenerateStartGoal { .. }
+                | Error::Period(_)
+                | Error::WrongKind { .. }
+                | Error::Inconsistent(_)
+        )
+    }
+}
+
 /// `Result` with this crate's [`Error`].
 pub type Result<T> = std::result::Result<T, Error>;
 

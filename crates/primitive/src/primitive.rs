@@ -452,10 +452,7 @@ impl Primitive {
         }
         let rho = self.modal.spectral_radius;
         if self.cycle.is_none() && (rho.is_nan() || rho >= 1.0) {
-            return Err(Error::NotContracting {
-                rho: self.modal.spectral_radius,
-                bound: 1.0,
-            });
+            return Err(Error::NotContracting { rho, bound: 1.0 });
         }
         Ok(())
     }
@@ -875,22 +872,24 @@ impl Stepper {
             let e: Vec<f64> = (0..n).map(|i| x[i] - self.command[i]).collect();
             correct(&mut self.z, &self.correction, &e);
         }
-        // z = z_nom + e: z_nom <- A z_nom, e <- gamma^h A e (crate docs, "Closed loop").
+        // z = z_nom + e: z_nom <- A z_nom, e <- gamma^h A e (crate docs, "Closed loop"); with
+        // gamma = 1 that is z <- A z and the nominal is not needed.
         let mut next = vec![0.0; r];
-        let mut nom = vec![0.0; r];
-        for i in 0..r {
-            let row = &self.a[i * r..(i + 1) * r];
-            next[i] = row.iter().zip(&self.z).map(|(a, z)| a * z).sum();
-            nom[i] = row.iter().zip(&self.nominal).map(|(a, z)| a * z).sum();
+        for (i, v) in next.iter_mut().enumerate() {
+            *v = dot(&self.a[i * r..(i + 1) * r], &self.z);
         }
         if self.decay == 1.0 {
             self.z.copy_from_slice(&next);
         } else {
+            let mut nom = vec![0.0; r];
+            for (i, v) in nom.iter_mut().enumerate() {
+                *v = dot(&self.a[i * r..(i + 1) * r], &self.nominal);
+            }
             for i in 0..r {
                 self.z[i] = nom[i] + self.decay * (next[i] - nom[i]);
             }
+            self.nominal.copy_from_slice(&nom);
         }
-        self.nominal.copy_from_slice(&nom);
         let keep = 1.0 - p.arrival_blend((self.steps + 1) as f64 * self.h);
         for i in 0..n {
             let cz = dot(&self.readout[i * r..(i + 1) * r], &self.z);
