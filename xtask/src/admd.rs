@@ -62,11 +62,15 @@ pub fn evaluate_letter(
     Ok((letter_result(letter, r), rec))
 }
 
-/// [`evaluate_letter`] for every letter, in parallel across letters (rayon's current pool);
-/// results in the letters' order.
+/// [`evaluate_letter`] for every letter, in parallel across letters on a pool of
+/// `training::eval::FIT_THREADS` (2) threads built for the call (each fit forks its two encoder
+/// calls on it too: `training` owns no threads, and xtask's global pool has one,
+/// `RAYON_NUM_THREADS=1`, which keeps candle's matmul on one thread in this pool too); results
+/// in the letters' order, bit-identical for any thread count.
 ///
 /// # Errors
-/// The first letter's error, as [`evaluate_letter`].
+/// The first letter's error, as [`evaluate_letter`]; `training::Error::Data` if the pool
+/// cannot be started.
 pub fn evaluate_letters(
     model: &Autoencoder,
     protocol: &Protocol,
@@ -74,10 +78,22 @@ pub fn evaluate_letters(
     settings: &EvalSettings,
     horizon: Horizon,
 ) -> training::Result<Vec<(LetterResult, Reconstruction)>> {
-    letters
-        .par_iter()
-        .map(|l| evaluate_letter(model, protocol, l, settings, horizon))
-        .collect()
+    let threads = training::eval::FIT_THREADS;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("xtask-eval-{i}"))
+        .build()
+        .map_err(|e| training::Error::Data {
+            what: format!("cannot start {threads} evaluation threads: {e}"),
+        })?;
+    // Every letter's result, then the first error in the letters' order (whatever the threads).
+    let results: Vec<training::Result<(LetterResult, Reconstruction)>> = pool.install(|| {
+        letters
+            .par_iter()
+            .map(|l| evaluate_letter(model, protocol, l, settings, horizon))
+            .collect()
+    });
+    results.into_iter().collect()
 }
 
 /// The protocol's training letters (`letter.train`), embedded with `delays` delay coordinates.

@@ -284,29 +284,24 @@ fn eval_settings(
         .collect()
 }
 
-/// Evaluates every letter under every setting with the trained encoder, on a pool of 2 threads.
+/// Evaluates every letter under every setting with the trained encoder (each setting's letters
+/// on `crate::admd::evaluate_letters`'s pool of 2 threads).
 fn evaluate(
     trainer: &Trainer,
     protocol: &Protocol,
     letters: &[Letter],
     settings: &[(String, EvalSettings)],
 ) -> anyhow::Result<Vec<SettingResults>> {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(2)
-        .build()
-        .context("thread pool")?;
     let started = Instant::now();
     let mut all: Vec<SettingResults> = Vec::new();
     for (label, s) in settings {
-        let r = pool.install(|| {
-            crate::admd::evaluate_letters(
-                trainer.model(),
-                protocol,
-                letters,
-                s,
-                training::Horizon::Windows,
-            )
-        })?;
+        let r = crate::admd::evaluate_letters(
+            trainer.model(),
+            protocol,
+            letters,
+            s,
+            training::Horizon::Windows,
+        )?;
         all.push((label.clone(), r));
     }
     println!(

@@ -6,13 +6,14 @@
 //! `kdmp_fit/t1000_noisy`: with `noise_sigma = 0.015` and the default column budget (1200: two
 //! copies of weight 5 for the 1020 padded windows); `kdmp_generate/steps1000`: `generate` of
 //! 1000 samples from the demo's start; `kdmp_generate/steps1000_goal_tau`: the same with a new
-//! start and goal, `tau = 2` and a 10x output rate; `kdmp_eval/t1000`: `evaluate_demo` with the
-//! default options (the paper's plain per-demo fit, state-inclusive, noisy codes, stable fit).
+//! start and goal, `tau = 2` and a 10x output rate; `kdmp_eval/t1000`: `evaluate_demos` of the
+//! demo with the default options (the paper's plain per-demo fit, state-inclusive, noisy codes,
+//! stable fit), as `kdmp eval` runs it (on its pool of 2 threads, built per call).
 
 use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use kdmp_cli::{evaluate_demo, fit_demo, generate, FitOptions, GenerateRequest, Model};
+use kdmp_cli::{evaluate_demos, fit_demo, generate, FitOptions, GenerateRequest, Model};
 
 fn spiral_csv(samples: usize) -> String {
     let mut s = String::from("t,x,y\n");
@@ -87,7 +88,7 @@ fn bench(c: &mut Criterion) {
     let options = FitOptions::default();
     let mut g = c.benchmark_group("kdmp_eval");
     g.bench_function("t1000", |b| {
-        b.iter(|| evaluate_demo(&model, &demo, &demo_path, 1, &options).unwrap())
+        b.iter(|| evaluate_demos(&model, &[(demo_path.as_path(), &demo)], 1, &options).unwrap())
     });
     g.finish();
 }

@@ -14,7 +14,7 @@ use crate::model::{
     check_length, DemoRecord, Model, ModelMeta, CONFIG_FILE, META_FILE, MODEL_FORMAT,
 };
 use crate::motion::{
-    evaluate_demo, fit_demo, generate, DemoEval, FilterName, FitOptions, GenerateRequest, KFile,
+    evaluate_demos, fit_demo, generate, DemoEval, FilterName, FitOptions, GenerateRequest, KFile,
     KFitName, ReadoutName,
 };
 use crate::output::{write_atomic, write_trajectory};
@@ -880,12 +880,9 @@ fn eval(a: &EvalArgs) -> Result<()> {
     if a.k.kind == KindName::Rhythmic {
         return eval_rhythmic(a, &model, &demos, subsample);
     }
-    let results: Vec<DemoEval> = a
-        .demos
-        .iter()
-        .zip(&demos)
-        .map(|(p, d)| evaluate_demo(&model, d, p, subsample, &options))
-        .collect::<Result<_>>()?;
+    let pairs: Vec<(&Path, &Trajectory)> =
+        a.demos.iter().map(PathBuf::as_path).zip(&demos).collect();
+    let results: Vec<DemoEval> = evaluate_demos(&model, &pairs, subsample, &options)?;
     println!(
         "{:<20} {:>6} {:>5} {:>4} {:>8} {:>10} {:>10} {:>10} {:>10} {:>10}",
         "demo", "T", "train", "rank", "rho", "E_pred", "E_pred_ns", "E_lin", "DTW", "final_err"

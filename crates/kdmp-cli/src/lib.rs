@@ -144,8 +144,8 @@ pub use error::{Error, Result};
 pub use input::{read_trajectory, InputOptions, Trajectory};
 pub use model::{Model, ModelMeta};
 pub use motion::{
-    check_primitive_model, default_samples, evaluate_demo, fit_demo, generate, primitive_params,
-    FilterName, FitOptions, GenerateRequest, KFile, KFitName, ReadoutName,
+    check_primitive_model, default_samples, evaluate_demo, evaluate_demos, fit_demo, generate,
+    primitive_params, FilterName, FitOptions, GenerateRequest, KFile, KFitName, ReadoutName,
     STATE_INCLUSIVE_NOISY_SIGMA,
 };
 

@@ -6,8 +6,9 @@
 //! stored self-contained in the K file ([`KFile`]: the primitive with its goal, `dt`, scale
 //! factor, parameters, `K` and the frozen encoder), and [`generate`] is
 //! `primitive::Primitive::generate` (new start and goal, `tau`, output `dt`). `eval`
-//! ([`evaluate_demo`]) reports the paper's metrics of one demo with the plain per-demo fit
-//! (`training::evaluate_demo`, options [`FitOptions`]).
+//! ([`evaluate_demo`]; [`evaluate_demos`] over several, on its own pool) reports the paper's
+//! metrics of one demo with the plain per-demo fit (`training::evaluate_demo`, options
+//! [`FitOptions`]).
 
 use std::path::Path;
 
@@ -611,6 +612,38 @@ pub fn evaluate_demo(
         swept_error_area: lit(&|| metrics::swept_error_area(a.as_ref(), b)),
         velocity_rmse: lit(&|| metrics::velocity_rmse(a.as_ref(), b, demo.dt)),
         final_point_error: lit(&|| metrics::final_point_error(a.as_ref(), b)),
+    })
+}
+
+/// [`evaluate_demo`] for every `(file, demo)` in order, on a thread pool of
+/// `training::eval::FIT_THREADS` (2) threads built for the call, so each fit encodes its clean
+/// states and its noisy copies concurrently (`training` owns no threads: it forks on the
+/// caller's pool, and the program's global pool has one thread, `RAYON_NUM_THREADS=1`, which
+/// keeps candle's matmul on one thread in this pool too). The demos run one after the other, so
+/// the error is the first failing demo's; the results do not depend on the threads. `kdmp eval`
+/// and Python's `Model.eval` call it; [`evaluate_demo`] alone runs on the caller's pool.
+///
+/// # Errors
+/// As [`evaluate_demo`]; [`training::Error::Data`] if the pool cannot be started.
+pub fn evaluate_demos(
+    model: &Model,
+    demos: &[(&Path, &Trajectory)],
+    subsample: usize,
+    options: &FitOptions,
+) -> Result<Vec<DemoEval>> {
+    let threads = training::eval::FIT_THREADS;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("kdmp-eval-{i}"))
+        .build()
+        .map_err(|e| training::Error::Data {
+            what: format!("cannot start {threads} evaluation threads: {e}"),
+        })?;
+    pool.install(|| {
+        demos
+            .iter()
+            .map(|(file, demo)| evaluate_demo(model, demo, file, subsample, options))
+            .collect()
     })
 }
 

@@ -39,7 +39,8 @@
 //!   raises `KeyboardInterrupt` naming it (`kdmp.train(..., out=DIR, resume=True)` continues).
 //! - **Threads**: importing sets `RAYON_NUM_THREADS=1` unless set
 //!   (as the CLI does: candle's matmul is fastest on one thread at these sizes); training uses the run
-//!   configuration's `threads`.
+//!   configuration's `threads`, and `Model.eval` a pool of `training::eval::FIT_THREADS` (2)
+//!   threads built per call (`kdmp_cli::evaluate_demos`, as `kdmp eval`).
 //!
 //! # Build
 //! Inside the workspace the crate is an rlib (no libpython needed to build or lint it); maturin
@@ -140,14 +141,12 @@ fn eval<'py>(
                     m.check_demo(Path::new(&format!("demos[{i}]")), &d, subsample)?;
                     demos.push(d);
                 }
-                let results = demos
-                    .iter()
-                    .enumerate()
-                    .map(|(i, d)| {
-                        let file = PathBuf::from(format!("demos[{i}]"));
-                        kdmp_cli::evaluate_demo(m, d, &file, subsample, &req.options)
-                    })
-                    .collect::<kdmp_cli::Result<Vec<_>>>()?;
+                let files: Vec<PathBuf> = (0..demos.len())
+                    .map(|i| PathBuf::from(format!("demos[{i}]")))
+                    .collect();
+                let pairs: Vec<(&Path, &kdmp_cli::Trajectory)> =
+                    files.iter().map(PathBuf::as_path).zip(&demos).collect();
+                let results = kdmp_cli::evaluate_demos(m, &pairs, subsample, &req.options)?;
                 let o = &req.options;
                 let v = serde_json::json!({
                     "model": m.dir.display().to_string(),

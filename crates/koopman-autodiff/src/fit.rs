@@ -29,7 +29,8 @@ pub(crate) fn mm(
     matmul(dst, accum, lhs, rhs, alpha, Par::Seq);
     // faer's kernels leave the upper AVX state dirty; our own scalar/SSE loops that follow (and
     // candle's libm calls) would otherwise pay the AVX-SSE transition penalty (measured: the
-    // 20x20 hand-written Cholesky after the Gram product went from ~3 us to ~100 us).
+    // 20x20 hand-written Cholesky, `koopman_linalg::cholesky_inverse`, after the Gram product
+    // went from ~3 us to ~100 us).
     clear_upper_avx_state();
 }
 
@@ -82,51 +83,6 @@ pub(crate) struct FitCache {
 
 pub(crate) fn all_finite(a: MatRef<'_, f64>) -> bool {
     (0..a.ncols()).all(|j| a.col(j).iter().all(|x| x.is_finite()))
-}
-
-/// Cholesky `W = L L^T` and `W^{-1} = L^{-T} L^{-1}` by hand (m is ~20, faer's blocked code has
-/// more overhead than work here). Returns `None` if a pivot is not positive.
-pub(crate) fn cholesky_inverse(w: MatRef<'_, f64>) -> Option<Mat<f64>> {
-    let n = w.nrows();
-    // Column-major scratch, plain slices (faer's checked indexing dominates at this size).
-    let mut l = vec![0.0; n * n];
-    for j in 0..n {
-        for i in j..n {
-            l[j * n + i] = w[(i, j)];
-        }
-    }
-    for j in 0..n {
-        let mut d = l[j * n + j];
-        for k in 0..j {
-            d -= l[k * n + j] * l[k * n + j];
-        }
-        if !(d > 0.0 && d.is_finite()) {
-            return None;
-        }
-        let ljj = d.sqrt();
-        l[j * n + j] = ljj;
-        for i in j + 1..n {
-            let mut s = l[j * n + i];
-            for k in 0..j {
-                s -= l[k * n + i] * l[k * n + j];
-            }
-            l[j * n + i] = s / ljj;
-        }
-    }
-    // L^{-1}, lower triangular, column by column.
-    let mut li = vec![0.0; n * n];
-    for j in 0..n {
-        li[j * n + j] = 1.0 / l[j * n + j];
-        for i in j + 1..n {
-            let mut s = 0.0;
-            for k in j..i {
-                s -= l[k * n + i] * li[j * n + k];
-            }
-            li[j * n + i] = s / l[i * n + i];
-        }
-    }
-    let li = MatRef::from_column_major_slice(&li, n, n);
-    Some(mul(li.transpose(), li))
 }
 
 /// `(lower bound of lam_max, upper bound of lam_min)` of the SPD `w` with `q = w^{-1}`: the largest
@@ -355,7 +311,7 @@ fn cholesky_tier(
     let (m, n) = shape;
     let t = prm.truncation;
     if matches!(prm.solver, Solver::Auto | Solver::Cholesky) && may_keep_all {
-        if let Some(q) = cholesky_inverse(w.as_ref()) {
+        if let Some(q) = koopman_linalg::cholesky_inverse(w.as_ref()) {
             // Certified bounds: lam_max <= (sum lam^4)^(1/4) = ||W^2||_F^(1/2) and
             // 1/lam_min <= ||Q^2||_F^(1/2) (each over-estimates by at most m^(1/4)).
             let lam_max_ub = mul(w.as_ref(), w.as_ref()).norm_l2().sqrt();

@@ -68,11 +68,12 @@
 //!
 //! * Forward factorisation ([`Solver::Auto`], all `Par::Seq`, m ~ 20 so every decision is made on
 //!   m x m matrices; the only O(N) work is a few m x m x N products):
-//!   1. **Cholesky** of `W` (hand-written, m^3/3 flops) when the truncation provably keeps all m
+//!   1. **Cholesky** of `W` (unblocked, m^3/3 flops: [`koopman_linalg::cholesky_inverse`]) when the truncation provably keeps all m
 //!      values: with the certified bounds `lam_max <= ||W^2||_F^(1/2)` and
 //!      `1/lam_min <= ||W^-2||_F^(1/2)` (each loose by at most `m^(1/4)`), it requires their
 //!      ratio `<= gram_max_cond^2` and the truncation test to pass on the bounds. Normal-equation error is about `eps * cond(Y1)^2`.
-//!   2. else the **Householder QR of `[Y1^T | Y2^T]`** (hand-written, about `8 m^2 N` flops, all
+//!   2. else the **Householder QR of `[Y1^T | Y2^T]`** (vectorised, about `8 m^2 N` flops:
+//!      [`koopman_linalg::householder_qr_in_place`]; all
 //!      `min(2m, N)` columns reduced; `K = (Y2 Q1) R11^{-T}`, backward on the orthonormal factors:
 //!      `dL/dY2 = (G R11^{-1}) Q1^T`, `dL/dY1 = (-K^T G R11^{-1}) Q1^T + (R11^{-1} R11^{-T} G^T
 //!      R22^T) Q2^T`, the residual being exactly `E = R22^T Q2^T`, with `Q^T` applied in compact WY

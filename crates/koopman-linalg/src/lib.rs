@@ -17,7 +17,9 @@
 //! all singular values are returned ([`DmdFit`]). [`fit_dmd_qr`] computes the same fit (to
 //! rounding) through a Householder QR of `Y1^T` and the SVD of the small triangular factor,
 //! cheaper for short, wide `Y1`. The Householder kernels live in one module (`qr`; also
-//! [`householder_r`], the triangular factor alone), and [`Truncation::check`] is the one
+//! [`householder_r`], the triangular factor alone, and [`householder_qr_in_place`], the
+//! vectorised in-place factorisation of koopman-autodiff's QR tier; [`cholesky_inverse`] is the
+//! unblocked Cholesky inverse of its Cholesky tier), and [`Truncation::check`] is the one
 //! validation of a truncation (other crates call it and map its error).
 //!
 //! **Noise-augmented fit** ([`fit_dmd_augmented`]): the least-squares `K` over a trajectory's
@@ -102,6 +104,7 @@
 #![deny(missing_docs)]
 
 mod augmented;
+mod cholesky;
 mod dmd;
 mod eigen;
 pub mod error;
@@ -114,6 +117,7 @@ pub use augmented::{
     fit_dmd_augmented, fit_dmd_gram, stacked_pairs, AugmentedFit, FitRoute, GramRoute,
     GRAM_MIN_RCOND,
 };
+pub use cholesky::cholesky_inverse;
 /// The AVX upper-state fix, re-exported from its owner [`cpu_dispatch`] (for the callers of this crate
 /// that run faer themselves).
 pub use cpu_dispatch::clear_upper_avx_state;
@@ -124,7 +128,7 @@ pub use eigen::{eigen, eigenvalues, rollout, rollout_modal, spectral_radius, Eig
 pub use error::{Error, Result};
 pub use faer::c64;
 pub use filter::{filtered_operator, filtered_rollout, FilterPolicy, FilteredRollout};
-pub use qr::householder_r;
+pub use qr::{householder_qr_in_place, householder_r};
 pub use stable::{
     fit_dmd_stable, fit_dmd_stable_from, fit_dmd_stable_shifted, StableFit, StableMethod,
     STABLE_MAX_ITER, STABLE_STEP_TOL,

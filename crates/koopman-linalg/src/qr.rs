@@ -1,14 +1,29 @@
-//! Householder QR kernels: the one owner of the workspace's Householder reflections outside
-//! koopman-autodiff's differentiable fit (whose forward reflector kernels stay beside their
-//! backward in `koopman_autodiff::qr`).
+//! Householder QR kernels: the one owner of the workspace's Householder reflections.
 //!
+//! * [`householder_qr_in_place`]: unblocked QR in place (LAPACK `dgeqr2`: `R`, the reflectors and
+//!   their `tau`s) of the leading columns of a matrix, the reflectors applied to all its trailing
+//!   columns; AVX-512F / AVX2 intrinsics, two-column passes. The forward factorisation of
+//!   koopman-autodiff's QR tier (`[Y1^T | Y2^T]`), whose backward (compact WY form, gradient
+//!   terms) stays beside it in `koopman_autodiff::qr`.
 //! * [`householder_qr_apply`]: `Y1^T = Q R` with `Q^T` applied to `Y2^T` on the fly, the kernel of
 //!   [`crate::fit_dmd_qr`] (LAPACK `dlarfg` convention, scaled norms, 8-lane dot products,
 //!   multi-versioned through `cpu-dispatch`).
 //! * [`householder_r`]: the triangular factor only, with zero columns skipped, the kernel of the
 //!   protocol's centred noisy-error route (`protocol::evaluate`).
 //!
-//! The two differ in rounding (not in maths); each keeps the bits of the results computed with it.
+//! The three compute the same maths and differ in rounding, and each keeps the bits of the results
+//! computed with it, so none calls another: [`householder_qr_apply`] scales each column by its
+//! largest entry before the norm (`dlarfg`, overflow-safe) and combines its 8 partial sums as
+//! `((s0 + s4) + (s1 + s5)) + ((s2 + s6) + (s3 + s7))` with the tail added to that sum one
+//! product at a time, where [`householder_qr_in_place`] takes the unscaled norm, combines
+//! `((s0 + s1) + (s2 + s3)) + ((s4 + s5) + (s6 + s7))` and adds the tail summed apart (pEDMD's
+//! QR route, `fit_dmd_qr`, would change its bits on the other kernel, and the autodiff fit its
+//! own); [`householder_r`] uses `beta = 2 / v^T v` and one serial sum per dot product (pEDMD's
+//! noisy errors).
+
+mod in_place;
+
+pub use in_place::householder_qr_in_place;
 
 use faer::Mat;
 

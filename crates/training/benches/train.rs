@@ -1,9 +1,15 @@
 //! Criterion benchmarks: one training epoch (forward + backward + Adam step) on the protocol's 7
 //! training letters at T = 100 (80 delay states each) and T = 1000 (980 each), and the "new demo"
 //! fit (encode + one pseudo-inverse) of one letter at T = 100. Real LASA letters
-//! (`lasa::Lasa::open_default()`, default protocol; subsample 1 for T = 1000).
+//! (`lasa::Lasa::open_default()`, default protocol; subsample 1 for T = 1000). The epochs'
+//! throughput is flop per second from `training::cost` (criterion's "elem/s" are flop/s); the
+//! predicted cost of each epoch is printed first. After criterion, the same trainers run 1000
+//! (t100) and 100 (t1000) more epochs once, printing the median step time and the process CPU
+//! time per epoch (the figure other programs on the machine disturb least; docs/performance.md).
 
-use criterion::{criterion_group, criterion_main, Criterion};
+mod common;
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use training::{RunConfig, Trainer, TrainingData};
 
 fn letters(subsample: usize) -> (protocol::Protocol, Vec<protocol::Letter>) {
@@ -34,15 +40,28 @@ fn trainer(subsample: usize) -> Trainer {
     Trainer::new(&config, data).expect("trainer")
 }
 
+fn flop(name: &str, trainer: &Trainer) -> Throughput {
+    Throughput::Elements(
+        common::report_cost(name, &common::shape_of(trainer))
+            .total()
+            .flop,
+    )
+}
+
 fn bench(c: &mut Criterion) {
-    prefer_single_threaded_candle();
+    common::prefer_single_threaded_candle();
     let mut g = c.benchmark_group("train_epoch");
     let mut t100 = trainer(10);
+    g.throughput(flop("t100", &t100));
     g.bench_function("t100", |b| b.iter(|| t100.step().expect("epoch")));
     let mut t1000 = trainer(1);
+    g.throughput(flop("t1000", &t1000));
     g.sample_size(10);
     g.bench_function("t1000", |b| b.iter(|| t1000.step().expect("epoch")));
     g.finish();
+    let few = |n: usize| if common::test_mode() { 2 } else { n };
+    common::cpu_time_per_epoch("t100", &mut t100, few(1000));
+    common::cpu_time_per_epoch("t1000", &mut t1000, few(100));
 
     let (protocol, letters) = letters(10);
     let model = t100.model();
@@ -63,12 +82,3 @@ fn bench(c: &mut Criterion) {
 
 criterion_group!(benches, bench);
 criterion_main!(benches);
-
-/// Sets `RAYON_NUM_THREADS=1` unless the variable is already set: candle's CPU matmul splits its
-/// work over that many threads, and at this workspace's sizes one thread is the fastest (the
-/// `training` crate docs). Called at program start, before any rayon pool exists.
-fn prefer_single_threaded_candle() {
-    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
-        std::env::set_var("RAYON_NUM_THREADS", "1");
-    }
-}

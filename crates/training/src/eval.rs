@@ -24,7 +24,9 @@
 //!    to <= 1e-11 relative, up to 1e-7 where the stable fit clips, its iterative solver
 //!    amplifying the difference within its tolerance); otherwise the truncated SVD of the stack
 //!    (the reference algorithm, [`FitRoute::Stack`]). The clean states and all copies are
-//!    encoded in two encoder calls run concurrently ([`FIT_THREADS`]); the noise stream is drawn
+//!    encoded in two encoder calls forked with `rayon::join` on the caller's current rayon pool
+//!    (concurrent in a pool of [`FIT_THREADS`] or more threads, one after the other on one
+//!    thread; the library owns no pool, see the crate docs); the noise stream is drawn
 //!    copy by copy, state by state, component by component, so the codes are deterministic and
 //!    independent of the threads;
 //!    With `EvalConfig::noisy_fit_column_budget` (default none; the `kdmp` tool sets

@@ -51,7 +51,24 @@
 //!   `RAYON_NUM_THREADS` threads (default: all cores) and is slower on 2 threads than on 1 at
 //!   these sizes (a 20 x 20 product: 0.8 us vs 16 us), so the programs of this workspace set
 //!   `RAYON_NUM_THREADS=1` at start unless it is set; the variable does not limit the engine's
-//!   pool. The evaluation runs letters in parallel on rayon's current pool.
+//!   pool. The evaluation owns no threads either: a demo's fit forks its two encoder calls (clean
+//!   states, noisy copies) with `rayon::join` on the caller's current pool, and the letter loops
+//!   of the callers run letters in parallel on it, so the caller decides the threads by the pool
+//!   it runs the evaluation in (`rayon::ThreadPool::install`; [`eval::FIT_THREADS`] = 2 is the
+//!   fork's width, which `kdmp eval`, Python's `Model.eval` and xtask build their pool with). An
+//!   evaluation value owning a pool built from a `threads` parameter, as the engine does
+//!   ([`NativeEngine::with_threads`]), was not chosen: the engine is one long-lived value whose two
+//!   groups are its own, whereas a fit is a per-demo call inside the caller's loop (a pool per
+//!   fit would spawn threads per demo, and one held in [`DemoFitParams`] would nest inside the
+//!   caller's pool), and rayon's convention is that libraries fork on the current pool while
+//!   programs choose pools. Such a pool does not make candle multi-threaded: its CPU matmul
+//!   splits its work only when `RAYON_NUM_THREADS` (read at each call) exceeds 1, and then over
+//!   the current pool; with the programs' `RAYON_NUM_THREADS=1` it stays on one thread in a pool
+//!   of two (measured: the second worker gets no CPU time). faer's default parallelism does
+//!   follow the current pool, so the evaluation's rollout products name `Par::Seq`, as every
+//!   faer kernel of the workspace does (split over two threads they made the evaluation of a
+//!   1000-sample demo ~40% slower). The codes, fits and errors are bit-identical on one and two
+//!   threads (tested).
 //! - Speed: on the native path each MLP runs once forward and once backward per epoch and group
 //!   on that group's trajectories stacked; on the candle path once on all trajectories, as one
 //!   fused op per MLP (autoencoder crate).
@@ -80,6 +97,7 @@
 pub mod adam;
 pub mod checkpoint;
 mod config;
+pub mod cost;
 mod data;
 pub mod engine;
 mod error;

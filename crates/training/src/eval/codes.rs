@@ -192,9 +192,10 @@ pub(super) fn encode_rows(
 
 /// Encodes the clean delay states and `copies` noisy copies (drawn by [`noisy_fit`]'s
 /// `metrics::NoisyFit` on `stream`: copy by copy, state by state, component by component),
-/// written straight into the encoder's row layout: the clean states in one encoder call and,
-/// concurrently (`rayon::join`), the noise draws and all copies in a second call. Each call sees
-/// the same input whatever the threads, so the codes are deterministic.
+/// written straight into the encoder's row layout: the clean states in one encoder call and the
+/// noise draws and all copies in a second, the two forked with `rayon::join` on the caller's
+/// current pool (one thread: one after the other; see [`FIT_THREADS`]). Each call sees the same
+/// input whatever the threads, so the codes are deterministic.
 #[allow(clippy::too_many_arguments)]
 #[track_caller]
 pub(super) fn encode_blocks(
@@ -231,7 +232,7 @@ pub(super) fn encode_blocks(
     let (clean_codes, noisy_codes) = match sampler {
         None => (encode_rows(model, clean, nd, state)?, Vec::new()),
         Some(s) => {
-            let (a, b) = join2(
+            let (a, b) = rayon::join(
                 || encode_rows(model, clean.clone(), nd, state),
                 || {
                     encode_rows(
@@ -255,35 +256,12 @@ pub(super) fn encode_blocks(
     })
 }
 
-/// Threads of the dedicated pool that encodes the clean states and the noisy copies concurrently
-/// when the caller's rayon pool has only one thread (programs that start with
-/// `RAYON_NUM_THREADS=1`, such as `kdmp`); with two or more, the caller's pool is used.
-/// The codes do not depend on the threads.
+/// Width of the fit's fork: the encoding of a demo's clean states and that of its noisy copies
+/// are two tasks forked with `rayon::join` on the caller's current rayon pool
+/// ([`ValidDemoFitParams::fit`](crate::ValidDemoFitParams::fit)), so a pool of more threads gives
+/// one fit no more speed (it can still run several fits at once). The library owns no threads:
+/// on a one-thread pool (programs that start with `RAYON_NUM_THREADS=1`, such as `kdmp`) the two
+/// calls run one after the other; the programs that want them concurrent build a pool of this
+/// many threads and run their fits inside it (`rayon::ThreadPool::install`: `kdmp eval`, Python's
+/// `Model.eval`, xtask's letter loops). The codes do not depend on the threads.
 pub const FIT_THREADS: usize = 2;
-
-/// `rayon::join(a, b)` on the current pool if it has at least two threads, else on a dedicated
-/// pool of [`FIT_THREADS`] threads (built once per process; sequential if it cannot be built).
-/// The results do not depend on where the closures run.
-pub(super) fn join2<A, B, RA, RB>(a: A, b: B) -> (RA, RB)
-where
-    A: FnOnce() -> RA + Send,
-    B: FnOnce() -> RB + Send,
-    RA: Send,
-    RB: Send,
-{
-    static POOL: std::sync::OnceLock<Option<rayon::ThreadPool>> = std::sync::OnceLock::new();
-    if rayon::current_num_threads() >= 2 {
-        return rayon::join(a, b);
-    }
-    let pool = POOL.get_or_init(|| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(FIT_THREADS)
-            .thread_name(|i| format!("kdmp-fit-{i}"))
-            .build()
-            .ok()
-    });
-    match pool {
-        Some(p) => p.join(a, b),
-        None => (a(), b()),
-    }
-}

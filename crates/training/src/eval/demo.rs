@@ -225,10 +225,22 @@ pub fn evaluate_demo(
     let m_codes = m - state_rows;
     let b = count + 1;
     // Rollout of every initial condition: z_s = K^s z_0, stored step-major (column s * b + ic).
+    // `Par::Seq`, as every faer kernel of the workspace: faer's default parallelism is the
+    // caller's rayon pool, whose threads belong to the caller's loop over demos (in a pool of
+    // two threads, splitting these small products made the evaluation slower).
     let mut z_all = Mat::<f64>::zeros(m, steps * b);
     let mut cur = z0.clone();
+    let mut next = Mat::<f64>::zeros(m, b);
     for s in 0..steps {
-        cur = &k * &cur;
+        faer::linalg::matmul::matmul(
+            next.as_mut(),
+            faer::Accum::Replace,
+            k.as_ref(),
+            cur.as_ref(),
+            1.0,
+            faer::Par::Seq,
+        );
+        std::mem::swap(&mut cur, &mut next);
         z_all.subcols_mut(s * b, b).copy_from(&cur);
     }
     koopman_linalg::clear_upper_avx_state();

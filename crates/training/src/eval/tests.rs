@@ -437,3 +437,61 @@ fn noisy_copies_rule() {
     assert_eq!(noisy_copies(980, 10, None), 10);
     assert_eq!(noisy_copies(980, 0, Some(800)), 0);
 }
+
+#[test]
+fn the_codes_fit_and_errors_do_not_depend_on_the_threads() {
+    // The fit forks its two encoder calls on the caller's pool: one thread runs them one after
+    // the other, two concurrently; the codes, both fits and the whole evaluation are the same
+    // bits either way.
+    let model = model();
+    let xd = spiral(100);
+    let noisy = EvalConfig::default();
+    let (traj, scaling, sampler) = letter();
+    let demo = Demo {
+        name: "Angle",
+        traj: traj.as_ref(),
+        delays: 20,
+        scaling: &scaling,
+        dt: 0.1,
+        sampler: &sampler,
+    };
+    let settings = EvalSettings {
+        kfit: KFit::NoisyCodes,
+        policy: FilterPolicy::None,
+        truncation: Truncation::default_rel(),
+        noisy,
+        stable_rho_max: Some(1.0),
+        readout: Readout::StateInclusive,
+    };
+    let on = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool");
+        pool.install(|| {
+            assert_eq!(rayon::current_num_threads(), threads);
+            let codes = encode_blocks(&model, xd.as_ref(), 10, &noisy, 5, 1.0, StateRows::none())
+                .expect("encodes");
+            let (fit, stable, _) = run(xd.as_ref(), KFit::NoisyCodes, &noisy, FitRoute::Gram);
+            let (r, rec) =
+                evaluate_demo(&model, &demo, &settings, Horizon::Demo).expect("evaluates");
+            (
+                codes.clean().to_owned(),
+                codes.copies().to_owned(),
+                fit.fit.k,
+                stable.k,
+                r,
+                rec.single,
+                rec.noisy,
+            )
+        })
+    };
+    let (one, two) = (on(1), on(FIT_THREADS));
+    assert_eq!(one.0, two.0);
+    assert_eq!(one.1, two.1);
+    assert_eq!(one.2, two.2);
+    assert_eq!(one.3, two.3);
+    assert_eq!(one.4, two.4);
+    assert_eq!(one.5, two.5);
+    assert_eq!(one.6, two.6);
+}
