@@ -2,21 +2,37 @@
 //!
 //! Samples are **rows**: the input `X` is `N x in` (any strides), every layer's pre-activation
 //! `Z_l = A_{l-1} W_l^T + 1 b_l^T` and activation `A_l = f(Z_l)` are `N x out_l` column-major
-//! (`A_0 = X`, last layer affine). This is the layout in which faer's kernels run fastest at these
-//! shapes (the long dimension N is the output's row count). Parameters are one flat slice `theta`,
-//! per layer `W_l` row-major (`out x in`) then `b_l` (the order of [`crate::Autoencoder::params`]
-//! within one network). The backward, with `D_L = G = dL/dY`:
+//! (`A_0 = X`, last layer affine). Parameters are one flat slice `theta`, per layer `W_l`
+//! row-major (`out x in`) then `b_l` (the order of [`crate::Autoencoder::params`] within one
+//! network). The backward, with `D_L = G = dL/dY`:
 //! `dW_l = D_l^T A_{l-1}`, `db_l = D_l^T 1`, `D_{l-1} = (D_l W_l) .* f'(Z_{l-1})`,
 //! `dX = D_1 W_1`.
 //!
-//! The candle op behind [`crate::Mlp`]'s `forward` calls these functions; the training crate's
-//! native engine calls them directly. Everything runs on the calling thread (`Par::Seq`), and
+//! # Kernels
+//! At the training shapes (a few hundred rows, widths 20-42) a general GEMM spends most of its
+//! time on packing and edge handling, and the elementwise passes (bias fill, activation,
+//! derivative) each stream the matrices once more. So every layer runs on the register-blocked
+//! kernels of `kernels.rs` (module doc there): the forward is one pass per layer,
+//! `A_l = f(A_{l-1} W_l^T + b_l)` with the bias as the accumulators' start and the activation
+//! applied to each register block (8 x 5 on AVX2) while it is in registers (no pre-activation is stored, no buffer
+//! is zero-filled); the backward is `dW_l` by a blocked `D^T A` reduction, `db_l` by fixed-order
+//! column sums, and `D_{l-1} = (D_l W_l) .* f'(A_{l-1})` in one pass, the derivative taken from the
+//! activation (ELU: `1` if `a > 0`, else `a + alpha`, equal to the `z`-form for `alpha >= 0`, the
+//! values [`crate::AutoencoderConfig::check`] admits; tanh `1 - a^2`; ReLU `a > 0`). Inputs with
+//! other strides (candle's row-major `x`, `G`, `dX`) go through a copy kept in the [`Tape`].
+//!
+//! # Bits
+//! Everything runs on the calling thread, in a fixed order: one seed gives the same results run
+//! to run. The AVX2 (+FMA) and AVX-512 paths use fused multiply-adds and give the same bits as
+//! each other; the baseline path on x86_64 (no FMA) rounds the multiply and the add separately, so
+//! its results differ from theirs by rounding (aarch64's baseline has FMA and matches them).
 //! ELU uses a branch-free, vectorised `exp` (relative error below 1e-15, see [`exp_nonpos`]).
 
 use cpu_dispatch::clear_upper_avx_state;
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 
 use crate::config::Activation;
+use crate::kernels::{self, Act, Epi};
 
 /// `dst (+)= lhs rhs` on one thread, then `vzeroupper` (faer's AVX-512 kernels leave the upper
 /// register state dirty, which makes later SSE code on the thread, libm's `exp` included, many
@@ -39,18 +55,21 @@ pub struct DenseMlp {
     activation: Activation,
 }
 
-/// The forward's pre-activations and activations, kept for the backward and reused across calls
-/// (buffers are resized only when the row count changes).
+/// The forward's activations, kept for the backward, and the backward's scratch; reused across
+/// calls (buffers are resized only when the row count changes).
 #[derive(Debug, Clone)]
 pub struct Tape {
     rows: usize,
-    /// `Z_l` per layer (`N x out_l`).
-    z: Vec<Mat<f64>>,
-    /// `A_l = f(Z_l)` per hidden layer (`N x out_l`); the output is `z.last()`.
+    /// `A_l = f(Z_l)` per hidden layer (`N x out_l`; the pre-activations are not kept: every
+    /// activation's derivative is computed from `A_l`).
     a: Vec<Mat<f64>>,
-    /// Backward scratch: `D_l` and `D_l W_l`.
-    d: Mat<f64>,
-    da: Mat<f64>,
+    /// The output `Z_L` (`N x out`).
+    out: Mat<f64>,
+    /// Backward scratch: `D_l`, alternating between the two.
+    d: [Mat<f64>; 2],
+    /// Unit-row-stride copies of an `x` or `G` given with other strides (else unused).
+    xbuf: Mat<f64>,
+    gbuf: Mat<f64>,
 }
 
 impl Default for Tape {
@@ -64,10 +83,11 @@ impl Tape {
     pub fn new() -> Self {
         Self {
             rows: 0,
-            z: Vec::new(),
             a: Vec::new(),
-            d: Mat::zeros(0, 0),
-            da: Mat::zeros(0, 0),
+            out: Mat::zeros(0, 0),
+            d: [Mat::zeros(0, 0), Mat::zeros(0, 0)],
+            xbuf: Mat::zeros(0, 0),
+            gbuf: Mat::zeros(0, 0),
         }
     }
 
@@ -76,10 +96,8 @@ impl Tape {
     /// # Panics
     /// If no forward has run.
     pub fn output(&self) -> MatRef<'_, f64> {
-        self.z
-            .last()
-            .expect("Tape::output before a forward")
-            .as_ref()
+        assert!(self.out.ncols() > 0, "Tape::output before a forward");
+        self.out.as_ref()
     }
 
     /// Rows of the last forward.
@@ -88,15 +106,39 @@ impl Tape {
     }
 }
 
+/// Whether the kernels can read `m` in place (unit row stride, or at most one row).
+fn unit_rows(m: MatRef<'_, f64>) -> bool {
+    m.nrows() <= 1 || m.row_stride() == 1
+}
+
+/// `m`, or a unit-row-stride copy of it in `buf`.
+fn unit_view<'a>(m: MatRef<'a, f64>, buf: &'a mut Mat<f64>) -> MatRef<'a, f64> {
+    if unit_rows(m) {
+        m
+    } else {
+        if buf.shape() != m.shape() {
+            *buf = Mat::zeros(m.nrows(), m.ncols());
+        }
+        buf.copy_from(m);
+        buf.as_ref()
+    }
+}
+
 impl DenseMlp {
     /// An MLP with `(in, out)` per layer (consecutive layers must chain) and `activation` between
     /// layers.
     ///
     /// # Panics
-    /// If there is no layer or the widths do not chain (caller bug).
+    /// If there is no layer, the widths do not chain, or an ELU's `alpha` is negative or NaN
+    /// (caller bugs; [`crate::AutoencoderConfig::check`] refuses such an `alpha`).
     #[track_caller]
     pub fn new(layers: Vec<(usize, usize)>, activation: Activation) -> Self {
         assert!(!layers.is_empty(), "DenseMlp: no layer");
+        if let Activation::Elu { alpha } = activation {
+            // The backward takes ELU's derivative from the activation's sign, which is the
+            // pre-activation's sign only for alpha >= 0.
+            assert!(alpha >= 0.0, "DenseMlp: ELU alpha {alpha} must be >= 0");
+        }
         assert!(
             layers.windows(2).all(|w| w[0].1 == w[1].0),
             "DenseMlp: layer widths do not chain: {layers:?}"
@@ -143,24 +185,28 @@ impl DenseMlp {
     }
 
     fn resize(&self, tape: &mut Tape, n: usize) {
-        if tape.rows == n && tape.z.len() == self.layers.len() {
+        let nl = self.layers.len();
+        if tape.rows == n && tape.a.len() == nl - 1 && tape.out.ncols() == self.output_dim() {
             return;
         }
-        let nl = self.layers.len();
         tape.rows = n;
-        tape.z = self.layers.iter().map(|&(_, o)| Mat::zeros(n, o)).collect();
         tape.a = self.layers[..nl - 1]
             .iter()
             .map(|&(_, o)| Mat::zeros(n, o))
             .collect();
-        let wmax = self
-            .layers
-            .iter()
-            .map(|&(i, o)| i.max(o))
-            .max()
-            .unwrap_or(0);
-        tape.d = Mat::zeros(n, wmax);
-        tape.da = Mat::zeros(n, wmax);
+        tape.out = Mat::zeros(n, self.output_dim());
+        // D_l for l < L: at most the widest hidden width (the inputs of layers 1..L).
+        let wmax = self.layers[1..].iter().map(|&(i, _)| i).max().unwrap_or(0);
+        tape.d = [Mat::zeros(n, wmax), Mat::zeros(n, wmax)];
+    }
+
+    /// The epilogue activation.
+    fn act(&self) -> Act {
+        match self.activation {
+            Activation::Elu { alpha } => Act::Elu(alpha),
+            Activation::Relu => Act::Relu,
+            Activation::Tanh => Act::Tanh,
+        }
     }
 
     /// Forward: fills `tape` (its [`Tape::output`] is the result, `N x out`).
@@ -174,24 +220,28 @@ impl DenseMlp {
         let n = x.nrows();
         self.resize(tape, n);
         let last = self.layers.len() - 1;
-        let Tape { z, a, .. } = tape;
+        let act = self.act();
+        let Tape { a, out, xbuf, .. } = tape;
+        let x = unit_view(x, xbuf);
         for (l, (&(fi, fo), (wo, bo))) in self.layers.iter().zip(self.offsets()).enumerate() {
-            let w = MatRef::from_row_major_slice(&theta[wo..wo + fi * fo], fo, fi);
+            // B = W^T (in x out) over W's row-major storage.
+            let wt = MatRef::from_row_major_slice(&theta[wo..wo + fi * fo], fo, fi).transpose();
             let b = &theta[bo..bo + fo];
             let (prev_a, rest) = a.split_at_mut(l.min(last));
-            let zl = &mut z[l];
-            for (c, &bc) in b.iter().enumerate() {
-                col_mut(zl.as_mut(), c).fill(bc);
-            }
             let a_prev = if l == 0 { x } else { prev_a[l - 1].as_ref() };
-            matmul(zl.as_mut(), Accum::Add, a_prev, w.transpose(), 1.0);
-            if l < last {
+            if l == last {
+                kernels::gemm(out.as_mut(), a_prev, wt, Some(b), Epi::Store);
+            } else if act == Act::Tanh {
                 let al = &mut rest[0];
+                kernels::gemm(al.as_mut(), a_prev, wt, Some(b), Epi::Store);
+                clear_upper_avx_state();
                 for c in 0..fo {
-                    let zc = col(zl.as_ref(), c);
-                    let ac = col_mut(al.as_mut(), c);
-                    activate(self.activation, zc, ac);
+                    col_mut(al.as_mut(), c)
+                        .iter_mut()
+                        .for_each(|v| *v = v.tanh());
                 }
+            } else {
+                kernels::gemm(rest[0].as_mut(), a_prev, wt, Some(b), Epi::Act(act));
             }
         }
     }
@@ -217,61 +267,69 @@ impl DenseMlp {
             "DenseMlp::backward: theta/dtheta length"
         );
         assert!(
-            x.nrows() == n && g.nrows() == n && g.ncols() == self.output_dim(),
+            x.nrows() == n
+                && x.ncols() == self.input_dim()
+                && g.nrows() == n
+                && g.ncols() == self.output_dim()
+                && tape.a.len() == self.layers.len() - 1,
             "DenseMlp::backward: x is {:?}, G {:?}, the forward had {n} rows",
             x.shape(),
             g.shape()
         );
+        if let Some(dx) = dx.as_ref() {
+            assert_eq!(dx.shape(), x.shape(), "DenseMlp::backward: dx shape");
+        }
         let nl = self.layers.len();
         let offs = self.offsets();
-        let Tape { z, a, d, da, .. } = tape;
+        let act = self.act();
+        let Tape {
+            a, d, xbuf, gbuf, ..
+        } = tape;
+        let x = unit_view(x, xbuf);
+        let g = unit_view(g, gbuf);
+        let (d0, d1) = d.split_at_mut(1);
+        let (d0, d1) = (&mut d0[0], &mut d1[0]);
         let mut dx = dx;
         for l in (0..nl).rev() {
             let (fi, fo) = self.layers[l];
             let (wo, bo) = offs[l];
-            // D_l: G for the last layer, else the scratch filled by the previous iteration.
+            // D_l is G for the last layer, else the buffer the previous iteration wrote; this
+            // iteration writes D_{l-1} into the other one.
+            let (src, dst) = if (nl - 1 - l).is_multiple_of(2) {
+                (&*d1, &mut *d0)
+            } else {
+                (&*d0, &mut *d1)
+            };
             let dl = if l == nl - 1 {
                 g
             } else {
-                d.as_ref().subcols(0, fo)
+                src.as_ref().subcols(0, fo)
             };
             let a_prev = if l == 0 { x } else { a[l - 1].as_ref() };
             let (dtw, dtb) = dtheta[wo..bo + fo].split_at_mut(fi * fo);
-            // dW (out x in, row-major) == its transpose (in x out) column-major: A_prev^T D.
-            let dw = MatMut::from_column_major_slice_mut(dtw, fi, fo);
-            matmul(dw, Accum::Replace, a_prev.transpose(), dl, 1.0);
+            // dW = D^T A_prev, row-major out x in.
+            kernels::gemm_tn(dtw, dl, a_prev);
             for (c, db) in dtb.iter_mut().enumerate() {
                 *db = col_sum(dl, c);
             }
             let w = MatRef::from_row_major_slice(&theta[wo..wo + fi * fo], fo, fi);
-            if l == 0 {
-                if let Some(dx) = dx.as_mut() {
-                    matmul(dx.as_mut(), Accum::Replace, dl, w, 1.0);
-                }
-            } else {
-                let mut dam = da.as_mut().subcols_mut(0, fi);
-                matmul(dam.as_mut(), Accum::Replace, dl, w, 1.0);
-                let (zp, ap) = (&z[l - 1], &a[l - 1]);
-                for c in 0..fi {
-                    let dac = col(da.as_ref(), c);
-                    let zc = col(zp.as_ref(), c);
-                    let ac = col(ap.as_ref(), c);
-                    let dc = col_mut(d.as_mut(), c);
-                    activation_backward(self.activation, dac, zc, ac, dc);
+            if l > 0 {
+                let grad = Epi::Grad(act, a[l - 1].as_ref());
+                kernels::gemm(dst.as_mut().subcols_mut(0, fi), dl, w, None, grad);
+            } else if let Some(dx) = dx.as_mut() {
+                if unit_rows(dx.as_ref()) {
+                    kernels::gemm(dx.as_mut(), dl, w, None, Epi::Store);
+                } else {
+                    let mut buf = Mat::zeros(n, fi);
+                    kernels::gemm(buf.as_mut(), dl, w, None, Epi::Store);
+                    dx.copy_from(&buf);
                 }
             }
         }
     }
 }
 
-/// Column `c` of a column-major matrix as a slice.
-fn col(m: MatRef<'_, f64>, c: usize) -> &[f64] {
-    m.col(c)
-        .try_as_col_major()
-        .expect("column-major tape")
-        .as_slice()
-}
-
+/// Column `c` of a column-major matrix as a mutable slice.
 fn col_mut(m: MatMut<'_, f64>, c: usize) -> &mut [f64] {
     m.col_mut(c)
         .try_as_col_major_mut()
@@ -363,57 +421,25 @@ fn elu_backward_kernel(da: &[f64], z: &[f64], a: &[f64], d: &mut [f64], alpha: f
     }
 }
 
-cpu_dispatch::multiversion! {
-    /// ELU: `a = z` for `z > 0`, `alpha (exp(z) - 1)` otherwise (the formula of candle and Flux;
-    /// [`elu_generic`] on the vector unit [`cpu_dispatch::Isa::active`] picks, same bits on every
-    /// path).
-    pub fn elu_forward(z: &[f64], a: &mut [f64], alpha: f64) => elu_generic
-}
-
-#[inline(always)]
-fn elu_generic(z: &[f64], a: &mut [f64], alpha: f64) {
-    for (a, &z) in a.iter_mut().zip(z) {
-        // Written so that NaN propagates (comparisons with NaN are false).
-        let e = exp_nonpos(if z > 0.0 { 0.0 } else { z });
-        *a = if z > 0.0 { z } else { alpha * (e - 1.0) };
-    }
+/// ELU: `a = z` for `z > 0`, `alpha (exp(z) - 1)` otherwise (the formula of candle and Flux),
+/// on the vector unit [`cpu_dispatch::Isa::active`] picks, with the `exp` and the bits of the
+/// forward's fused epilogue on that unit (the vector paths use fused multiply-adds, so their bits
+/// may differ from the baseline's by rounding; see the module doc).
+pub fn elu_forward(z: &[f64], a: &mut [f64], alpha: f64) {
+    kernels::elu_slice(z, a, alpha);
 }
 
 /// `exp(x)` for `x <= 0`, branch-free so that loops over it vectorise: `x = k ln2 + r`,
-/// `|r| <= ln2 / 2` (Cody-Waite, two-part ln2), `e^r` by its Taylor polynomial to degree 13
-/// (truncation error below `0.35^14 / 14! < 3e-18`), times `2^k` built from the exponent bits.
-/// Relative error about 2 ulp; arguments below -708 return `exp(-708)` (about 3e-308, where
-/// `e^x - 1 = -1` to double precision anyway). NaN propagates.
+/// `|r| <= ln2 / 2` (Cody-Waite, two-part ln2), `e^r` by its Taylor polynomial to degree 12
+/// (truncation error below `0.35^13 / 13! < 2e-16`), times `2^k` built from the exponent bits.
+/// Relative error below 1e-15 (tested against `f64::exp`); arguments below -708 return
+/// `exp(-708)` (about 3e-308, where `e^x - 1 = -1` to double precision anyway). NaN propagates.
+/// This is the baseline target's flavour (separate multiply and add unless the baseline has FMA);
+/// the vector paths of [`elu_forward`] and [`DenseMlp::forward`] evaluate the same formula with
+/// fused multiply-adds.
 #[inline(always)]
 pub fn exp_nonpos(x: f64) -> f64 {
-    const LOG2E: f64 = std::f64::consts::LOG2_E;
-    // fdlibm's split of ln 2: LN2_HI has 32 significant bits, so k * LN2_HI is exact.
-    const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
-    const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
-    const SHIFT: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52
-    let x = if x < -708.0 { -708.0 } else { x }; // not `max`: NaN must stay NaN
-    let t = x * LOG2E + SHIFT;
-    let k = t - SHIFT;
-    let r = (x - k * LN2_HI) - k * LN2_LO;
-    // Taylor coefficients 1/j!, Horner.
-    let mut p = 1.0 / 6_227_020_800.0; // 1/13!
-    p = p * r + 1.0 / 479_001_600.0;
-    p = p * r + 1.0 / 39_916_800.0;
-    p = p * r + 1.0 / 3_628_800.0;
-    p = p * r + 1.0 / 362_880.0;
-    p = p * r + 1.0 / 40_320.0;
-    p = p * r + 1.0 / 5_040.0;
-    p = p * r + 1.0 / 720.0;
-    p = p * r + 1.0 / 120.0;
-    p = p * r + 1.0 / 24.0;
-    p = p * r + 1.0 / 6.0;
-    p = p * r + 0.5;
-    p = p * r + 1.0;
-    p = p * r + 1.0;
-    // 2^k: t's low mantissa bits hold k (two's complement, offset by SHIFT's bits).
-    let kbits = t.to_bits().wrapping_sub(SHIFT.to_bits());
-    let scale = f64::from_bits(kbits.wrapping_add(1023) << 52);
-    p * scale
+    kernels::exp_nonpos_with::<kernels::Baseline>(x)
 }
 
 #[cfg(test)]
@@ -455,29 +481,172 @@ mod tests {
     }
 
     #[test]
-    fn vector_paths_give_the_same_bits_as_the_baseline() {
+    fn elementwise_vector_paths_give_the_same_bits_as_the_baseline() {
         // Every path this CPU has, forced in turn (cpu_dispatch::with_isa), against the kernels
-        // compiled for the baseline target.
+        // compiled for the baseline target (ELU's backward and the column sums: no multiply-add,
+        // so the same bits everywhere; the forward's paths are tested in `kernels`).
         let z: Vec<f64> = (0..1003)
             .map(|i| ((i * 7919 % 1009) as f64 - 504.0) * 0.011)
             .collect();
         let da: Vec<f64> = z.iter().map(|v| (v * 3.1).sin()).collect();
         let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        let mut a0 = vec![0.0; z.len()];
-        elu_generic(&z, &mut a0, 0.7);
+        let a0: Vec<f64> = z
+            .iter()
+            .map(|&z| if z > 0.0 { z } else { 0.7 * (z.exp() - 1.0) })
+            .collect();
         let mut d0 = vec![0.0; z.len()];
         elu_backward_kernel(&da, &z, &a0, &mut d0, 0.7);
         let s0 = sum8_kernel(&z);
         for isa in cpu_dispatch::Isa::supported() {
             cpu_dispatch::with_isa(isa, || {
-                let mut a = vec![0.0; z.len()];
-                elu_forward(&z, &mut a, 0.7);
-                assert_eq!(bits(&a), bits(&a0), "{isa:?}: elu forward");
                 let mut d = vec![0.0; z.len()];
                 elu_backward(&da, &z, &a0, &mut d, 0.7);
                 assert_eq!(bits(&d), bits(&d0), "{isa:?}: elu backward");
                 assert_eq!(sum8(&z).to_bits(), s0.to_bits(), "{isa:?}: sum8");
             });
+        }
+    }
+
+    /// The oracle: a naive layer-by-layer forward and backward with libm's `exp` and `tanh`,
+    /// samples as rows, keeping the pre-activations.
+    fn naive(
+        mlp: &DenseMlp,
+        theta: &[f64],
+        x: &Mat<f64>,
+        g: &Mat<f64>,
+    ) -> (Mat<f64>, Vec<f64>, Mat<f64>) {
+        let act = mlp.activation();
+        let f = |z: f64| match act {
+            Activation::Elu { alpha } => {
+                if z > 0.0 {
+                    z
+                } else {
+                    alpha * (z.exp() - 1.0)
+                }
+            }
+            Activation::Tanh => z.tanh(),
+            Activation::Relu => z.max(0.0),
+        };
+        let df = |z: f64| match act {
+            Activation::Elu { alpha } => {
+                if z > 0.0 {
+                    1.0
+                } else {
+                    alpha * z.exp()
+                }
+            }
+            Activation::Tanh => 1.0 - z.tanh() * z.tanh(),
+            Activation::Relu => f64::from(z > 0.0),
+        };
+        let n = x.nrows();
+        let offs = mlp.offsets();
+        let nl = mlp.layers().len();
+        let (mut acts, mut pres) = (vec![x.clone()], Vec::new());
+        for (l, &(fi, fo)) in mlp.layers().iter().enumerate() {
+            let (wo, bo) = offs[l];
+            let prev = &acts[l];
+            let z = Mat::from_fn(n, fo, |i, j| {
+                let mut s = theta[bo + j];
+                for k in 0..fi {
+                    s += prev[(i, k)] * theta[wo + j * fi + k];
+                }
+                s
+            });
+            let a = if l + 1 < nl {
+                Mat::from_fn(n, fo, |i, j| f(z[(i, j)]))
+            } else {
+                z.clone()
+            };
+            pres.push(z);
+            acts.push(a);
+        }
+        let mut dtheta = vec![0.0; theta.len()];
+        let mut d = g.clone();
+        for l in (0..nl).rev() {
+            let (fi, fo) = mlp.layers()[l];
+            let (wo, bo) = offs[l];
+            for j in 0..fo {
+                for k in 0..fi {
+                    dtheta[wo + j * fi + k] = (0..n).map(|i| d[(i, j)] * acts[l][(i, k)]).sum();
+                }
+                dtheta[bo + j] = (0..n).map(|i| d[(i, j)]).sum();
+            }
+            let da = Mat::from_fn(n, fi, |i, k| {
+                (0..fo).map(|j| d[(i, j)] * theta[wo + j * fi + k]).sum()
+            });
+            d = if l > 0 {
+                Mat::from_fn(n, fi, |i, k| da[(i, k)] * df(pres[l - 1][(i, k)]))
+            } else {
+                da
+            };
+        }
+        (acts.pop().expect("output"), dtheta, d)
+    }
+
+    #[test]
+    fn forward_and_backward_match_a_naive_oracle_on_every_path() {
+        let layers = vec![(42, 20), (20, 20), (20, 20)];
+        let acts = [
+            Activation::Elu { alpha: 1.0 },
+            Activation::Elu { alpha: 0.5 },
+            Activation::Tanh,
+            Activation::Relu,
+        ];
+        for activation in acts {
+            let mlp = DenseMlp::new(layers.clone(), activation);
+            let theta: Vec<f64> = (0..mlp.n_params())
+                .map(|i| ((i * 7919 % 613) as f64 / 613.0 - 0.5) * 0.6)
+                .collect();
+            for n in [1usize, 5, 13, 250] {
+                let x = Mat::from_fn(n, 42, |i, j| ((i * 31 + j * 17) as f64 * 0.173).sin() * 2.0);
+                let g = Mat::from_fn(n, 20, |i, j| ((i * 13 + j * 7) as f64 * 0.311).cos());
+                let (want_y, want_dt, want_dx) = naive(&mlp, &theta, &x, &g);
+                // Row-major copies: the strided inputs candle's op passes.
+                let xr: Vec<f64> = (0..n * 42).map(|p| x[(p / 42, p % 42)]).collect();
+                let gr: Vec<f64> = (0..n * 20).map(|p| g[(p / 20, p % 20)]).collect();
+                for isa in cpu_dispatch::Isa::supported() {
+                    for strided in [false, true] {
+                        let mut tape = Tape::new();
+                        let mut dt = vec![f64::NAN; theta.len()];
+                        let mut dx = Mat::<f64>::zeros(n, 42);
+                        let mut dxr = vec![0.0; n * 42];
+                        cpu_dispatch::with_isa(isa, || {
+                            let (xv, gv) = if strided {
+                                (
+                                    MatRef::from_row_major_slice(&xr, n, 42),
+                                    MatRef::from_row_major_slice(&gr, n, 20),
+                                )
+                            } else {
+                                (x.as_ref(), g.as_ref())
+                            };
+                            mlp.forward(&theta, xv, &mut tape);
+                            let dxv = if strided {
+                                MatMut::from_row_major_slice_mut(&mut dxr, n, 42)
+                            } else {
+                                dx.as_mut()
+                            };
+                            mlp.backward(&theta, xv, &mut tape, gv, &mut dt, Some(dxv));
+                        });
+                        if strided {
+                            dx = Mat::from_fn(n, 42, |i, j| dxr[i * 42 + j]);
+                        }
+                        let what = format!("{activation:?} n {n} {isa:?} strided {strided}");
+                        let err = |a: f64, b: f64| (a - b).abs() / b.abs().max(1.0);
+                        let y = tape.output();
+                        for i in 0..n {
+                            for j in 0..20 {
+                                assert!(err(y[(i, j)], want_y[(i, j)]) < 1e-13, "{what}: y");
+                            }
+                            for j in 0..42 {
+                                assert!(err(dx[(i, j)], want_dx[(i, j)]) < 1e-13, "{what}: dx");
+                            }
+                        }
+                        for (p, (&a, &b)) in dt.iter().zip(&want_dt).enumerate() {
+                            assert!(err(a, b) < 1e-12, "{what}: dtheta[{p}] {a} vs {b}");
+                        }
+                    }
+                }
+            }
         }
     }
 }

@@ -49,6 +49,7 @@ pub mod dense;
 pub mod elu;
 mod error;
 mod fused;
+mod kernels;
 mod model;
 pub mod store;
 

@@ -92,11 +92,7 @@ impl Adam {
         for (i, (p, g)) in params.iter().zip(gs).enumerate() {
             let mut theta: Vec<f64> = p.var.as_tensor().flatten_all()?.to_vec1()?;
             let (m, v) = (&mut self.m[i], &mut self.v[i]);
-            for j in 0..theta.len() {
-                m[j] = beta1 * m[j] + (1.0 - beta1) * g[j];
-                v[j] = beta2 * v[j] + (1.0 - beta2) * g[j] * g[j];
-                theta[j] -= lr * (m[j] / c1) / ((v[j] / c2).sqrt() + eps);
-            }
+            update(&mut theta, &g, m, v, [beta1, beta2, eps, lr, c1, c2]);
             p.var
                 .set(&Tensor::from_vec(theta, p.var.shape(), p.var.device())?)?;
         }
@@ -136,12 +132,35 @@ impl Adam {
             let (m, v) = (&mut self.m[i], &mut self.v[i]);
             assert_eq!(m.len(), r.len(), "Adam::step_flat: parameter {i} size");
             let (th, g) = (&mut theta[r.clone()], &grad[r.clone()]);
-            for j in 0..th.len() {
-                m[j] = beta1 * m[j] + (1.0 - beta1) * g[j];
-                v[j] = beta2 * v[j] + (1.0 - beta2) * g[j] * g[j];
-                th[j] -= lr * (m[j] / c1) / ((v[j] / c2).sqrt() + eps);
-            }
+            update(th, g, m, v, [beta1, beta2, eps, lr, c1, c2]);
         }
+    }
+}
+
+cpu_dispatch::multiversion! {
+    /// One Adam update of a parameter's entries ([`update_kernel`]), on the vector unit
+    /// [`cpu_dispatch::Isa::active`] picks (elementwise IEEE operations without contraction, so
+    /// every variant gives the same bits).
+    fn update(theta: &mut [f64], g: &[f64], m: &mut [f64], v: &mut [f64], k: [f64; 6]) => update_kernel
+}
+
+/// `m = b1 m + (1 - b1) g`, `v = b2 v + (1 - b2) g^2`,
+/// `theta -= lr (m / c1) / (sqrt(v / c2) + eps)` entrywise, `k = [b1, b2, eps, lr, c1, c2]`.
+#[inline(always)]
+fn update_kernel(theta: &mut [f64], g: &[f64], m: &mut [f64], v: &mut [f64], k: [f64; 6]) {
+    let [beta1, beta2, eps, lr, c1, c2] = k;
+    let n = theta.len();
+    assert!(
+        g.len() == n && m.len() == n && v.len() == n,
+        "Adam: parameter {n} entries, gradient {}, moments {} / {}",
+        g.len(),
+        m.len(),
+        v.len()
+    );
+    for (((th, &g), m), v) in theta.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
+        *m = beta1 * *m + (1.0 - beta1) * g;
+        *v = beta2 * *v + (1.0 - beta2) * g * g;
+        *th -= lr * (*m / c1) / ((*v / c2).sqrt() + eps);
     }
 }
 
@@ -198,5 +217,34 @@ mod tests {
             assert!(d < 1e-15, "{}: {d}", a.name);
         }
         Ok(())
+    }
+
+    #[test]
+    fn update_gives_the_same_bits_on_every_vector_path() {
+        // Oracle: the update written out for one entry, in scalar code.
+        let k = [0.9, 0.999, 1e-8, 1e-3, 0.19, 0.002];
+        for n in [0, 1, 3, 4, 5, 17, 1722] {
+            let g: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin() * 1e-2).collect();
+            let m0: Vec<f64> = (0..n).map(|i| (i as f64 * 0.11).cos() * 1e-3).collect();
+            let v0: Vec<f64> = (0..n)
+                .map(|i| (i as f64 * 0.23).sin().powi(2) * 1e-5)
+                .collect();
+            let th0: Vec<f64> = (0..n).map(|i| (i as f64 * 0.05).cos()).collect();
+            let mut want = (th0.clone(), m0.clone(), v0.clone());
+            for j in 0..n {
+                let [b1, b2, eps, lr, c1, c2] = k;
+                want.1[j] = b1 * m0[j] + (1.0 - b1) * g[j];
+                want.2[j] = b2 * v0[j] + (1.0 - b2) * g[j] * g[j];
+                want.0[j] = th0[j] - lr * (want.1[j] / c1) / ((want.2[j] / c2).sqrt() + eps);
+            }
+            for isa in cpu_dispatch::Isa::supported() {
+                let (mut th, mut m, mut v) = (th0.clone(), m0.clone(), v0.clone());
+                cpu_dispatch::with_isa(isa, || update(&mut th, &g, &mut m, &mut v, k));
+                let bits = |a: &[f64]| a.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&th), bits(&want.0), "{isa:?} theta, n {n}");
+                assert_eq!(bits(&m), bits(&want.1), "{isa:?} m, n {n}");
+                assert_eq!(bits(&v), bits(&want.2), "{isa:?} v, n {n}");
+            }
+        }
     }
 }

@@ -82,7 +82,7 @@ pub fn write(path: &Path, ck: &CheckpointRef<'_>) -> Result<()> {
     }
     meta.insert(
         "kdmp.noise_rng".into(),
-        "ChaCha8Rng::seed_from_u64(seed), stream 1 + epoch (stateless)".into(),
+        "ChaCha8Rng::seed_from_u64(seed), stream 1 + epoch, trajectory i from word i * 2^40 (stateless)".into(),
     );
     let bytes = store::to_safetensors_bytes(&tensors, meta, path)?;
     store::write_atomic(path, &bytes)?;

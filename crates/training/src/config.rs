@@ -239,7 +239,7 @@ pub struct RunConfig {
     /// Noise augmentation.
     pub noise: NoiseConfig,
     /// Seed of the weight initialisation (ChaCha8 stream 0) and of the per-epoch noise
-    /// (stream `1 + epoch`).
+    /// (stream `1 + epoch`, one position per trajectory: [`crate::EpochNoise`]).
     pub seed: u64,
     /// Write a checkpoint every this many epochs (0: only at the end).
     pub checkpoint_every: usize,

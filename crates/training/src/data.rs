@@ -110,10 +110,10 @@ impl TrainingData {
         )?)
     }
 
-    /// The states plus this epoch's noise: `N(0, sigma^2)` on every component, drawn from
-    /// `ChaCha8Rng::seed_from_u64(seed)` on stream `1 + epoch` (stream 0 is the weight
-    /// initialisation), row by row. Depends only on `(seed, epoch)`, so a resumed run redraws the
-    /// same noise. `sigma = 0` returns the clean states.
+    /// The states plus this epoch's noise ([`EpochNoise`]: `N(0, sigma^2)` on every component,
+    /// each trajectory from its own position of the epoch's stream). Depends only on
+    /// `(seed, epoch)`, so a resumed run redraws the same noise. `sigma = 0` returns the clean
+    /// states.
     pub fn noisy(&self, sigma: f64, seed: u64, epoch: usize, device: &Device) -> Result<Tensor> {
         let mut v = Vec::new();
         self.noisy_into(sigma, seed, epoch, &mut v);
@@ -124,15 +124,19 @@ impl TrainingData {
     /// `sum N_i x n_d`), reusing its allocation.
     pub fn noisy_into(&self, sigma: f64, seed: u64, epoch: usize, out: &mut Vec<f64>) {
         out.clear();
+        out.extend_from_slice(&self.rows);
         if sigma == 0.0 {
-            out.extend_from_slice(&self.rows);
             return;
         }
-        let mut rng = noise_rng(seed, 1 + epoch as u64);
-        out.extend(self.rows.iter().map(|&x| {
-            let z: f64 = StandardNormal.sample(&mut rng);
-            x + sigma * z
-        }));
+        let noise = EpochNoise { sigma, seed, epoch };
+        let mut off = 0;
+        for (i, &n) in self.lengths.iter().enumerate() {
+            let block = &mut out[off..off + n * self.nd];
+            for (v, e) in block.iter_mut().zip(noise.draws(i)) {
+                *v += e;
+            }
+            off += n * self.nd;
+        }
     }
 
     /// The clean states, row-major `sum N_i x n_d`.
@@ -146,4 +150,37 @@ pub fn noise_rng(seed: u64, stream: u64) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(stream);
     rng
+}
+
+/// ChaCha words (32 bits each) reserved for one trajectory's noise in an epoch's stream: trajectory
+/// `i` starts at word `i * NOISE_WORDS_PER_TRAJECTORY`. A standard normal takes 2 words (rarely
+/// more), so a trajectory may have up to about 5e11 noisy entries before its draws could overlap
+/// the next one's.
+pub const NOISE_WORDS_PER_TRAJECTORY: u128 = 1 << 40;
+
+/// One epoch's training noise: `sigma z` with `z` standard normal (`rand_distr::StandardNormal`)
+/// on every component of every delay state. Trajectory `i`'s draws come from
+/// [`noise_rng`]`(seed, 1 + epoch)` (stream 0 is the weight initialisation) at word position
+/// `i * `[`NOISE_WORDS_PER_TRAJECTORY`], in row-major order of its states (state by state,
+/// component by component). Each trajectory's noise is thus independent of the others' and can be
+/// drawn by whichever thread holds that trajectory, with the same values.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpochNoise {
+    /// Standard deviation (`> 0`; `0` means no noise and is handled by the callers).
+    pub sigma: f64,
+    /// The run's seed.
+    pub seed: u64,
+    /// The 1-based epoch.
+    pub epoch: usize,
+}
+
+impl EpochNoise {
+    /// Trajectory `traj`'s noise values `sigma z_1, sigma z_2, ...`, in row-major order of its
+    /// states (an endless iterator: take `N_i n_d`).
+    pub fn draws(&self, traj: usize) -> impl Iterator<Item = f64> {
+        let mut rng = noise_rng(self.seed, 1 + self.epoch as u64);
+        rng.set_word_pos(traj as u128 * NOISE_WORDS_PER_TRAJECTORY);
+        let sigma = self.sigma;
+        StandardNormal.sample_iter(rng).map(move |z: f64| sigma * z)
+    }
 }

@@ -22,9 +22,11 @@
 //! Threads: the trajectories are split into two fixed groups (the first `ceil(L/2)`, then the
 //! rest), and each group runs the whole pipeline above, forward and backward, on its own buffers.
 //! The engine owns a rayon pool of `min(2, cores)` threads by default
-//! ([`NativeEngine::with_threads`]) and runs the two groups with `rayon::join` (one fork per
-//! forward and one per backward; [`NativeEngine::join_with`] lets the trainer draw the next
-//! epoch's noise on the same pool). The groups' loss sums and parameter gradients are added in
+//! ([`NativeEngine::with_threads`]) and runs the two groups with `rayon::join`. In training
+//! ([`NativeEngine::loss_and_grad`]) that is one fork per epoch: each group draws its own
+//! trajectories' noise ([`EpochNoise`]), runs its forward and then its backward, and the main
+//! thread only adds the results; [`NativeEngine::forward`] and [`NativeEngine::backward`] alone
+//! fork once each. The groups' loss sums and parameter gradients are added in
 //! group order and the split never depends on the thread count, so results are bit-identical on
 //! 1 or 2 threads and from run to run. On a machine whose other core is busy the second worker
 //! rarely gets scheduled in time and the engine effectively runs serially (measured). Workspaces
@@ -46,6 +48,7 @@ use faer::MatRef;
 use koopman_autodiff::{KoopmanFitConfig, KoopmanFitParams};
 
 use crate::config::{LossConfig, TruncationConfig};
+use crate::data::EpochNoise;
 use crate::loss::LossTerms;
 use crate::Result;
 use buffers::Group;
@@ -113,10 +116,16 @@ impl NativeEngine {
         assert_eq!(off, n_params, "NativeEngine: parameter layout");
         let ntot: usize = lengths.iter().sum();
         let split = lengths.len().div_ceil(2);
-        let mut groups = vec![Group::new(&lengths[..split], 0, m, nd, n_params)];
+        let mut groups = vec![Group::new(&lengths[..split], (0, 0), m, nd, n_params)];
         if split < lengths.len() {
             let row0 = lengths[..split].iter().sum();
-            groups.push(Group::new(&lengths[split..], row0, m, nd, n_params));
+            groups.push(Group::new(
+                &lengths[split..],
+                (row0, split),
+                m,
+                nd,
+                n_params,
+            ));
         }
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get().min(2));
         Self {
@@ -160,18 +169,57 @@ impl NativeEngine {
         self.ntot
     }
 
-    /// [`NativeEngine::forward`] then [`NativeEngine::backward`].
+    /// The loss at `theta` for the stacked states `x` plus, if given, the epoch's `noise`, and
+    /// its gradient into `grad` (overwritten), in one pass: each group runs its forward and then
+    /// at once its backward on its own thread (one fork per call), drawing its own trajectories'
+    /// noise ([`EpochNoise::draws`]) into its copy of the states. The same values as
+    /// [`NativeEngine::forward`] on the noisy states ([`crate::TrainingData::noisy_into`]) then
+    /// [`NativeEngine::backward`]. When a loss term is not finite the gradient is not finite
+    /// either; the caller checks the terms before using it.
     ///
     /// # Errors
-    /// As [`NativeEngine::forward`].
+    /// As [`NativeEngine::forward`] (`grad` is then unspecified).
+    ///
+    /// # Panics
+    /// If `theta`, `x` or `grad` has the wrong size (caller bug).
+    #[track_caller]
     pub fn loss_and_grad(
         &mut self,
         theta: &[f64],
         x: MatRef<'_, f64>,
+        noise: Option<&EpochNoise>,
         grad: &mut [f64],
     ) -> Result<LossTerms<f64>> {
-        let terms = self.forward(theta, x)?;
-        self.backward(theta, grad);
+        assert_eq!(theta.len(), self.n_params(), "NativeEngine: theta length");
+        assert_eq!(grad.len(), self.n_params(), "NativeEngine: grad length");
+        assert_eq!(
+            x.shape(),
+            (self.ntot, self.nd),
+            "NativeEngine: x must be {} x {}",
+            self.ntot,
+            self.nd
+        );
+        let noise = noise.filter(|n| n.sigma != 0.0);
+        let th = theta.split_at(self.n_enc);
+        let lin_scale = 2.0 / self.m as f64;
+        let sums: Vec<Result<buffers::Sums>> = self.run(|e, par| {
+            let mlps = (&e.enc, &e.dec);
+            let (fit, alpha) = (&e.fit, e.weights.alpha);
+            let pass = |g: &mut Group| {
+                let sums = g.forward(mlps, th, (x, noise), fit, alpha)?;
+                g.backward(mlps, th, lin_scale);
+                Ok(sums)
+            };
+            match e.groups.as_mut_slice() {
+                [g0, g1] => {
+                    let (a, b) = pool::join(par, || pass(g0), || pass(g1));
+                    vec![a, b]
+                }
+                gs => gs.iter_mut().map(pass).collect(),
+            }
+        });
+        let terms = self.terms(theta, sums)?;
+        self.sum_gradients(theta, grad);
         Ok(terms)
     }
 }

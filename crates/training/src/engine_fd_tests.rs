@@ -121,7 +121,7 @@ fn probe(
     seed: u64,
 ) -> Vec<Probe> {
     let mut grad = vec![0.0; eng.n_params()];
-    eng.loss_and_grad(theta, x, &mut grad).expect("loss");
+    eng.loss_and_grad(theta, x, None, &mut grad).expect("loss");
     let ranges = eng.param_ranges().to_vec();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut out = Vec::new();

@@ -109,7 +109,7 @@ pub use config::{
     AdamConfig, EvalConfig, LossConfig, NoiseConfig, RunConfig, TruncationConfig, ValidRunConfig,
     DEFAULT_EPOCHS,
 };
-pub use data::{noise_rng, TrainingData};
+pub use data::{noise_rng, EpochNoise, TrainingData, NOISE_WORDS_PER_TRAJECTORY};
 pub use engine::{Engine, NativeEngine};
 pub use error::{Error, Result};
 pub use eval::{

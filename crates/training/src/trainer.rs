@@ -1,6 +1,7 @@
 //! The training loop: full-batch Adam, one step per epoch, noise redrawn each epoch, checkpoints.
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use autoencoder::Autoencoder;
@@ -8,7 +9,7 @@ use candle_core::Tensor;
 
 use crate::adam::Adam;
 use crate::config::ValidRunConfig;
-use crate::data::TrainingData;
+use crate::data::{EpochNoise, TrainingData};
 use crate::engine::{read_theta, write_theta, Engine, NativeEngine};
 use crate::loss::{batch_loss, LossTerms};
 use crate::{Error, Result};
@@ -37,6 +38,10 @@ pub struct Trainer {
     last: Option<LossTerms<f64>>,
     /// The native engine and its buffers, built by the first native step.
     native: Option<Box<NativeState>>,
+    /// Whether the native state's `theta` is newer than `model`'s variables (the native steps
+    /// keep the weights in `theta` and write them into the model only when it is read:
+    /// [`Trainer::model`]).
+    model_stale: AtomicBool,
 }
 
 /// The native engine with its flat buffers (reused every epoch).
@@ -45,10 +50,6 @@ struct NativeState {
     ranges: Vec<std::ops::Range<usize>>,
     theta: Vec<f64>,
     grad: Vec<f64>,
-    x: Vec<f64>,
-    /// The noisy states of epoch `next_epoch`, drawn during the previous step.
-    next_x: Vec<f64>,
-    next_epoch: Option<usize>,
 }
 
 impl std::fmt::Debug for Trainer {
@@ -77,6 +78,7 @@ impl Trainer {
             epoch: 0,
             last: None,
             native: None,
+            model_stale: AtomicBool::new(false),
         })
     }
 
@@ -98,6 +100,7 @@ impl Trainer {
             epoch: ck.epoch,
             last: ck.last,
             native: None,
+            model_stale: AtomicBool::new(false),
         })
     }
 
@@ -106,8 +109,17 @@ impl Trainer {
         self.epoch
     }
 
-    /// The model being trained.
+    /// The model being trained, with the weights of the last completed epoch.
     pub fn model(&self) -> &Autoencoder {
+        if self.model_stale.swap(false, Ordering::AcqRel) {
+            let st = self
+                .native
+                .as_deref()
+                .expect("the weights are only stale after a native step");
+            // The model's variables are contiguous f64 tensors of the engine's layout (both come
+            // from this model), so setting them cannot fail.
+            write_theta(&self.model, &st.theta).expect("writing the weights into the model");
+        }
         &self.model
     }
 
@@ -133,13 +145,13 @@ impl Trainer {
 
     /// The loss on the clean (noise-free) training data with the current weights.
     pub fn clean_loss(&self) -> Result<LossTerms<f64>> {
-        let x = self.data.clean(self.model.device())?;
+        let x = self.data.clean(self.model().device())?;
         self.loss_on(&x)?.values()
     }
 
     fn loss_on(&self, x: &Tensor) -> Result<LossTerms<Tensor>> {
         batch_loss(
-            &self.model,
+            self.model(),
             x,
             self.data.lengths(),
             self.config.loss,
@@ -160,10 +172,9 @@ impl Trainer {
         }
     }
 
-    /// [`Trainer::step`] on the native engine: noise into a reused buffer (drawn during the
-    /// previous step when that step succeeded), the parameters read from the model, loss and
-    /// gradient in one pass (the next epoch's noise drawn concurrently on the engine's pool),
-    /// checks, Adam on flat slices, parameters written back.
+    /// [`Trainer::step`] on the native engine: the parameters read from the model, loss and
+    /// gradient in one pass on the clean states plus the epoch's noise (each engine group draws
+    /// its own trajectories' noise), checks, Adam on flat slices, parameters written back.
     fn step_native(&mut self) -> Result<EpochReport> {
         let epoch = self.epoch + 1;
         if self.native.is_none() {
@@ -191,9 +202,6 @@ impl Trainer {
                 engine,
                 theta: Vec::with_capacity(n),
                 grad: vec![0.0; n],
-                x: Vec::new(),
-                next_x: Vec::new(),
-                next_epoch: None,
             }));
         }
         let Self {
@@ -202,49 +210,47 @@ impl Trainer {
             adam,
             data,
             native,
+            model_stale,
             ..
         } = self;
         let st = native.as_deref_mut().expect("native state was just built");
-        let (sigma, seed) = (cfg.noise.sigma, cfg.seed);
-        if st.next_epoch.take() == Some(epoch) {
-            std::mem::swap(&mut st.x, &mut st.next_x);
-        } else {
-            data.noisy_into(sigma, seed, epoch, &mut st.x);
+        if st.theta.is_empty() {
+            // From then on the native state holds the weights (see `model_stale`).
+            read_theta(model, &mut st.theta)?;
         }
-        read_theta(model, &mut st.theta)?;
         let NativeState {
             engine,
             theta,
             grad,
-            x,
-            next_x,
             ..
         } = st;
-        let xm = faer::MatRef::from_row_major_slice(x, data.total_states(), data.state_dim());
-        // Loss and gradient, and concurrently the next epoch's noise (it depends only on the seed
-        // and the epoch, so drawing it early changes nothing).
-        let (res, ()) = engine.join_with(
-            |e| -> Result<LossTerms<f64>> {
-                let terms = e.forward(theta, xm).map_err(|err| match err {
-                    // A non-finite code matrix makes the fit fail inside the loss; name the term.
-                    Error::Autodiff(koopman_autodiff::Error::NonFinite { .. }) => {
-                        Error::NonFiniteLoss {
-                            epoch,
-                            term: "L_lin (K fit)",
-                            value: f64::NAN,
-                        }
-                    }
-                    err => err,
-                })?;
-                if let Some((term, value)) = terms.first_non_finite() {
-                    return Err(Error::NonFiniteLoss { epoch, term, value });
-                }
-                e.backward(theta, grad);
-                Ok(terms)
-            },
-            || data.noisy_into(sigma, seed, epoch + 1, next_x),
+        let xm = faer::MatRef::from_row_major_slice(
+            data.clean_rows(),
+            data.total_states(),
+            data.state_dim(),
         );
-        st.next_epoch = Some(epoch + 1);
+        let noise = EpochNoise {
+            sigma: cfg.noise.sigma,
+            seed: cfg.seed,
+            epoch,
+        };
+        let res = engine
+            .loss_and_grad(theta, xm, Some(&noise), grad)
+            .map_err(|err| match err {
+                // A non-finite code matrix makes the fit fail inside the loss; name the term.
+                Error::Autodiff(koopman_autodiff::Error::NonFinite { .. }) => {
+                    Error::NonFiniteLoss {
+                        epoch,
+                        term: "L_lin (K fit)",
+                        value: f64::NAN,
+                    }
+                }
+                err => err,
+            })
+            .and_then(|terms| match terms.first_non_finite() {
+                Some((term, value)) => Err(Error::NonFiniteLoss { epoch, term, value }),
+                None => Ok(terms),
+            });
         let terms = res?;
         for (name, r) in st.engine.param_ranges() {
             if st.grad[r.clone()].iter().any(|g| !g.is_finite()) {
@@ -256,7 +262,7 @@ impl Trainer {
         }
         let lr = cfg.optimizer.lr_at(epoch, cfg.epochs);
         adam.step_flat(&mut st.theta, &st.grad, &st.ranges, lr);
-        write_theta(model, &st.theta)?;
+        *model_stale.get_mut() = true;
         self.epoch = epoch;
         self.last = Some(terms);
         Ok(EpochReport { epoch, terms })
@@ -327,7 +333,7 @@ impl Trainer {
         if let Some(dir) = out_dir {
             let path = dir.join(CHECKPOINT_FILE);
             self.save_checkpoint(&path)?;
-            self.model.save(dir.join(MODEL_FILE))?;
+            self.model().save(dir.join(MODEL_FILE))?;
             checkpoint = Some(path);
         }
         Ok(RunSummary {
@@ -348,7 +354,7 @@ impl Trainer {
             path,
             &crate::checkpoint::CheckpointRef {
                 config: self.config.get(),
-                model: &self.model,
+                model: self.model(),
                 adam: &self.adam,
                 epoch: self.epoch,
                 last: self.last,

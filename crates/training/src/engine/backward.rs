@@ -12,7 +12,12 @@ use super::NativeEngine;
 
 impl Group {
     /// The group's backward: `self.grad = dL_g/dtheta` (weight decay excluded).
-    fn backward(&mut self, mlps: (&DenseMlp, &DenseMlp), theta: (&[f64], &[f64]), lin_scale: f64) {
+    pub(super) fn backward(
+        &mut self,
+        mlps: (&DenseMlp, &DenseMlp),
+        theta: (&[f64], &[f64]),
+        lin_scale: f64,
+    ) {
         let (enc, dec) = mlps;
         let (te, td) = theta;
         let ntot = self.ntot;
@@ -73,6 +78,11 @@ impl NativeEngine {
                 gs => gs.iter_mut().for_each(|g| g.backward(mlps, th, lin_scale)),
             }
         });
+        self.sum_gradients(theta, grad);
+    }
+
+    /// `grad` = the groups' gradients added in group order, plus the weight decay `2 beta W`.
+    pub(super) fn sum_gradients(&self, theta: &[f64], grad: &mut [f64]) {
         grad.copy_from_slice(&self.groups[0].grad);
         for g in &self.groups[1..] {
             for (a, b) in grad.iter_mut().zip(&g.grad) {

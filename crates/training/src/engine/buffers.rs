@@ -38,6 +38,8 @@ pub(super) struct Traj {
 pub(super) struct Group {
     /// First stacked state of the group.
     pub(super) row0: usize,
+    /// Index of the group's first trajectory among all of them (its noise stream position).
+    pub(super) traj0: usize,
     /// States in the group.
     pub(super) ntot: usize,
     pub(super) trajs: Vec<Traj>,
@@ -45,6 +47,8 @@ pub(super) struct Group {
     pub(super) dec_tape: Tape,
     /// The group's states (N_g x n_d).
     pub(super) x: Mat<f64>,
+    /// Scratch for the noisy states, row-major (N_g x n_d).
+    pub(super) noisy_rows: Vec<f64>,
     /// Decoder input `[Y; Z]` ((N_g + N_z,g) x m); its first N_g rows are the codes `Y`.
     pub(super) dec_in: Mat<f64>,
     /// `dL/d(decoder output)`.
@@ -63,7 +67,7 @@ pub(super) type Sums = (f64, f64, f64);
 impl Group {
     pub(super) fn new(
         lengths: &[usize],
-        row0: usize,
+        (row0, traj0): (usize, usize),
         m: usize,
         nd: usize,
         n_params: usize,
@@ -90,11 +94,13 @@ impl Group {
         }
         Self {
             row0,
+            traj0,
             ntot,
             trajs,
             enc_tape: Tape::new(),
             dec_tape: Tape::new(),
             x: Mat::zeros(ntot, nd),
+            noisy_rows: Vec::with_capacity(ntot * nd),
             dec_in: Mat::zeros(ntot + nz, m),
             g_out: Mat::zeros(ntot + nz, nd),
             d_in: Mat::zeros(ntot + nz, m),

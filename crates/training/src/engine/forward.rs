@@ -9,16 +9,18 @@ use koopman_autodiff::KoopmanFitConfig;
 use super::buffers::{col, col_mut, copy, Group, Sums, Traj};
 use super::pool::join;
 use super::NativeEngine;
+use crate::data::EpochNoise;
 use crate::loss::LossTerms;
 use crate::Result;
 
 impl Group {
-    /// The group's forward on its rows of `x`; fills `g_out` with `dL/d(decoder output)`.
-    fn forward(
+    /// The group's forward on its rows of `x` plus, if given, its trajectories' noise; fills
+    /// `g_out` with `dL/d(decoder output)`.
+    pub(super) fn forward(
         &mut self,
         mlps: (&DenseMlp, &DenseMlp),
         theta: (&[f64], &[f64]),
-        x: MatRef<'_, f64>,
+        (x, noise): (MatRef<'_, f64>, Option<&EpochNoise>),
         fit: &KoopmanFitConfig,
         alpha: f64,
     ) -> Result<Sums> {
@@ -26,7 +28,29 @@ impl Group {
         let (te, td) = theta;
         let ntot = self.ntot;
         let nd = x.ncols();
-        copy(self.x.as_mut(), x.subrows(self.row0, ntot));
+        match noise {
+            None => copy(self.x.as_mut(), x.subrows(self.row0, ntot)),
+            Some(noise) => {
+                // Clean rows plus each trajectory's draws in row-major order (contiguous), then
+                // one blocked transpose into the column-major states.
+                let rows = &mut self.noisy_rows;
+                rows.clear();
+                for (k, t) in self.trajs.iter().enumerate() {
+                    let clean = x.subrows(self.row0 + t.off, t.len);
+                    let start = rows.len();
+                    for r in 0..t.len {
+                        rows.extend(clean.row(r).iter());
+                    }
+                    for (v, e) in rows[start..].iter_mut().zip(noise.draws(self.traj0 + k)) {
+                        *v += e;
+                    }
+                }
+                copy(
+                    self.x.as_mut(),
+                    MatRef::from_row_major_slice(rows, ntot, nd),
+                );
+            }
+        }
         enc.forward(te, self.x.as_ref(), &mut self.enc_tape);
         copy(
             self.dec_in.as_mut().subrows_mut(0, ntot),
@@ -94,17 +118,22 @@ impl NativeEngine {
                 [g0, g1] => {
                     let (a, b) = join(
                         par,
-                        || g0.forward(mlps, th, x, fit, alpha),
-                        || g1.forward(mlps, th, x, fit, alpha),
+                        || g0.forward(mlps, th, (x, None), fit, alpha),
+                        || g1.forward(mlps, th, (x, None), fit, alpha),
                     );
                     vec![a, b]
                 }
                 gs => gs
                     .iter_mut()
-                    .map(|g| g.forward(mlps, th, x, fit, alpha))
+                    .map(|g| g.forward(mlps, th, (x, None), fit, alpha))
                     .collect(),
             }
         });
+        self.terms(theta, sums)
+    }
+
+    /// The loss terms from the groups' raw sums (the first error in group order, if any).
+    pub(super) fn terms(&self, theta: &[f64], sums: Vec<Result<Sums>>) -> Result<LossTerms<f64>> {
         let (mut lin, mut pred, mut recon) = (0.0, 0.0, 0.0);
         for s in sums {
             let (l, p, r) = s?;

@@ -51,23 +51,6 @@ impl NativeEngine {
         self.pool.as_ref().map_or(1, |p| p.current_num_threads())
     }
 
-    /// Runs `a(self)` and, concurrently on the engine's pool, `b` (e.g. drawing the next epoch's
-    /// noise while this epoch's loss and gradient are computed); on one thread `a` then `b`.
-    /// Returns both results.
-    pub fn join_with<A: Send, B: Send>(
-        &mut self,
-        a: impl FnOnce(&mut Self) -> A + Send,
-        b: impl FnOnce() -> B + Send,
-    ) -> (A, B) {
-        match self.pool.clone() {
-            Some(pool) => pool.install(|| rayon::join(|| a(self), b)),
-            None => {
-                let ra = a(self);
-                (ra, b())
-            }
-        }
-    }
-
     /// Runs `f` on the engine's pool (or here), telling it whether to fork.
     pub(super) fn run<R: Send>(&mut self, f: impl FnOnce(&mut Self, bool) -> R + Send) -> R {
         match self.pool.clone() {

@@ -90,7 +90,7 @@ fn native_loss_and_gradient_equal_the_candle_graph() -> Result<()> {
         data.noisy_into(sigma, 5, 1, &mut xv);
         let x = MatRef::from_row_major_slice(&xv, data.total_states(), data.state_dim());
         let mut g = vec![0.0; eng.n_params()];
-        let got = eng.loss_and_grad(&theta, x, &mut g)?;
+        let got = eng.loss_and_grad(&theta, x, None, &mut g)?;
         let fits = eng.fits();
         methods.extend(fits.iter().flatten().copied());
         for (name, a, b) in [
@@ -147,21 +147,34 @@ fn native_loss_and_gradient_equal_the_candle_graph() -> Result<()> {
 
 #[test]
 fn one_and_two_threads_give_the_same_bits() -> Result<()> {
+    // Also: the fused pass with the noise drawn by each group equals the separate forward and
+    // backward on the trainer-side noisy states, to the bit.
     let data = letters();
     let cfg = AutoencoderConfig::default().check()?;
     let model = Autoencoder::new(&cfg, 4)?;
     let mut theta = Vec::new();
     read_theta(&model, &mut theta)?;
+    let noise = crate::EpochNoise {
+        sigma: 0.05,
+        seed: 2,
+        epoch: 3,
+    };
     let mut xv = Vec::new();
-    data.noisy_into(0.05, 2, 3, &mut xv);
+    data.noisy_into(noise.sigma, noise.seed, noise.epoch, &mut xv);
     let x = MatRef::from_row_major_slice(&xv, data.total_states(), data.state_dim());
+    let clean =
+        MatRef::from_row_major_slice(data.clean_rows(), data.total_states(), data.state_dim());
     let (w, t) = (LossConfig::default(), TruncationConfig::default());
     let mut runs = Vec::new();
     for threads in [1, 2, 2] {
         let mut eng = NativeEngine::new(&model, data.lengths(), w, t)?.with_threads(threads)?;
         assert_eq!(eng.threads(), threads);
         let mut g = vec![0.0; eng.n_params()];
-        let terms = eng.loss_and_grad(&theta, x, &mut g)?;
+        let terms = eng.loss_and_grad(&theta, clean, Some(&noise), &mut g)?;
+        runs.push((terms, g, eng.fits()));
+        let mut g = vec![0.0; eng.n_params()];
+        let terms = eng.forward(&theta, x)?;
+        eng.backward(&theta, &mut g);
         runs.push((terms, g, eng.fits()));
     }
     for r in &runs[1..] {
