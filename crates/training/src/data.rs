@@ -131,10 +131,7 @@ impl TrainingData {
         let noise = EpochNoise { sigma, seed, epoch };
         let mut off = 0;
         for (i, &n) in self.lengths.iter().enumerate() {
-            let block = &mut out[off..off + n * self.nd];
-            for (v, e) in block.iter_mut().zip(noise.draws(i)) {
-                *v += e;
-            }
+            noise.add(i, &mut out[off..off + n * self.nd]);
             off += n * self.nd;
         }
     }
@@ -182,5 +179,12 @@ impl EpochNoise {
         rng.set_word_pos(traj as u128 * NOISE_WORDS_PER_TRAJECTORY);
         let sigma = self.sigma;
         StandardNormal.sample_iter(rng).map(move |z: f64| sigma * z)
+    }
+
+    /// Adds trajectory `traj`'s noise to its states `rows` (row-major `N_i x n_d`).
+    pub fn add(&self, traj: usize, rows: &mut [f64]) {
+        for (v, e) in rows.iter_mut().zip(self.draws(traj)) {
+            *v += e;
+        }
     }
 }

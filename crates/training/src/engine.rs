@@ -145,6 +145,19 @@ impl NativeEngine {
         .with_threads(threads)
     }
 
+    /// Asserts that `theta` and the stacked states `x` have the engine's sizes.
+    #[track_caller]
+    fn check_inputs(&self, theta: &[f64], x: MatRef<'_, f64>) {
+        assert_eq!(theta.len(), self.n_params(), "NativeEngine: theta length");
+        assert_eq!(
+            x.shape(),
+            (self.ntot, self.nd),
+            "NativeEngine: x must be {} x {}",
+            self.ntot,
+            self.nd
+        );
+    }
+
     /// Length of `theta`.
     pub fn n_params(&self) -> usize {
         self.n_enc + self.dec.n_params()
@@ -190,15 +203,8 @@ impl NativeEngine {
         noise: Option<&EpochNoise>,
         grad: &mut [f64],
     ) -> Result<LossTerms<f64>> {
-        assert_eq!(theta.len(), self.n_params(), "NativeEngine: theta length");
+        self.check_inputs(theta, x);
         assert_eq!(grad.len(), self.n_params(), "NativeEngine: grad length");
-        assert_eq!(
-            x.shape(),
-            (self.ntot, self.nd),
-            "NativeEngine: x must be {} x {}",
-            self.ntot,
-            self.nd
-        );
         let noise = noise.filter(|n| n.sigma != 0.0);
         let th = theta.split_at(self.n_enc);
         let lin_scale = 2.0 / self.m as f64;

@@ -172,9 +172,11 @@ impl Trainer {
         }
     }
 
-    /// [`Trainer::step`] on the native engine: the parameters read from the model, loss and
-    /// gradient in one pass on the clean states plus the epoch's noise (each engine group draws
-    /// its own trajectories' noise), checks, Adam on flat slices, parameters written back.
+    /// [`Trainer::step`] on the native engine: loss and gradient in one pass on the clean states
+    /// plus the epoch's noise (each engine group draws its own trajectories' noise), checks, Adam
+    /// on the flat weights. The native state holds the weights from its first step on (read from
+    /// the model then); the model's variables are brought up to date when it is read
+    /// ([`Trainer::model`]), not every epoch.
     fn step_native(&mut self) -> Result<EpochReport> {
         let epoch = self.epoch + 1;
         if self.native.is_none() {

@@ -41,9 +41,7 @@ impl Group {
                     for r in 0..t.len {
                         rows.extend(clean.row(r).iter());
                     }
-                    for (v, e) in rows[start..].iter_mut().zip(noise.draws(self.traj0 + k)) {
-                        *v += e;
-                    }
+                    noise.add(self.traj0 + k, &mut rows[start..]);
                 }
                 copy(
                     self.x.as_mut(),
@@ -102,14 +100,7 @@ impl NativeEngine {
     /// If `theta` or `x` has the wrong size (caller bug).
     #[track_caller]
     pub fn forward(&mut self, theta: &[f64], x: MatRef<'_, f64>) -> Result<LossTerms<f64>> {
-        assert_eq!(theta.len(), self.n_params(), "NativeEngine: theta length");
-        assert_eq!(
-            x.shape(),
-            (self.ntot, self.nd),
-            "NativeEngine: x must be {} x {}",
-            self.ntot,
-            self.nd
-        );
+        self.check_inputs(theta, x);
         let th = theta.split_at(self.n_enc);
         let sums: Vec<Result<Sums>> = self.run(|e, par| {
             let mlps = (&e.enc, &e.dec);
