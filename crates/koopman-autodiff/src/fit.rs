@@ -229,15 +229,15 @@ pub(crate) fn forward(
             ),
         });
     }
-    // Non-finite inputs: checked in O(m^2) on W = Y1 Y1^T (diagonal = squared row norms) and
-    // C = Y2 Y1^T (a NaN/Inf in Y2 row i makes all of C's row i NaN/Inf, since Inf * 0 = NaN)
-    // on the Gram paths; directly on the data for the SVD-only solver.
+    // Non-finite inputs: Y1 checked in O(m^2) on W = Y1 Y1^T (diagonal = squared row norms) on
+    // the Gram paths, Y2 directly (and Y1 too for the SVD-only solver).
     let t = prm.truncation;
     let c2 = prm.gram_max_cond * prm.gram_max_cond;
-    let (w, c) = gram_inputs(y1, y2, prm.solver)?;
+    let w = gram_inputs(y1, y2, prm.solver)?;
+    let mut c = Cross { y1, y2, c: None };
     // Tiers 1 and 1b only when the truncation provably keeps all m singular values.
     let may_keep_all = m <= n && !matches!(t, Truncation::Rank(r) if r < m);
-    let chol_q = match cholesky_tier(&w, &c, &prm, (m, n), may_keep_all, c2)? {
+    let chol_q = match cholesky_tier(&w, &mut c, &prm, (m, n), may_keep_all, c2)? {
         Tier1::Done(fit) => return Ok(fit),
         Tier1::Uncertified(q) => Some(q),
         Tier1::NotApplicable => None,
@@ -247,32 +247,27 @@ pub(crate) fn forward(
     }
     let skip_eigen = skips_eigen(&w, chol_q.as_ref(), &prm, c2);
     if !skip_eigen && matches!(prm.solver, Solver::Auto | Solver::GramEigen) {
-        if let Some(fit) = gram_eigen_tier(&w, &c, &prm, (m, n), c2)? {
+        if let Some(fit) = gram_eigen_tier(&w, c.get()?, &prm, (m, n), c2)? {
             return Ok(fit);
         }
     }
     svd_tier(y1, y2, &prm)
 }
 
-/// The Gram matrices `W = Y1 Y1^T` and `C = Y2 Y1^T` when `solver` may use them (else empty),
-/// and the check that the inputs are finite.
-fn gram_inputs(
-    y1: MatRef<'_, f64>,
-    y2: MatRef<'_, f64>,
-    solver: Solver,
-) -> Result<(Mat<f64>, Mat<f64>)> {
+/// The Gram matrix `W = Y1 Y1^T` when `solver` may use it (else empty), and the check that the
+/// inputs are finite.
+fn gram_inputs(y1: MatRef<'_, f64>, y2: MatRef<'_, f64>, solver: Solver) -> Result<Mat<f64>> {
     let m = y1.nrows();
     let want_gram = matches!(solver, Solver::Auto | Solver::Cholesky | Solver::GramEigen);
     if want_gram {
         let w = mul(y1, y1.transpose());
-        let c = mul(y2, y1.transpose());
         if !(0..m).all(|i| w[(i, i)].is_finite()) {
             return Err(Error::NonFinite { what: "Y1" });
         }
-        if !all_finite(c.as_ref()) {
+        if !all_finite(y2) {
             return Err(Error::NonFinite { what: "Y2" });
         }
-        Ok((w, c))
+        Ok(w)
     } else {
         if !all_finite(y1) {
             return Err(Error::NonFinite { what: "Y1" });
@@ -280,7 +275,29 @@ fn gram_inputs(
         if !all_finite(y2) {
             return Err(Error::NonFinite { what: "Y2" });
         }
-        Ok((Mat::zeros(0, 0), Mat::zeros(0, 0)))
+        Ok(Mat::zeros(0, 0))
+    }
+}
+
+/// `C = Y2 Y1^T`, computed when a tier first needs it (the Cholesky and Gram-eigen tiers; the QR
+/// tier, which the fits of trained codes mostly take after an uncertified Cholesky, does not).
+struct Cross<'a> {
+    y1: MatRef<'a, f64>,
+    y2: MatRef<'a, f64>,
+    c: Option<Mat<f64>>,
+}
+
+impl Cross<'_> {
+    /// `C`; [`Error::NonFinite`] if it overflowed (finite inputs were checked first).
+    fn get(&mut self) -> Result<&Mat<f64>> {
+        if self.c.is_none() {
+            let c = mul(self.y2, self.y1.transpose());
+            if !all_finite(c.as_ref()) {
+                return Err(Error::NonFinite { what: "Y2" });
+            }
+            self.c = Some(c);
+        }
+        Ok(self.c.as_ref().expect("computed above"))
     }
 }
 
@@ -302,7 +319,7 @@ enum Tier1 {
 /// [`Solver::Cholesky`]).
 fn cholesky_tier(
     w: &Mat<f64>,
-    c: &Mat<f64>,
+    c: &mut Cross<'_>,
     prm: &KoopmanFitParams,
     shape: (usize, usize),
     may_keep_all: bool,
@@ -323,7 +340,7 @@ fn cholesky_tier(
             };
             let conditioned = lam_max_ub <= c2 * lam_min_lb;
             if keeps_all && (conditioned || prm.solver == Solver::Cholesky) {
-                let k = mul(c.as_ref(), q.as_ref());
+                let k = mul(c.get()?.as_ref(), q.as_ref());
                 return Ok(Tier1::Done(FitCache {
                     k,
                     rank: m,

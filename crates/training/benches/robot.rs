@@ -113,6 +113,7 @@ fn arm() -> (TrainingData, RunConfig) {
 
 fn bench(c: &mut Criterion) {
     common::prefer_single_threaded_candle();
+    common::report_fma_peak();
     println!("load average: {}", load_average());
     let cases = [
         ("humanoid", humanoid(), HUMANOID_EPOCHS),

@@ -6,6 +6,8 @@
 //! predicted cost of each epoch is printed first. After criterion, the same trainers run 1000
 //! (t100) and 100 (t1000) more epochs once, printing the median step time and the process CPU
 //! time per epoch (the figure other programs on the machine disturb least; docs/performance.md).
+//! `KDMP_BENCH_THREADS=1` runs the engine on one thread (default: `RunConfig`'s 2), to compare
+//! the work of two builds without the second thread's scheduling.
 
 mod common;
 
@@ -25,9 +27,10 @@ fn letters(subsample: usize) -> (protocol::Protocol, Vec<protocol::Letter>) {
     (protocol, letters)
 }
 
-fn trainer(subsample: usize) -> Trainer {
+/// The protocol's 7 training letters at every `subsample`-th sample, embedded.
+fn train_data(subsample: usize) -> TrainingData {
     let (protocol, letters) = letters(subsample);
-    let data = TrainingData::from_trajectories(
+    TrainingData::from_trajectories(
         &letters
             .iter()
             .filter(|l| l.train)
@@ -35,9 +38,17 @@ fn trainer(subsample: usize) -> Trainer {
             .collect::<Vec<_>>(),
         protocol.params().delays,
     )
-    .expect("data");
-    let config = RunConfig::default().check().expect("config");
-    Trainer::new(&config, data).expect("trainer")
+    .expect("data")
+}
+
+fn trainer(subsample: usize) -> Trainer {
+    let config = RunConfig {
+        threads: common::engine_threads(),
+        ..RunConfig::default()
+    }
+    .check()
+    .expect("config");
+    Trainer::new(&config, train_data(subsample)).expect("trainer")
 }
 
 fn flop(name: &str, trainer: &Trainer) -> Throughput {
@@ -50,6 +61,7 @@ fn flop(name: &str, trainer: &Trainer) -> Throughput {
 
 fn bench(c: &mut Criterion) {
     common::prefer_single_threaded_candle();
+    common::report_fma_peak();
     let mut g = c.benchmark_group("train_epoch");
     let mut t100 = trainer(10);
     g.throughput(flop("t100", &t100));
@@ -80,5 +92,31 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+/// The t100 epoch's training noise: [`training::EpochNoise::add`] on the 7 training letters' states
+/// (80 delay states x 42 components each, 23 520 draws); criterion's "elem/s" are draws per second.
+fn bench_noise(c: &mut Criterion) {
+    let data = train_data(10);
+    let nd = data.state_dim();
+    let lengths = data.lengths().to_vec();
+    let mut rows = data.clean_rows().to_vec();
+    let noise = training::EpochNoise {
+        sigma: 0.05,
+        seed: 1,
+        epoch: 7,
+    };
+    let mut g = c.benchmark_group("noise");
+    g.throughput(Throughput::Elements(rows.len() as u64));
+    g.bench_function("t100", |b| {
+        b.iter(|| {
+            let mut off = 0;
+            for (i, &n) in lengths.iter().enumerate() {
+                noise.add(i, 0, &mut rows[off..off + n * nd]);
+                off += n * nd;
+            }
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench_noise, bench);
 criterion_main!(benches);

@@ -15,13 +15,13 @@
 //!   the input gradient is wanted: the decoder's, not the encoder's) with [`ELU_BACKWARD_FLOP`]
 //!   per element. The encoder runs on `N` rows, the decoder on `R`.
 //! - **Fit** ([`fit_forward`], [`fit_backward`]; koopman-autodiff's `fit` and `qr`, on
-//!   koopman-linalg's factorisation kernels) per trajectory, `Y1` of `m x s`: the Gram matrices
-//!   `W = Y1 Y1^T`, `C = Y2 Y1^T` (`4 m^2 s`, always formed by the `Auto` solver), the Cholesky
-//!   inverse and its certification (`~6.7 m^3`); the Cholesky tier then `K = C Q` (`2 m^3`); the
-//!   QR tier instead the Householder QR of the `s x m` block `Y1^T` with its reflectors applied
+//!   koopman-linalg's factorisation kernels) per trajectory, `Y1` of `m x s`: the Gram matrix
+//!   `W = Y1 Y1^T` (`2 m^2 s`, always formed by the `Auto` solver), the Cholesky inverse and its
+//!   certification (`~6.7 m^3`); the Cholesky tier then `C = Y2 Y1^T` (`2 m^2 s`) and
+//!   `K = C Q` (`2 m^3`); the QR tier instead (no `C`) the Householder QR of the `s x m` block `Y1^T` with its reflectors applied
 //!   to `Y2^T` too ([`householder`]: `s x 2m`, `m` reflectors, `2 m^2 (3 s - 4 m / 3)` to leading
 //!   order), `V^T [V | C]` (`4 m^2 (s - m)`), `R^{-1}`, `K`, the compact-WY factor and
-//!   `T [..]` (`~8.7 m^3`): `14 m^2 s + 8.7 m^3` in all. Backward: `8` (Cholesky) or `12` (QR)
+//!   `T [..]` (`~8.7 m^3`): `12 m^2 s + 8.7 m^3` in all. Backward: `8` (Cholesky) or `12` (QR)
 //!   `m^3` of coefficient products and three `m x m x s` products (`6 m^2 s`). `GramEigen` and
 //!   `Svd` (truncated ranks only) use textbook counts (Golub & Van Loan: symmetric
 //!   eigen-decomposition with vectors `9 m^3`, thin SVD with vectors `4 m^2 s + 22 m^3`) and are
@@ -34,7 +34,7 @@
 //! - **Optimizer** ([`adam`]): [`ADAM_FLOP_PER_PARAM`] per parameter, plus `||W||^2` and its
 //!   gradient (`2 + 2` per weight entry) and the sum of the two groups' gradients (`P`).
 //! - **Noise**: `2` flop per element of the `N x n_d` states (`x + sigma z`) and one normal draw
-//!   ([`EpochCost::normal_draws`], ChaCha8 + ziggurat, not counted as flop); off: a copy.
+//!   ([`EpochCost::normal_draws`], ChaCha8 + Box-Muller, not counted as flop); off: a copy.
 //! - **Copies**: the states into the groups, `Y` and `Z` into the decoder input, `dL/dY`, and
 //!   `theta` to and from the candle model (0 flop).
 //!
@@ -324,11 +324,13 @@ pub fn householder(rows: usize, reduced: usize, cols: usize) -> Cost {
 }
 
 /// Forward of one trajectory's fit `K = Y2 pinv(Y1)`, `Y1` of `m x s`, by `method` (see the
-/// module docs; the `Auto` solver's order: Gram matrices, Cholesky attempt, then the tier).
+/// module docs; the `Auto` solver's order: `W`, Cholesky attempt, then the tier; `C` only for
+/// the tiers that use it).
 pub fn fit_forward(m: usize, s: usize, method: FitMethod) -> Cost {
     let mf = m as f64;
     let m3 = mf * mf * mf;
-    let gram = mm(m, s, m, false) + mm(m, s, m, false);
+    let w = mm(m, s, m, false);
+    let gram = w + mm(m, s, m, false);
     // Cholesky (m^3/3), L^{-1} (m^3/3), Q = L^{-T} L^{-1} (2 m^3), certification W W and Q Q
     // (4 m^3) and their norms.
     let chol_attempt = small(m, m3 * (2.0 / 3.0 + 6.0) + 4.0 * mf * mf, 6);
@@ -341,7 +343,7 @@ pub fn fit_forward(m: usize, s: usize, method: FitMethod) -> Cost {
             // [P | TS] = T [..] (4 m^3).
             let tail =
                 small(m, m3 * (2.0 / 3.0 + 8.0), 8) + mm(m, s.saturating_sub(m), 2 * m, false);
-            gram + chol_attempt + copy_in + qr + tail
+            w + chol_attempt + copy_in + qr + tail
         }
         FitMethod::GramEigen => {
             // Symmetric eigen-decomposition with vectors (9 m^3), then C U, K, U^T C U.

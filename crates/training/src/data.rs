@@ -4,8 +4,8 @@ use candle_core::{Device, Tensor};
 use faer::{Mat, MatRef};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
 
+use crate::normal;
 use crate::{Error, Result};
 
 /// Delay-embedded training trajectories (each `n_d x N_i`, columns = delay states, oldest first).
@@ -131,7 +131,7 @@ impl TrainingData {
         let noise = EpochNoise { sigma, seed, epoch };
         let mut off = 0;
         for (i, &n) in self.lengths.iter().enumerate() {
-            noise.add(i, &mut out[off..off + n * self.nd]);
+            noise.add(i, 0, &mut out[off..off + n * self.nd]);
             off += n * self.nd;
         }
     }
@@ -150,17 +150,20 @@ pub fn noise_rng(seed: u64, stream: u64) -> ChaCha8Rng {
 }
 
 /// ChaCha words (32 bits each) reserved for one trajectory's noise in an epoch's stream: trajectory
-/// `i` starts at word `i * NOISE_WORDS_PER_TRAJECTORY`. A standard normal takes 2 words (rarely
-/// more), so a trajectory may have up to about 5e11 noisy entries before its draws could overlap
-/// the next one's.
+/// `i` starts at word `i * NOISE_WORDS_PER_TRAJECTORY`. A standard normal takes exactly one word
+/// (a Box-Muller pair two: draw `j` belongs to the pair at word `i * NOISE_WORDS_PER_TRAJECTORY +
+/// 2 floor(j / 2)`), so a trajectory may have up to `2^40` (about 1.1e12) noisy entries before its
+/// draws would overlap the next one's.
 pub const NOISE_WORDS_PER_TRAJECTORY: u128 = 1 << 40;
 
-/// One epoch's training noise: `sigma z` with `z` standard normal (`rand_distr::StandardNormal`)
-/// on every component of every delay state. Trajectory `i`'s draws come from
-/// [`noise_rng`]`(seed, 1 + epoch)` (stream 0 is the weight initialisation) at word position
-/// `i * `[`NOISE_WORDS_PER_TRAJECTORY`], in row-major order of its states (state by state,
-/// component by component). Each trajectory's noise is thus independent of the others' and can be
-/// drawn by whichever thread holds that trajectory, with the same values.
+/// One epoch's training noise: `sigma z` with `z` standard normal (Box-Muller on ChaCha8 words,
+/// one word per draw, vectorised: see the `normal` module) on every component of every delay
+/// state. Trajectory `i`'s draws come from [`noise_rng`]`(seed, 1 + epoch)` at word position
+/// `i * `[`NOISE_WORDS_PER_TRAJECTORY`] (stream 0 is the weight initialisation), in row-major
+/// order of its states (state by state, component by component). Each trajectory's noise is thus
+/// independent of the others' and can be drawn by whichever thread holds that trajectory, and any
+/// range of a trajectory's draws (say the rows `r0..r1`: draws `r0 n_d..r1 n_d`) can be drawn on
+/// its own, with the same values.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EpochNoise {
     /// Standard deviation (`> 0`; `0` means no noise and is handled by the callers).
@@ -172,19 +175,27 @@ pub struct EpochNoise {
 }
 
 impl EpochNoise {
-    /// Trajectory `traj`'s noise values `sigma z_1, sigma z_2, ...`, in row-major order of its
-    /// states (an endless iterator: take `N_i n_d`).
-    pub fn draws(&self, traj: usize) -> impl Iterator<Item = f64> {
+    /// Adds `sigma z_{first + k}` of trajectory `traj` to `values[k]`, for every `k`: the draws
+    /// `first..first + values.len()` of that trajectory, in row-major order of its states (rows
+    /// `r0..` of a trajectory of `n_d` columns start at `first = r0 n_d`). The values do not depend
+    /// on how a trajectory's draws are split between calls: `add(t, 0, &mut v[..a])` then
+    /// `add(t, a, &mut v[a..])` gives the bits of `add(t, 0, &mut v)` for every `a`.
+    ///
+    /// # Panics
+    /// If `first + values.len()` exceeds [`NOISE_WORDS_PER_TRAJECTORY`] (the trajectory's region).
+    pub fn add(&self, traj: usize, first: usize, values: &mut [f64]) {
+        assert!(
+            (first as u128 + values.len() as u128) <= NOISE_WORDS_PER_TRAJECTORY,
+            "EpochNoise::add: draws {first}.. +{} past the trajectory's region",
+            values.len()
+        );
         let mut rng = noise_rng(self.seed, 1 + self.epoch as u64);
-        rng.set_word_pos(traj as u128 * NOISE_WORDS_PER_TRAJECTORY);
-        let sigma = self.sigma;
-        StandardNormal.sample_iter(rng).map(move |z: f64| sigma * z)
-    }
-
-    /// Adds trajectory `traj`'s noise to its states `rows` (row-major `N_i x n_d`).
-    pub fn add(&self, traj: usize, rows: &mut [f64]) {
-        for (v, e) in rows.iter_mut().zip(self.draws(traj)) {
-            *v += e;
-        }
+        normal::add_normals(
+            &mut rng,
+            traj as u128 * NOISE_WORDS_PER_TRAJECTORY,
+            first,
+            self.sigma,
+            values,
+        );
     }
 }

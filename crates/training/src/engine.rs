@@ -21,12 +21,15 @@
 //!
 //! Threads: the trajectories are split into two fixed groups (the first `ceil(L/2)`, then the
 //! rest), and each group runs the whole pipeline above, forward and backward, on its own buffers.
-//! The engine owns a rayon pool of `min(2, cores)` threads by default
-//! ([`NativeEngine::with_threads`]) and runs the two groups with `rayon::join`. In training
-//! ([`NativeEngine::loss_and_grad`]) that is one fork per epoch: each group draws its own
-//! trajectories' noise ([`EpochNoise`]), runs its forward and then its backward, and the main
-//! thread only adds the results; [`NativeEngine::forward`] and [`NativeEngine::backward`] alone
-//! fork once each. The groups' loss sums and parameter gradients are added in
+//! By default the engine runs on `min(2, cores)` threads ([`NativeEngine::with_threads`]): the
+//! calling thread runs the first group while a task on the engine's own rayon pool (one worker)
+//! runs the second. In training ([`NativeEngine::loss_and_grad`]) that is one fork per epoch:
+//! each group draws its own trajectories' noise ([`EpochNoise`]), runs its forward and then its
+//! backward, and the calling thread then adds the results; [`NativeEngine::forward`] and
+//! [`NativeEngine::backward`] alone fork once each. Finer splits (the MLP passes by rows, so that
+//! 7 equal letters are not split 4 / 3) were measured slower on the 2-core VM: their extra
+//! synchronisation and the rows crossing between the cores' caches cost more than the balance
+//! gained (docs/performance.md). The groups' loss sums and parameter gradients are added in
 //! group order and the split never depends on the thread count, so results are bit-identical on
 //! 1 or 2 threads and from run to run. On a machine whose other core is busy the second worker
 //! rarely gets scheduled in time and the engine effectively runs serially (measured). Workspaces
@@ -185,7 +188,7 @@ impl NativeEngine {
     /// The loss at `theta` for the stacked states `x` plus, if given, the epoch's `noise`, and
     /// its gradient into `grad` (overwritten), in one pass: each group runs its forward and then
     /// at once its backward on its own thread (one fork per call), drawing its own trajectories'
-    /// noise ([`EpochNoise::draws`]) into its copy of the states. The same values as
+    /// noise ([`EpochNoise::add`]) into its copy of the states. The same values as
     /// [`NativeEngine::forward`] on the noisy states ([`crate::TrainingData::noisy_into`]) then
     /// [`NativeEngine::backward`]. When a loss term is not finite the gradient is not finite
     /// either; the caller checks the terms before using it.

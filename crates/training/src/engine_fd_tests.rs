@@ -30,10 +30,16 @@
 //! has `ROUNDOFF_GAIN nu / H`. The tolerance is therefore
 //! `|analytic - fd| <= REL_TOL * max(|analytic|, |fd|) + NOISE_SIGMAS * ROUNDOFF_GAIN * nu / H`,
 //! with `REL_TOL = 1e-5` (the bar). A probe that misses it at `H` is measured again at
-//! `H / 2` (round-off allowance doubled): where the loss's curvature makes the stencil's
-//! truncation error matter, the two estimates differ, and their difference `|fd(H) - fd(H/2)|`
-//! (about 15 times the truncation error left at `H / 2`, for a fourth-order stencil) is added to
-//! the tolerance; an analytic value outside that spread fails. (Measured: at 6 000 epochs on the
+//! `H / 2` (round-off allowance doubled), and again at `H / 4` and `H / 8` while it still misses
+//! and the round-off stays below `MAX_NOISE_SHARE` of the derivative: where the loss's curvature
+//! makes the stencil's truncation error matter, successive estimates differ, and the last two's
+//! difference `|fd(h) - fd(h/2)|` (about 15 times the truncation error left at `h / 2`, for a
+//! fourth-order stencil in its asymptotic range) is added to the tolerance; an analytic value
+//! outside that spread fails. (Measured after the Box-Muller training noise moved the 6 000-epoch
+//! model: on the clean batch enc0.weight[337], enc1.weight[20] and
+//! enc1.bias[1], derivatives of about 3e10, missed at `H / 2` by 9e-4 relative with the three
+//! tiers' backward formulas agreeing to 1e-9, and passed at `H / 4`: the stencil was not yet
+//! in its asymptotic range at `H / 2` there.) (Measured: at 6 000 epochs on the
 //! clean batch, enc2.bias[16] gave fd -696.3618 at `H` and -696.3426 at `H / 2`, converging on
 //! the value -696.3380 that the QR, SVD and automatic tiers, three different backward formulas,
 //! agree on to 2e-8.) A probe whose
@@ -57,6 +63,8 @@ const REL_TOL: f64 = 1e-5;
 const H: f64 = 3e-5;
 /// Standard deviation of the stencil's round-off in units of `nu / H`: `sqrt(1 + 64 + 64 + 1) / 12`.
 const ROUNDOFF_GAIN: f64 = 0.9501;
+/// Halvings of the step a probe that misses may take (`H / 2`, `H / 4`, `H / 8`).
+const MAX_HALVINGS: usize = 3;
 /// Step of the fourth difference that measures the loss's rounding noise.
 const NOISE_H: f64 = 1e-9;
 /// Standard deviations of round-off allowed.
@@ -92,7 +100,7 @@ struct Probe {
     fd: f64,
     /// The round-off allowance `NOISE_SIGMAS ROUNDOFF_GAIN nu / h` of the step `fd` used.
     noise: f64,
-    /// `|fd(H) - fd(H/2)|` when the probe was measured at both steps, else 0.
+    /// `|fd(h) - fd(h/2)|` of the last halving when the probe was measured again, else 0.
     spread: f64,
 }
 
@@ -186,14 +194,26 @@ fn probe(
                 noise: NOISE_SIGMAS * ROUNDOFF_GAIN * nu / H,
                 spread: 0.0,
             };
-            if (p.analytic - p.fd).abs() > p.tol() {
-                // Truncation check: the same stencil at half the step.
-                let fd_half = stencil(&mut at, H / 2.0);
+            // Truncation check: a probe that misses is measured again at half the step, up to
+            // `MAX_HALVINGS` times while it still misses and the round-off allowance stays an
+            // informative share of the derivative; `spread` is the last two estimates'
+            // difference.
+            let mut h = H;
+            for _ in 0..MAX_HALVINGS {
+                if (p.analytic - p.fd).abs() <= p.tol()
+                    || p.fd_uncertainty() > MAX_NOISE_SHARE * p.scale()
+                {
+                    break;
+                }
+                h /= 2.0;
+                let fd_half = stencil(&mut at, h);
                 eprintln!(
-                    "  re-measured {}: analytic {analytic:.10e}, fd(H) {fd:.10e}, fd(H/2) {fd_half:.10e}",
-                    p.what
+                    "  re-measured {}: analytic {analytic:.10e}, fd({:.1e}) {:.10e}, fd({h:.1e}) {fd_half:.10e}",
+                    p.what,
+                    2.0 * h,
+                    p.fd
                 );
-                p.spread = (fd - fd_half).abs();
+                p.spread = (p.fd - fd_half).abs();
                 p.fd = fd_half;
                 p.noise *= 2.0;
             }

@@ -45,8 +45,8 @@
 //!   the benchmark's letters (every factorisation, truncated and full rank) and the same training
 //!   run to 1e-9.
 //! - Threads: the native engine splits the trajectories into two fixed groups (the first
-//!   `ceil(L/2)`, then the rest), each running its whole pipeline on its own buffers, on a pool of
-//!   [`RunConfig::threads`] (1 or 2) threads; the groups' sums are added in group order, so one
+//!   `ceil(L/2)`, then the rest), each running its whole pipeline on its own buffers, on
+//!   [`RunConfig::threads`] (1 or 2) threads (the calling thread and the engine's own pool); the groups' sums are added in group order, so one
 //!   and two threads give bit-identical results. candle's CPU matmul (gemm) splits its work over
 //!   `RAYON_NUM_THREADS` threads (default: all cores) and is slower on 2 threads than on 1 at
 //!   these sizes (a 20 x 20 product: 0.8 us vs 16 us), so the programs of this workspace set
@@ -103,6 +103,7 @@ pub mod engine;
 mod error;
 pub mod eval;
 pub mod loss;
+mod normal;
 mod trainer;
 
 pub use config::{

@@ -20,6 +20,21 @@ pub fn prefer_single_threaded_candle() {
     }
 }
 
+/// The engine threads of the benchmarks' trainers: `KDMP_BENCH_THREADS` (1 or 2) if set, else
+/// `RunConfig`'s default.
+///
+/// # Panics
+/// If the variable is set to anything else.
+pub fn engine_threads() -> usize {
+    match std::env::var("KDMP_BENCH_THREADS") {
+        Ok(v) => match v.trim().parse() {
+            Ok(t @ (1 | 2)) => t,
+            _ => panic!("KDMP_BENCH_THREADS must be 1 or 2, got {v:?}"),
+        },
+        Err(_) => RunConfig::default().threads,
+    }
+}
+
 /// The fit method of each trajectory at the model's current weights on the clean data (one
 /// forward of a separate engine; the trainer is not touched).
 pub fn fit_methods(trainer: &Trainer) -> Vec<FitMethod> {
@@ -261,4 +276,76 @@ pub fn converge_epochs(name: &str, default: usize) -> usize {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(default)
+}
+
+/// The machine's measured f64 fused-multiply-add throughput in GFLOP/s with `threads` threads
+/// running at once (an FMA counts 2 flop): each thread runs 12 independent chains of 256-bit
+/// FMAs (more than the latency x throughput product of current x86 cores, so the FMA pipes are
+/// the limit) for 10^8 steps, about 0.2 s. This is the ceiling the epoch's GFLOP/s are read
+/// against in docs/performance.md; a nominal clock-times-width figure misses turbo and VM
+/// throttling. `None` without AVX2 and FMA.
+pub fn fma_peak_gflops(threads: usize) -> Option<f64> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
+            return None;
+        }
+        const STEPS: u64 = 100_000_000;
+        let start = Instant::now();
+        let sums: Vec<f64> = std::thread::scope(|s| {
+            let hs: Vec<_> = (0..threads)
+                // SAFETY: AVX2 and FMA were detected above.
+                .map(|_| s.spawn(|| unsafe { fma_chains(STEPS) }))
+                .collect();
+            hs.into_iter()
+                .map(|h| h.join().expect("peak thread"))
+                .collect()
+        });
+        let secs = start.elapsed().as_secs_f64();
+        // Keep the result observable so the loop is not removed.
+        assert!(sums.iter().all(|v| v.is_finite()));
+        Some((STEPS * 12 * 4 * 2 * threads as u64) as f64 / secs / 1e9)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = threads;
+        None
+    }
+}
+
+/// 12 independent chains `a_i = a_i * b + c` of 4-lane FMAs, `steps` times; returns a lane sum.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn fma_chains(steps: u64) -> f64 {
+    use std::arch::x86_64::*;
+    let b = _mm256_set1_pd(0.999_999);
+    let c = _mm256_set1_pd(1e-9);
+    let mut a: [__m256d; 12] = std::array::from_fn(|i| _mm256_set1_pd(i as f64));
+    for _ in 0..steps {
+        for v in &mut a {
+            *v = _mm256_fmadd_pd(*v, b, c);
+        }
+    }
+    let mut out = [0.0; 4];
+    let mut s = _mm256_setzero_pd();
+    for v in a {
+        s = _mm256_add_pd(s, v);
+    }
+    // SAFETY: `out` holds 4 f64.
+    unsafe { _mm256_storeu_pd(out.as_mut_ptr(), s) };
+    out.iter().sum()
+}
+
+/// Prints the measured FMA peak of 1 and 2 threads ([`fma_peak_gflops`]); skipped in test mode.
+pub fn report_fma_peak() {
+    if test_mode() {
+        return;
+    }
+    match (fma_peak_gflops(1), fma_peak_gflops(2)) {
+        (Some(p1), Some(p2)) => println!(
+            "machine: measured f64 FMA peak {p1:.1} GFLOP/s on 1 thread, {p2:.1} GFLOP/s on 2 \
+             (12 chains of 256-bit FMAs per thread)"
+        ),
+        _ => println!("machine: no AVX2 + FMA, no measured peak"),
+    }
 }

@@ -41,7 +41,7 @@ impl Group {
                     for r in 0..t.len {
                         rows.extend(clean.row(r).iter());
                     }
-                    noise.add(self.traj0 + k, &mut rows[start..]);
+                    noise.add(self.traj0 + k, 0, &mut rows[start..]);
                 }
                 copy(
                     self.x.as_mut(),

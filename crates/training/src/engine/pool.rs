@@ -1,28 +1,42 @@
-//! The engine's threads: its rayon pool, and the fork of the two groups (`rayon::join` on the
-//! pool, or one after the other on the calling thread).
+//! The engine's threads: its rayon pool, and the fork of the two groups (the calling thread
+//! runs the first while a task on the pool runs the second, or both one after the other on the
+//! calling thread).
 
 use std::sync::Arc;
 
 use super::NativeEngine;
 use crate::Result;
 
-/// `rayon::join` on the current pool when `par`, else `a` then `b` on this thread.
+/// With a pool, `a` on the calling thread while `b` runs as a task spawned on `pool`
+/// (`ThreadPool::in_place_scope`, which returns when both are done); else `a` then `b` here.
+///
+/// Not `pool.install(|| rayon::join(a, b))`: there the calling thread sleeps while one pool
+/// worker is woken to start `a` and another to steal `b`; here the caller starts `a` at once and
+/// only `b` waits for a woken worker (measured on the 2-core VM, docs/performance.md).
 pub(super) fn join<RA: Send, RB: Send>(
-    par: bool,
+    pool: Option<&rayon::ThreadPool>,
     a: impl FnOnce() -> RA + Send,
     b: impl FnOnce() -> RB + Send,
 ) -> (RA, RB) {
-    if par {
-        rayon::join(a, b)
-    } else {
-        let ra = a();
-        (ra, b())
+    match pool {
+        Some(pool) => {
+            let mut rb = None;
+            let ra = pool.in_place_scope(|s| {
+                s.spawn(|_| rb = Some(b()));
+                a()
+            });
+            (ra, rb.expect("in_place_scope waits for its spawned task"))
+        }
+        None => {
+            let ra = a();
+            (ra, b())
+        }
     }
 }
 
 impl NativeEngine {
-    /// Runs the engine on `threads` threads (a dedicated rayon pool; 1: everything on the calling
-    /// thread). The trajectories are split into two fixed groups whatever the count (the first
+    /// Runs the engine on `threads` threads (the calling thread and a dedicated rayon pool of
+    /// `threads - 1`; 1: everything on the calling thread). The trajectories are split into two fixed groups whatever the count (the first
     /// `ceil(L/2)`, then the rest); each group runs its whole pipeline (encoder, fits, rollouts,
     /// decoder, and their backward passes) on its own buffers, and the two groups' loss sums and
     /// parameter gradients are added in group order, so the results are bit-identical for every
@@ -34,8 +48,9 @@ impl NativeEngine {
         self.pool = if threads <= 1 {
             None
         } else {
+            // The calling thread runs one group (`join`): the pool holds the other threads.
             let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
+                .num_threads(threads - 1)
                 .thread_name(|i| format!("kdmp-engine-{i}"))
                 .build()
                 .map_err(|e| crate::Error::Data {
@@ -46,16 +61,17 @@ impl NativeEngine {
         Ok(self)
     }
 
-    /// Threads the engine runs on.
+    /// Threads the engine runs on (the calling thread and its pool's).
     pub fn threads(&self) -> usize {
-        self.pool.as_ref().map_or(1, |p| p.current_num_threads())
+        1 + self.pool.as_ref().map_or(0, |p| p.current_num_threads())
     }
 
-    /// Runs `f` on the engine's pool (or here), telling it whether to fork.
-    pub(super) fn run<R: Send>(&mut self, f: impl FnOnce(&mut Self, bool) -> R + Send) -> R {
-        match self.pool.clone() {
-            Some(pool) => pool.install(|| f(self, true)),
-            None => f(self, false),
-        }
+    /// Runs `f` on the calling thread with the engine's pool to fork on ([`join`]).
+    pub(super) fn run<R>(
+        &mut self,
+        f: impl FnOnce(&mut Self, Option<&rayon::ThreadPool>) -> R,
+    ) -> R {
+        let pool = self.pool.clone();
+        f(self, pool.as_deref())
     }
 }

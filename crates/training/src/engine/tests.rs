@@ -3,6 +3,7 @@
 use super::*;
 use crate::data::TrainingData;
 use autoencoder::AutoencoderConfig;
+use faer::Mat;
 use koopman_autodiff::FitMethod;
 
 /// The protocol's 7 training letters at T = 100 (80 delay states of dimension 42 each), as
@@ -50,6 +51,16 @@ fn candle_reference(
         g.extend(gp);
     }
     (l.values().expect("values"), g)
+}
+
+/// `(max |g - want|, max |want|)`.
+fn max_diff(g: &[f64], want: &[f64]) -> (f64, f64) {
+    let gmax = want.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    let diff = g
+        .iter()
+        .zip(want)
+        .fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
+    (diff, gmax)
 }
 
 fn rel(a: f64, b: f64) -> f64 {
@@ -102,11 +113,7 @@ fn native_loss_and_gradient_equal_the_candle_graph() -> Result<()> {
         ] {
             assert!(rel(a, b) < 1e-10, "{t:?}: {name} {a} vs {b}");
         }
-        let gmax = gwant.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        let diff = g
-            .iter()
-            .zip(&gwant)
-            .fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
+        let (diff, gmax) = max_diff(&g, &gwant);
         assert!(
             diff < 1e-10 * gmax,
             "{t:?}: gradient differs by {diff} (max {gmax}), fits {fits:?}"
@@ -191,5 +198,71 @@ fn one_and_two_threads_give_the_same_bits() -> Result<()> {
         "{:?}",
         runs[0].2
     );
+    Ok(())
+}
+
+#[test]
+fn unequal_and_single_trajectories_match_the_candle_graph_on_one_and_two_threads() -> Result<()> {
+    // Uneven groups of unequal trajectories, and a single trajectory (one group).
+    let data = letters();
+    let nd = data.state_dim();
+    let rows = data.clean_rows();
+    let cfg = AutoencoderConfig::default().check()?;
+    let model = Autoencoder::new(&cfg, 7)?;
+    let mut theta = Vec::new();
+    read_theta(&model, &mut theta)?;
+    let (w, t) = (LossConfig::default(), TruncationConfig::default());
+    for lengths in [
+        vec![80],
+        vec![80, 23, 57, 30],
+        vec![41, 30, 79],
+        vec![26, 80],
+    ] {
+        // Trajectory k: the first lengths[k] states of letter k (delay matrices are n_d x N).
+        let mats: Vec<(String, Mat<f64>)> = lengths
+            .iter()
+            .enumerate()
+            .map(|(k, &n)| {
+                let x = MatRef::from_row_major_slice(&rows[80 * k * nd..][..n * nd], n, nd);
+                (format!("l{k}"), x.transpose().to_owned())
+            })
+            .collect();
+        let part = TrainingData::from_delay_mats(
+            &mats
+                .iter()
+                .map(|(n, m)| (n.clone(), m.as_ref()))
+                .collect::<Vec<_>>(),
+        )?;
+        let xt = part.noisy(0.05, 9, 2, model.device())?;
+        let (want, gwant) = candle_reference(&model, &xt, part.lengths(), w, t);
+        let mut xv = Vec::new();
+        part.noisy_into(0.05, 9, 2, &mut xv);
+        let x = MatRef::from_row_major_slice(&xv, part.total_states(), nd);
+        let mut runs = Vec::new();
+        for threads in [1, 2] {
+            let mut eng = NativeEngine::new(&model, part.lengths(), w, t)?.with_threads(threads)?;
+            let mut g = vec![0.0; eng.n_params()];
+            let got = eng.loss_and_grad(&theta, x, None, &mut g)?;
+            assert!(
+                rel(got.total, want.total) < 1e-10,
+                "{lengths:?}: {got:?} vs {want:?}"
+            );
+            let (diff, gmax) = max_diff(&g, &gwant);
+            assert!(
+                diff < 1e-10 * gmax,
+                "{lengths:?}: gradient off by {diff} (max {gmax})"
+            );
+            runs.push((got, g));
+        }
+        assert_eq!(runs[0].0, runs[1].0, "{lengths:?}");
+        assert!(
+            runs[0]
+                .1
+                .iter()
+                .zip(&runs[1].1)
+                .all(|(a, b)| a.to_bits() == b.to_bits()),
+            "{lengths:?}: 1 and 2 threads differ"
+        );
+    }
     Ok(())
 }
