@@ -364,63 +364,6 @@ fn sum8_kernel(s: &[f64]) -> f64 {
     acc.iter().sum::<f64>() + chunks.remainder().iter().sum::<f64>()
 }
 
-/// `a = f(z)` elementwise.
-pub fn activate(activation: Activation, z: &[f64], a: &mut [f64]) {
-    match activation {
-        Activation::Elu { alpha } => elu_forward(z, a, alpha),
-        Activation::Tanh => {
-            clear_upper_avx_state();
-            for (a, z) in a.iter_mut().zip(z) {
-                *a = z.tanh();
-            }
-        }
-        Activation::Relu => {
-            for (a, z) in a.iter_mut().zip(z) {
-                *a = z.max(0.0);
-            }
-        }
-    }
-}
-
-/// `d = da .* f'(z)` elementwise, given `a = f(z)`.
-pub fn activation_backward(
-    activation: Activation,
-    da: &[f64],
-    z: &[f64],
-    a: &[f64],
-    d: &mut [f64],
-) {
-    let it = d.iter_mut().zip(da.iter().zip(z.iter().zip(a)));
-    match activation {
-        Activation::Elu { alpha } => elu_backward(da, z, a, d, alpha),
-        Activation::Tanh => {
-            for (d, (&g, (_, &a))) in it {
-                *d = g * (1.0 - a * a);
-            }
-        }
-        Activation::Relu => {
-            for (d, (&g, (&z, _))) in it {
-                *d = if z > 0.0 { g } else { 0.0 };
-            }
-        }
-    }
-}
-
-cpu_dispatch::multiversion! {
-    /// ELU's backward `d = da` where `z > 0`, `da (a + alpha)` elsewhere
-    /// ([`elu_backward_kernel`]), for the vector unit [`cpu_dispatch::Isa::active`] picks
-    /// (elementwise, so every variant gives the same bits).
-    fn elu_backward(da: &[f64], z: &[f64], a: &[f64], d: &mut [f64], alpha: f64) => elu_backward_kernel
-}
-
-#[inline(always)]
-fn elu_backward_kernel(da: &[f64], z: &[f64], a: &[f64], d: &mut [f64], alpha: f64) {
-    let it = d.iter_mut().zip(da.iter().zip(z.iter().zip(a)));
-    for (d, (&g, (&z, &a))) in it {
-        *d = if z > 0.0 { g } else { g * (a + alpha) };
-    }
-}
-
 /// ELU: `a = z` for `z > 0`, `alpha (exp(z) - 1)` otherwise (the formula of candle and Flux),
 /// on the vector unit [`cpu_dispatch::Isa::active`] picks, with the `exp` and the bits of the
 /// forward's fused epilogue on that unit (the vector paths use fused multiply-adds, so their bits
@@ -481,27 +424,16 @@ mod tests {
     }
 
     #[test]
-    fn elementwise_vector_paths_give_the_same_bits_as_the_baseline() {
-        // Every path this CPU has, forced in turn (cpu_dispatch::with_isa), against the kernels
-        // compiled for the baseline target (ELU's backward and the column sums: no multiply-add,
-        // so the same bits everywhere; the forward's paths are tested in `kernels`).
+    fn column_sums_give_the_same_bits_on_every_vector_path() {
+        // Every path this CPU has, forced in turn (cpu_dispatch::with_isa), against the kernel
+        // compiled for the baseline target (the column sums: no multiply-add, so the same bits
+        // everywhere; the fused forward and backward epilogues are tested in `kernels`).
         let z: Vec<f64> = (0..1003)
             .map(|i| ((i * 7919 % 1009) as f64 - 504.0) * 0.011)
             .collect();
-        let da: Vec<f64> = z.iter().map(|v| (v * 3.1).sin()).collect();
-        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        let a0: Vec<f64> = z
-            .iter()
-            .map(|&z| if z > 0.0 { z } else { 0.7 * (z.exp() - 1.0) })
-            .collect();
-        let mut d0 = vec![0.0; z.len()];
-        elu_backward_kernel(&da, &z, &a0, &mut d0, 0.7);
         let s0 = sum8_kernel(&z);
         for isa in cpu_dispatch::Isa::supported() {
             cpu_dispatch::with_isa(isa, || {
-                let mut d = vec![0.0; z.len()];
-                elu_backward(&da, &z, &a0, &mut d, 0.7);
-                assert_eq!(bits(&d), bits(&d0), "{isa:?}: elu backward");
                 assert_eq!(sum8(&z).to_bits(), s0.to_bits(), "{isa:?}: sum8");
             });
         }
