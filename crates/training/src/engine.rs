@@ -219,13 +219,7 @@ impl NativeEngine {
                 g.backward(mlps, th, lin_scale);
                 Ok(sums)
             };
-            match e.groups.as_mut_slice() {
-                [g0, g1] => {
-                    let (a, b) = pool::join(par, || pass(g0), || pass(g1));
-                    vec![a, b]
-                }
-                gs => gs.iter_mut().map(pass).collect(),
-            }
+            pool::each_group(&mut e.groups, par, pass)
         });
         let terms = self.terms(theta, sums)?;
         self.sum_gradients(theta, grad);

@@ -7,7 +7,7 @@ use faer::{MatMut, MatRef};
 use koopman_autodiff::dense as kd;
 
 use super::buffers::{col, col_mut, copy, Group, Traj};
-use super::pool::join;
+use super::pool::each_group;
 use super::NativeEngine;
 
 impl Group {
@@ -67,16 +67,7 @@ impl NativeEngine {
         let lin_scale = 2.0 / self.m as f64;
         self.run(|e, par| {
             let mlps = (&e.enc, &e.dec);
-            match e.groups.as_mut_slice() {
-                [g0, g1] => {
-                    join(
-                        par,
-                        || g0.backward(mlps, th, lin_scale),
-                        || g1.backward(mlps, th, lin_scale),
-                    );
-                }
-                gs => gs.iter_mut().for_each(|g| g.backward(mlps, th, lin_scale)),
-            }
+            each_group(&mut e.groups, par, |g| g.backward(mlps, th, lin_scale));
         });
         self.sum_gradients(theta, grad);
     }

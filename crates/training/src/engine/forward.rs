@@ -7,7 +7,7 @@ use koopman_autodiff::dense as kd;
 use koopman_autodiff::KoopmanFitConfig;
 
 use super::buffers::{col, col_mut, copy, Group, Sums, Traj};
-use super::pool::join;
+use super::pool::each_group;
 use super::NativeEngine;
 use crate::data::EpochNoise;
 use crate::loss::LossTerms;
@@ -105,20 +105,9 @@ impl NativeEngine {
         let sums: Vec<Result<Sums>> = self.run(|e, par| {
             let mlps = (&e.enc, &e.dec);
             let (fit, alpha) = (&e.fit, e.weights.alpha);
-            match e.groups.as_mut_slice() {
-                [g0, g1] => {
-                    let (a, b) = join(
-                        par,
-                        || g0.forward(mlps, th, (x, None), fit, alpha),
-                        || g1.forward(mlps, th, (x, None), fit, alpha),
-                    );
-                    vec![a, b]
-                }
-                gs => gs
-                    .iter_mut()
-                    .map(|g| g.forward(mlps, th, (x, None), fit, alpha))
-                    .collect(),
-            }
+            each_group(&mut e.groups, par, |g| {
+                g.forward(mlps, th, (x, None), fit, alpha)
+            })
         });
         self.terms(theta, sums)
     }

@@ -4,8 +4,25 @@
 
 use std::sync::Arc;
 
+use super::buffers::Group;
 use super::NativeEngine;
 use crate::Result;
+
+/// `f` on every group, in group order of the results: the two groups forked ([`join`]) when
+/// there are two, else one after the other.
+pub(super) fn each_group<R: Send>(
+    groups: &mut [Group],
+    pool: Option<&rayon::ThreadPool>,
+    f: impl Fn(&mut Group) -> R + Sync,
+) -> Vec<R> {
+    match groups {
+        [g0, g1] => {
+            let (a, b) = join(pool, || f(g0), || f(g1));
+            vec![a, b]
+        }
+        gs => gs.iter_mut().map(f).collect(),
+    }
+}
 
 /// With a pool, `a` on the calling thread while `b` runs as a task spawned on `pool`
 /// (`ThreadPool::in_place_scope`, which returns when both are done); else `a` then `b` here.
@@ -13,7 +30,7 @@ use crate::Result;
 /// Not `pool.install(|| rayon::join(a, b))`: there the calling thread sleeps while one pool
 /// worker is woken to start `a` and another to steal `b`; here the caller starts `a` at once and
 /// only `b` waits for a woken worker (measured on the 2-core VM, docs/performance.md).
-pub(super) fn join<RA: Send, RB: Send>(
+fn join<RA: Send, RB: Send>(
     pool: Option<&rayon::ThreadPool>,
     a: impl FnOnce() -> RA + Send,
     b: impl FnOnce() -> RB + Send,
@@ -36,8 +53,8 @@ pub(super) fn join<RA: Send, RB: Send>(
 
 impl NativeEngine {
     /// Runs the engine on `threads` threads (the calling thread and a dedicated rayon pool of
-    /// `threads - 1`; 1: everything on the calling thread). The trajectories are split into two fixed groups whatever the count (the first
-    /// `ceil(L/2)`, then the rest); each group runs its whole pipeline (encoder, fits, rollouts,
+    /// `threads - 1`; 1: everything on the calling thread). The trajectories are split into two
+    /// fixed groups whatever the count (the first `ceil(L/2)`, then the rest); each group runs its whole pipeline (encoder, fits, rollouts,
     /// decoder, and their backward passes) on its own buffers, and the two groups' loss sums and
     /// parameter gradients are added in group order, so the results are bit-identical for every
     /// thread count.
