@@ -4,10 +4,18 @@
 //!
 //! * **Which vector unit a kernel runs on** ([`Isa`]): the widest one this CPU has
 //!   ([`Isa::widest`]), or the one a test forced on the current thread ([`with_isa`]); kernels ask
-//!   [`Isa::active`]. Every kernel of the workspace is written so that all its paths give the same
-//!   bits (no reassociation differs between paths, and Rust never contracts `a * b + c` into an FMA),
-//!   so the choice changes the speed only; the tests beside each kernel force every path this CPU
-//!   has ([`Isa::supported`]) and compare bits.
+//!   [`Isa::active`]. The tests beside each kernel force every path this CPU has
+//!   ([`Isa::supported`]). Where every path performs the same operations in the same order (one
+//!   source through [`multiversion!`], or intrinsic twins of the plain loop, with no reassociation
+//!   between paths; Rust never contracts `a * b + c` into an FMA), the paths give the same bits and
+//!   the tests compare bits: poly-edmd's rollout kernels, metrics' trajectory and literature
+//!   kernels, koopman-linalg's Householder QR kernels, koopman-autodiff's rollout, and training's
+//!   Adam step, column sums and Box-Muller noise. The MLP kernels of `autoencoder::kernels`
+//!   (`gemm`, `gemm_tn`, the ELU) are the exception: their AVX2 and AVX-512 paths round each
+//!   multiply-add once (fused) and give the same bits as each other and as an in-order fused loop,
+//!   but the baseline path on an x86_64 target without `+fma` multiplies and adds separately, so
+//!   its results differ by rounding; its tests bound it against a plain loop (1e-13 times the
+//!   reduction length; the ELU within 2e-16 relative of libm's).
 //! * **Multi-versioning** ([`multiversion!`]): one `#[inline(always)]` kernel compiled for AVX-512F,
 //!   AVX2 and the baseline target, behind one dispatching function.
 //! * **The AVX upper-state fix** ([`clear_upper_avx_state`]): after a faer matmul or SVD on a thread,

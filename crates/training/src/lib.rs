@@ -38,9 +38,11 @@
 //!   (encoder on the stacked states of each of two fixed trajectory groups, per-trajectory fit and
 //!   rollout with their adjoints from
 //!   `koopman_autodiff::dense`, decoder, MLP backward from `autoencoder::dense`), with workspaces
-//!   reused across epochs and Adam on flat slices ([`adam::Adam::step_flat`]); the parameters are
-//!   read from and written back to the candle model every epoch, so the model stays the single
-//!   source of truth. `engine = "candle"` selects the reference path ([`batch_loss`] + candle
+//!   reused across epochs and Adam on flat slices ([`adam::Adam::step_flat`]). On this path the
+//!   [`Trainer`] keeps the weights in that flat vector (read from the candle model at the first
+//!   native step) and writes them into the candle model only when the model is read
+//!   ([`Trainer::model`], which checkpoints and the end of a run also go through), so between
+//!   epochs the flat vector, not the candle model, holds the current weights. `engine = "candle"` selects the reference path ([`batch_loss`] + candle
 //!   autograd). Tests check that both give the same loss terms and gradient to ~1e-13 relative on
 //!   the benchmark's letters (every factorisation, truncated and full rank) and the same training
 //!   run to 1e-9.
