@@ -13,7 +13,7 @@
 use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use kdmp_cli::{evaluate_demos, fit_demo, generate, FitOptions, GenerateRequest, Model};
+use kdmp_model::{evaluate_demos, fit_demo, generate, FitOptions, GenerateRequest, Model};
 
 fn spiral_csv(samples: usize) -> String {
     let mut s = String::from("t,x,y\n");

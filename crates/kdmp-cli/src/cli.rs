@@ -9,19 +9,16 @@ use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use training::{RunConfig, Trainer, TrainingData, CHECKPOINT_FILE, MODEL_FILE};
 
-use crate::input::{read_trajectory, InputOptions, Trajectory};
-use crate::model::{
-    check_length, DemoRecord, Model, ModelMeta, CONFIG_FILE, META_FILE, MODEL_FORMAT,
+use kdmp_model::{
+    check_length, evaluate_demos, evaluate_rhythmic, fit_demo, fit_rhythmic, generate,
+    generate_rhythmic, is_rhythmic, write_atomic, DemoEval, DemoRecord, Error as ModelError,
+    FitOptions, GenerateRequest, KFile, Model, ModelMeta, RhythmicFile, RhythmicGenerate,
+    Trajectory, CONFIG_FILE, EVAL_CYCLES, META_FILE, MODEL_FORMAT,
 };
-use crate::motion::{
-    evaluate_demos, fit_demo, generate, DemoEval, FilterName, FitOptions, GenerateRequest, KFile,
-    KFitName, ReadoutName,
-};
-use crate::output::{write_atomic, write_trajectory};
-use crate::rhythmic::{
-    evaluate_rhythmic, fit_rhythmic, generate_rhythmic, is_rhythmic, KindName, RhythmicFile,
-    RhythmicGenerate, EVAL_CYCLES,
-};
+
+use crate::input::{read_trajectory, InputOptions};
+use crate::output::write_trajectory;
+use crate::values::{FilterArg, KFitArg, KindName, ReadoutArg};
 use crate::{Error, Result};
 
 const EXAMPLES: &str = "\
@@ -197,7 +194,7 @@ pub struct FitFlags {
     /// the m codes, the state decoded by Psi (the paper's readout). Recorded in the K file.
     /// [default: state-inclusive]
     #[arg(long, value_enum)]
-    pub readout: Option<ReadoutName>,
+    pub readout: Option<ReadoutArg>,
     /// Standard deviation of the noise-augmented copies of --kfit noisy (scaled units, on every
     /// delay-state component). Default: 0.015 for state-inclusive, the model's
     /// eval.noisy_fit_sigma (0.05 = the training sigma unless the config says otherwise) for
@@ -208,11 +205,11 @@ pub struct FitFlags {
     pub noisy_sigma: Option<f64>,
     /// Codes each demo's K is fitted from. [default: noisy]
     #[arg(long, value_enum)]
-    pub kfit: Option<KFitName>,
+    pub kfit: Option<KFitArg>,
     /// Eigenmode filter applied to K (modes with |lambda| > 1 + tol), or the stable fit.
     /// [default: stable-fit]
     #[arg(long, value_enum)]
-    pub filter: Option<FilterName>,
+    pub filter: Option<FilterArg>,
     /// Filter tolerance (default: the model's eval.filter_tol).
     #[arg(long)]
     pub filter_tol: Option<f64>,
@@ -244,10 +241,10 @@ impl FitFlags {
             .noisy_columns
             .unwrap_or(training::eval::DEFAULT_NOISY_COLUMN_BUDGET);
         FitOptions {
-            readout: self.readout.unwrap_or(d.readout),
+            readout: self.readout.map_or(d.readout, Into::into),
             noisy_sigma: self.noisy_sigma,
-            kfit: self.kfit.unwrap_or(d.kfit),
-            filter: self.filter.unwrap_or(d.filter),
+            kfit: self.kfit.map_or(d.kfit, Into::into),
+            filter: self.filter.map_or(d.filter, Into::into),
             filter_tol: self.filter_tol,
             noisy_columns: (columns > 0).then_some(columns),
         }
@@ -349,7 +346,7 @@ pub fn execute(cli: Cli, stop: &AtomicBool) -> Result<()> {
 
 /// Reads and subsamples one demonstration.
 fn read_demo(path: &Path, input: &InputArgs, subsample: usize) -> Result<Trajectory> {
-    read_trajectory(path, &input.options())?.subsampled(subsample)
+    Ok(read_trajectory(path, &input.options())?.subsampled(subsample)?)
 }
 
 /// `kdmp train`: demos, configuration, data, trainer, model files, epochs, then the model.
@@ -406,12 +403,13 @@ fn read_train_demos(a: &TrainArgs) -> Result<Vec<Trajectory>> {
     let n = demos[0].dim();
     for (path, demo) in a.demos.iter().zip(&demos) {
         if demo.dim() != n {
-            return Err(Error::DimMismatch {
+            return Err(ModelError::DimMismatch {
                 file: path.clone(),
                 found: demo.dim(),
                 expected: n,
                 expected_from: a.demos[0].display().to_string(),
-            });
+            }
+            .into());
         }
         check_length(path, demo, a.delays, a.subsample)?;
     }
@@ -423,7 +421,7 @@ fn read_train_demos(a: &TrainArgs) -> Result<Vec<Trajectory>> {
 fn train_config(a: &TrainArgs, n: usize) -> Result<training::ValidRunConfig> {
     let mut config = match &a.config {
         Some(path) => {
-            let text = std::fs::read_to_string(path).map_err(|source| Error::Read {
+            let text = std::fs::read_to_string(path).map_err(|source| ModelError::Read {
                 file: path.clone(),
                 source,
             })?;
@@ -507,12 +505,13 @@ fn open_trainer(
             && old.scale_factor == meta.scale_factor
             && old.demos == meta.demos;
         if !same {
-            return Err(Error::ModelDir {
+            return Err(ModelError::ModelDir {
                 dir: dir.clone(),
                 file: META_FILE.into(),
                 what: "--resume needs the same demos, --delays and --subsample as the first run"
                     .into(),
-            });
+            }
+            .into());
         }
         Ok(Trainer::resume(config, data, ck_path)?)
     } else {
@@ -532,17 +531,17 @@ fn write_model_files(
     config: &training::ValidRunConfig,
     meta: &ModelMeta,
 ) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(|source| Error::Write {
+    std::fs::create_dir_all(dir).map_err(|source| ModelError::Write {
         file: dir.to_path_buf(),
         source,
     })?;
     write_atomic(&dir.join(CONFIG_FILE), config.to_toml().as_bytes())?;
-    write_atomic(
+    Ok(write_atomic(
         &dir.join(META_FILE),
         serde_json::to_string_pretty(meta)
             .expect("metadata serialises")
             .as_bytes(),
-    )
+    )?)
 }
 
 /// `kdmp train`'s step 6: the epochs up to `config.epochs` with a progress bar, a checkpoint every
@@ -606,7 +605,7 @@ fn fit(a: &FitArgs) -> Result<()> {
     }
     let mut params = match &a.params {
         Some(path) => {
-            let text = std::fs::read_to_string(path).map_err(|source| Error::Read {
+            let text = std::fs::read_to_string(path).map_err(|source| ModelError::Read {
                 file: path.clone(),
                 source,
             })?;
@@ -715,7 +714,7 @@ fn fit_rhythmic_cmd(a: &FitArgs, model: &Model, demo: &Trajectory, subsample: us
 
 fn generate_cmd(a: &GenerateArgs) -> Result<()> {
     crate::output::Format::of(&a.out)?;
-    let text = std::fs::read_to_string(&a.koopman).map_err(|source| Error::Read {
+    let text = std::fs::read_to_string(&a.koopman).map_err(|source| ModelError::Read {
         file: a.koopman.clone(),
         source,
     })?;
@@ -820,7 +819,7 @@ fn eval_rhythmic(
         .iter()
         .zip(demos)
         .map(|(p, d)| evaluate_rhythmic(model, d, p, subsample, a.k.period))
-        .collect::<Result<_>>()?;
+        .collect::<kdmp_model::Result<_>>()?;
     println!(
         "{:<20} {:>6} {:>6} {:>9} {:>10} {:>10} {:>10} {:>10}",
         "demo", "T", "period", "harmonics", "E_pred", "cycle1_err", "err_ratio", "amp_drift"

@@ -7,68 +7,9 @@ use std::path::Path;
 
 use faer::Mat;
 
+use kdmp_model::{Error as ModelError, Trajectory, UNIFORM_DT_TOL};
+
 use crate::{Error, Result};
-
-/// Relative tolerance on the sampling step: every `t_{j+1} - t_j` must be within this fraction of
-/// the mean step (the Koopman model advances by one fixed step).
-pub const UNIFORM_DT_TOL: f64 = 0.01;
-
-/// A demonstration or a generated motion: `n x T` samples with their times.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Trajectory {
-    /// Name (the file stem; `stem#k` for demo `k` of a `.mat` file).
-    pub name: String,
-    /// Column names of the state (`x1..xn` unless the CSV header names them).
-    pub columns: Vec<String>,
-    /// Times, one per sample.
-    pub t: Vec<f64>,
-    /// The step between samples.
-    pub dt: f64,
-    /// States, `n x T` (rows = dimensions, columns = samples), user units.
-    pub x: Mat<f64>,
-}
-
-impl Trajectory {
-    /// State dimension `n`.
-    #[must_use]
-    pub fn dim(&self) -> usize {
-        self.x.nrows()
-    }
-
-    /// Number of samples `T`.
-    #[must_use]
-    pub fn len(&self) -> usize {
-        self.x.ncols()
-    }
-
-    /// True without samples.
-    #[must_use]
-    pub fn is_empty(&self) -> bool {
-        self.x.ncols() == 0
-    }
-
-    /// Every `every`-th sample, starting with the first (`dt` multiplied by `every`).
-    ///
-    /// # Errors
-    /// [`Error::Usage`] for `every == 0`.
-    pub fn subsampled(&self, every: usize) -> Result<Self> {
-        if every == 0 {
-            return Err(Error::usage("--subsample must be >= 1"));
-        }
-        if every == 1 {
-            return Ok(self.clone());
-        }
-        let x = delay_coordinates::subsample(self.x.as_ref(), every)?;
-        let t = self.t.iter().step_by(every).copied().collect();
-        Ok(Self {
-            name: self.name.clone(),
-            columns: self.columns.clone(),
-            t,
-            dt: self.dt * every as f64,
-            x,
-        })
-    }
-}
 
 /// How to read an input file (the flags shared by every command).
 #[derive(Debug, Clone, PartialEq)]
@@ -101,12 +42,12 @@ impl Default for InputOptions {
 /// Reads a demonstration from `path`, choosing the reader by extension (`.csv`, `.mat`, `.mcap`).
 ///
 /// # Errors
-/// [`Error::Read`], [`Error::Input`] (unknown extension, malformed content),
+/// [`kdmp_model::Error::Read`], [`kdmp_model::Error::Input`] (unknown extension, malformed content),
 /// [`Error::UnknownChannel`].
 pub fn read_trajectory(path: &Path, options: &InputOptions) -> Result<Trajectory> {
     let ext = extension(path);
     let read = || {
-        std::fs::read(path).map_err(|source| Error::Read {
+        std::fs::read(path).map_err(|source| ModelError::Read {
             file: path.to_path_buf(),
             source,
         })
@@ -162,9 +103,9 @@ pub(crate) fn stem(path: &Path) -> String {
 /// errors (line numbers are 1-based lines of the file).
 ///
 /// # Errors
-/// [`Error::Input`] for a missing or numeric header, a ragged row, a non-numeric or non-finite
+/// [`kdmp_model::Error::Input`] for a missing or numeric header, a ragged row, a non-numeric or non-finite
 /// cell (line and column named), times that are not increasing or not uniform, a missing or
-/// conflicting `dt`, no state column, or no data row; [`Error::Usage`] for an invalid `dt`.
+/// conflicting `dt`, no state column, or no data row; [`kdmp_model::Error::Usage`] for an invalid `dt`.
 pub fn parse_csv(text: &str, source: &Path, dt: Option<f64>) -> Result<Trajectory> {
     let mut lines = text
         .lines()

@@ -16,22 +16,22 @@
 //!
 //! # One pipeline: `fit` and `generate` run the `primitive` crate
 //! `fit` (the discrete kind, the default) is `primitive::Primitive::fit` with the model's frozen
-//! encoder ([`fit_demo`]): the parameters are `primitive::PrimitiveParams` (defaults, or the
+//! encoder ([`kdmp_model::fit_demo`]): the parameters are `primitive::PrimitiveParams` (defaults, or the
 //! fields given in `--params FILE.json`; `--noisy-sigma` sets `noise_sigma`), with
 //! `scale_factor` = the model's and `noise_stream` = `metrics::stream_for_name` of the demo's
-//! name ([`primitive_params`]), exactly as the LASA runner (`cargo xtask primitives`) and
+//! name ([`kdmp_model::primitive_params`]), exactly as the LASA runner (`cargo xtask primitives`) and
 //! Python's `Model.fit` fit it. The observables are goal-relative,
 //! `z(w) = [Phi(w) - Phi(w_g); x_newest(w) - g]`, on the demo padded to start at rest and end at
 //! its goal `g` (its last sample), and `K` is capped at a spectral radius below 1, so the goal is
 //! an equilibrium and every generated motion converges to it (the argument is in the crate doc
-//! of `primitive`). The K file ([`KFile`], format [`motion::KFILE_FORMAT`]) holds the
+//! of `primitive`). The K file ([`kdmp_model::KFile`], format [`kdmp_model::KFILE_FORMAT`]) holds the
 //! self-contained primitive: goal, `dt`, scale factor, parameters, `K`, its eigenvalues, the fit
-//! report and the frozen encoder. `generate` is `primitive::Primitive::generate` ([`generate`]):
+//! report and the frozen encoder. `generate` is `primitive::Primitive::generate` ([`kdmp_model::generate`]):
 //! `--start` and `--goal` move the motion by the similarity transform taking the demo's start and
 //! goal to them (shape preserved, no mirroring; sample 0 is exactly the start), `--tau` plays it
 //! `tau` times slower (0.5 = twice as fast) and `--dt` sets the output period (fractional powers
 //! of `K`); the default length is the motion's duration, `round((T - 1) tau dt_demo / dt) + 1`
-//! samples ([`default_samples`]), and `--steps N` may run past it (the motion rests at the goal).
+//! samples ([`kdmp_model::default_samples`]), and `--steps N` may run past it (the motion rests at the goal).
 //! K files of the bare-`K` format (`kdmp-koopman-v1`) are refused with a message to re-run
 //! `fit`.
 //!
@@ -39,25 +39,25 @@
 //! `eval` fits each demo's `K = Y2 pinv(Y1)` the paper's way (not goal-relative:
 //! `training::ValidDemoFitParams::fit` through `training::evaluate_demo`, over the paper's
 //! `N_d`-step horizon) and reports `E_pred`, `E_lin` (single and over the protocol's noisy
-//! initial conditions) and the literature metrics; its flags ([`FitOptions`]) are the readout
+//! initial conditions) and the literature metrics; its flags ([`kdmp_model::FitOptions`]) are the readout
 //! (`state-inclusive`, the default: `z = [Phi(x^(d)); x]`, the state read from the last `n`
 //! rows; `decoder`: the paper's `Psi`), the codes (`noisy`: the clean codes plus those of
-//! noise-augmented copies, [`STATE_INCLUSIVE_NOISY_SIGMA`] or the model's `eval.noisy_fit_sigma`
+//! noise-augmented copies, [`kdmp_model::STATE_INCLUSIVE_NOISY_SIGMA`] or the model's `eval.noisy_fit_sigma`
 //! by readout; `clean`), the filter (`stable-fit`, spectral radius <= 1, the protocol's default;
 //! `none`, `drop`, `stabilize`) and the noisy-copy column budget (`--noisy-columns`, default 800:
 //! a demo of `N` delay states draws `ceil(800 / N)` copies clamped to `1..=D`, each weighted
 //! `D / k`, `training::eval::noisy_copies`; 0: always `D`). These flags are `eval`'s only:
 //! `fit` refuses them.
 //!
-//! # Rhythmic kind (`--kind rhythmic`, issue 14)
+//! # Rhythmic kind (`--kind rhythmic`)
 //! The demo is one cycle (or its first `--period` samples): `fit` builds the rhythmic
 //! `primitive::Primitive` (periodic Koopman modes on the unit circle at the harmonics of the
 //! base frequency, every other mode decaying onto the cycle; the maths is in the crate doc of
 //! `primitive`) with the model's frozen encoder and writes it, self-contained, as a rhythmic K
-//! file ([`rhythmic::RHYTHMIC_FORMAT`]); `generate` recognises it by its `format` field and
+//! file ([`kdmp_model::RHYTHMIC_FORMAT`]); `generate` recognises it by its `format` field and
 //! repeats the cycle (`--cycles` or `--steps`), scaled by `--amplitude`, `--tau` times slower,
 //! from `--phase` or from a `--start` it draws onto the cycle. `eval --kind rhythmic` fits each
-//! demo and reports, over [`rhythmic::EVAL_CYCLES`] generated cycles from its first sample, the
+//! demo and reports, over [`kdmp_model::EVAL_CYCLES`] generated cycles from its first sample, the
 //! first cycle's `E_pred`, the per-cycle RMS error against the demo's cycle (aligned by phase)
 //! and the per-cycle amplitude drift (mean amplitude over the demo's, minus 1).
 //!
@@ -90,7 +90,7 @@
 //!
 //! # Input formats (by extension)
 //! - `.csv`: a header line, then one sample per line. `t,x1,...,xn` (first column `t` or `time`,
-//!   strictly increasing, uniform within [`input::UNIFORM_DT_TOL`]) or `x1,...,xn` with `--dt`.
+//!   strictly increasing, uniform within [`kdmp_model::UNIFORM_DT_TOL`]) or `x1,...,xn` with `--dt`.
 //!   `#` lines and blank lines are skipped. Ragged rows, non-numeric and non-finite cells are
 //!   errors naming the line and column.
 //! - `.mat`: a LASA-layout MAT v5 file (`lasa::parse_mat`), demo `--demo-index` (1-based, default
@@ -104,9 +104,9 @@
 //! # Outputs
 //! `.csv` (`t,<columns>`), `.json` (`{name, dt, columns, t, x: [[..] per sample]}`) or `.mcap`
 //! (channel `/kdmp/trajectory`, JSON schema, one message `{t, x: [..]}` per sample, log time = t;
-//! plot `/kdmp/trajectory.x[0]` in Foxglove). The K file is JSON ([`KFile`]: the demo's name,
+//! plot `/kdmp/trajectory.x[0]` in Foxglove). The K file is JSON ([`kdmp_model::KFile`]: the demo's name,
 //! columns, `t0`, subsampling and the primitive). Every file is written to a temporary name and
-//! renamed ([`output::write_atomic`]).
+//! renamed ([`kdmp_model::write_atomic`]).
 //!
 //! # Exit codes
 //! 0 success; 2 input the user can fix (file, row, field, flag, model directory, config; also
@@ -130,10 +130,8 @@
 pub mod cli;
 mod error;
 pub mod input;
-pub mod model;
-pub mod motion;
 pub mod output;
-pub mod rhythmic;
+pub mod values;
 
 use std::ffi::OsString;
 use std::sync::atomic::AtomicBool;
@@ -141,13 +139,7 @@ use std::sync::atomic::AtomicBool;
 use clap::Parser;
 
 pub use error::{Error, Result};
-pub use input::{read_trajectory, InputOptions, Trajectory};
-pub use model::{Model, ModelMeta};
-pub use motion::{
-    check_primitive_model, default_samples, evaluate_demo, evaluate_demos, fit_demo, generate,
-    primitive_params, FilterName, FitOptions, GenerateRequest, KFile, KFitName, ReadoutName,
-    STATE_INCLUSIVE_NOISY_SIGMA,
-};
+pub use input::{read_trajectory, InputOptions};
 
 static STOP: AtomicBool = AtomicBool::new(false);
 

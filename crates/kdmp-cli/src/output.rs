@@ -1,46 +1,17 @@
-//! Writing results: atomic file writes (temporary file in the same directory, then rename) and a
-//! trajectory as CSV, JSON or MCAP (by extension).
+//! Writing results: a trajectory as CSV, JSON or MCAP (by extension), written atomically
+//! ([`kdmp_model::write_atomic`]: a temporary file in the same directory, then a rename).
 
 use std::collections::BTreeMap;
-use std::io::{Cursor, Write};
-use std::path::{Path, PathBuf};
+use std::io::Cursor;
+use std::path::Path;
 
-use crate::input::{extension, Trajectory};
+use kdmp_model::{write_atomic, Error as ModelError, Trajectory};
+
+use crate::input::extension;
 use crate::{Error, Result};
 
 /// MCAP topic of a written trajectory.
 pub const TRAJECTORY_TOPIC: &str = "/kdmp/trajectory";
-
-/// Writes `bytes` to `path` atomically: to `.<name>.tmp-<pid>` in the same directory, flushed
-/// and synced, then renamed over `path`. On failure the temporary file is removed and `path`
-/// keeps its previous content (or stays absent).
-///
-/// # Errors
-/// [`Error::Write`] naming `path`.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = temp_path(path);
-    let result = (|| -> std::io::Result<()> {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    result.map_err(|source| {
-        let _ = std::fs::remove_file(&tmp);
-        Error::Write {
-            file: path.to_path_buf(),
-            source,
-        }
-    })
-}
-
-fn temp_path(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "out".into());
-    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
-}
 
 /// Output format of a trajectory, from the file extension.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -58,7 +29,7 @@ impl Format {
     /// The format of `path` (`.csv`, `.json`, `.mcap`).
     ///
     /// # Errors
-    /// [`Error::Usage`] for any other extension.
+    /// [`kdmp_model::Error::Usage`] for any other extension.
     pub fn of(path: &Path) -> Result<Self> {
         match extension(path).as_str() {
             "csv" => Ok(Format::Csv),
@@ -75,7 +46,7 @@ impl Format {
 /// The bytes of `traj` in `format`.
 ///
 /// # Errors
-/// [`Error::Write`] if the MCAP writer fails (in memory, so only on a library bug).
+/// [`kdmp_model::Error::Write`] if the MCAP writer fails (in memory, so only on a library bug).
 pub fn trajectory_bytes(traj: &Trajectory, format: Format, path: &Path) -> Result<Vec<u8>> {
     let n = traj.dim();
     let sample = |j: usize| -> Vec<f64> { (0..n).map(|i| traj.x[(i, j)]).collect() };
@@ -104,9 +75,12 @@ pub fn trajectory_bytes(traj: &Trajectory, format: Format, path: &Path) -> Resul
             });
             Ok(serde_json::to_vec_pretty(&v).expect("JSON serialises"))
         }
-        Format::Mcap => mcap_bytes(traj, path).map_err(|e| Error::Write {
-            file: path.to_path_buf(),
-            source: std::io::Error::other(e.to_string()),
+        Format::Mcap => mcap_bytes(traj, path).map_err(|e| {
+            ModelError::Write {
+                file: path.to_path_buf(),
+                source: std::io::Error::other(e.to_string()),
+            }
+            .into()
         }),
     }
 }
@@ -161,10 +135,10 @@ fn mcap_bytes(traj: &Trajectory, path: &Path) -> std::result::Result<Vec<u8>, mc
 /// Writes `traj` to `path` atomically in the format of its extension.
 ///
 /// # Errors
-/// [`Error::Usage`] for an unknown extension, [`Error::Write`].
+/// [`kdmp_model::Error::Usage`] for an unknown extension, [`kdmp_model::Error::Write`].
 pub fn write_trajectory(path: &Path, traj: &Trajectory) -> Result<()> {
     let format = Format::of(path)?;
-    write_atomic(path, &trajectory_bytes(traj, format, path)?)
+    Ok(write_atomic(path, &trajectory_bytes(traj, format, path)?)?)
 }
 
 #[cfg(test)]
@@ -206,30 +180,6 @@ mod tests {
         let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&js).unwrap()).unwrap();
         assert_eq!(v["x"].as_array().unwrap().len(), 4);
         assert_eq!(v["x"][3][2], 23.25); // sample 3, dimension 2: 2 * 10 + 3 + 0.25
-    }
-
-    #[test]
-    fn atomic_write_leaves_no_temp_and_keeps_old_content_on_failure() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("k.json");
-        write_atomic(&path, b"first").unwrap();
-        write_atomic(&path, b"second").unwrap();
-        assert_eq!(std::fs::read(&path).unwrap(), b"second");
-        let names: Vec<_> = std::fs::read_dir(dir.path())
-            .unwrap()
-            .map(|e| e.unwrap().file_name())
-            .collect();
-        assert_eq!(names.len(), 1, "{names:?}");
-        // A destination that is a directory: the rename fails, the temp file is removed.
-        let sub = dir.path().join("sub.json");
-        std::fs::create_dir(&sub).unwrap();
-        std::fs::write(sub.join("keep"), b"x").unwrap();
-        let e = write_atomic(&sub, b"data").unwrap_err();
-        assert!(e.to_string().contains("sub.json"), "{e}");
-        assert_eq!(e.exit_code(), 1);
-        assert!(sub.join("keep").exists());
-        let count = std::fs::read_dir(dir.path()).unwrap().count();
-        assert_eq!(count, 2, "temp file left behind");
     }
 
     #[test]

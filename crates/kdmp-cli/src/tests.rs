@@ -9,8 +9,8 @@ use std::sync::OnceLock;
 use clap::Parser;
 
 use crate::cli::{execute, Cli};
-use crate::model::{Model, CONFIG_FILE, META_FILE};
 use crate::{Error, Result};
+use kdmp_model::{Model, CONFIG_FILE, META_FILE};
 
 /// A `T`-sample planar spiral towards the origin as CSV text (`t,x,y`), with a phase `phi`.
 fn spiral_csv(samples: usize, phi: f64, dims: usize) -> String {
@@ -155,7 +155,7 @@ fn fit_then_generate_round_trip() {
         s(&k),
     ])
     .unwrap();
-    let kf = crate::KFile::read(&k).unwrap();
+    let kf = kdmp_model::KFile::read(&k).unwrap();
     let p = &kf.primitive;
     assert_eq!((p.state_dim(), p.delays(), p.observables()), (2, 3, 6 + 2));
     assert_eq!(p.samples(), 30);
@@ -199,11 +199,11 @@ fn demo_with_another_dimension_is_rejected() {
     assert!(
         matches!(
             e,
-            Error::DimMismatch {
+            Error::Model(kdmp_model::Error::DimMismatch {
                 found: 3,
                 expected: 2,
                 ..
-            }
+            })
         ),
         "{e}"
     );
@@ -241,11 +241,11 @@ fn demo_shorter_than_d_plus_2_is_rejected() {
     assert!(
         matches!(
             e,
-            Error::TooShort {
+            Error::Model(kdmp_model::Error::TooShort {
                 samples: 4,
                 need: 5,
                 ..
-            }
+            })
         ),
         "{e}"
     );
@@ -280,7 +280,7 @@ fn incompatible_model_directories_are_rejected_naming_the_file() {
         msg.contains(CONFIG_FILE) && msg.contains("model.input_dim"),
         "{msg}"
     );
-    assert_eq!(e.exit_code(), 2);
+    assert!(e.is_caller_error(), "{e}");
     // config.toml of another architecture: the weights do not match it.
     let (_t, dir) = model_copy("arch");
     let mut c = training::RunConfig::from_toml(&small_config(10)).unwrap();
@@ -289,7 +289,7 @@ fn incompatible_model_directories_are_rejected_naming_the_file() {
     std::fs::write(dir.join(CONFIG_FILE), c.to_toml()).unwrap();
     let e = Model::load(&dir).unwrap_err();
     assert!(e.to_string().contains(training::MODEL_FILE), "{e}");
-    assert_eq!(e.exit_code(), 2);
+    assert!(e.is_caller_error(), "{e}");
     // Another format version.
     let (_t, dir) = model_copy("format");
     let meta = std::fs::read_to_string(dir.join(META_FILE)).unwrap();
@@ -304,7 +304,7 @@ fn incompatible_model_directories_are_rejected_naming_the_file() {
     let empty = tempfile::tempdir().unwrap();
     let e = Model::load(empty.path()).unwrap_err();
     assert!(e.to_string().contains(META_FILE), "{e}");
-    assert_eq!(e.exit_code(), 2);
+    assert!(e.is_caller_error(), "{e}");
     // An unknown field in config.toml.
     let (_t, dir) = model_copy("unknown");
     let text = std::fs::read_to_string(dir.join(CONFIG_FILE)).unwrap();
@@ -436,8 +436,8 @@ fn k_files_only_work_with_their_model() {
     fit(&f.model(), &ka_path).unwrap();
     fit(&b_model, &kb_path).unwrap();
     let (ka, kb) = (
-        crate::KFile::read(&ka_path).unwrap(),
-        crate::KFile::read(&kb_path).unwrap(),
+        kdmp_model::KFile::read(&ka_path).unwrap(),
+        kdmp_model::KFile::read(&kb_path).unwrap(),
     );
     assert_eq!(ka.primitive.observables(), 6 + 2);
     assert_eq!(kb.primitive.observables(), 8 + 2);
@@ -479,15 +479,15 @@ fn k_files_only_work_with_their_model() {
     let old = tmp.path().join("old.k.json");
     std::fs::write(
         &old,
-        serde_json::json!({"format": crate::motion::OLD_KFILE_FORMAT, "k": [1.0]}).to_string(),
+        serde_json::json!({"format": kdmp_model::motion::OLD_KFILE_FORMAT, "k": [1.0]}).to_string(),
     )
     .unwrap();
-    let e = crate::KFile::read(&old).unwrap_err();
+    let e = kdmp_model::KFile::read(&old).unwrap_err();
     assert!(
         e.to_string().contains("re-run `kdmp fit`") && !e.to_string().contains('\n'),
         "{e}"
     );
-    assert_eq!(e.exit_code(), 2);
+    assert!(e.is_caller_error(), "{e}");
     // `kdmp eval`'s flags on `kdmp fit`.
     for flag in [
         ["--readout", "decoder"],
@@ -518,32 +518,35 @@ fn eval_options_per_readout_and_fit_is_the_primitives() {
     let f = fixture();
     let model = Model::load(&f.model()).unwrap();
     let demo = crate::read_trajectory(&f.path("a.csv"), &crate::InputOptions::default()).unwrap();
-    let opts = crate::FitOptions::default();
-    assert_eq!(opts.readout, crate::ReadoutName::StateInclusive);
-    assert_eq!(opts.noisy_sigma(&model), crate::STATE_INCLUSIVE_NOISY_SIGMA);
-    let dec = crate::FitOptions {
-        readout: crate::ReadoutName::Decoder,
+    let opts = kdmp_model::FitOptions::default();
+    assert_eq!(opts.readout, kdmp_model::ReadoutName::StateInclusive);
+    assert_eq!(
+        opts.noisy_sigma(&model),
+        kdmp_model::STATE_INCLUSIVE_NOISY_SIGMA
+    );
+    let dec = kdmp_model::FitOptions {
+        readout: kdmp_model::ReadoutName::Decoder,
         ..opts
     };
     assert_eq!(dec.noisy_sigma(&model), model.config.eval.noisy_fit_sigma);
-    let given = crate::FitOptions {
+    let given = kdmp_model::FitOptions {
         noisy_sigma: Some(0.2),
         ..dec
     };
     assert_eq!(given.settings(&model).unwrap().noisy.noisy_fit_sigma, 0.2);
-    let bad = crate::FitOptions {
+    let bad = kdmp_model::FitOptions {
         noisy_sigma: Some(-1.0),
         ..opts
     };
     let e = bad.settings(&model).unwrap_err();
     assert!(e.to_string().contains("--noisy-sigma -1"), "{e}");
-    assert_eq!(e.exit_code(), 2);
+    assert!(e.is_caller_error(), "{e}");
     // `kdmp fit` is the primitive crate's fit with the model's scale factor and the demo's
     // noise stream, and `generate` its generation: the library and the CLI run one pipeline.
     let path = f.path("a.csv");
     let params = primitive::PrimitiveParams::default();
-    let k = crate::fit_demo(&model, &demo, &path, 1, &params).unwrap();
-    let valid = crate::primitive_params(&model, &demo.name, &params).unwrap();
+    let k = kdmp_model::fit_demo(&model, &demo, &path, 1, &params).unwrap();
+    let valid = kdmp_model::primitive_params(&model, &demo.name, &params).unwrap();
     assert_eq!(valid.get().scale_factor, model.meta.scale_factor);
     assert_eq!(
         valid.get().noise_stream,
@@ -552,7 +555,8 @@ fn eval_options_per_readout_and_fit_is_the_primitives() {
     let direct =
         primitive::Primitive::fit(&model.autoencoder, demo.x.as_ref(), demo.dt, &valid).unwrap();
     assert_eq!(k.primitive, direct);
-    let g = crate::generate(&model, &k, &path, &crate::GenerateRequest::default()).unwrap();
+    let g =
+        kdmp_model::generate(&model, &k, &path, &kdmp_model::GenerateRequest::default()).unwrap();
     assert_eq!(g.len(), demo.len());
     let want = direct
         .generate(&primitive::GenerateOptions::new(demo.len()))
@@ -579,7 +583,7 @@ fn generate_with_a_new_start_goal_tau_and_rate_arrives() {
         s(&k),
     ])
     .unwrap();
-    let kf = crate::KFile::read(&k).unwrap();
+    let kf = kdmp_model::KFile::read(&k).unwrap();
     let (start, goal) = ([1.5, -0.5], [0.3, 0.2]);
     let read = |out: &Path| {
         crate::input::parse_csv(&std::fs::read_to_string(out).unwrap(), out, None).unwrap()
@@ -613,7 +617,7 @@ fn generate_with_a_new_start_goal_tau_and_rate_arrives() {
     gen(&out, None).unwrap();
     let g = read(&out);
     assert_eq!((g.dim(), g.len()), (2, 117));
-    assert_eq!(crate::default_samples(&kf.primitive, 2.0, 0.025), 117);
+    assert_eq!(kdmp_model::default_samples(&kf.primitive, 2.0, 0.025), 117);
     assert_eq!((g.x[(0, 0)], g.x[(1, 0)]), (start[0], start[1]));
     assert!((g.t[1] - g.t[0] - 0.025).abs() < 1e-12);
     // Ten durations: arrived.
@@ -703,8 +707,7 @@ fn rhythmic_fit_generates_cycles_and_evaluates() {
     ])
     .unwrap();
     let file =
-        crate::rhythmic::RhythmicFile::from_json(&std::fs::read_to_string(&kf).unwrap(), &kf)
-            .unwrap();
+        kdmp_model::RhythmicFile::from_json(&std::fs::read_to_string(&kf).unwrap(), &kf).unwrap();
     assert_eq!(file.primitive.cycle().unwrap().period(), 32);
     let out = tmp.path().join("walk10.csv");
     run(&[

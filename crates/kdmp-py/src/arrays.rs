@@ -3,8 +3,8 @@
 //! and the value.
 
 use faer::Mat;
-use kdmp_cli::input::UNIFORM_DT_TOL;
-use kdmp_cli::Trajectory;
+use kdmp_model::Trajectory;
+use kdmp_model::UNIFORM_DT_TOL;
 use numpy::ndarray::Array2;
 use numpy::{
     IntoPyArray, PyArray1, PyArray2, PyArrayDescr, PyArrayDescrMethods, PyArrayMethods,

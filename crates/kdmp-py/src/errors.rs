@@ -3,8 +3,8 @@
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
 use pyo3::exceptions::{
-    PyFileExistsError, PyFileNotFoundError, PyFloatingPointError, PyKeyboardInterrupt, PyOSError,
-    PyRuntimeError, PyTypeError, PyValueError,
+    PyFileExistsError, PyFileNotFoundError, PyFloatingPointError, PyOSError, PyRuntimeError,
+    PyTypeError, PyValueError,
 };
 use pyo3::{create_exception, PyErr, PyResult};
 
@@ -17,14 +17,14 @@ create_exception!(
      array), file problems `OSError`."
 );
 
-/// The Python exception for a `kdmp_cli` error, with its one-line message:
-/// `ValueError` for everything the CLI exits with code 2 for (input the user can fix: shapes,
-/// dimensions, lengths, options, the model directory, the run configuration),
-/// `FileNotFoundError` / `OSError` for unreadable or unwritable files,
-/// `FloatingPointError` for a diverged rollout, `KeyboardInterrupt` for an interrupted training,
-/// [`KdmpError`] (a `RuntimeError`) for the rest.
-pub(crate) fn to_py(e: &kdmp_cli::Error) -> PyErr {
-    use kdmp_cli::Error;
+/// The Python exception for a `kdmp_model` error, with its one-line message:
+/// `FileNotFoundError` / `OSError` for unreadable or unwritable files, `FloatingPointError` for a
+/// diverged rollout, `ValueError` for the rest of the input the user can fix
+/// ([`kdmp_model::Error::is_caller_error`], what the CLI exits with code 2 for: shapes,
+/// dimensions, lengths, options, the model directory, the run configuration), [`KdmpError`] (a
+/// `RuntimeError`) for the rest.
+pub(crate) fn to_py(e: &kdmp_model::Error) -> PyErr {
+    use kdmp_model::Error;
     let msg = e.to_string();
     match e {
         Error::Read { source, .. } if source.kind() == std::io::ErrorKind::NotFound => {
@@ -32,8 +32,7 @@ pub(crate) fn to_py(e: &kdmp_cli::Error) -> PyErr {
         }
         Error::Read { .. } | Error::Write { .. } => PyOSError::new_err(msg),
         Error::Diverged { .. } => PyFloatingPointError::new_err(msg),
-        Error::Interrupted { .. } => PyKeyboardInterrupt::new_err(msg),
-        _ if e.exit_code() == 2 => PyValueError::new_err(msg),
+        _ if e.is_caller_error() => PyValueError::new_err(msg),
         _ => KdmpError::new_err(msg),
     }
 }

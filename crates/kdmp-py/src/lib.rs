@@ -9,7 +9,7 @@
 //! t, x = kdmp.lasa.load("GShape", demo=1)             # fetched and checksummed like the CLI
 //! model = kdmp.train([(t, x)], delays=20, subsample=10, epochs=2000, seed=1)
 //! model.save("model/")                                 # the directory `kdmp fit --model` reads
-//! prim = model.fit((t, x), name="GShape#1")            # issue 13's Primitive, its own K
+//! prim = model.fit((t, x), name="GShape#1")            # a movement primitive, its own K
 //! y = prim.generate(start=x[0] + [1.0, -2.0], goal=[3.0, 0.0], tau=0.5)  # (steps, 2) float64
 //! cmd = prim.step(x[0])                                # closed loop: measured -> next command
 //! print(prim.spectral_radius, prim.eigenvalues[:3], prim.K.shape)
@@ -18,15 +18,15 @@
 //!
 //! # Design
 //! - **One model directory.** `kdmp.train` runs `kdmp train`'s steps on arrays and writes the
-//!   CLI's directory (`kdmp_cli::model`: `kdmp.json`, `config.toml`, `model.safetensors`,
-//!   `checkpoint.safetensors`), then reads it back with `kdmp_cli::Model::load`; `kdmp.load` is
+//!   CLI's directory (`kdmp_model`: `kdmp.json`, `config.toml`, `model.safetensors`,
+//!   `checkpoint.safetensors`), then reads it back with `kdmp_model::Model::load`; `kdmp.load` is
 //!   that loader; `Model.save` writes the same files from memory. A model trained by either tool
 //!   is used by the other.
-//! - **The Primitive of issue 13.** `Model.fit` is `primitive::Primitive::fit` with the model's
+//! - **The movement primitive.** `Model.fit` is `primitive::Primitive::fit` with the model's
 //!   encoder and scale factor (module `primitive`, the one layer that knows it; its options are
 //!   `PrimitiveParams`' fields through serde); `generate`, `step` (a `primitive::Stepper` kept in
 //!   the object, restarted by `reset`), `K`, `eigenvalues`, `spectral_radius`; pickled through
-//!   its JSON. `kdmp.eval` is the CLI's `kdmp_cli::evaluate_demo` (the protocol's metrics with
+//!   its JSON. `kdmp.eval` is the CLI's `kdmp_model::evaluate_demo` (the protocol's metrics with
 //!   `kdmp eval`'s options).
 //! - **Input checks at the boundary** (module `arrays`): a demo is a `(T, n)` float64 array or a
 //!   `(t, x)` pair; wrong type `TypeError`, wrong shape, dtype, non-finite value or non-uniform
@@ -40,7 +40,7 @@
 //! - **Threads**: importing sets `RAYON_NUM_THREADS=1` unless set
 //!   (as the CLI does: candle's matmul is fastest on one thread at these sizes); training uses the run
 //!   configuration's `threads`, and `Model.eval` a pool of `training::eval::FIT_THREADS` (2)
-//!   threads built per call (`kdmp_cli::evaluate_demos`, as `kdmp eval`).
+//!   threads built per call (`kdmp_model::evaluate_demos`, as `kdmp eval`).
 //!
 //! # Build
 //! Inside the workspace the crate is an rlib (no libpython needed to build or lint it); maturin
@@ -51,6 +51,7 @@
 mod arrays;
 mod errors;
 mod model;
+mod model_dir;
 mod options;
 mod primitive;
 mod trainer;
@@ -134,7 +135,7 @@ fn eval<'py>(
         guard(|| {
             let m = &inner.model;
             let subsample = req.subsample.unwrap_or(m.meta.subsample);
-            let run = || -> kdmp_cli::Result<String> {
+            let run = || -> kdmp_model::Result<String> {
                 let mut demos = Vec::with_capacity(trajs.len());
                 for (i, d) in trajs.iter().enumerate() {
                     let d = d.subsampled(subsample)?;
@@ -144,9 +145,9 @@ fn eval<'py>(
                 let files: Vec<PathBuf> = (0..demos.len())
                     .map(|i| PathBuf::from(format!("demos[{i}]")))
                     .collect();
-                let pairs: Vec<(&Path, &kdmp_cli::Trajectory)> =
+                let pairs: Vec<(&Path, &kdmp_model::Trajectory)> =
                     files.iter().map(PathBuf::as_path).zip(&demos).collect();
-                let results = kdmp_cli::evaluate_demos(m, &pairs, subsample, &req.options)?;
+                let results = kdmp_model::evaluate_demos(m, &pairs, subsample, &req.options)?;
                 let o = &req.options;
                 let v = serde_json::json!({
                     "model": m.dir.display().to_string(),

@@ -1,8 +1,8 @@
 //! The keyword options of `kdmp.eval`: the flags of `kdmp eval`
-//! (`kdmp_cli::FitOptions`), with the same names (`_` for `-`) and defaults.
+//! (`kdmp_model::FitOptions`), with the same names (`_` for `-`) and defaults.
 
 use clap::ValueEnum;
-use kdmp_cli::{FilterName, FitOptions, KFitName, ReadoutName};
+use kdmp_model::{FilterName, FitOptions, KFitName, ReadoutName};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 

@@ -1,4 +1,4 @@
-//! `kdmp.Primitive`: issue 13's movement primitive (`crates/primitive`) fitted from one demo with
+//! `kdmp.Primitive`: the movement primitive (`crates/primitive`) fitted from one demo with
 //! a model's frozen encoder: generation with a new start and goal, `tau` and output rate, and
 //! closed-loop stepping.
 //!
@@ -9,7 +9,7 @@
 
 use std::sync::{Arc, Mutex};
 
-use kdmp_cli::Trajectory;
+use kdmp_model::Trajectory;
 use numpy::{Complex64, IntoPyArray, PyArray1, PyArray2};
 use primitive::{GenerateOptions, PrimitiveParams, Stepper};
 use pyo3::prelude::*;
@@ -17,7 +17,7 @@ use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
 
 use crate::arrays::{square, state, to_numpy};
 use crate::errors::{guard, type_err, value, KdmpError};
-use crate::model::ModelInner;
+use crate::model_dir::ModelInner;
 
 /// A `primitive::Error` as a Python exception: the caller's input (`ValueError`), a diverged
 /// output (`FloatingPointError`), or a failure of the fit ([`KdmpError`]).
@@ -183,7 +183,7 @@ impl FitArgs {
     }
 }
 
-/// A movement primitive fitted from one demonstration (issue 13): it converges to its goal from
+/// A movement primitive fitted from one demonstration: it converges to its goal from
 /// any start, can be sent to a new start and goal, played faster or slower at any output rate,
 /// and stepped in closed loop.
 #[pyclass(module = "kdmp", frozen)]

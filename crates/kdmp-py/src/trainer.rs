@@ -2,9 +2,9 @@
 //!
 //! The steps are those of `kdmp train` (`kdmp_cli::cli`): check every demo, read the run
 //! configuration (`model.input_dim` = `n (d + 1)`), scale by max |x|, write `config.toml` and
-//! `kdmp.json` (`kdmp_cli::model::ModelMeta`), run the `training::Trainer` epoch by epoch with a
+//! `kdmp.json` (`kdmp_model::ModelMeta`), run the `training::Trainer` epoch by epoch with a
 //! checkpoint every `checkpoint_every` epochs, then write the final checkpoint and
-//! `model.safetensors`, and load the directory back with `kdmp_cli::Model::load` (the CLI's
+//! `model.safetensors`, and load the directory back with `kdmp_model::Model::load` (the CLI's
 //! checks), so the model returned is exactly what `kdmp` reads.
 //!
 //! The model directory is `out` or, without it, a temporary directory removed once the model is
@@ -13,21 +13,20 @@
 //! `KeyboardInterrupt` naming it (a temporary directory is then kept), and
 //! `kdmp.train(..., out=DIR, resume=True)` continues bit-identically, as `kdmp train --resume`.
 
-use std::io::IsTerminal as _;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use indicatif::{ProgressBar, ProgressStyle};
-use kdmp_cli::model::{DemoRecord, ModelMeta, CONFIG_FILE, META_FILE, MODEL_FORMAT};
-use kdmp_cli::output::write_atomic;
-use kdmp_cli::{Error, Trajectory};
+use kdmp_model::{
+    write_atomic, DemoRecord, Error, ModelMeta, Trajectory, CONFIG_FILE, META_FILE, MODEL_FORMAT,
+};
 use pyo3::exceptions::PyKeyboardInterrupt;
 use pyo3::prelude::*;
 use training::{RunConfig, Trainer, TrainingData, CHECKPOINT_FILE, MODEL_FILE};
 
 use crate::errors::{guard, to_py};
-use crate::model::{Model, ModelInner};
+use crate::model::Model;
+use crate::model_dir::ModelInner;
 
 /// How often the training loop lets Python run its signal handlers (Ctrl-C).
 pub(crate) const SIGNAL_EVERY: Duration = Duration::from_millis(100);
@@ -84,33 +83,19 @@ impl Dir {
     }
 }
 
-/// Python-side progress: the indicatif bar when stderr is a terminal, else one line per 10 % of
-/// the epochs through `sys.stderr` (so notebooks and captured output see it).
+/// Python-side progress: one line per 10 % of the epochs through `sys.stderr` (so terminals,
+/// notebooks and captured output all see it).
 struct Progress {
-    bar: ProgressBar,
-    lines: bool,
+    enabled: bool,
     next_line: usize,
     every_line: usize,
 }
 
 impl Progress {
     fn new(enabled: bool, epochs: usize, first: usize) -> Self {
-        let terminal = std::io::stderr().is_terminal();
-        let bar = if enabled && terminal {
-            ProgressBar::new(epochs as u64)
-        } else {
-            ProgressBar::hidden()
-        };
-        if let Ok(style) = ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:30}] epoch {pos}/{len} eta {eta} {msg}",
-        ) {
-            bar.set_style(style.progress_chars("=> "));
-        }
-        bar.set_position(first as u64);
         let every_line = (epochs / 10).max(1);
         Self {
-            bar,
-            lines: enabled && !terminal,
+            enabled,
             next_line: (first / every_line + 1) * every_line,
             every_line,
         }
@@ -149,7 +134,7 @@ fn run(req: TrainRequest) -> Result<ModelInner, Stop> {
     let demos: Vec<Trajectory> = demos
         .iter()
         .map(|d| d.subsampled(subsample))
-        .collect::<kdmp_cli::Result<_>>()?;
+        .collect::<kdmp_model::Result<_>>()?;
     let n = demos[0].dim();
     for (i, demo) in demos.iter().enumerate() {
         let file = PathBuf::from(format!("demos[{i}]"));
@@ -305,12 +290,7 @@ fn run(req: TrainRequest) -> Result<ModelInner, Stop> {
     let every = cfg.checkpoint_every;
     while trainer.epoch() < epochs {
         let report = trainer.step()?;
-        if report.epoch % 10 == 0 || report.epoch == epochs {
-            bar.bar.set_position(report.epoch as u64);
-            bar.bar
-                .set_message(format!("loss {:.4e}", report.terms.total));
-        }
-        if bar.lines && report.epoch >= bar.next_line {
+        if bar.enabled && report.epoch >= bar.next_line {
             bar.next_line += bar.every_line;
             py_stderr(&format!(
                 "epoch {}/{epochs} loss {:.4e} ({:.1} s)\n",
@@ -325,7 +305,6 @@ fn run(req: TrainRequest) -> Result<ModelInner, Stop> {
         if last_check.elapsed() >= SIGNAL_EVERY {
             last_check = Instant::now();
             if let Err(err) = Python::attach(|py| py.check_signals()) {
-                bar.bar.abandon();
                 trainer.save_checkpoint(&ck_path)?;
                 let dir = match dir {
                     Dir::Out(p) => p,
@@ -339,7 +318,6 @@ fn run(req: TrainRequest) -> Result<ModelInner, Stop> {
             }
         }
     }
-    bar.bar.finish_and_clear();
     trainer.save_checkpoint(&ck_path)?;
     trainer
         .model()

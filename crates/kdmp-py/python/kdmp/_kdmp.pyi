@@ -95,7 +95,7 @@ class Model:
         relift_tolerance: float = ...,
         min_span: float = ...,
     ) -> Primitive:
-        """Fits ``demo``'s movement primitive with the frozen encoder (issue 13's
+        """Fits ``demo``'s movement primitive with the frozen encoder (the primitive crate's
         ``primitive::Primitive::fit``): goal-relative observables, its own ``K`` by one
         noise-augmented least-squares fit, capped to a spectral radius below 1 so every rollout
         converges to the goal. Options:
@@ -117,8 +117,8 @@ class Model:
           ``arrival_window`` (the fraction of the duration over which the motion is blended
           onto its goal; 0 = none), ``deviation_decay`` (extra decay per demo sample of a
           closed-loop deviation; 1 = by K alone), ``noise_targets`` (``"both"`` or ``"input"``)
-          and ``min_span``. ``scale_factor`` is the model's. ``kind="rhythmic"``
-          (issue 14): the demo is one cycle; ``generate`` then repeats it (``steps`` samples)
+          and ``min_span``. ``scale_factor`` is the model's. ``kind="rhythmic"``:
+          the demo is one cycle; ``generate`` then repeats it (``steps`` samples)
           and draws a ``start`` onto it; ``step`` is for the discrete kind only.
 
         The demo needs the model's state dimension and at least 3 samples (``ValueError``

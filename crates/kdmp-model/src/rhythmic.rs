@@ -1,4 +1,4 @@
-//! The rhythmic kind on the command line (`kdmp fit --kind rhythmic`, `kdmp generate --cycles`,
+//! The rhythmic kind (`kdmp fit --kind rhythmic`, `kdmp generate --cycles`,
 //! `kdmp eval --kind rhythmic`): a `primitive::Primitive` of kind rhythmic fitted with the
 //! model's frozen encoder, stored in its own file format ([`RHYTHMIC_FORMAT`]).
 
@@ -11,9 +11,9 @@ use primitive::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::input::Trajectory;
-use crate::model::Model;
+use crate::dir::Model;
 use crate::motion::prim;
+use crate::trajectory::Trajectory;
 use crate::{Error, Result};
 
 /// `format` field of a rhythmic K file.
@@ -25,17 +25,6 @@ pub const EVAL_CYCLES: usize = 10;
 /// Per-cycle errors below this fraction of the demo's amplitude count as this (rounding), so the
 /// error ratio is defined when the cycle passes through the demo's samples.
 pub const ERROR_FLOOR: f64 = 1e-9;
-
-/// `--kind`: which primitive `kdmp fit` / `kdmp eval` build.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum KindName {
-    /// The discrete K of a demo (the K file of `kdmp fit`).
-    #[default]
-    Discrete,
-    /// A periodic primitive: the demo is one cycle (or `--period` samples of it).
-    Rhythmic,
-}
 
 /// A rhythmic K file: the demo's name, columns and start time, and the self-contained
 /// `primitive::Primitive` (frozen encoder included).

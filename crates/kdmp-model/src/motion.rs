@@ -17,8 +17,8 @@ use primitive::{GenerateOptions, Kind, Primitive, PrimitiveParams};
 use serde::{Deserialize, Serialize};
 use training::{EvalSettings, KFit};
 
-use crate::input::Trajectory;
-use crate::model::Model;
+use crate::dir::Model;
+use crate::trajectory::Trajectory;
 use crate::{Error, Result};
 
 /// Format tag of [`KFile`].
@@ -29,7 +29,7 @@ pub const KFILE_FORMAT: &str = "kdmp-primitive-1";
 pub const OLD_KFILE_FORMAT: &str = "kdmp-koopman-v1";
 
 /// Eigenmode filter applied to a fitted `K` (`--filter`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum FilterName {
     /// No filtering.
@@ -58,7 +58,7 @@ impl FilterName {
 }
 
 /// Which codes `K` is fitted from (`--kfit`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum KFitName {
     /// The demo's clean codes only.
     Clean,
@@ -86,7 +86,7 @@ impl KFitName {
 pub const STATE_INCLUSIVE_NOISY_SIGMA: f64 = 0.015;
 
 /// How a rolled-out `K` is read back as a state (`--readout`; recorded in the [`KFile`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum ReadoutName {
     /// State-inclusive observables `z = [Phi(x^(d)); x]` (the codes with the current state `x`,

@@ -8,7 +8,7 @@ use delay_coordinates::Scaling;
 use serde::{Deserialize, Serialize};
 use training::{RunConfig, ValidRunConfig};
 
-use crate::input::Trajectory;
+use crate::trajectory::Trajectory;
 use crate::{Error, Result};
 
 /// The metadata file this tool adds to the trainer's output.
@@ -220,12 +220,7 @@ impl Model {
 }
 
 /// `demo` has at least `delays + 2` samples (two delay states, one snapshot pair).
-pub(crate) fn check_length(
-    file: &Path,
-    demo: &Trajectory,
-    delays: usize,
-    subsample: usize,
-) -> Result<()> {
+pub fn check_length(file: &Path, demo: &Trajectory, delays: usize, subsample: usize) -> Result<()> {
     if demo.len() < delays + 2 {
         return Err(Error::TooShort {
             file: file.to_path_buf(),
