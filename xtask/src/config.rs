@@ -205,14 +205,14 @@ impl Default for EvaluationConfig {
             filter_tol: 1e-6,
             admd_kfit: KFit::NoisyCodes,
             admd_readout: training::Readout::StateInclusive,
-            admd_noisy_fit_sigma: 0.015,
+            admd_noisy_fit_sigma: training::eval::STATE_INCLUSIVE_NOISY_SIGMA,
             stable_rho_max: 1.0,
             admd_compare: vec![
                 // The state-inclusive observables with a spectral radius of at most 1.
                 AdmdVariant {
                     readout: training::Readout::StateInclusive,
                     filter: FilterName::StableFit,
-                    noisy_fit_sigma: 0.015,
+                    noisy_fit_sigma: training::eval::STATE_INCLUSIVE_NOISY_SIGMA,
                 },
                 // The paper's readout through the decoder, at its best settings (the previous
                 // default) ...

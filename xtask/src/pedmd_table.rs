@@ -15,16 +15,9 @@ use anyhow::Context as _;
 use koopman_linalg::FilterPolicy;
 use metrics::Measured;
 use protocol::{
-    diverged_letters, evaluate_pedmd, Group, LetterResult, ProtocolParams, Quantity, Stat, Summary,
+    diverged_letters, evaluate_pedmd, paper_table1, Group, LetterResult, PaperMethod,
+    ProtocolParams, Quantity, Stat, Summary,
 };
-
-/// The paper's Table 1 values for pEDMD (`[single E_pred, single E_lin, noisy E_pred, noisy E_lin]`).
-const PAPER: [(usize, [f64; 4]); 2] = [
-    (3, [0.196_126_3, 1360.897, 0.551_636_4, 4082.349]),
-    (4, [0.029_222_2, 5407.519, 0.070_516_6, 7291.988]),
-];
-/// The paper's aDMD column, for reference.
-const PAPER_ADMD: [f64; 4] = [0.024_239_9, 0.068_166_4, 0.056_191_6, 684.5577];
 
 fn fmt(v: Option<f64>) -> String {
     match v {
@@ -59,7 +52,7 @@ pub fn render(results: &[(usize, Vec<LetterResult>)], policy: FilterPolicy) -> S
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
     for (degree, rs) in results {
-        let paper = PAPER.iter().find(|(d, _)| d == degree).map(|(_, v)| *v);
+        let paper = PaperMethod::pedmd(*degree).map(paper_table1);
         for (qi, q) in Quantity::ALL.iter().enumerate() {
             let sm = Summary::of(rs, Group::All, *q, Stat::Sum);
             let _ = writeln!(
@@ -71,7 +64,7 @@ pub fn render(results: &[(usize, Vec<LetterResult>)], policy: FilterPolicy) -> S
                 sm.n,
                 sm.diverged,
                 fmt(paper.map(|p| p[qi])),
-                fmt(Some(PAPER_ADMD[qi])),
+                fmt(Some(paper_table1(PaperMethod::Admd)[qi])),
             );
         }
     }

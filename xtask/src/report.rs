@@ -59,23 +59,17 @@ pub struct Table1Row {
     pub horizon: String,
 }
 
-/// The paper's Table 1 (Han & Henshaw), average error per trajectory over all letters.
+/// The paper's Table 1 (Han & Henshaw), average error per trajectory over all letters
+/// (`protocol::paper_table1`, lines in [`LINES`]' order).
 pub fn paper_value(method: &str, reconstruction: &str, metric: &str) -> Option<f64> {
-    Some(match (method, reconstruction, metric) {
-        ("aDMD", "single", "E_pred") => 0.0242399,
-        ("aDMD", "single", "E_lin") => 0.0681664,
-        ("aDMD", "noisy", "E_pred") => 0.0561916,
-        ("aDMD", "noisy", "E_lin") => 684.5577,
-        ("pEDMD-3", "single", "E_pred") => 0.1961263,
-        ("pEDMD-3", "single", "E_lin") => 1360.897,
-        ("pEDMD-3", "noisy", "E_pred") => 0.5516364,
-        ("pEDMD-3", "noisy", "E_lin") => 4082.349,
-        ("pEDMD-4", "single", "E_pred") => 0.0292222,
-        ("pEDMD-4", "single", "E_lin") => 5407.519,
-        ("pEDMD-4", "noisy", "E_pred") => 0.0705166,
-        ("pEDMD-4", "noisy", "E_lin") => 7291.988,
+    let paper = match method {
+        "aDMD" => protocol::PaperMethod::Admd,
+        "pEDMD-3" => protocol::PaperMethod::Pedmd3,
+        "pEDMD-4" => protocol::PaperMethod::Pedmd4,
         _ => return None,
-    })
+    };
+    let line = LINES.iter().position(|l| *l == (reconstruction, metric))?;
+    Some(protocol::paper_table1(paper)[line])
 }
 
 /// Mean, median and counts of a set of per-letter values (`None` or non-finite = diverged), by
@@ -339,7 +333,32 @@ pub fn table1_markdown(rows: &[Table1Row], filters: &[(String, String)]) -> Stri
         ));
     }
     out.push_str("\n## Which K fit, filter and samples each column uses\n\n");
-    for (header, method) in columns.iter().chain(&variants) {
+    out.push_str(&column_notes(
+        rows,
+        columns.iter().chain(&variants),
+        filters,
+    ));
+    out.push_str(
+        "\nCells: mean (and / median) over the letters with a finite error; `(k div.)` counts \
+         letters whose rollout diverged (non-finite), which are left out of both; `[v]` is the \
+         paper's Table 1 value (all letters only; for a variant, that of its method: aDMD, \
+         pEDMD-3 or pEDMD-4); `n/a`: the method has no such error (the DMP has no observable \
+         space). Errors are sums over the scored steps.\n\
+         E_lin lives in each method's own observable space (aDMD: learnt latent space; pEDMD: \
+         monomials), so E_lin is not comparable across methods. Units: dataset units after the \
+         protocol's per-shape scaling (docs/protocol.md).\n",
+    );
+    out
+}
+
+/// One line per column (header, method): its K fit, filter and scored samples.
+fn column_notes<'a>(
+    rows: &[Table1Row],
+    columns: impl Iterator<Item = &'a (String, Option<String>)>,
+    filters: &[(String, String)],
+) -> String {
+    let mut out = String::new();
+    for (header, method) in columns {
         let Some(method) = method else {
             out.push_str(&format!("- {header}: not run\n"));
             continue;
@@ -368,16 +387,6 @@ pub fn table1_markdown(rows: &[Table1Row], filters: &[(String, String)]) -> Stri
         };
         out.push_str(&format!("- {name}: K fit {k_fit}{filter}{horizon}\n"));
     }
-    out.push_str(
-        "\nCells: mean (and / median) over the letters with a finite error; `(k div.)` counts \
-         letters whose rollout diverged (non-finite), which are left out of both; `[v]` is the \
-         paper's Table 1 value (all letters only; for a variant, that of its method: aDMD, \
-         pEDMD-3 or pEDMD-4); `n/a`: the method has no such error (the DMP has no observable \
-         space). Errors are sums over the scored steps.\n\
-         E_lin lives in each method's own observable space (aDMD: learnt latent space; pEDMD: \
-         monomials), so E_lin is not comparable across methods. Units: dataset units after the \
-         protocol's per-shape scaling (docs/protocol.md).\n",
-    );
     out
 }
 

@@ -21,17 +21,19 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
-use koopman_linalg::Truncation;
 use protocol::{Group, LetterResult, Quantity, Stat, Summary};
 use rayon::prelude::*;
 use serde::Serialize;
 use serde_json::json;
 
-use crate::config::{AdmdVariant, FilterName, ReproduceConfig};
+use self::variants::{eval_variants, train_variants};
+use crate::config::{FilterName, ReproduceConfig};
 use crate::reproduce::{
     admd_run, checked, dmp_run, load_letters, pedmd_run, pedmd_run_fit, workspace_root,
 };
 use training::KFit;
+
+mod variants;
 
 /// Options of `cargo xtask study`.
 #[derive(clap::Args, Debug)]
@@ -112,195 +114,6 @@ fn row(
     }
 }
 
-/// An evaluation-only variant: a changed copy of the configuration and the aDMD evaluation to run.
-struct EvalVariant {
-    option: &'static str,
-    value: String,
-    config: ReproduceConfig,
-    variant: AdmdVariant,
-}
-
-fn eval_variants(base: &ReproduceConfig) -> Vec<EvalVariant> {
-    let mut v = Vec::new();
-    let default = base.evaluation.admd_default();
-    let filters = [
-        FilterName::None,
-        FilterName::Drop,
-        FilterName::Stabilize,
-        FilterName::StableFit,
-    ];
-    for filter in filters {
-        if filter != default.filter {
-            v.push(EvalVariant {
-                option: "policy",
-                value: filter.as_str().to_string(),
-                config: base.clone(),
-                variant: AdmdVariant { filter, ..default },
-            });
-        }
-    }
-    for (kfit, filter) in [
-        (KFit::Clean, FilterName::None),
-        (KFit::Clean, FilterName::StableFit),
-        (KFit::NoisyCodes, FilterName::None),
-        (KFit::NoisyCodes, FilterName::StableFit),
-    ] {
-        if kfit == base.evaluation.admd_kfit && filter == default.filter {
-            continue;
-        }
-        let mut c = base.clone();
-        c.evaluation.admd_kfit = kfit;
-        v.push(EvalVariant {
-            option: "K fit + policy",
-            value: format!("{kfit:?} + {}", filter.as_str()),
-            config: c,
-            variant: AdmdVariant { filter, ..default },
-        });
-    }
-    for readout in [
-        training::Readout::StateInclusive,
-        training::Readout::Decoder,
-        training::Readout::Linear,
-        training::Readout::DecoderPlusLinear,
-    ] {
-        for filter in [FilterName::None, FilterName::StableFit] {
-            for noisy_fit_sigma in [0.015, 0.05] {
-                let variant = AdmdVariant {
-                    readout,
-                    filter,
-                    noisy_fit_sigma,
-                };
-                if variant == default {
-                    continue;
-                }
-                v.push(EvalVariant {
-                    option: "readout + policy + noisy-fit sigma",
-                    value: format!(
-                        "{} + {} + {noisy_fit_sigma}",
-                        readout.as_str(),
-                        filter.as_str()
-                    ),
-                    config: base.clone(),
-                    variant,
-                });
-            }
-        }
-    }
-    for draws in [3, 30, 100] {
-        let mut c = base.clone();
-        c.training.eval.noisy_fit_draws = draws;
-        v.push(EvalVariant {
-            option: "noisy-fit copies",
-            value: draws.to_string(),
-            config: c,
-            variant: default,
-        });
-    }
-    for noisy_fit_sigma in [0.005, 0.01, 0.02, 0.025, 0.1] {
-        v.push(EvalVariant {
-            option: "noisy-fit sigma",
-            value: noisy_fit_sigma.to_string(),
-            config: base.clone(),
-            variant: AdmdVariant {
-                noisy_fit_sigma,
-                ..default
-            },
-        });
-    }
-    for t in [
-        Truncation::RelTol(1e-6),
-        Truncation::RelTol(1e-4),
-        Truncation::RelTol(1e-3),
-        Truncation::RelTol(1e-2),
-    ] {
-        let mut c = base.clone();
-        // Only the evaluation fit changes (the base model is not retrained); the training value is
-        // set alike so the configuration stays consistent.
-        c.protocol.truncation = training::TruncationConfig::from_linalg(t);
-        c.training.truncation = c.protocol.truncation;
-        v.push(EvalVariant {
-            option: "eval pinv truncation",
-            value: format!("{t:?}"),
-            config: c,
-            variant: default,
-        });
-    }
-    v
-}
-
-/// A training variant: a changed copy of the configuration.
-struct TrainVariant {
-    option: &'static str,
-    value: String,
-    config: ReproduceConfig,
-}
-
-fn train_variants(base: &ReproduceConfig) -> Vec<TrainVariant> {
-    let mut v = Vec::new();
-    // The seed's own spread first: differences between options smaller than it mean little.
-    for seed in [base.training.seed + 1, base.training.seed + 2] {
-        let mut c = base.clone();
-        c.training.seed = seed;
-        v.push(TrainVariant {
-            option: "training seed (spread of the base)",
-            value: seed.to_string(),
-            config: c,
-        });
-    }
-    let m0 = base.training.model.latent_dim;
-    for m in [m0 / 2, m0 + m0 / 2] {
-        let mut c = base.clone();
-        c.training.model.latent_dim = m;
-        v.push(TrainVariant {
-            option: "latent m",
-            value: m.to_string(),
-            config: c,
-        });
-    }
-    let h0 = base.training.model.hidden.clone();
-    {
-        let mut c = base.clone();
-        c.training.model.hidden = h0.iter().map(|w| 2 * w).collect();
-        v.push(TrainVariant {
-            option: "hidden widths",
-            value: format!("{:?}", c.training.model.hidden),
-            config: c,
-        });
-    }
-    let s0 = base.training.noise.sigma;
-    for sigma in [s0 / 2.0, 2.0 * s0] {
-        let mut c = base.clone();
-        c.training.noise.sigma = sigma;
-        v.push(TrainVariant {
-            option: "training noise sigma",
-            value: sigma.to_string(),
-            config: c,
-        });
-    }
-    // (Both together, 196 trajectories, costs 28 base trainings and is left out.)
-    for (all_demos, rotations) in [(true, 1), (false, 4)] {
-        let mut c = base.clone();
-        c.augmentation.all_demos = all_demos;
-        c.augmentation.rotations = rotations;
-        v.push(TrainVariant {
-            option: "augmentation (7 training letters)",
-            value: format!("all demos {all_demos}, rotations {rotations}"),
-            config: c,
-        });
-    }
-    let e0 = base.training.epochs;
-    for epochs in [e0 / 3, 2 * e0] {
-        let mut c = base.clone();
-        c.training.epochs = epochs;
-        v.push(TrainVariant {
-            option: "epochs",
-            value: epochs.to_string(),
-            config: c,
-        });
-    }
-    v
-}
-
 /// Trains `config`'s model, checkpointing into `dir`; with `reuse`, continues from the checkpoint
 /// already in `dir` (if any) up to the configured epochs.
 fn train_model(
@@ -367,100 +180,27 @@ fn training_fingerprint(config: &ReproduceConfig) -> anyhow::Result<String> {
     c.to_toml()
 }
 
-/// The linear reference: DMD on each letter's own delay states (`K = X2 pinv(X1)` in `n (d + 1)`
-/// dimensions, no encoder), rolled out from the first delay state (and the protocol's noisy ones),
-/// read through the first `n` rows; `E_lin` is not computed (the delay space is the state space).
-/// With [`KFit::NoisyCodes`] the pairs of noise-augmented copies (sigma `sigma`; their number and
-/// seed from `training.eval`) of the delay states are stacked beside the clean ones (as aDMD's
-/// evaluation does with codes: in effect a ridge regression).
-fn hankel_dmd(
-    protocol: &protocol::Protocol,
-    letters: &[protocol::Letter],
+/// The Hankel DMD baseline's fit ([`protocol::HankelDmd`]): with [`KFit::NoisyCodes`] the
+/// noise-augmented copies of sigma `sigma` (their number and seed from `training.eval`), with
+/// the stable-fit filter the stable fit at the evaluation's `stable_rho_max`.
+fn hankel_method(
     config: &ReproduceConfig,
     kfit: KFit,
     filter: FilterName,
     sigma: f64,
-) -> anyhow::Result<Vec<LetterResult>> {
-    let delays = protocol.params().delays;
-    letters
-        .par_iter()
-        .map(|letter| {
-            let x = letter.traj.as_ref();
-            let n = x.nrows();
-            let xd = delay_coordinates::embed(x, delays)?;
-            let steps = xd.ncols() - 1;
-            let stream = metrics::stream_for_name(&letter.name);
-            // The same noisy fit as aDMD's and pEDMD's: copies from `metrics::NoisyFit` (one
-            // owner, options of `training.eval` at this sigma), stacked fit by koopman-linalg.
-            let eval = training::EvalConfig {
-                noisy_fit_sigma: sigma,
-                ..config.training.eval
-            };
-            let copies = if kfit == KFit::NoisyCodes {
-                training::eval::noisy_fit(&eval)?.copies(xd.as_ref(), stream)?
-            } else {
-                faer::Mat::zeros(xd.nrows(), 0)
-            };
-            let weight = if kfit == KFit::NoisyCodes {
-                training::eval::noisy_fit(&eval)?.weight_for(xd.ncols())
-            } else {
-                1.0
-            };
-            let fit = koopman_linalg::fit_dmd_augmented(
-                xd.as_ref(),
-                copies.as_ref(),
-                weight,
-                config.truncation(),
-                koopman_linalg::FitRoute::Gram,
-                koopman_linalg::GramRoute::default(),
-            )?;
-            let k = if filter == FilterName::StableFit {
-                koopman_linalg::fit_dmd_stable_from(
-                    &fit.fit,
-                    fit.y1.as_ref(),
-                    fit.y2.as_ref(),
-                    config.evaluation.stable_rho_max,
-                )?
-                .k
-            } else {
-                fit.fit.k
-            };
-            let noisy = protocol.sampler().sample_column(xd.as_ref(), 0, stream)?;
-            let error_of = |z0: Vec<f64>| {
-                let r = koopman_linalg::rollout(k.as_ref(), &z0, steps);
-                let mut acc = metrics::ErrorAccumulator::new();
-                for s in 0..steps {
-                    let pred: Vec<f64> = (0..n).map(|i| r[(i, s)]).collect();
-                    let truth: Vec<f64> = (0..n).map(|i| x[(i, s + 1)]).collect();
-                    acc.push(&pred, &truth);
-                }
-                acc.finish()
-            };
-            let col = |m: &faer::Mat<f64>, j: usize| (0..m.nrows()).map(|i| m[(i, j)]).collect();
-            let single = error_of(col(&xd, 0));
-            let noisy_errors: Vec<metrics::Measured> = (0..noisy.ncols())
-                .map(|j| error_of(col(&noisy, j)))
-                .collect();
-            let noisy = metrics::aggregate_mean(&noisy_errors);
-            Ok(LetterResult {
-                name: letter.name.clone(),
-                train: letter.train,
-                single: protocol::Errors {
-                    pred: single,
-                    lin: single,
-                },
-                noisy: protocol::Errors {
-                    pred: noisy,
-                    lin: noisy,
-                },
-                literature: None,
-                rank: 0,
-                observables: xd.nrows(),
-                n_filtered: 0,
-                samples: xd.ncols(),
-            })
-        })
-        .collect()
+) -> anyhow::Result<protocol::HankelDmd> {
+    let eval = training::EvalConfig {
+        noisy_fit_sigma: sigma,
+        ..config.training.eval
+    };
+    Ok(protocol::HankelDmd {
+        noisy: match kfit {
+            KFit::NoisyCodes => Some(training::eval::noisy_fit(&eval)?),
+            KFit::Clean => None,
+        },
+        stable_rho_max: (filter == FilterName::StableFit)
+            .then_some(config.evaluation.stable_rho_max),
+    })
 }
 
 /// The autoencoder's own share of the error: every delay state encoded and decoded (no `K`, no
@@ -647,6 +387,18 @@ fn reference_rows(
         &dmp.results,
         t.elapsed().as_secs_f64(),
     ));
+    rows.extend(hankel_rows(protocol, letters, base)?);
+    Ok(rows)
+}
+
+/// The Hankel DMD baseline's rows: clean and noisy fits (at the training's and the aDMD
+/// default's sigma), plain and stable.
+fn hankel_rows(
+    protocol: &protocol::Protocol,
+    letters: &[protocol::Letter],
+    base: &ReproduceConfig,
+) -> anyhow::Result<Vec<StudyRow>> {
+    let mut rows = Vec::new();
     let sigma = base.evaluation.admd_noisy_fit_sigma;
     for (kfit, filter, sigma) in [
         (KFit::Clean, FilterName::None, 0.0),
@@ -657,7 +409,11 @@ fn reference_rows(
         (KFit::NoisyCodes, FilterName::StableFit, sigma),
     ] {
         let t = Instant::now();
-        let results = hankel_dmd(protocol, letters, base, kfit, filter, sigma)?;
+        let results = protocol::evaluate_hankel_dmd(
+            protocol,
+            letters,
+            &hankel_method(base, kfit, filter, sigma)?,
+        )?;
         let mut label = String::from("Hankel DMD (no encoder)");
         if kfit == KFit::NoisyCodes {
             label.push_str(&format!(", noisy-copies fit (sigma {sigma})"));

@@ -9,8 +9,9 @@
 //! variants average `E` over 100 reconstructions from perturbed initial conditions
 //! (`x~_1 = x_1 + 0.05 z`, `z` a standard normal truncated at 2 per component).
 //! See [`trajectory`] for `E`, [`noise`] for the sampler, [`augment`] for the seeded
-//! noise-augmented copies of a noisy K fit (shared by every method) and [`literature`] for DTW,
-//! swept error area, velocity RMSE and final-point error.
+//! noise-augmented copies of a noisy K fit (shared by every method), [`observables`] for the
+//! observables `g` every method lifts its states through ([`Observables`]) and [`literature`]
+//! for DTW, swept error area, velocity RMSE and final-point error.
 //!
 //! # Design
 //! A reconstruction containing NaN/inf, or whose error overflows, is [`Measured::Diverged`], never a
@@ -42,6 +43,7 @@ pub mod augment;
 pub mod error;
 pub mod literature;
 pub mod noise;
+pub mod observables;
 pub mod trajectory;
 
 pub use augment::{noisy_copies, NoisyFit, NoisyFitParams};
@@ -50,6 +52,7 @@ pub use literature::{
     dtw_distance, final_point_error, swept_error_area, velocity_rmse, LiteratureMetrics,
 };
 pub use noise::{stream_for_name, NoisyIcParams, NoisyIcSampler};
+pub use observables::{DelayWindows, Observables};
 pub use trajectory::{
     aggregate_mean, e_lin, e_pred, trajectory_error, BatchErrorAccumulator, Divergence,
     DivergenceKind, ErrorAccumulator, Measured, TrajectoryError,

@@ -261,6 +261,24 @@ impl MonomialDictionary {
     }
 }
 
+/// The monomial dictionary as polynomial eDMD's [`metrics::Observables`]: `n` state rows in,
+/// the `k` monomials out (`MonomialDictionary::lift`).
+impl metrics::Observables for MonomialDictionary {
+    type Error = Error;
+
+    fn input_dim(&self) -> usize {
+        self.n
+    }
+
+    fn dim(&self) -> usize {
+        self.len()
+    }
+
+    fn lift(&self, states: MatRef<'_, f64>) -> Result<Mat<f64>> {
+        MonomialDictionary::lift(self, states)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -55,6 +55,14 @@ pub enum Error {
         /// The underlying error.
         source: poly_edmd::Error,
     },
+    /// A fit, stable fit or rollout of a letter's Koopman operator failed.
+    #[error("letter {name:?}: {source}")]
+    Linalg {
+        /// Letter name.
+        name: String,
+        /// The underlying error.
+        source: koopman_linalg::Error,
+    },
     /// A metric or the noisy-IC sampler rejected its input.
     #[error("letter {name:?}: {source}")]
     Metrics {

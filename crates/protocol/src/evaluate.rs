@@ -1,57 +1,21 @@
-//! Per-letter evaluation results (shared by every method) and the pEDMD evaluation.
+//! The pEDMD evaluation: polynomial eDMD fitted on each letter, its single and noisy
+//! reconstructions and their errors.
 
-use faer::{Mat, MatRef};
+use faer::Mat;
 use koopman_linalg::FilterPolicy;
-use metrics::{LiteratureMetrics, Measured, NoisyFit};
+use metrics::NoisyFit;
 use poly_edmd::{PolyEdmd, PolyEdmdModel, PolyEdmdParams};
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::params::{Letter, Protocol};
+use crate::result::{literature_metrics, LetterResult};
 
 mod errors;
 #[cfg(test)]
 mod tests;
 
 use self::errors::{explicit_rollouts, letter_errors};
-pub use self::errors::{CENTRED_MAX_COND, CERTIFIED_MAX_STEP_SUM};
-
-/// The paper's two errors of one (single or aggregated noisy) reconstruction.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Errors {
-    /// `E_pred`, measurement space (scaled units).
-    pub pred: Measured,
-    /// `E_lin`, the method's own observable/latent space: not comparable across methods.
-    pub lin: Measured,
-}
-
-/// One letter's evaluation, filled by any method (pEDMD here, aDMD elsewhere).
-#[derive(Debug, Clone, PartialEq)]
-pub struct LetterResult {
-    /// Shape name.
-    pub name: String,
-    /// Training letter of the protocol's split.
-    pub train: bool,
-    /// Errors of the reconstruction from the true initial condition.
-    pub single: Errors,
-    /// Mean errors over the noisy initial conditions (diverged if any of them diverged; the
-    /// count is in the `Divergence`).
-    pub noisy: Errors,
-    /// Literature metrics of the single reconstruction (first point = the true `x_1`, then the
-    /// `T-1` predicted points) against the demonstration, in dataset units; `None` if the single
-    /// reconstruction diverged.
-    pub literature: Option<LiteratureMetrics>,
-    /// Rank kept by the pseudo-inverse of the fit.
-    pub rank: usize,
-    /// Dimension of the observable/latent space (`k` monomials for pEDMD).
-    pub observables: usize,
-    /// Eigenvalues removed or stabilised by the filter in the single reconstruction.
-    pub n_filtered: usize,
-    /// Demonstration samples the reconstruction covers, from the first: the literature metrics
-    /// compare this many, and the last sample `E` compares is the last of them. `T` for every
-    /// method of Table 1 (aDMD over the paper's `N_d`-step horizon: `T - d`).
-    pub samples: usize,
-}
 
 /// Evaluates polynomial eDMD of the given degree on every letter (each fitted on itself), in
 /// parallel across letters: fit `K` on the letter, reconstruct `T-1` steps from `x_1` and from
@@ -65,8 +29,8 @@ pub struct LetterResult {
 /// `k x k` product per step instead of `(1 + noisy_ics) x k`). Exact up to rounding (sums of
 /// squares, no cancellation). Divergence stays typed exactly: a letter whose step totals are not
 /// certified far below `f64` overflow (`ProtocolParams::certified_max_step_sum`, default
-/// [`CERTIFIED_MAX_STEP_SUM`] = `1e250`), or whose fit is ill-conditioned
-/// (`cond_r > ProtocolParams::centred_max_cond`, default [`CENTRED_MAX_COND`], where the values
+/// [`CERTIFIED_MAX_STEP_SUM`](crate::CERTIFIED_MAX_STEP_SUM) = `1e250`), or whose fit is ill-conditioned
+/// (`cond_r > ProtocolParams::centred_max_cond`, default [`CENTRED_MAX_COND`](crate::CENTRED_MAX_COND), where the values
 /// depend on rounding whatever the route),
 /// rolls out every noisy initial condition and classifies each (`metrics::aggregate_mean`), as
 /// before. The single reconstruction's errors are bit-identical on both routes. A filter policy
@@ -270,21 +234,4 @@ fn evaluate_pedmd_letter(
         n_filtered,
         samples: t,
     })
-}
-
-/// Literature metrics of a measurement-space reconstruction (`n x T`, scaled units, first column
-/// the starting point) against the letter, both mapped to dataset units. `None` if the
-/// reconstruction's errors diverged or a metric rejects the input (non-finite values).
-#[must_use]
-pub fn literature_metrics(
-    letter: &Letter,
-    reconstruction: MatRef<'_, f64>,
-    errors: &Errors,
-) -> Option<LiteratureMetrics> {
-    if errors.pred.is_diverged() {
-        return None;
-    }
-    let a = letter.scaling.invert(reconstruction);
-    let b = letter.traj_dataset_units();
-    LiteratureMetrics::compute(a.as_ref(), b.as_ref(), letter.dt).ok()
 }

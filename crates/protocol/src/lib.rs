@@ -48,14 +48,22 @@
 
 pub mod error;
 pub mod evaluate;
+pub mod hankel;
+pub mod paper;
 pub mod params;
+pub mod result;
 pub mod summary;
 
 pub use error::{Error, Result};
 pub use evaluate::{
     evaluate_pedmd, evaluate_pedmd_fit, evaluate_pedmd_with_reconstructions,
-    evaluate_pedmd_with_reconstructions_fit, fit_pedmd_letter, literature_metrics, Errors,
-    LetterResult, PedmdFit, PedmdReconstructions, CENTRED_MAX_COND, CERTIFIED_MAX_STEP_SUM,
+    evaluate_pedmd_with_reconstructions_fit, fit_pedmd_letter, PedmdFit, PedmdReconstructions,
 };
-pub use params::{Letter, Protocol, ProtocolParams, DEFAULT_SEED, DEFAULT_TRUNCATION};
+pub use hankel::{evaluate_hankel_dmd, HankelDmd};
+pub use paper::{paper_table1, PaperMethod};
+pub use params::{
+    Letter, Protocol, ProtocolParams, CENTRED_MAX_COND, CERTIFIED_MAX_STEP_SUM, DEFAULT_SEED,
+    DEFAULT_TRUNCATION,
+};
+pub use result::{literature_metrics, Errors, LetterResult};
 pub use summary::{diverged_letters, Group, Quantity, Stat, Summary};

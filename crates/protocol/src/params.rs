@@ -6,10 +6,33 @@ use koopman_linalg::Truncation;
 use metrics::{NoisyIcParams, NoisyIcSampler};
 
 use crate::error::{Error, Result};
-use crate::evaluate::{CENTRED_MAX_COND, CERTIFIED_MAX_STEP_SUM};
 
 /// Default pseudo-inverse truncation: keep `sigma_j > 1e-10 * sigma_max` (see `docs/protocol.md`).
-pub const DEFAULT_TRUNCATION: Truncation = Truncation::RelTol(1e-10);
+pub const DEFAULT_TRUNCATION: Truncation = Truncation::RelTol(Truncation::DEFAULT_REL_TOL);
+
+/// Largest conditioning `cond_r = s_1 / s_r` of the fit (kept singular values of `Y1`) for which
+/// [`evaluate_pedmd`](crate::evaluate_pedmd) evaluates the noisy errors by the centred route (see its doc); above it the
+/// explicit route (every noisy initial condition rolled out) is kept. For such
+/// ill-conditioned fits the noisy errors depend on rounding far above `1e-9` whatever the route:
+/// for the straight `Line` (`cond_r` 1e8 at degree 3, 5e8 at degree 4) the two routes differ by
+/// 1.0e-6 and 1.3e-5 relative; against a double-double reference rollout the explicit route is
+/// off by 1.3e-6 and 1.5e-5 (the centred one by 3.3e-7 and 3.3e-6), while with noise 1e-7 the
+/// centred one is the worse (2.2e-4 against 3.6e-6 at degree 4). Keeping the reference route
+/// there (as `poly_edmd::QR_FIT_MAX_COND` does for the fit) keeps the published values
+/// independent of the optimisation. Every other LASA fit has `cond_r <= 4.9e5`, where the two
+/// routes agree to `<= 1.7e-11` relative (`<= 2.5e-9` with noise 1e-7).
+///
+/// The default of `ProtocolParams::centred_max_cond`.
+pub const CENTRED_MAX_COND: f64 = 1e6;
+
+/// Largest per-step total squared error (summed over the noisy reconstructions, all `k`
+/// monomials) up to which the centred route of `evaluate_pedmd` certifies that no
+/// reconstruction diverged; `f64`
+/// overflows at ~1.8e308, so the margin of ~1e58 covers any rounding difference between the
+/// centred and the explicit evaluation.
+///
+/// The default, and the largest allowed value, of `ProtocolParams::certified_max_step_sum`.
+pub const CERTIFIED_MAX_STEP_SUM: f64 = 1e250;
 
 /// Default seed of the noisy initial conditions (an arbitrary fixed value).
 pub const DEFAULT_SEED: u64 = 20_260_101;

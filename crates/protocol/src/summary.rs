@@ -2,7 +2,7 @@
 
 use metrics::{Divergence, Measured};
 
-use crate::evaluate::LetterResult;
+use crate::result::LetterResult;
 
 /// Which letters to aggregate.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -166,7 +166,7 @@ pub fn diverged_letters(results: &[LetterResult], quantity: Quantity) -> Vec<(&s
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::evaluate::Errors;
+    use crate::result::Errors;
     use metrics::{DivergenceKind, TrajectoryError};
 
     fn fin(sum: f64) -> Measured {

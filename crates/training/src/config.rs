@@ -101,9 +101,9 @@ pub enum TruncationConfig {
 }
 
 impl Default for TruncationConfig {
-    /// `RelTol(1e-10)`, the protocol's default.
+    /// `RelTol(1e-10)`, the protocol's default (`koopman_linalg::Truncation::DEFAULT_REL_TOL`).
     fn default() -> Self {
-        TruncationConfig::RelTol(1e-10)
+        TruncationConfig::RelTol(koopman_linalg::Truncation::DEFAULT_REL_TOL)
     }
 }
 

@@ -5,8 +5,8 @@ use faer::{Mat, MatRef};
 use metrics::{BatchErrorAccumulator, Measured};
 use poly_edmd::PolyEdmdModel;
 
-use crate::evaluate::Errors;
 use crate::params::ProtocolParams;
+use crate::result::Errors;
 
 /// Errors of one letter: the single reconstruction's, the aggregate (mean) of the noisy ones',
 /// and the single reconstruction in measurement space (`n x T`, first column `x_1`).
@@ -16,21 +16,6 @@ pub(super) struct LetterErrors {
     pub(super) noisy: Errors,
     pub(super) single_traj: Mat<f64>,
 }
-
-/// Largest conditioning `cond_r = s_1 / s_r` of the fit (kept singular values of `Y1`) for which
-/// [`evaluate_pedmd`](crate::evaluate_pedmd) evaluates the noisy errors by the centred route (see its doc); above it the
-/// explicit route (every noisy initial condition rolled out) is kept. For such
-/// ill-conditioned fits the noisy errors depend on rounding far above `1e-9` whatever the route:
-/// for the straight `Line` (`cond_r` 1e8 at degree 3, 5e8 at degree 4) the two routes differ by
-/// 1.0e-6 and 1.3e-5 relative; against a double-double reference rollout the explicit route is
-/// off by 1.3e-6 and 1.5e-5 (the centred one by 3.3e-7 and 3.3e-6), while with noise 1e-7 the
-/// centred one is the worse (2.2e-4 against 3.6e-6 at degree 4). Keeping the reference route
-/// there (as `poly_edmd::QR_FIT_MAX_COND` does for the fit) keeps the published values
-/// independent of the optimisation. Every other LASA fit has `cond_r <= 4.9e5`, where the two
-/// routes agree to `<= 1.7e-11` relative (`<= 2.5e-9` with noise 1e-7).
-///
-/// The default of `ProtocolParams::centred_max_cond`.
-pub const CENTRED_MAX_COND: f64 = 1e6;
 
 /// The errors of one letter: [`centred_errors`] when the fit is well conditioned
 /// (`cond_r <= params.centred_max_cond`) and the centred route certifies that no noisy
@@ -131,15 +116,6 @@ pub(super) fn explicit_rollouts(
     Ok(out)
 }
 
-/// Largest per-step total squared error (summed over the noisy reconstructions, all `k`
-/// monomials) up to which the centred route of `evaluate_pedmd` certifies that no
-/// reconstruction diverged; `f64`
-/// overflows at ~1.8e308, so the margin of ~1e58 covers any rounding difference between the
-/// centred and the explicit evaluation.
-///
-/// The default, and the largest allowed value, of `ProtocolParams::certified_max_step_sum`.
-pub const CERTIFIED_MAX_STEP_SUM: f64 = 1e250;
-
 /// The noisy aggregate from the *sum* over the initial conditions of the squared errors of each
 /// step, without rolling out every initial condition.
 ///
@@ -173,7 +149,7 @@ pub const CERTIFIED_MAX_STEP_SUM: f64 = 1e250;
 /// with noise 1e-7 (explicit `<= 3e-10`).
 ///
 /// Divergence: returns `None` (the caller falls back to [`explicit_errors`]) unless every step's
-/// total (all monomials) is at most `max_step_sum` (`<= `[`CERTIFIED_MAX_STEP_SUM`], so finite,
+/// total (all monomials) is at most `max_step_sum` (`<= `[`CERTIFIED_MAX_STEP_SUM`](crate::CERTIFIED_MAX_STEP_SUM), so finite,
 /// not NaN). Then every
 /// noisy rollout's squared error at every step is at most that total (a sum of non-negative
 /// terms), so each of its entries is below `~1e125 + |y|` and neither those entries, their errors
@@ -197,6 +173,76 @@ pub(super) fn centred_errors(
             got: noisy_ics.nrows(),
         });
     }
+    let Some((z0, p)) = centred_start(model, x1, noisy_ics)? else {
+        return Ok(None);
+    };
+    let lr = dict.linear_rows();
+    let mut single_lin = BatchErrorAccumulator::new(1);
+    let mut single_pred = BatchErrorAccumulator::new(1);
+    let mut single = Mat::<f64>::zeros(n, steps + 1);
+    for (i, &v) in x1.iter().enumerate() {
+        single[(i, 0)] = v;
+    }
+    let c = count as f64;
+    let (mut spread_all, mut spread_lin) = (vec![0.0; p], vec![0.0; p]);
+    let (mut sum_lin, mut sum_pred) = (0.0, 0.0);
+    let mut certified = true;
+    model.rollout_lifted_batch_errors(z0.as_ref(), truth_g, |m, z, sq_all, sq_linear| {
+        let z_single = z.subrows(0, 1);
+        single_lin.push_squared(z_single, &sq_all[..1]);
+        single_pred.push_squared(z_single.subcols(lr.start, n), &sq_linear[..1]);
+        for i in 0..n {
+            single[(i, m)] = z[(0, lr.start + i)];
+        }
+        if !certified {
+            return;
+        }
+        let (spread_all, spread_lin) = spread(z, k, &lr, &mut spread_all, &mut spread_lin);
+        let total_all = c * sq_all[1] + spread_all;
+        let total_linear = c * sq_linear[1] + spread_lin;
+        // Sums of squares, so `total_linear <= total_all`; NaN is not certified either.
+        if total_all.is_nan() || total_all > max_step_sum {
+            certified = false;
+            return;
+        }
+        sum_lin += total_all / k as f64;
+        sum_pred += total_linear / n as f64;
+    })?;
+    if !certified {
+        return Ok(None);
+    }
+    let noisy = |sum: f64| {
+        let sum = sum / c;
+        Measured::Finite(metrics::TrajectoryError {
+            sum,
+            mean: sum / steps as f64,
+            steps,
+        })
+    };
+    Ok(Some(LetterErrors {
+        single: Errors {
+            pred: single_pred.finish()[0],
+            lin: single_lin.finish()[0],
+        },
+        noisy: Errors {
+            pred: noisy(sum_pred),
+            lin: noisy(sum_lin),
+        },
+        single_traj: single,
+    }))
+}
+
+/// The start of the centred rollout: `[g(x_1), mean, R^T]` (`k x (2 + p)`), `R` the
+/// Householder factor of the noisy initial conditions' lifted deviations from their mean (only
+/// the monomials whose deviations are not all exactly zero), and `p` its rows; `None` if the
+/// factorisation fails.
+fn centred_start(
+    model: &PolyEdmdModel,
+    x1: &[f64],
+    noisy_ics: MatRef<'_, f64>,
+) -> poly_edmd::Result<Option<(Mat<f64>, usize)>> {
+    let dict = &model.dictionary;
+    let (n, k, count) = (x1.len(), dict.len(), noisy_ics.ncols());
     // Z^T (column-major count x k: one monomial per column), then D^T in place.
     let mut dt = vec![0.0; count * k];
     let (mut xj, mut gj) = (vec![0.0; n], vec![0.0; k]);
@@ -243,78 +289,38 @@ pub(super) fn centred_errors(
             z0[(i, 2 + b)] = r[b * varying.len() + l];
         }
     }
-    let lr = dict.linear_rows();
-    let mut single_lin = BatchErrorAccumulator::new(1);
-    let mut single_pred = BatchErrorAccumulator::new(1);
-    let mut single = Mat::<f64>::zeros(n, steps + 1);
-    for (i, &v) in x1.iter().enumerate() {
-        single[(i, 0)] = v;
+    Ok(Some((z0, p)))
+}
+
+/// The spread of one rollout step `z` (rows: single, mean, then the `p` rows of `K^m R^T`;
+/// columns: the `k` monomials): the sum of squares of rows `2..` over all monomials and over the linear ones `lr`, from
+/// per-row partial sums over the columns (independent lanes, so the loop vectorises) summed
+/// over the rows; `all` and `lin` are the `p` lanes' scratch.
+fn spread(
+    z: MatRef<'_, f64>,
+    k: usize,
+    lr: &std::ops::Range<usize>,
+    all: &mut [f64],
+    lin: &mut [f64],
+) -> (f64, f64) {
+    all.fill(0.0);
+    lin.fill(0.0);
+    for j in 0..k {
+        let col = z
+            .col(j)
+            .try_as_col_major()
+            .expect("rollout rows are contiguous per column")
+            .as_slice();
+        let acc = if lr.contains(&j) {
+            &mut *lin
+        } else {
+            &mut *all
+        };
+        for (a, &v) in acc.iter_mut().zip(&col[2..]) {
+            *a += v * v;
+        }
     }
-    let c = count as f64;
-    let (mut spread_all, mut spread_lin) = (vec![0.0; p], vec![0.0; p]);
-    let (mut sum_lin, mut sum_pred) = (0.0, 0.0);
-    let mut certified = true;
-    model.rollout_lifted_batch_errors(z0.as_ref(), truth_g, |m, z, sq_all, sq_linear| {
-        let z_single = z.subrows(0, 1);
-        single_lin.push_squared(z_single, &sq_all[..1]);
-        single_pred.push_squared(z_single.subcols(lr.start, n), &sq_linear[..1]);
-        for i in 0..n {
-            single[(i, m)] = z[(0, lr.start + i)];
-        }
-        if !certified {
-            return;
-        }
-        // Per-row partial sums of squares over the columns (independent lanes, so the loop
-        // vectorises), then summed over the rows.
-        spread_all.fill(0.0);
-        spread_lin.fill(0.0);
-        for j in 0..k {
-            let col = z
-                .col(j)
-                .try_as_col_major()
-                .expect("rollout rows are contiguous per column")
-                .as_slice();
-            let acc = if lr.contains(&j) {
-                &mut spread_lin
-            } else {
-                &mut spread_all
-            };
-            for (a, &v) in acc.iter_mut().zip(&col[2..]) {
-                *a += v * v;
-            }
-        }
-        let spread_lin: f64 = spread_lin.iter().sum();
-        let spread_all: f64 = spread_all.iter().sum::<f64>() + spread_lin;
-        let total_all = c * sq_all[1] + spread_all;
-        let total_linear = c * sq_linear[1] + spread_lin;
-        // Sums of squares, so `total_linear <= total_all`; NaN is not certified either.
-        if total_all.is_nan() || total_all > max_step_sum {
-            certified = false;
-            return;
-        }
-        sum_lin += total_all / k as f64;
-        sum_pred += total_linear / n as f64;
-    })?;
-    if !certified {
-        return Ok(None);
-    }
-    let noisy = |sum: f64| {
-        let sum = sum / c;
-        Measured::Finite(metrics::TrajectoryError {
-            sum,
-            mean: sum / steps as f64,
-            steps,
-        })
-    };
-    Ok(Some(LetterErrors {
-        single: Errors {
-            pred: single_pred.finish()[0],
-            lin: single_lin.finish()[0],
-        },
-        noisy: Errors {
-            pred: noisy(sum_pred),
-            lin: noisy(sum_lin),
-        },
-        single_traj: single,
-    }))
+    let spread_lin: f64 = lin.iter().sum();
+    let spread_all: f64 = all.iter().sum::<f64>() + spread_lin;
+    (spread_all, spread_lin)
 }

@@ -5,9 +5,9 @@ use autoencoder::Autoencoder;
 use candle_core::Tensor;
 use faer::{Mat, MatRef};
 
+use super::settings::{noisy_fit, StateRows};
 use crate::config::EvalConfig;
-use crate::eval::{Horizon, Readout};
-use crate::{Error, Result};
+use crate::Result;
 
 /// The observables of delay states (`n_d x N`, columns = delay states): their codes `Phi(x^(d))`
 /// (`m x N`) with the first `state_rows` rows of each delay state appended below
@@ -56,73 +56,6 @@ pub(super) fn observables_of(
             }
         },
     ))
-}
-
-/// Default column budget of [`noisy_copies`](metrics::noisy_copies) used by the `kdmp` tool (`--noisy-columns`;
-/// `EvalConfig::noisy_fit_column_budget`): the protocol's 10 noisy copies of 80 delay states
-/// (LASA at T = 100, d = 20).
-pub const DEFAULT_NOISY_COLUMN_BUDGET: usize = 800;
-
-/// The noisy-fit options of an evaluation configuration as the shared [`metrics::NoisyFit`]
-/// (`noisy_fit_draws` copies of sigma `noisy_fit_sigma`, seed `noisy_fit_seed`, budget
-/// `noisy_fit_column_budget`): the one owner of the noise-augmented copies, which pEDMD's and
-/// the Hankel DMD baseline's noisy fits draw from the same options.
-///
-/// # Errors
-/// [`Error::InvalidConfig`] for a non-finite or negative `noisy_fit_sigma`.
-pub fn noisy_fit(noisy: &EvalConfig) -> Result<metrics::NoisyFit> {
-    metrics::NoisyFitParams {
-        copies: noisy.noisy_fit_draws,
-        sigma: noisy.noisy_fit_sigma,
-        seed: noisy.noisy_fit_seed,
-        column_budget: noisy.noisy_fit_column_budget,
-    }
-    .check()
-    .map_err(|_| Error::InvalidConfig {
-        field: "eval.noisy_fit_sigma",
-        value: noisy.noisy_fit_sigma.to_string(),
-        reason: "must be finite and >= 0",
-    })
-}
-
-/// Where the appended state rows of the observables come from: `count` rows of each delay state
-/// starting at row `first` (`first = 0`: the window's oldest sample; `n d`: its newest).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct StateRows {
-    /// Rows appended (0: the codes alone).
-    pub count: usize,
-    /// First row of the delay state appended.
-    pub first: usize,
-}
-
-impl StateRows {
-    /// No state rows: the codes alone.
-    #[must_use]
-    pub fn none() -> Self {
-        Self { count: 0, first: 0 }
-    }
-
-    /// `count` rows from the window's oldest sample (row 0).
-    #[must_use]
-    pub fn oldest(count: usize) -> Self {
-        Self { count, first: 0 }
-    }
-
-    /// The state rows a readout and horizon use for an `n`-dimensional state with `delays`
-    /// delays: [`Readout::state_rows`]`(n)` rows, from the sample [`Horizon::lag`] of each
-    /// window (none for the readouts that decode).
-    #[must_use]
-    pub fn of(readout: Readout, horizon: Horizon, n: usize, delays: usize) -> Self {
-        let count = readout.state_rows(n);
-        Self {
-            count,
-            first: if count > 0 {
-                horizon.lag(delays) * n
-            } else {
-                0
-            },
-        }
-    }
 }
 
 /// A letter's codes, the clean ones and those of the noise-augmented copies.
@@ -190,11 +123,11 @@ pub(super) fn encode_rows(
     Ok(codes)
 }
 
-/// Encodes the clean delay states and `copies` noisy copies (drawn by [`noisy_fit`]'s
+/// Encodes the clean delay states and `copies` noisy copies (drawn by [`noisy_fit`](crate::eval::noisy_fit)'s
 /// `metrics::NoisyFit` on `stream`: copy by copy, state by state, component by component),
 /// written straight into the encoder's row layout: the clean states in one encoder call and the
 /// noise draws and all copies in a second, the two forked with `rayon::join` on the caller's
-/// current pool (one thread: one after the other; see [`FIT_THREADS`]). Each call sees the same
+/// current pool (one thread: one after the other; see [`FIT_THREADS`](crate::eval::FIT_THREADS)). Each call sees the same
 /// input whatever the threads, so the codes are deterministic.
 #[allow(clippy::too_many_arguments)]
 #[track_caller]
@@ -256,12 +189,45 @@ pub(super) fn encode_blocks(
     })
 }
 
-/// Width of the fit's fork: the encoding of a demo's clean states and that of its noisy copies
-/// are two tasks forked with `rayon::join` on the caller's current rayon pool
-/// ([`ValidDemoFitParams::fit`](crate::ValidDemoFitParams::fit)), so a pool of more threads gives
-/// one fit no more speed (it can still run several fits at once). The library owns no threads:
-/// on a one-thread pool (programs that start with `RAYON_NUM_THREADS=1`, such as `kdmp`) the two
-/// calls run one after the other; the programs that want them concurrent build a pool of this
-/// many threads and run their fits inside it (`rayon::ThreadPool::install`: `kdmp eval`, Python's
-/// `Model.eval`, xtask's letter loops). The codes do not depend on the threads.
-pub const FIT_THREADS: usize = 2;
+/// The frozen encoder as the aDMD evaluation's [`metrics::Observables`]: the codes `Phi(x^(d))`
+/// of delay windows, with the `state` rows of each window appended (state-inclusive, see
+/// [`StateRows`]; [`StateRows::none`](crate::StateRows::none): the codes alone).
+#[derive(Debug, Clone, Copy)]
+pub struct EncoderObservables<'a> {
+    /// The frozen encoder.
+    pub model: &'a Autoencoder,
+    /// The delay-window rows appended to each code.
+    pub state: StateRows,
+}
+
+impl metrics::Observables for EncoderObservables<'_> {
+    type Error = crate::Error;
+
+    fn input_dim(&self) -> usize {
+        self.model.config().get().input_dim
+    }
+
+    fn dim(&self) -> usize {
+        self.model.config().get().latent_dim + self.state.count
+    }
+
+    /// The codes with the state rows appended, `dim() x N` (as [`observables`]).
+    ///
+    /// # Errors
+    /// `Error::Metrics` (`ShapeMismatch`) if `states` does not have `input_dim()` rows or the
+    /// state rows exceed them; encoder errors (non-finite input).
+    fn lift(&self, states: MatRef<'_, f64>) -> Result<Mat<f64>> {
+        let rows = self.input_dim();
+        if states.nrows() != rows || self.state.first + self.state.count > rows {
+            return Err(metrics::Error::ShapeMismatch {
+                what: "encoder observables: delay windows",
+                a_rows: states.nrows(),
+                a_cols: states.ncols(),
+                b_rows: rows,
+                b_cols: states.ncols(),
+            }
+            .into());
+        }
+        observables_of(self.model, states, self.state)
+    }
+}

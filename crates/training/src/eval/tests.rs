@@ -1,7 +1,12 @@
+use super::codes::{encode_blocks, observables_of};
 use super::*;
+use crate::config::EvalConfig;
 use crate::data::noise_rng;
 use crate::Error;
+use autoencoder::Autoencoder;
 use autoencoder::AutoencoderConfig;
+use faer::{Mat, MatRef};
+use koopman_linalg::{FilterPolicy, Truncation};
 use rand_distr::{Distribution, StandardNormal};
 
 fn model() -> Autoencoder {
