@@ -56,20 +56,33 @@ fn every_letter_arrives_from_its_start_new_starts_goals_and_pushes() {
         for j in t - 1..horizon {
             assert!(dist(&rec, j, &g) <= 1e-12 * unit, "{name}: sample {j}");
         }
-        let end = dist(&rec, horizon - 1, &g) / unit;
+        // The same primitive without the blend: the rollout's own convergence (rho(K) < 1),
+        // which the blend above would hide.
+        let unblended_params = PrimitiveParams {
+            arrival_window: 0.0,
+            ..params.get().clone()
+        }
+        .check()
+        .expect("params");
+        let q = Primitive::fit(&model, x.as_ref(), 0.03, &unblended_params)
+            .unwrap_or_else(|e| panic!("{name} unblended: {e}"));
+        let free = q
+            .generate(&GenerateOptions::new(horizon))
+            .expect("generate");
+        let end = dist(&free, horizon - 1, &g) / unit;
         assert!(
             end <= 1e-3,
-            "{name}: {end} from the goal after 10 durations"
+            "{name}: the rollout is {end} from the goal after 10 durations"
         );
-        // New goal: exact similarity transform of the reconstruction.
+        // New goal (unblended: the transformed rollout's own arrival).
         let g2 = vec![g[0] + 0.3 * unit, g[1] - 0.2 * unit];
-        let moved = p
+        let moved = q
             .generate(&GenerateOptions {
                 goal: Some(g2.clone()),
                 ..GenerateOptions::new(horizon)
             })
             .expect("goal");
-        assert!(dist(&moved, horizon - 1, &g2) <= 1e-3 * unit, "{name}");
+        assert!(dist(&moved, horizon - 1, &g2) <= 2e-3 * unit, "{name}");
         // tau = 2: every other sample is the tau = 1 motion.
         let slow = p
             .generate(&GenerateOptions {
@@ -101,9 +114,9 @@ fn every_letter_arrives_from_its_start_new_starts_goals_and_pushes() {
         // This untrained encoder needs 1 to 21 steps (the trained one's figure, the target of
         // issue 13, is `cargo xtask primitives`' push task: docs/primitives.md).
         assert!(back <= 25, "{name}: {back} steps to return after the push");
-        // Closed loop from far starts and with a push: arrives.
+        // Closed loop from far starts and with a push, without the blend: the rollout arrives.
         for start in [[x0[0] + unit, x0[1] - unit], [g[0] - 0.5, g[1] + 0.5]] {
-            let mut s = p.stepper(&GenerateOptions::new(0)).expect("stepper");
+            let mut s = q.stepper(&GenerateOptions::new(0)).expect("stepper");
             let mut cur = start.to_vec();
             for j in 0..horizon {
                 cur = s.step(&cur).expect("step");

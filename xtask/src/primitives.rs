@@ -594,8 +594,8 @@ pub fn run(args: PrimitivesArgs) -> anyhow::Result<()> {
     }
     if let Some(r) = &args.readout {
         base.readout = match r.as_str() {
-            "rollout" => primitive::Readout::Rollout,
-            "state-rows" => primitive::Readout::StateRows,
+            "rollout" => primitive::StateReadout::Rollout,
+            "state-rows" => primitive::StateReadout::StateRows,
             other => bail!("--readout {other}: expected `rollout` or `state-rows`"),
         };
     }

@@ -6,14 +6,11 @@ use autoencoder::Autoencoder;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
 use koopman_linalg::{DmdFit, GramRoute, StableMethod, Truncation};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use crate::encoder::FrozenEncoder;
 use crate::error::check_finite;
-use crate::params::{NoiseTargets, Readout, ValidPrimitiveParams};
+use crate::params::{NoiseTargets, StateReadout, ValidPrimitiveParams};
 use crate::primitive::{Modal, Primitive};
 use crate::similarity::norm;
 use crate::{Error, Result};
@@ -177,18 +174,14 @@ impl Primitive {
         let pad = p.goal_padding.unwrap_or(d);
         let (clean, windows) = padded_windows(xs.as_ref(), d, pad);
         let (copies, weight) = p.copies(windows);
-        // Noise: copy by copy, window by window, component by component.
+        // The noisy copies of the windows, drawn by `metrics::NoisyFit` (copy by copy, window by
+        // window, component by component: the windows are its states).
         let mut rows = clean.clone();
         if copies > 0 {
-            let mut rng = ChaCha8Rng::seed_from_u64(p.noise_seed);
-            rng.set_stream(p.noise_stream);
-            rows.reserve(copies * clean.len());
-            for _ in 0..copies {
-                for &x in &clean {
-                    let z: f64 = StandardNormal.sample(&mut rng);
-                    rows.push(x + p.noise_sigma * z);
-                }
-            }
+            rows.extend(
+                p.noisy_fit()?
+                    .perturb_column_major(&clean, copies, p.noise_stream),
+            );
         }
         // The window resting at the goal, last.
         for _ in 0..=d {
@@ -240,11 +233,30 @@ impl Primitive {
         let gram = GramRoute {
             min_rcond: p.gram_min_rcond,
         };
-        let (fit, ey1, ey2, route) = match gram_fit(y1.as_ref(), y2.as_ref(), truncation, gram) {
-            Some((fit, l, w)) => (fit, l, w, FitRoute::Gram),
-            None => {
-                let fit = koopman_linalg::fit_dmd(y1.as_ref(), y2.as_ref(), truncation)?;
-                (fit, y1, y2, FitRoute::Stack)
+        let (fit, ey1, ey2, route) = if copies > 0 && p.noise_targets == NoiseTargets::Both {
+            // Noisy copies of whole trajectories: the shared noise-augmented fit.
+            let clean = Mat::from_fn(r, windows, |i, j| z_of(j, i));
+            let noisy = Mat::from_fn(r, copies * windows, |i, j| z_of(windows + j, i));
+            let a = koopman_linalg::fit_dmd_augmented(
+                clean.as_ref(),
+                noisy.as_ref(),
+                weight,
+                truncation,
+                koopman_linalg::FitRoute::Gram,
+                gram,
+            )?;
+            let route = match a.route {
+                koopman_linalg::FitRoute::Gram => FitRoute::Gram,
+                koopman_linalg::FitRoute::Stack => FitRoute::Stack,
+            };
+            (a.fit, a.y1, a.y2, route)
+        } else {
+            match gram_fit(y1.as_ref(), y2.as_ref(), truncation, gram) {
+                Some((fit, l, w)) => (fit, l, w, FitRoute::Gram),
+                None => {
+                    let fit = koopman_linalg::fit_dmd(y1.as_ref(), y2.as_ref(), truncation)?;
+                    (fit, y1, y2, FitRoute::Stack)
+                }
             }
         };
         let rho_max = p.rho_max(t);
@@ -272,8 +284,8 @@ impl Primitive {
             windows,
         };
         let readout = match p.readout {
-            Readout::StateRows => None,
-            Readout::Rollout => Some(fit_readout(k.as_ref(), &z0, xs.as_ref(), &gs, m, p)?),
+            StateReadout::StateRows => None,
+            StateReadout::Rollout => Some(fit_readout(k.as_ref(), &z0, xs.as_ref(), &gs, m, p)?),
         };
         let c_mat = readout_matrix(readout.as_deref(), m, n);
         let modal = Modal::new(k.as_ref(), &z0, c_mat.as_ref(), p.max_mode_condition)?;

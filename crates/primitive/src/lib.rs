@@ -1,13 +1,14 @@
 //! Koopman movement primitives that arrive: one demonstration and a frozen encoder give a
 //! [`Primitive`] that converges to its goal from any start, can be sent to a new start and goal,
 //! played faster or slower at any output rate, and stepped in closed loop; or, of the rhythmic
-//! kind ([`Kind::Rhythmic`]), one that repeats a cycle for any number of periods and draws any
-//! start onto it.
+//! kind ([`Kind::Rhythmic`]), one that repeats a cycle for any number of periods, draws any
+//! start onto it and is stepped in closed loop likewise.
 //!
 //! # Pipeline
 //!
 //! [`PrimitiveParams`] -> [`PrimitiveParams::check`] -> [`Primitive::fit`]`(model, demo, dt,
-//! params)` -> [`Primitive::generate`] / [`Primitive::stepper`] + [`Stepper::step`].
+//! params)` -> [`Primitive::generate`] / [`Primitive::stepper`] + [`Stepper::step`] (a
+//! [`DiscreteStepper`] or a [`RhythmicStepper`], by kind).
 //! A primitive is serialisable (serde); one read back from storage (a K file, a pickle) is
 //! checked by [`Primitive::validate`] before use.
 //!
@@ -44,8 +45,8 @@
 //! [`Error::NotContracting`] unless the computed `rho(K) < 1`.
 //!
 //! **Readout.** The state is read linearly from the observables, `x = g + c C z`. With
-//! [`Readout::StateRows`], `C = C0 = [0 I_n]` (the last `n` observables). With
-//! [`Readout::Rollout`] (the default), `C` is fitted to what generation actually computes, the
+//! [`StateReadout::StateRows`], `C = C0 = [0 I_n]` (the last `n` observables). With
+//! [`StateReadout::Rollout`] (the default), `C` is fitted to what generation actually computes, the
 //! demo's own rollout `z_k = K^k z_0`: with targets `y_k = (x_k - g) / c` on the demo
 //! (`k < T`) and `0` on a tail of `readout_tail_durations` durations resting at the goal,
 //!
@@ -111,7 +112,7 @@
 //! whose eigenvalues `lambda^p ((1 - f) + f lambda)` still have modulus `< 1`. Integer `h`
 //! always uses exact powers in the stepper.
 //!
-//! **Closed loop.** A [`Stepper`] carries a lifted state `z_k = z_nom,k + e_k` and the history
+//! **Closed loop.** A [`DiscreteStepper`] carries a lifted state `z_k = z_nom,k + e_k` and the history
 //! of measured states. `z_nom` is the nominal rollout (from the first lift, the start's
 //! window); `e` the deviation from it that measurements introduce. [`Stepper::step`]`(observed)`
 //! maps the measurement into the demo frame (`S^{-1}`) and compares it with the last command.
@@ -140,7 +141,7 @@
 //! stop. Re-lifting at every step (`relift_tolerance = 0`) is a nonlinear feedback through the
 //! encoder with no such guarantee (it can diverge far from the demo: tested).
 //!
-//! # Rhythmic kind (issue 14)
+//! # Rhythmic kind
 //!
 //! With [`PrimitiveParams::kind`] = [`Kind::Rhythmic`] the demo is one cycle of a periodic
 //! motion ([`CycleParams::period`]: all `T` samples, `P` given, or detected by the rhythmic
@@ -170,34 +171,43 @@
 //! **Why not just `K^s z_0`, and what attracts onto THE cycle.** A linear map with eigenvalues
 //! on the unit circle has a continuum of neutral cycles: `K^s z_0` keeps a perturbation inside
 //! the harmonics' span forever (a neighbouring cycle of another amplitude or with the harmonics
-//! out of phase: a torus, not one cycle). The generator is therefore the linear system on the
-//! **augmented** state `(reference, deviation)`:
+//! out of phase: a torus, not one cycle). The generator is therefore the **truncated Fourier
+//! series of the cycle's state rows with a decaying offset**:
 //!
 //! ```text
-//! z(s) = a z*(theta_0 + s) + rho^s e_0,   z*(theta) = sum_k 2 Re(z_hat_k exp(i omega k theta)),
-//! e_0 = z(w_start) - a z*(theta_0),        x(s) = c' + scale (C z(s)),  C = [0 I_n]
+//! x(s) = c' + scale (a x*(theta_0 + s) + rho^s e_0),  x*(theta) = sum_k 2 Re(x_hat_k exp(i omega k theta)),
+//! e_0 = y_start - a x*(theta_0)                        (y_start = (start - c') / scale)
 //! ```
 //!
-//! The reference `z*` is driven by a **single phase** `theta` (demo samples), advancing at
-//! `omega` (scaled by `tau`: demo time `s = k dt_out / (tau dt)`); every harmonic `k` is locked
-//! to `k theta`, so the modulus of each periodic modal coordinate relaxes to its nominal value
-//! `a |z_hat_k|` and its phase to `k theta` (a per-harmonic amplitude relaxation, the normal form
-//! of a Hopf limit cycle with isochrons given by the phase of a start; Mauroy and Mezic). The
-//! deviation `e` (codes and state rows alike) decays as `rho^s`. Hence: (1) the cycle
-//! `{c' + a C z*(theta)}` is invariant (`e_0 = 0` stays 0) and periodic with period `tau P dt`;
-//! (2) **every** start converges onto it: `|x(s) - cycle| <= scale |C e_0| rho^s`, so a start
-//! 5 % off the cycle is within `5e-5` of the cycle's size after `settle_cycles` periods; the
-//! phase is the only neutral direction, as for any autonomous limit cycle; (3) 10, 100 or any
-//! number of cycles repeat exactly (no amplitude drift: the reference is exactly periodic, the
-//! issue's decaying walker was the discrete kind's `rho(K) < 1`). Parameters: the amplitude
-//! `a` scales the nominal moduli, the phase offsets the angles ([`Rhythm`]), `goal` moves the
-//! centre `c'`, `tau` the period; a start's phase `theta_0` is that of the nearest point of the
-//! cycle (grid of [`CycleParams::phase_grid`] points per sample), and its window is the cycle's
-//! window at `theta_0` shifted by the start's offset, lifted through the encoder. The readout is
-//! the state rows, so on the cycle the aDMD and the Hankel-DMD primitive
-//! ([`FrozenEncoder::identity`]) coincide: the encoder enters through the lift of a start's
-//! window (its deviation) and `K`'s decaying part. Closed-loop stepping is for the discrete kind
-//! ([`Error::WrongKind`]).
+//! with `x_hat_k` the state rows of the modes `z_hat_k`. The series is driven by a **single
+//! phase** `theta` (demo samples), advancing at `omega` (scaled by `tau`: demo time
+//! `s = k dt_out / (tau dt)`); every harmonic `k` is locked to `k theta`, so each harmonic's
+//! modulus is its nominal `a |x_hat_k|` and its phase `k theta` (the normal form of a limit
+//! cycle whose isochrons are given by the phase of a start; Mauroy and Mezic). The offset decays
+//! as `rho^s`, `K`'s rate off the harmonics. Hence: (1) the cycle `{c' + scale a x*(theta)}` is
+//! invariant (`e_0 = 0` stays 0) and periodic with period `tau P dt`; (2) **every** start
+//! converges onto it: `|x(s) - cycle| <= scale |e_0| rho^s`, so a start 5 % off the cycle is
+//! within `5e-5` of the cycle's size after `settle_cycles` periods; the phase is the only
+//! neutral direction, as for any autonomous limit cycle; (3) 10, 100 or any number of cycles
+//! repeat exactly (no amplitude drift: the series is exactly periodic). Parameters: the
+//! amplitude `a` scales the harmonics, the phase offsets the angles ([`Rhythm`]), `goal` moves
+//! the centre `c'`, `tau` the period; a start's phase `theta_0` is that of the nearest point of
+//! the cycle (grid of [`CycleParams::phase_grid`] points per sample).
+//!
+//! **What the encoder does here.** Nothing the motion sees: `K`'s part off the harmonics is the
+//! uniform decay `rho (I - V V^+)`, so a deviation evolves as `rho^s` in every observable, codes
+//! included, and the readout is the state rows; the deviation's state rows are the start's
+//! offset whatever the codes are. The generated motion is therefore the same for the aDMD and
+//! the Hankel-DMD primitive ([`FrozenEncoder::identity`]); the codes enter only `K` and its
+//! reported modes. (For the encoder to shape the return onto the cycle, `K`'s decaying part
+//! would have to be fitted from off-cycle data, which one demonstrated cycle does not hold.)
+//!
+//! **Closed loop.** [`Primitive::stepper`] of a rhythmic primitive is a [`RhythmicStepper`]: it
+//! carries the phase and the offset, re-estimates the offset from the measurement after a push
+//! (more than `relift_tolerance` times the extent from the last command) or otherwise corrects it
+//! by the tracking error, and advances `theta += h`, `e <- rho^h e`: a pushed robot is back on
+//! the cycle, in phase with the unpushed motion, within `settle_cycles` periods (up to
+//! `settle_residual`).
 //!
 //! ```
 //! use primitive::{FrozenEncoder, GenerateOptions, Kind, Primitive, PrimitiveParams, Rhythm};
@@ -274,15 +284,17 @@ mod params;
 mod primitive;
 pub mod rhythmic;
 pub mod similarity;
+mod stepper;
 
 pub use encoder::FrozenEncoder;
 pub use error::{Error, Result};
 pub use fit::{FitReport, FitRoute, MIN_SAMPLES};
-pub use params::{NoiseTargets, PrimitiveParams, Readout, ValidPrimitiveParams};
-pub use primitive::{GenerateOptions, Modal, Primitive, Stepper, READOUT_PINV_REL_TOL};
+pub use params::{NoiseTargets, PrimitiveParams, StateReadout, ValidPrimitiveParams};
+pub use primitive::{GenerateOptions, Modal, Primitive, READOUT_PINV_REL_TOL};
 pub use rhythmic::{
     mean_amplitude, per_cycle_stats, Cycle, CycleParams, CyclePeriod, CycleStats, Kind, Rhythm,
 };
+pub use stepper::{DiscreteStepper, RhythmicStepper, Stepper};
 
 #[cfg(test)]
 mod tests;

@@ -21,7 +21,7 @@ pub enum NoiseTargets {
 /// How the state is read from the lifted observables `z` (see the crate docs, "Readout").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
-pub enum Readout {
+pub enum StateReadout {
     /// `x = g + c C0 z` with `C0 = [0 I_n]`: the state rows of the observables.
     StateRows,
     /// `x = g + c C z` with `C` the ridge least-squares readout of the demo's own rollout
@@ -97,9 +97,9 @@ pub struct PrimitiveParams {
     /// `0`: re-lift at every step (no convergence guarantee in closed loop); infinity: never.
     /// Default `1e-3`.
     pub relift_tolerance: f64,
-    /// How the state is read from the observables (see [`Readout`]). Default
-    /// [`Readout::Rollout`].
-    pub readout: Readout,
+    /// How the state is read from the observables (see [`StateReadout`]). Default
+    /// [`StateReadout::Rollout`].
+    pub readout: StateReadout,
     /// Tail of the rollout readout's fit, in demo durations `(T - 1) dt`: samples after the
     /// demo's end whose target is the goal. Default 1.
     pub readout_tail_durations: f64,
@@ -145,7 +145,7 @@ impl Default for PrimitiveParams {
             max_mode_condition: 1e8,
             min_span: 1e-9,
             relift_tolerance: 1e-3,
-            readout: Readout::Rollout,
+            readout: StateReadout::Rollout,
             deviation_decay: 0.8,
             arrival_window: 0.05,
             readout_tail_durations: 1.0,
@@ -271,6 +271,29 @@ impl PrimitiveParams {
         self.settle_residual.powf(1.0 / steps)
     }
 
+    /// The noise-augmented fit's shared draw ([`metrics::NoisyFit`]) of these parameters:
+    /// `copies = noisy_copies`, `sigma = noise_sigma`, `seed = noise_seed`, `column_budget =
+    /// noisy_column_budget`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for a bad sigma or budget (as [`PrimitiveParams::check`]).
+    pub fn noisy_fit(&self) -> Result<metrics::NoisyFit> {
+        metrics::NoisyFitParams {
+            copies: self.noisy_copies,
+            sigma: self.noise_sigma,
+            seed: self.noise_seed,
+            column_budget: self.noisy_column_budget,
+        }
+        .check()
+        .map_err(|e| match e {
+            metrics::Error::InvalidParameter {
+                name: "column_budget",
+                ..
+            } => bad("noisy_column_budget", 0, "must be >= 1 (or none)"),
+            _ => bad("noise_sigma", self.noise_sigma, "must be finite and >= 0"),
+        })
+    }
+
     /// The number of noisy copies and their weight for `windows` windows (see
     /// [`PrimitiveParams::noisy_column_budget`]).
     #[must_use]
@@ -279,10 +302,7 @@ impl PrimitiveParams {
         if draws == 0 || self.noise_sigma == 0.0 {
             return (0, 1.0);
         }
-        let copies = match self.noisy_column_budget {
-            Some(b) => b.div_ceil(windows.max(1)).clamp(1, draws),
-            None => draws,
-        };
+        let copies = metrics::noisy_copies(windows, draws, self.noisy_column_budget);
         let w = if copies == draws {
             1.0
         } else {

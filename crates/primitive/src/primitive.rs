@@ -1,8 +1,6 @@
 //! The fitted [`Primitive`]: generation ([`Primitive::generate`]) and closed-loop stepping
 //! ([`Primitive::stepper`], [`Stepper::step`]).
 
-use std::collections::VecDeque;
-
 use autoencoder::dense::{DenseMlp, Tape};
 use faer::{Mat, MatRef};
 use serde::{Deserialize, Serialize};
@@ -329,7 +327,11 @@ impl Primitive {
     }
 
     /// The similarity transform for `start`/`goal` (the demo's when `None`).
-    fn similarity(&self, start: Option<&[f64]>, goal: Option<&[f64]>) -> Result<Similarity> {
+    pub(crate) fn similarity(
+        &self,
+        start: Option<&[f64]>,
+        goal: Option<&[f64]>,
+    ) -> Result<Similarity> {
         let n = self.state_dim;
         for (what, v) in [("start", start), ("goal", goal)] {
             if let Some(v) = v {
@@ -627,68 +629,6 @@ impl Primitive {
         koopman_linalg::clear_upper_avx_state();
         Ok(out)
     }
-
-    /// A closed-loop stepper for a new start/goal, `tau` and control period `opts.dt`
-    /// (`opts.samples` is ignored). Its window starts at rest at the start. Discrete kind only.
-    ///
-    /// # Errors
-    /// [`Error::WrongKind`] for a rhythmic primitive;
-    /// as [`Primitive::generate`] (except `samples`); linear-algebra errors of `A_h`.
-    pub fn stepper(&self, opts: &GenerateOptions) -> Result<Stepper> {
-        if self.cycle.is_some() {
-            return Err(Error::WrongKind {
-                what: "the closed-loop stepper",
-                kind: crate::Kind::Rhythmic,
-            });
-        }
-        let h = self.step_ratio(opts.tau, opts.dt)?;
-        let sim = self.similarity(opts.start.as_deref(), opts.goal.as_deref())?;
-        let a = self.step_operator(h)?;
-        let r = a.nrows();
-        let n = self.state_dim;
-        let c = self.params.scale_factor;
-        let x0: Vec<f64> = self.start.iter().map(|v| v / c).collect();
-        let m = r - n;
-        // The minimum-norm correction of z that makes its readout the measurement:
-        // P = C^T (C C^T)^{-1} (`None`: the state rows, replaced directly).
-        let cm = crate::fit::readout_matrix(self.readout.as_deref(), m, n);
-        let pm = if self.readout.is_none() {
-            cm.transpose().to_owned()
-        } else {
-            let cct = &cm * cm.transpose();
-            let inv = koopman_linalg::pinv(
-                cct.as_ref(),
-                koopman_linalg::Truncation::RelTol(READOUT_PINV_REL_TOL),
-            )?;
-            koopman_linalg::clear_upper_avx_state();
-            cm.transpose() * &inv.pinv
-        };
-        let readout = (0..n * r).map(|q| cm[(q / r, q % r)]).collect();
-        let correction = (0..r * n).map(|q| pm[(q / n, q % n)]).collect();
-        let mut history = VecDeque::new();
-        history.push_back((0.0, x0));
-        Ok(Stepper {
-            prim: self.clone(),
-            mlp: self.encoder.mlp(),
-            tape: Tape::new(),
-            a: (0..r * r).map(|q| a[(q / r, q % r)]).collect(),
-            sim,
-            h,
-            steps: 0,
-            history,
-            window: vec![0.0; n * (self.delays + 1)],
-            z: vec![0.0; r],
-            x: vec![0.0; n],
-            command: vec![0.0; n],
-            nominal: vec![0.0; r],
-            decay: self.params.deviation_decay.powf(h),
-            readout,
-            correction,
-            started: false,
-            started_lift: false,
-            relifts: 0,
-        })
-    }
 }
 
 /// The arrival blend of window `a` for a demo of `samples` samples at demo time `s`
@@ -724,232 +664,6 @@ pub(crate) fn lift_into(p: &Primitive, mlp: &DenseMlp, w: &[f64], tape: &mut Tap
         z[m + i] = w[n * d + i] - p.goal_scaled[i];
     }
 }
-
-/// Closed-loop execution of a [`Primitive`]: each [`Stepper::step`] takes the state actually
-/// measured, re-lifts the measured delay window and returns the next commanded state.
-#[derive(Debug, Clone)]
-pub struct Stepper {
-    prim: Primitive,
-    mlp: DenseMlp,
-    tape: Tape,
-    /// `A_h`, row-major.
-    a: Vec<f64>,
-    sim: Similarity,
-    h: f64,
-    steps: usize,
-    /// `(demo time, scaled demo-frame state)` of past observations, oldest first.
-    history: VecDeque<(f64, Vec<f64>)>,
-    window: Vec<f64>,
-    z: Vec<f64>,
-    x: Vec<f64>,
-    /// The nominal lifted state `z_nom` (the rollout from the first lift).
-    nominal: Vec<f64>,
-    /// `gamma^h`: the deviation's extra decay per control step.
-    decay: f64,
-    /// The last command, scaled demo frame (what the robot is expected to be at).
-    command: Vec<f64>,
-    /// The readout `C` (`n x r`, row-major).
-    readout: Vec<f64>,
-    /// `P = C^T (C C^T)^{-1}` (`r x n`, row-major): the minimum-norm change of `z` that moves
-    /// its readout by a given state error (`[0; I]` for the state rows).
-    correction: Vec<f64>,
-    started: bool,
-    started_lift: bool,
-    relifts: usize,
-}
-
-/// The newest entry of the history.
-fn xs_now(history: &VecDeque<(f64, Vec<f64>)>) -> &[f64] {
-    &history[history.len() - 1].1
-}
-
-impl Stepper {
-    /// Demo samples per control step, `h`.
-    #[must_use]
-    pub fn step_ratio(&self) -> f64 {
-        self.h
-    }
-
-    /// How many steps re-lifted the measured window (the first step always does).
-    #[must_use]
-    pub fn relifts(&self) -> usize {
-        self.relifts
-    }
-
-    /// Steps taken so far.
-    #[must_use]
-    pub fn steps(&self) -> usize {
-        self.steps
-    }
-
-    /// [`Stepper::step_into`] returning a new vector.
-    ///
-    /// # Errors
-    /// As [`Stepper::step_into`].
-    pub fn step(&mut self, observed: &[f64]) -> Result<Vec<f64>> {
-        let mut out = vec![0.0; self.prim.state_dim];
-        self.step_into(observed, &mut out)?;
-        Ok(out)
-    }
-
-    /// Takes the measured state (user units, the new frame) at the current control step and
-    /// writes the next commanded state into `out` (crate docs, "Closed loop"): the measured
-    /// state is mapped into the demo frame (`S^{-1}`) and appended to the history; if it is
-    /// farther than `relift_tolerance * extent` from the expected state (or at the first
-    /// step), the delay window at demo spacing is rebuilt from the history and re-lifted,
-    /// otherwise only the state rows of the carried lifted state are replaced; then one step
-    /// of `A_h`, read out and mapped back (`S`).
-    ///
-    /// # Errors
-    /// [`Error::WrongLength`], [`Error::NonFinite`] for a bad observation; [`Error::Diverged`].
-    ///
-    /// # Panics
-    /// If `out` is not `n` long (caller bug).
-    #[track_caller]
-    pub fn step_into(&mut self, observed: &[f64], out: &mut [f64]) -> Result<()> {
-        let p = &self.prim;
-        let (n, d) = (p.state_dim, p.delays);
-        assert_eq!(out.len(), n, "Stepper::step_into: out has the wrong length");
-        if observed.len() != n {
-            return Err(Error::WrongLength {
-                what: "observed state",
-                got: observed.len(),
-                expected: n,
-            });
-        }
-        check_finite("observed state", observed)?;
-        let c = p.params.scale_factor;
-        self.sim.invert(observed, &mut self.x);
-        let xs: Vec<f64> = self.x.iter().map(|v| v / c).collect();
-        let now = self.steps as f64 * self.h;
-        if self.started {
-            self.history.push_back((now, xs));
-        } else {
-            // The first observation replaces the resting start: the window is at rest there.
-            self.history.clear();
-            self.history.push_back((now, xs));
-            self.started = true;
-        }
-        // Keep one entry at or before the window's oldest time.
-        let oldest = now - d as f64;
-        while self.history.len() >= 2 && self.history[1].0 <= oldest {
-            self.history.pop_front();
-        }
-        for j in 0..=d {
-            let t = now - (d - j) as f64;
-            let dst = &mut self.window[j * n..(j + 1) * n];
-            interpolate(&self.history, t, dst);
-        }
-        let m = p.encoder.latent_dim();
-        let r = m + n;
-        // Expected state: the state rows of the lifted state carried from the last step.
-        // Expected state: the last command.
-        let gap = (0..n)
-            .map(|i| (self.command[i] - xs_now(&self.history)[i]).powi(2))
-            .sum::<f64>()
-            .sqrt();
-        let tol = p.params.relift_tolerance * p.extent / c;
-        if !self.started_lift || gap > tol {
-            lift_into(p, &self.mlp, &self.window, &mut self.tape, &mut self.z);
-            // A re-lift after the first: make the lifted state read out the measurement,
-            // z += P (x - g - C z) (the first lift is the fit's own z_0 at the demo's start).
-            if self.started_lift {
-                let x = xs_now(&self.history);
-                let e: Vec<f64> = (0..n)
-                    .map(|i| {
-                        x[i] - p.goal_scaled[i] - dot(&self.readout[i * r..(i + 1) * r], &self.z)
-                    })
-                    .collect();
-                correct(&mut self.z, &self.correction, &e);
-            } else {
-                self.nominal.copy_from_slice(&self.z);
-            }
-            self.relifts += 1;
-            self.started_lift = true;
-        } else {
-            // z += P (x_measured - x_commanded): zero when the robot followed the command.
-            let x = xs_now(&self.history);
-            let e: Vec<f64> = (0..n).map(|i| x[i] - self.command[i]).collect();
-            correct(&mut self.z, &self.correction, &e);
-        }
-        // z = z_nom + e: z_nom <- A z_nom, e <- gamma^h A e (crate docs, "Closed loop"); with
-        // gamma = 1 that is z <- A z and the nominal is not needed.
-        let mut next = vec![0.0; r];
-        for (i, v) in next.iter_mut().enumerate() {
-            *v = dot(&self.a[i * r..(i + 1) * r], &self.z);
-        }
-        if self.decay == 1.0 {
-            self.z.copy_from_slice(&next);
-        } else {
-            let mut nom = vec![0.0; r];
-            for (i, v) in nom.iter_mut().enumerate() {
-                *v = dot(&self.a[i * r..(i + 1) * r], &self.nominal);
-            }
-            for i in 0..r {
-                self.z[i] = nom[i] + self.decay * (next[i] - nom[i]);
-            }
-            self.nominal.copy_from_slice(&nom);
-        }
-        let keep = 1.0 - p.arrival_blend((self.steps + 1) as f64 * self.h);
-        for i in 0..n {
-            let cz = dot(&self.readout[i * r..(i + 1) * r], &self.z);
-            self.command[i] = p.goal_scaled[i] + keep * cz;
-            self.x[i] = c * self.command[i];
-        }
-        self.sim.apply(&self.x, out);
-        self.steps += 1;
-        if let Some(i) = out.iter().position(|v| !v.is_finite()) {
-            let _ = i;
-            return Err(Error::Diverged {
-                what: "commanded state",
-                sample: self.steps,
-            });
-        }
-        Ok(())
-    }
-}
-
-/// `z += P e` (`P` row-major `r x n`): the minimum-norm change of the lifted state that moves
-/// its readout by `e`.
-fn correct(z: &mut [f64], p: &[f64], e: &[f64]) {
-    let n = e.len();
-    for (q, zq) in z.iter_mut().enumerate() {
-        *zq += dot(&p[q * n..(q + 1) * n], e);
-    }
-}
-
-/// `sum_i a_i b_i`, in order.
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
-}
-
-/// The history's state at time `t` (linear in time; clamped to its first and last entries).
-fn interpolate(history: &VecDeque<(f64, Vec<f64>)>, t: f64, dst: &mut [f64]) {
-    let first = &history[0];
-    if t <= first.0 || history.len() == 1 {
-        dst.copy_from_slice(&first.1);
-        return;
-    }
-    for w in 1..history.len() {
-        let (t1, x1) = (&history[w].0, &history[w].1);
-        if t <= *t1 {
-            let (t0, x0) = (&history[w - 1].0, &history[w - 1].1);
-            let f = (t - t0) / (t1 - t0);
-            if f >= 1.0 {
-                dst.copy_from_slice(x1);
-            } else if f <= 0.0 {
-                dst.copy_from_slice(x0);
-            } else {
-                for i in 0..dst.len() {
-                    dst[i] = (1.0 - f) * x0[i] + f * x1[i];
-                }
-            }
-            return;
-        }
-    }
-    dst.copy_from_slice(&history[history.len() - 1].1);
-}
-
 #[cfg(test)]
 pub(crate) fn cpow_for_tests(l: [f64; 2], h: f64) -> [f64; 2] {
     cpow(l, h)

@@ -11,7 +11,7 @@ use crate::encoder::FrozenEncoder;
 use crate::error::check_finite;
 use crate::fit::{check_demo, FitReport, FitRoute};
 use crate::params::ValidPrimitiveParams;
-use crate::primitive::{lift_into, GenerateOptions, Modal, Primitive};
+use crate::primitive::{GenerateOptions, Modal, Primitive};
 use crate::similarity::norm;
 use crate::{Error, Result};
 
@@ -22,7 +22,7 @@ pub const MIN_PERIOD_SAMPLES: usize = dmp::rhythmic::MIN_PERIOD_SAMPLES;
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Kind {
-    /// A point-to-point motion that arrives at its goal (`rho(K) < 1`, issue 13).
+    /// A point-to-point motion that arrives at its goal (`rho(K) < 1`).
     #[default]
     Discrete,
     /// A periodic motion: the demo is (at least) one cycle; generation repeats it for any number
@@ -78,7 +78,7 @@ pub struct CycleParams {
     /// modulus `rho = settle_residual^(1 / (settle_cycles P))` per demo sample, so a deviation
     /// has shrunk by `settle_residual` ([`crate::PrimitiveParams::settle_residual`]) after
     /// `settle_cycles` periods. Default `0.25` (a start 5 % off the cycle is within `5e-5` of
-    /// it after a quarter period and `5e-17` after one; the issue's target is "back within one
+    /// it after a quarter period and `5e-17` after one; the target is "back within one
     /// period"; a longer horizon is a gentler return, measured in `docs/mocap.md`).
     pub settle_cycles: f64,
     /// Resolution of the phase search of a start, in grid points per demo sample (the start's
@@ -255,9 +255,34 @@ impl Cycle {
         std::f64::consts::TAU / self.period as f64
     }
 
+    /// `(min |y - x*(theta)|^2, theta)` over a grid of `per_sample` phases per demo sample,
+    /// `x*` the series of the state rows `rows`, `y` relative to the centre in scaled units
+    /// divided by the amplitude.
+    pub(crate) fn nearest_phase(
+        &self,
+        rows: std::ops::Range<usize>,
+        per_sample: usize,
+        y: &[f64],
+    ) -> (f64, f64) {
+        let n = y.len();
+        let grid = per_sample * self.period;
+        let step = self.period as f64 / grid as f64;
+        let mut x = vec![0.0; n];
+        let mut best = (f64::INFINITY, 0.0);
+        for g in 0..grid {
+            let theta = g as f64 * step;
+            self.series(theta, rows.clone(), &mut x);
+            let d2: f64 = (0..n).map(|i| (y[i] - x[i]).powi(2)).sum();
+            if d2 < best.0 {
+                best = (d2, theta);
+            }
+        }
+        best
+    }
+
     /// `sum_k 2 Re(z_hat_k[rows] exp(i omega k theta))` into `out` (`rows` a range of
     /// observables), `theta` in demo samples.
-    fn series(&self, theta: f64, rows: std::ops::Range<usize>, out: &mut [f64]) {
+    pub(crate) fn series(&self, theta: f64, rows: std::ops::Range<usize>, out: &mut [f64]) {
         out.iter_mut().for_each(|v| *v = 0.0);
         let w = self.omega();
         for (k, mode) in self.harmonics.iter().zip(&self.modes) {
@@ -268,6 +293,42 @@ impl Cycle {
             }
         }
     }
+}
+
+/// `y - a x*(theta)`: the offset of `y` (scaled, about the centre) from the cycle's point at
+/// phase `theta` (`rows` the state rows of the modes).
+pub(crate) fn offset(
+    cy: &Cycle,
+    rows: std::ops::Range<usize>,
+    theta: f64,
+    y: &[f64],
+    a: f64,
+) -> Vec<f64> {
+    let mut xc = vec![0.0; y.len()];
+    cy.series(theta, rows, &mut xc);
+    (0..y.len()).map(|i| y[i] - a * xc[i]).collect()
+}
+
+/// Checks a [`Rhythm`]: a finite amplitude `> 0`, a finite phase.
+pub(crate) fn check_rhythm(rhythm: &Rhythm) -> Result<()> {
+    let a = rhythm.amplitude;
+    if !(a.is_finite() && a > 0.0) {
+        return Err(Error::InvalidParameter {
+            field: "amplitude",
+            value: a.to_string(),
+            reason: "must be finite and > 0",
+        });
+    }
+    if let Some(ph) = rhythm.phase {
+        if !ph.is_finite() {
+            return Err(Error::InvalidParameter {
+                field: "phase",
+                value: ph.to_string(),
+                reason: "must be finite",
+            });
+        }
+    }
+    Ok(())
 }
 
 /// Half the range of each row of `x` (columns `0..p`).
@@ -283,7 +344,7 @@ fn half_ranges(x: MatRef<'_, f64>, p: usize) -> Vec<f64> {
 }
 
 /// The mean over rows of half the range, `mean_i (max - min) / 2`, of columns
-/// `from .. from + len` of `x`: the per-cycle mean amplitude of issue 14.
+/// `from .. from + len` of `x`: the per-cycle mean amplitude.
 ///
 /// # Panics
 /// If the columns are out of range (caller bug).
@@ -651,22 +712,10 @@ impl Primitive {
     /// scaled units divided by the amplitude.
     fn nearest_phase(&self, cy: &Cycle, y: &[f64]) -> (f64, f64) {
         let (n, m) = (self.state_dim, self.encoder.latent_dim());
-        let grid = self.params.cycle.phase_grid * cy.period;
-        let step = cy.period as f64 / grid as f64;
-        let mut x = vec![0.0; n];
-        let mut best = (f64::INFINITY, 0.0);
-        for g in 0..grid {
-            let theta = g as f64 * step;
-            cy.series(theta, m..m + n, &mut x);
-            let d2: f64 = (0..n).map(|i| (y[i] - x[i]).powi(2)).sum();
-            if d2 < best.0 {
-                best = (d2, theta);
-            }
-        }
-        best
+        cy.nearest_phase(m..m + n, self.params.cycle.phase_grid, y)
     }
 
-    fn checked_centre(&self, centre: Option<&[f64]>) -> Result<Vec<f64>> {
+    pub(crate) fn checked_centre(&self, centre: Option<&[f64]>) -> Result<Vec<f64>> {
         match centre {
             Some(g) => {
                 if g.len() != self.state_dim {
@@ -702,31 +751,15 @@ impl Primitive {
                 reason: "must be >= 1",
             });
         }
+        check_rhythm(rhythm)?;
         let a = rhythm.amplitude;
-        if !(a.is_finite() && a > 0.0) {
-            return Err(Error::InvalidParameter {
-                field: "amplitude",
-                value: a.to_string(),
-                reason: "must be finite and > 0",
-            });
-        }
-        if let Some(ph) = rhythm.phase {
-            if !ph.is_finite() {
-                return Err(Error::InvalidParameter {
-                    field: "phase",
-                    value: ph.to_string(),
-                    reason: "must be finite",
-                });
-            }
-        }
         let h = self.step_ratio(opts.tau, opts.dt)?;
         let g = self.checked_centre(opts.goal.as_deref())?;
-        let (n, m, d) = (self.state_dim, self.encoder.latent_dim(), self.delays);
-        let r = m + n;
+        let (n, m) = (self.state_dim, self.encoder.latent_dim());
         let c = self.params.scale_factor;
-        // The start: its phase theta0 and its deviation e0 = z(w_start) - a z*(theta0).
+        // The start: its phase theta0 and its offset e0 = y_start - a x*(theta0).
         let (theta0, e0) = match opts.start.as_deref() {
-            None => (rhythm.phase.unwrap_or(0.0) / cy.omega(), vec![0.0; r]),
+            None => (rhythm.phase.unwrap_or(0.0) / cy.omega(), vec![0.0; n]),
             Some(s) => {
                 if s.len() != n {
                     return Err(Error::WrongLength {
@@ -742,22 +775,9 @@ impl Primitive {
                     Some(ph) => ph / cy.omega(),
                     None => self.nearest_phase(cy, &ya).1,
                 };
-                // The window: the cycle's at theta0, shifted by the start's offset.
-                let mut xc = vec![0.0; n];
-                cy.series(theta0, m..m + n, &mut xc);
-                let offset: Vec<f64> = (0..n).map(|i| y[i] - a * xc[i]).collect();
-                let mut w = Vec::with_capacity(n * (d + 1));
-                for q in 0..=d {
-                    cy.series(theta0 - (d - q) as f64, m..m + n, &mut xc);
-                    w.extend((0..n).map(|i| self.goal_scaled[i] + a * xc[i] + offset[i]));
-                }
-                let mut z = vec![0.0; r];
-                let mut tape = Tape::new();
-                lift_into(self, &self.encoder.mlp(), &w, &mut tape, &mut z);
-                koopman_linalg::clear_upper_avx_state();
-                let mut zs = vec![0.0; r];
-                cy.series(theta0, 0..r, &mut zs);
-                (theta0, (0..r).map(|i| z[i] - a * zs[i]).collect())
+                // The start's offset from the cycle's point at theta0 (state rows only: the
+                // generator reads nothing else, crate docs, "Rhythmic kind").
+                (theta0, offset(cy, m..m + n, theta0, &y, a))
             }
         };
         let mut out = Mat::<f64>::zeros(n, opts.samples);
@@ -767,7 +787,7 @@ impl Primitive {
             cy.series(theta0 + s, m..m + n, &mut xc);
             let decay = cy.rho.powf(s);
             for i in 0..n {
-                let v = g[i] + c * (a * xc[i] + decay * e0[m + i]);
+                let v = g[i] + c * (a * xc[i] + decay * e0[i]);
                 if !v.is_finite() {
                     return Err(Error::Diverged {
                         what: "generated motion",
@@ -911,6 +931,10 @@ mod tests {
         assert_eq!(smooth.cycle().unwrap().harmonics(), &[1]);
         assert!(matches!(
             smooth.stepper(&GenerateOptions::new(0)),
+            Ok(crate::Stepper::Rhythmic(_))
+        ));
+        assert!(matches!(
+            smooth.discrete_stepper(&GenerateOptions::new(0)),
             Err(Error::WrongKind { .. })
         ));
         let bad = smooth.generate_rhythmic(
@@ -939,6 +963,43 @@ mod tests {
             discrete.cycle_samples(1.0, 1.0, None),
             Err(Error::WrongKind { .. })
         ));
+    }
+
+    #[test]
+    fn the_rhythmic_stepper_follows_the_cycle_and_recovers_from_a_push() {
+        let p = 30;
+        let x = demo(p, 1);
+        let prim = fit(&x, 3, CycleParams::default());
+        let amp = prim.cycle().unwrap().joint_amplitude()[0];
+        // Following its own commands from the demo's first sample: the generated motion.
+        let reference = prim.generate(&GenerateOptions::new(6 * p + 1)).unwrap();
+        let mut s = prim.stepper(&GenerateOptions::new(0)).unwrap();
+        let mut cur = vec![x[(0, 0)], x[(1, 0)]];
+        for j in 1..=6 * p {
+            cur = s.step(&cur).unwrap();
+            let d = (cur[0] - reference[(0, j)]).hypot(cur[1] - reference[(1, j)]);
+            assert!(d < 1e-9, "sample {j}: {d}");
+        }
+        assert_eq!(s.relifts(), 1);
+        // Pushed by 20 % of the amplitude half a period in: re-estimated once, and back on the
+        // unpushed motion (same phase) within one period; the push is still felt just after it.
+        let mut s = prim.stepper(&GenerateOptions::new(0)).unwrap();
+        let mut cur = vec![x[(0, 0)], x[(1, 0)]];
+        let push = p / 2;
+        let mut gaps = Vec::new();
+        for j in 1..=6 * p {
+            cur = s.step(&cur).unwrap();
+            if j == push {
+                cur[1] += 0.2 * amp;
+            }
+            gaps.push((cur[0] - reference[(0, j)]).hypot(cur[1] - reference[(1, j)]));
+        }
+        assert_eq!(s.relifts(), 2);
+        assert!(gaps[push] > 0.01 * amp, "{}", gaps[push]);
+        let after = gaps[push + p..].iter().fold(0.0f64, |a, &b| a.max(b));
+        assert!(after < 1e-6 * amp, "a period after the push: {after}");
+        let (on, _) = prim.distance_to_cycle(&cur, 1.0, None).unwrap();
+        assert!(on < 1e-6 * amp, "{on}");
     }
 
     #[test]

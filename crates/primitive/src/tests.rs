@@ -37,6 +37,18 @@ fn fit(demo: &Mat<f64>, d: usize) -> Primitive {
     Primitive::fit(&model(demo.nrows(), d), demo.as_ref(), 0.01, &params).expect("fit")
 }
 
+/// The primitive of `demo` without the arrival blend (`arrival_window = 0`): generation and the
+/// stepper are then the rollout `g + c C K^s z_0` alone, so convergence is the rollout's.
+fn fit_unblended(demo: &Mat<f64>, d: usize) -> Primitive {
+    let params = PrimitiveParams {
+        arrival_window: 0.0,
+        ..Default::default()
+    }
+    .check()
+    .expect("params");
+    Primitive::fit(&model(demo.nrows(), d), demo.as_ref(), 0.01, &params).expect("fit")
+}
+
 fn dist(x: &Mat<f64>, j: usize, g: &[f64]) -> f64 {
     (0..g.len())
         .map(|i| (x[(i, j)] - g[i]).powi(2))
@@ -47,10 +59,13 @@ fn dist(x: &Mat<f64>, j: usize, g: &[f64]) -> f64 {
 #[test]
 fn reconstruction_covers_the_demo_and_arrives() {
     // No noise augmentation: a random encoder's codes are noise-sensitive (a trained one's are
-    // what the augmentation is for; see the LASA integration test).
+    // what the augmentation is for; see the LASA integration test). No arrival blend either, so
+    // both the tracking and the arrival are the rollout's own (the blend would pin the motion to
+    // the goal from the demo's end on whatever K does).
     let demo = spiral(80);
     let params = PrimitiveParams {
         noise_sigma: 0.0,
+        arrival_window: 0.0,
         ..Default::default()
     }
     .check()
@@ -61,17 +76,17 @@ fn reconstruction_covers_the_demo_and_arrives() {
     let x = p
         .generate(&GenerateOptions::new(80 * 10))
         .expect("generate");
-    // Column 0 is the start exactly; the rollout tracks the whole demo (a random encoder on a
-    // smooth demo: the state rows alone are nearly linear, so the fit is close).
-    assert_eq!((x[(0, 0)], x[(1, 0)]), (demo[(0, 0)], demo[(1, 0)]));
-    let worst = (0..80)
+    // The rollout tracks the whole demo (a random encoder on a smooth demo: the state rows alone
+    // are nearly linear, so the fit is close); column 0 is the given start by definition, so
+    // the comparison starts at sample 1.
+    let worst = (1..80)
         .map(|j| {
             let g: Vec<f64> = (0..2).map(|i| demo[(i, j)]).collect();
             dist(&x, j, &g)
         })
         .fold(0.0, f64::max);
     assert!(worst < 0.02, "worst deviation from the demo {worst}");
-    // After 10 durations: at the goal.
+    // After 10 durations the rollout itself is at the goal.
     assert!(
         dist(&x, 799, &[0.0, 0.0]) < 1e-3,
         "{}",
@@ -81,28 +96,50 @@ fn reconstruction_covers_the_demo_and_arrives() {
 
 #[test]
 fn the_goal_is_an_equilibrium_and_any_start_converges() {
+    // The mechanism, without the arrival blend: z(w_g) = 0, K 0 = 0, rho(K) < 1.
     let demo = spiral(60);
-    let p = fit(&demo, 4);
-    // The window resting at the goal lifts to exactly 0.
+    let p = fit_unblended(&demo, 4);
+    assert!(p.spectral_radius() < 1.0);
+    // The window resting at the goal lifts to exactly 0, and the rollout from it stays there.
     let wg = vec![0.0; 2 * 5];
     let z = p.lift(&wg).expect("lift");
     assert!(z.iter().all(|v| *v == 0.0), "{z:?}");
-    // Stepping from far-off starts (closed loop, robot follows the commands) converges.
+    let mut s = p.stepper(&GenerateOptions::new(0)).expect("stepper");
+    let mut x = vec![0.0, 0.0];
+    for _ in 0..200 {
+        x = s.step(&x).expect("step");
+        assert!(x[0].hypot(x[1]) < 1e-12, "{x:?}");
+    }
+    // From far-off starts (closed loop, the robot follows the commands: no re-lift after the
+    // first step, so this is the rollout K^k z(w_start)), the distance to the goal decreases:
+    // its largest value over each duration is below the previous duration's, and it ends tiny.
     for start in [[3.0, -2.0], [-1.0, 4.0], [0.01, 0.0]] {
         let mut s = p.stepper(&GenerateOptions::new(0)).expect("stepper");
         let mut x = start.to_vec();
-        for _ in 0..60 * 20 {
-            x = s.step(&x).expect("step");
+        let mut envelope = Vec::new();
+        for _ in 0..20 {
+            let mut worst: f64 = 0.0;
+            for _ in 0..59 {
+                x = s.step(&x).expect("step");
+                worst = worst.max(x[0].hypot(x[1]));
+            }
+            envelope.push(worst);
         }
-        let d = (x[0] * x[0] + x[1] * x[1]).sqrt();
+        assert_eq!(s.relifts(), 1, "start {start:?}");
+        for w in envelope.windows(2).skip(1) {
+            assert!(w[1] < w[0], "start {start:?}: {envelope:?}");
+        }
+        let d = x[0].hypot(x[1]);
         assert!(d < 1e-6, "start {start:?}: {d}");
     }
 }
 
 #[test]
 fn new_start_and_goal_preserve_the_shape() {
+    // Without the arrival blend, so the arrival at the new goal below is the transformed
+    // rollout's, not the blend's.
     let demo = spiral(60);
-    let p = fit(&demo, 4);
+    let p = fit_unblended(&demo, 4);
     let base = p.generate(&GenerateOptions::new(600)).expect("base");
     // Rotate by 90 degrees and scale by 0.5 about a new goal.
     let opts = GenerateOptions {
@@ -288,17 +325,26 @@ fn stepper_without_disturbance_reproduces_generate_and_recovers_from_a_push() {
         cur = next;
     }
     assert_eq!(s.relifts(), 1);
-    // Push at mid-motion: one re-lift, then arrive.
-    let mut s = p.stepper(&GenerateOptions::new(0)).expect("stepper");
+    // Push early in the motion, without the arrival blend (which would pin the end to the goal
+    // whatever happened): one re-lift, back on the unpushed motion well before the demo's end,
+    // then the rollout's own arrival.
+    let q = fit_unblended(&demo, 4);
+    let unpushed = q.generate(&GenerateOptions::new(1201)).expect("generate");
+    let mut s = q.stepper(&GenerateOptions::new(0)).expect("stepper");
     let mut cur = vec![1.0, 0.0];
+    let mut gap_at_50 = f64::NAN;
     for j in 0..1200 {
         cur = s.step(&cur).expect("step");
-        if j == 30 {
+        if j == 10 {
             cur[0] += 0.1;
+        }
+        if j == 50 {
+            gap_at_50 = dist(&unpushed, j + 1, &cur);
         }
     }
     assert_eq!(s.relifts(), 2);
-    assert!(cur[0].hypot(cur[1]) < 1e-6);
+    assert!(gap_at_50 < 1e-3, "40 steps after the push: {gap_at_50}");
+    assert!(cur[0].hypot(cur[1]) < 1e-6, "{cur:?}");
 }
 
 #[test]
@@ -413,7 +459,7 @@ fn arrival_blend_pins_every_motion_to_the_goal_from_the_demo_end() {
 #[test]
 fn rollout_readout_fits_the_demo_at_least_as_well_as_the_state_rows() {
     let demo = spiral(60);
-    let err = |readout: crate::Readout| -> f64 {
+    let err = |readout: crate::StateReadout| -> f64 {
         let params = PrimitiveParams {
             readout,
             arrival_window: 0.0,
@@ -432,7 +478,10 @@ fn rollout_readout_fits_the_demo_at_least_as_well_as_the_state_rows() {
             })
             .sum::<f64>()
     };
-    let (rows, rollout) = (err(crate::Readout::StateRows), err(crate::Readout::Rollout));
+    let (rows, rollout) = (
+        err(crate::StateReadout::StateRows),
+        err(crate::StateReadout::Rollout),
+    );
     // The least-squares readout minimises this error (up to a tiny ridge).
     assert!(rollout < rows, "rollout {rollout} state rows {rows}");
 }
@@ -443,18 +492,20 @@ fn deviation_decay_shortens_push_recovery_and_keeps_arrival() {
     // Steps after a push at step 20 until the commands are back within 1e-3 of the unpushed
     // run's, for a given gamma; the final distance to the goal.
     let recovery = |gamma: f64| -> (usize, f64) {
+        // No arrival blend: the final distance is the pushed rollout's own convergence.
         let params = PrimitiveParams {
             deviation_decay: gamma,
+            arrival_window: 0.0,
             ..Default::default()
         }
         .check()
         .expect("params");
         let p = Primitive::fit(&model(2, 4), demo.as_ref(), 0.01, &params).expect("fit");
-        let x = p.generate(&GenerateOptions::new(400)).expect("generate");
+        let x = p.generate(&GenerateOptions::new(2000)).expect("generate");
         let mut s = p.stepper(&GenerateOptions::new(0)).expect("stepper");
         let mut cur = vec![1.0, 0.0];
         let mut back = None;
-        for j in 0..399 {
+        for j in 0..1999 {
             cur = s.step(&cur).expect("step");
             if j == 20 {
                 cur[1] += 0.1;
@@ -469,7 +520,7 @@ fn deviation_decay_shortens_push_recovery_and_keeps_arrival() {
     let (fast, end_fast) = recovery(0.5);
     assert!(fast < slow, "gamma 0.5: {fast} steps, gamma 1: {slow}");
     assert!(fast <= 15, "{fast}");
-    assert!(end_slow < 1e-12 && end_fast < 1e-12);
+    assert!(end_slow < 1e-9 && end_fast < 1e-9, "{end_slow} {end_fast}");
     for bad in [0.0, 1.5, f64::NAN] {
         let r = PrimitiveParams {
             deviation_decay: bad,
@@ -579,4 +630,37 @@ fn a_stored_primitive_is_validated_and_a_tampered_one_is_an_error() {
             ..
         }
     ));
+}
+
+#[test]
+fn the_noisy_fit_is_the_stacked_least_squares_on_either_route() {
+    // With noisy copies (drawn by metrics::NoisyFit, fitted by
+    // koopman_linalg::fit_dmd_augmented), the Gram route and the stacked pairs' SVD (forced by
+    // gram_min_rcond = 1) give the same K to the Gram route's accuracy.
+    let demo = spiral(80);
+    let fit_k = |gram_min_rcond: f64| {
+        let params = PrimitiveParams {
+            noise_sigma: 0.015,
+            arrival_window: 0.0,
+            gram_min_rcond,
+            ..Default::default()
+        }
+        .check()
+        .expect("params");
+        let p = Primitive::fit(&model(2, 5), demo.as_ref(), 0.01, &params).expect("fit");
+        assert_eq!(p.report().copies, 10);
+        (
+            p.report().route,
+            p.report().spectral_radius_unconstrained,
+            p.k(),
+        )
+    };
+    let (gram_route, rho_gram, _) = fit_k(0.0);
+    let (stack_route, rho_stack, _) = fit_k(1.0);
+    assert_eq!(gram_route, crate::FitRoute::Gram);
+    assert_eq!(stack_route, crate::FitRoute::Stack);
+    assert!(
+        (rho_gram - rho_stack).abs() < 1e-8,
+        "{rho_gram} vs {rho_stack}"
+    );
 }
