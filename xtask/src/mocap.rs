@@ -33,14 +33,12 @@
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use std::sync::Once;
 use std::time::Instant;
 
 use anyhow::Context;
 use dmp::{Length, Period, Rhythmic, RhythmicParams};
 use faer::{Mat, MatRef};
 use mocap::{ConvertOptions, Mocap, WALKING_CLIPS};
-use plotters::prelude::*;
 use primitive::{
     mean_amplitude, per_cycle_stats, FrozenEncoder, GenerateOptions, Kind, Primitive,
     PrimitiveParams, Rhythm,
@@ -51,6 +49,7 @@ use rand_distr::{Distribution, StandardNormal, Uniform};
 use serde::Serialize;
 use training::{RunConfig, Trainer, TrainingData};
 
+use crate::plots;
 use crate::reproduce::workspace_root;
 
 /// The clips the encoder is trained on; the other walking clips are unseen.
@@ -573,21 +572,9 @@ fn markdown(report: &Report, n: usize, d: usize) -> String {
     s
 }
 
-fn register_fonts() {
-    static ONCE: Once = Once::new();
-    ONCE.call_once(|| {
-        let _ = plotters::style::register_font(
-            "sans-serif",
-            FontStyle::Normal,
-            dejavu::sans::regular(),
-        );
-    });
-}
-
 /// `<out>/<clip>.png`: the 4 joints of largest amplitude against time, demo tiled (black) and
 /// each method's generated cycles.
 fn plot_clip(out: &Path, clip: &ClipData, generated: &[(&str, Mat<f64>)]) -> anyhow::Result<()> {
-    register_fonts();
     let file = out.join(format!("{}.png", clip.name.replace('/', "_")));
     let (x, p) = (&clip.x, clip.x.ncols());
     let mut joints: Vec<(usize, f64)> = (0..x.nrows())
@@ -595,61 +582,38 @@ fn plot_clip(out: &Path, clip: &ClipData, generated: &[(&str, Mat<f64>)]) -> any
         .collect();
     joints.sort_by(|a, b| b.1.total_cmp(&a.1));
     let names = mocap::coordinate_names(&ConvertOptions::joints_only());
-    let colours = [
-        RGBColor(44, 160, 44),
-        RGBColor(31, 119, 180),
-        RGBColor(255, 127, 14),
-        RGBColor(214, 39, 40),
-    ];
-    let root = BitMapBackend::new(&file, (1400, 1000)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let panels = root.split_evenly((4, 1));
     let samples = CYCLES * p + 1;
-    for (panel, &(joint, _)) in panels.iter().zip(&joints) {
-        let demo: Vec<(f64, f64)> = (0..samples)
-            .map(|k| (k as f64 * clip.dt, x[(joint, k % p)]))
-            .collect();
-        let (mut lo, mut hi) = demo
-            .iter()
-            .fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(v.1), b.max(v.1)));
-        let pad = 0.25 * (hi - lo).max(1e-3);
-        lo -= pad;
-        hi += pad;
-        let mut chart = ChartBuilder::on(panel)
-            .caption(
-                format!("{}: {}", clip.name, names.get(joint).map_or("?", |s| s)),
-                ("sans-serif", 16),
-            )
-            .margin(6)
-            .x_label_area_size(28)
-            .y_label_area_size(50)
-            .build_cartesian_2d(0.0..samples as f64 * clip.dt, lo..hi)?;
-        chart
-            .configure_mesh()
-            .x_desc("t (s)")
-            .y_desc("rad")
-            .label_style(("sans-serif", 12))
-            .draw()?;
-        chart
-            .draw_series(LineSeries::new(demo, BLACK.stroke_width(3)))?
-            .label("demo (tiled)")
-            .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], BLACK));
-        for ((name, g), col) in generated.iter().zip(colours) {
-            let pts = (0..g.ncols().min(samples))
-                .map(|k| (k as f64 * clip.dt, g[(joint, k)].clamp(lo, hi)));
-            chart
-                .draw_series(LineSeries::new(pts, col.stroke_width(1)))?
-                .label(*name)
-                .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], col));
-        }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 12))
-            .draw()?;
-    }
-    root.present()
-        .with_context(|| format!("cannot write {}", file.display()))?;
+    let panels: Vec<plots::Panel> = joints
+        .iter()
+        .take(4)
+        .map(|&(joint, _)| {
+            let demo = plots::Series {
+                label: "demo (tiled)".into(),
+                points: (0..samples)
+                    .map(|k| (k as f64 * clip.dt, x[(joint, k % p)]))
+                    .collect(),
+                colour: plots::REFERENCE,
+                width: 3,
+            };
+            let methods = generated
+                .iter()
+                .zip(plots::PALETTE)
+                .map(|((name, g), colour)| plots::Series {
+                    label: (*name).to_string(),
+                    points: (0..g.ncols().min(samples))
+                        .map(|k| (k as f64 * clip.dt, g[(joint, k)]))
+                        .collect(),
+                    colour,
+                    width: 1,
+                });
+            plots::Panel {
+                caption: format!("{}: {}", clip.name, names.get(joint).map_or("?", |s| s)),
+                x_desc: "t (s)".into(),
+                y_desc: "joint coordinate (rad)".into(),
+                series: std::iter::once(demo).chain(methods).collect(),
+            }
+        })
+        .collect();
+    plots::draw_panels(&file, &panels)?;
     Ok(())
 }

@@ -34,7 +34,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::config::ReproduceConfig;
-use crate::plots::{draw_grid, LetterPlot};
+use crate::plots::{draw_grid, GridLegend, LetterPlot};
 use crate::reproduce::{checked, load_letters, workspace_root};
 
 /// Options of `cargo xtask primitives`.
@@ -750,7 +750,7 @@ pub fn run(args: PrimitivesArgs) -> anyhow::Result<()> {
     std::fs::write(out_dir.join("primitives.md"), &md)?;
     // Plots (aDMD): arrival over 10 durations, the 4 goals at s = 0.5 and 1.5, the push.
     let admd = &methods_out[0].1;
-    let plot = |what: &str, pick: &dyn Fn(&LetterOut) -> Paths| {
+    let plot = |what: &str, curves: &[&str], pick: &dyn Fn(&LetterOut) -> Paths| {
         let cells: Vec<LetterPlot> = letters
             .iter()
             .zip(admd)
@@ -761,15 +761,30 @@ pub fn run(args: PrimitivesArgs) -> anyhow::Result<()> {
                 reconstructions: pick(o),
             })
             .collect();
+        let legend = GridLegend {
+            original: "demo",
+            curves,
+        };
         draw_grid(
             &out_dir.join(what),
             &format!("aDMD primitive: {what}"),
+            &legend,
             &cells,
         )
     };
-    plot("arrival", &|o| vec![o.arrival_plot.clone()])?;
-    plot("goal", &|o| o.goal_plots.clone())?;
-    plot("push", &|o| o.push_plots.clone())?;
+    plot("arrival", &["generated over 10 demo durations"], &|o| {
+        vec![o.arrival_plot.clone()]
+    })?;
+    plot(
+        "goal",
+        &["moved to a new goal (goal - start scaled by 0.5 or 1.5, turned by -30 or 30 deg)"],
+        &|o| o.goal_plots.clone(),
+    )?;
+    plot(
+        "push",
+        &["pushed mid-way, closed loop", "pushed mid-way, open loop"],
+        &|o| o.push_plots.clone(),
+    )?;
     println!("{md}");
     println!(
         "wrote {} ({:.1} s)",

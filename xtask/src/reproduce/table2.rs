@@ -6,7 +6,7 @@ use faer::MatRef;
 
 use super::MethodRun;
 use crate::config::ReproduceConfig;
-use crate::plots::{draw_grid, LetterPlot};
+use crate::plots::{draw_grid, GridLegend, LetterPlot};
 
 /// A method name as a file-name part: lower case, `-` dropped, every other run of
 /// non-alphanumeric characters one `_` (`aDMD[decoder, drop, sigma 0.05]` ->
@@ -39,19 +39,28 @@ pub(super) fn draw_table2(
     let slug = plot_slug(&run.method);
     let (png, svg) = draw_grid(
         &out.join(format!("table2_{slug}_single")),
-        &format!(
-            "{}: single reconstructions (blue: demo; green: training letter; orange: unseen)",
-            run.method
-        ),
+        &format!("{}: single reconstructions", run.method),
+        &GridLegend {
+            original: "demo",
+            curves: &["reconstruction"],
+        },
         single_cells,
     )?;
     written.extend([png, svg]);
+    let noisy = format!(
+        "reconstructions from noisy starts (sigma {})",
+        config.protocol.noise_sigma
+    );
     let (png, svg) = draw_grid(
         &out.join(format!("table2_{slug}_noisy")),
         &format!(
-            "{}: {} noisy reconstructions per letter (sigma {})",
-            run.method, config.evaluation.plotted_noisy, config.protocol.noise_sigma
+            "{}: {} noisy reconstructions per letter",
+            run.method, config.evaluation.plotted_noisy
         ),
+        &GridLegend {
+            original: "demo",
+            curves: &[&noisy],
+        },
         noisy_cells,
     )?;
     written.extend([png, svg]);
