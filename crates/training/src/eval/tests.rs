@@ -1,4 +1,5 @@
-use super::codes::{encode_blocks, observables_of};
+use super::codes::encode_blocks;
+use super::fit::fit_pairs;
 use super::*;
 use crate::config::EvalConfig;
 use crate::data::noise_rng;
@@ -6,7 +7,7 @@ use crate::Error;
 use autoencoder::Autoencoder;
 use autoencoder::AutoencoderConfig;
 use faer::{Mat, MatRef};
-use koopman_linalg::{FilterPolicy, Truncation};
+use koopman_linalg::{FilterPolicy, StableFit, Truncation};
 use rand_distr::{Distribution, StandardNormal};
 
 fn model() -> Autoencoder {
