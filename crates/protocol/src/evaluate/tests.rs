@@ -1,6 +1,7 @@
 use super::errors::{centred_errors, explicit_errors};
 use super::*;
-use crate::ProtocolParams;
+use crate::{ProtocolParams, CENTRED_MAX_COND, CERTIFIED_MAX_STEP_SUM};
+use metrics::Measured;
 
 fn letters() -> (Protocol, Vec<Letter>) {
     // Two synthetic shapes (the crate example's): a line in x, a sine in y.
