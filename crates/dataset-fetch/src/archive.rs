@@ -168,6 +168,21 @@ fn pax_path(data: &[u8]) -> Option<String> {
     path
 }
 
+/// The member name of a tar header: its `name` field, after the `prefix` field of a ustar header.
+fn header_name(header: &[u8; 512]) -> String {
+    let name = tar_str(&header[0..100]);
+    let prefix = if &header[257..262] == b"ustar" {
+        tar_str(&header[345..500])
+    } else {
+        String::new()
+    };
+    if prefix.is_empty() {
+        name
+    } else {
+        format!("{prefix}/{name}")
+    }
+}
+
 /// Streams the `.tar.gz` at `path` and hands each wanted regular file to `members`, stopping
 /// once [`Members::complete`] or at the end of the archive; malformations are [`Error::Tar`]
 /// naming the byte offset.
@@ -197,19 +212,7 @@ pub fn scan_tar_gz(path: &Path, limits: TarLimits, members: &mut dyn Members) ->
             .ok_or_else(|| bad(format!("tar header at byte {offset}: bad size field")))?;
         let padded = size.div_ceil(512) * 512;
         let typeflag = header[156];
-        let name = {
-            let name = tar_str(&header[0..100]);
-            let prefix = if &header[257..262] == b"ustar" {
-                tar_str(&header[345..500])
-            } else {
-                String::new()
-            };
-            if prefix.is_empty() {
-                name
-            } else {
-                format!("{prefix}/{name}")
-            }
-        };
+        let name = header_name(&header);
         offset += 512;
         let mut body = (&mut r).take(padded);
         match typeflag {

@@ -108,30 +108,7 @@ impl Dmp {
     pub fn fit(demo: MatRef<'_, f64>, dt: f64, params: &ValidDmpParams) -> Result<Self> {
         let p = params.params().clone();
         let (n, t) = (demo.nrows(), demo.ncols());
-        if n == 0 {
-            return Err(Error::EmptyDemo);
-        }
-        if t < MIN_SAMPLES {
-            return Err(Error::DemoTooShort {
-                samples: t,
-                min: MIN_SAMPLES,
-            });
-        }
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(Error::InvalidDt(dt));
-        }
-        for j in 0..t {
-            for i in 0..n {
-                let v = demo[(i, j)];
-                if !v.is_finite() {
-                    return Err(Error::NonFiniteDemo {
-                        row: i,
-                        col: j,
-                        value: v,
-                    });
-                }
-            }
-        }
+        check_demo(demo, dt, MIN_SAMPLES)?;
         let tau = (t - 1) as f64 * dt;
         let nb = p.n_basis;
         let (centres, widths) = basis_layout(nb, p.alpha_x);
@@ -524,6 +501,39 @@ fn lwr(t: usize, centres: &[f64], widths: &[f64], alpha_x: f64, b: MatRef<'_, f6
         }
     }
     w
+}
+
+/// The checks of a demonstration, in this order: at least one dimension
+/// ([`Error::EmptyDemo`]), at least `min_samples` samples ([`Error::DemoTooShort`]), a finite
+/// `dt > 0` ([`Error::InvalidDt`]), finite values ([`Error::NonFiniteDemo`], the first in
+/// column-major order).
+pub(crate) fn check_demo(demo: MatRef<'_, f64>, dt: f64, min_samples: usize) -> Result<()> {
+    let (n, t) = (demo.nrows(), demo.ncols());
+    if n == 0 {
+        return Err(Error::EmptyDemo);
+    }
+    if t < min_samples {
+        return Err(Error::DemoTooShort {
+            samples: t,
+            min: min_samples,
+        });
+    }
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(Error::InvalidDt(dt));
+    }
+    for j in 0..t {
+        for i in 0..n {
+            let v = demo[(i, j)];
+            if !v.is_finite() {
+                return Err(Error::NonFiniteDemo {
+                    row: i,
+                    col: j,
+                    value: v,
+                });
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Ridge least squares `argmin_W ||Phi W - B||^2 + lambda ||W||^2` with

@@ -16,7 +16,7 @@ use std::f64::consts::PI;
 
 use faer::{Mat, MatRef};
 
-use crate::dmp::ridge_solve;
+use crate::dmp::{check_demo, ridge_solve};
 use crate::error::{Error, Result};
 use crate::integrate::{rk4_step, Rk4Scratch, Transformation, RK4_NODES};
 
@@ -335,6 +335,28 @@ pub fn detect_period(demo: MatRef<'_, f64>, threshold: f64) -> Result<usize> {
     })
 }
 
+/// The period in samples: `period`'s (at least [`MIN_PERIOD_SAMPLES`] and at most the demo's
+/// length) or the detected one.
+fn period_samples(demo: MatRef<'_, f64>, period: Period, params: &RhythmicParams) -> Result<usize> {
+    let t = demo.ncols();
+    Ok(match period {
+        Period::Samples(p) => {
+            if p < MIN_PERIOD_SAMPLES {
+                return Err(Error::InvalidParam {
+                    field: "period",
+                    value: p.to_string(),
+                    reason: "a period needs at least MIN_PERIOD_SAMPLES = 4 samples",
+                });
+            }
+            if p > t {
+                return Err(Error::DemoTooShort { samples: t, min: p });
+            }
+            p
+        }
+        Period::Detect => detect_period(demo, params.detect_threshold)?,
+    })
+}
+
 impl Rhythmic {
     /// Fits a rhythmic DMP to one period of `demo` (n x T, rows = dimensions, columns =
     /// samples `dt` seconds apart): the period from `period`, then the centre, amplitudes and
@@ -351,41 +373,10 @@ impl Rhythmic {
         params: &RhythmicParams,
     ) -> Result<Self> {
         params.check()?;
-        let (n, t) = (demo.nrows(), demo.ncols());
-        if n == 0 {
-            return Err(Error::EmptyDemo);
-        }
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(Error::InvalidDt(dt));
-        }
-        for j in 0..t {
-            for i in 0..n {
-                let v = demo[(i, j)];
-                if !v.is_finite() {
-                    return Err(Error::NonFiniteDemo {
-                        row: i,
-                        col: j,
-                        value: v,
-                    });
-                }
-            }
-        }
-        let p = match period {
-            Period::Samples(p) => {
-                if p < MIN_PERIOD_SAMPLES {
-                    return Err(Error::InvalidParam {
-                        field: "period",
-                        value: p.to_string(),
-                        reason: "a period needs at least MIN_PERIOD_SAMPLES = 4 samples",
-                    });
-                }
-                if p > t {
-                    return Err(Error::DemoTooShort { samples: t, min: p });
-                }
-                p
-            }
-            Period::Detect => detect_period(demo, params.detect_threshold)?,
-        };
+        let n = demo.nrows();
+        // No length check here: the period's own checks bound the samples.
+        check_demo(demo, dt, 0)?;
+        let p = period_samples(demo, period, params)?;
         let tau = p as f64 * dt / (2.0 * PI);
         let nb = params.n_basis;
         let h = params.basis_width();
@@ -486,46 +477,7 @@ impl Rhythmic {
     #[track_caller]
     pub fn rollout_with(&self, o: &RolloutOptions) -> Result<Mat<f64>> {
         let n = self.dims();
-        for (what, v) in [
-            ("centre", &o.centre),
-            ("start", &o.start),
-            ("start_velocity", &o.start_velocity),
-        ] {
-            if let Some(v) = v {
-                assert!(
-                    v.len() == n,
-                    "`{what}` has {} entries, the DMP has {n} dimensions",
-                    v.len()
-                );
-            }
-        }
-        if !(o.tau.is_finite() && o.tau > 0.0) {
-            return Err(Error::InvalidParam {
-                field: "tau",
-                value: o.tau.to_string(),
-                reason: "must be finite and > 0",
-            });
-        }
-        if !o.amplitude.is_finite() || !o.phase.is_finite() {
-            return Err(Error::InvalidParam {
-                field: "amplitude / phase",
-                value: format!("{} / {}", o.amplitude, o.phase),
-                reason: "must be finite",
-            });
-        }
-        let steps = match o.length {
-            Length::Steps(s) => s,
-            Length::Cycles(c) => {
-                if !(c.is_finite() && c >= 0.0) {
-                    return Err(Error::InvalidParam {
-                        field: "length",
-                        value: c.to_string(),
-                        reason: "cycles must be finite and >= 0",
-                    });
-                }
-                (c * 2.0 * PI * o.tau / self.dt).round() as usize + 1
-            }
-        };
+        let steps = self.rollout_steps(o)?;
         let tau = o.tau;
         let a = o.amplitude;
         let g: Vec<f64> = o.centre.clone().unwrap_or_else(|| self.centre.clone());
@@ -583,6 +535,54 @@ impl Rhythmic {
             }
         }
         Ok(out)
+    }
+
+    /// The checks of [`Rhythmic::rollout_with`]'s options (shape asserts first), and the number
+    /// of samples it returns.
+    #[track_caller]
+    fn rollout_steps(&self, o: &RolloutOptions) -> Result<usize> {
+        let n = self.dims();
+        for (what, v) in [
+            ("centre", &o.centre),
+            ("start", &o.start),
+            ("start_velocity", &o.start_velocity),
+        ] {
+            if let Some(v) = v {
+                assert!(
+                    v.len() == n,
+                    "`{what}` has {} entries, the DMP has {n} dimensions",
+                    v.len()
+                );
+            }
+        }
+        if !(o.tau.is_finite() && o.tau > 0.0) {
+            return Err(Error::InvalidParam {
+                field: "tau",
+                value: o.tau.to_string(),
+                reason: "must be finite and > 0",
+            });
+        }
+        if !o.amplitude.is_finite() || !o.phase.is_finite() {
+            return Err(Error::InvalidParam {
+                field: "amplitude / phase",
+                value: format!("{} / {}", o.amplitude, o.phase),
+                reason: "must be finite",
+            });
+        }
+        let steps = match o.length {
+            Length::Steps(s) => s,
+            Length::Cycles(c) => {
+                if !(c.is_finite() && c >= 0.0) {
+                    return Err(Error::InvalidParam {
+                        field: "length",
+                        value: c.to_string(),
+                        reason: "cycles must be finite and >= 0",
+                    });
+                }
+                (c * 2.0 * PI * o.tau / self.dt).round() as usize + 1
+            }
+        };
+        Ok(steps)
     }
 
     /// The demo's cycle (its trigonometric interpolant) at `phase` radians, per dimension:

@@ -7,7 +7,6 @@
 use cpu_dispatch::clear_upper_avx_state;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::evd::{self_adjoint_evd, self_adjoint_evd_scratch, ComputeEigenvectors};
-use faer::linalg::matmul::matmul;
 use faer::linalg::svd::{svd, svd_scratch, ComputeSvdVectors};
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 
@@ -15,32 +14,8 @@ use crate::error::{Error, Result};
 use crate::params::{
     kept_rank, FitMethod, KoopmanFitConfig, KoopmanFitParams, Solver, TruncatedGradient,
 };
+use crate::terms::{mm, mul, GradTerms, Rhs};
 use crate::Truncation;
-
-/// `dst (+)= alpha * lhs * rhs`, sequential.
-#[inline]
-pub(crate) fn mm(
-    dst: MatMut<'_, f64>,
-    accum: Accum,
-    lhs: MatRef<'_, f64>,
-    rhs: MatRef<'_, f64>,
-    alpha: f64,
-) {
-    matmul(dst, accum, lhs, rhs, alpha, Par::Seq);
-    // faer's kernels leave the upper AVX state dirty; our own scalar/SSE loops that follow (and
-    // candle's libm calls) would otherwise pay the AVX-SSE transition penalty (measured: the
-    // 20x20 hand-written Cholesky, `koopman_linalg::cholesky_inverse`, after the Gram product
-    // went from ~3 us to ~100 us).
-    clear_upper_avx_state();
-}
-
-/// `lhs * rhs` into a new matrix, sequential.
-#[inline]
-pub(crate) fn mul(lhs: MatRef<'_, f64>, rhs: MatRef<'_, f64>) -> Mat<f64> {
-    let mut out = Mat::zeros(lhs.nrows(), rhs.ncols());
-    mm(out.as_mut(), Accum::Replace, lhs, rhs, 1.0);
-    out
-}
 
 /// The factorisation kept from the forward pass for the backward pass.
 #[derive(Debug, Clone)]
@@ -576,31 +551,6 @@ impl RowMajor {
     }
 }
 
-/// The right-hand factor of one gradient term `coef * rhs`.
-#[derive(Debug, Clone, Copy)]
-pub(crate) enum Rhs {
-    /// `Y1` (m x N).
-    Y1,
-    /// `Y2` (m x N).
-    Y2,
-    /// `V_k^T` (k x N), the first k right singular vectors of the SVD path.
-    Vt(usize),
-    /// The first p rows of the N x N identity: the term adds `coef` (m x p) to columns `0..p`.
-    Top(usize),
-    /// The first `rows` rows of the QR path's `[V | [0; C]]^T` (2m x N: the Householder vectors
-    /// `V^T`, then the residual coordinates; see `qr`).
-    Ht(usize),
-}
-
-/// The gradients as sums of small-coefficient products:
-/// `dL/dY1 = sum coef * rhs` over `dy1`, `dL/dY2` likewise over `dy2`. Every `coef` is m x m
-/// (or m x k for `Rhs::Vt(k)` and `Rhs::Ht(k)`), so applying the terms costs a few m x m x N products.
-#[derive(Debug, Clone)]
-pub(crate) struct GradTerms {
-    pub dy1: Vec<(Mat<f64>, Rhs)>,
-    pub dy2: Vec<(Mat<f64>, Rhs)>,
-}
-
 /// `dst += sum coef * rhs` for `terms`.
 pub(crate) fn accumulate(
     terms: &[(Mat<f64>, Rhs)],
@@ -692,25 +642,7 @@ fn grad_terms_spectral(
     let gu = mul(g, u);
     let gamma = mul(u.transpose(), gu.as_ref());
     let mmat = mul(sp.chat.transpose(), gamma.as_ref());
-    // X: the Daleckii-Krein weights (see crate docs).
-    let mut x = Mat::<f64>::zeros(m, m);
-    for j in 0..m {
-        for i in 0..m {
-            let (ki, kj) = (i < r, j < r);
-            x[(i, j)] = match (ki, kj, mode) {
-                (true, true, _) => -mmat[(i, j)] / (lam[i] * lam[j]),
-                (true, false, TruncatedGradient::Exact) => {
-                    (mmat[(i, j)] + mmat[(j, i)]) / (lam[i] * (lam[i] - lam[j]))
-                }
-                (false, true, TruncatedGradient::Exact) => {
-                    (mmat[(i, j)] + mmat[(j, i)]) / (lam[j] * (lam[j] - lam[i]))
-                }
-                (true, false, TruncatedGradient::GolubPereyra) => 0.0,
-                (false, true, TruncatedGradient::GolubPereyra) => mmat[(j, i)] / (lam[j] * lam[j]),
-                (false, false, _) => 0.0,
-            };
-        }
-    }
+    let x = daleckii_krein(mmat.as_ref(), lam, r, mode);
     // T = U_r diag(1/lam_r) Gamma_r:^T U^T  (= Q G^T), m x m.
     let mut phi_gt = Mat::<f64>::zeros(r, m); // diag(1/lam_r) (Gamma^T)_{r,:}
     for j in 0..m {
@@ -739,41 +671,80 @@ fn grad_terms_spectral(
                 dy2: vec![(gq, Rhs::Y1)],
             }
         }
-        Some((s, _)) => {
-            let p = s.len();
-            // dY1 = T E + (U X S_p) V_p^T with E = Y2 - (Y2 V_r) V_r^T, i.e.
-            // dY1 = T Y2 - (T Y2 V_r) V_r^T + (U X S_p) V_p^T. Here Y2 V_r = K U_r S_r
-            // (K = (Y2 V_r) S_r^-1 U_r^T and U_r^T U_r = I), so no O(N) product is needed.
-            let mut ks = mul(k, u.subcols(0, r));
-            for j in 0..r {
-                for i in 0..m {
-                    ks[(i, j)] *= s[j];
+        Some((s, _)) => svd_grad_terms(s, r, (k, u), (t, ux, gu)),
+    }
+}
+
+/// X, the Daleckii-Krein weights of the spectral backward pass (see crate docs), from
+/// `M = chat^T Gamma`, the eigenvalues `lam` and the kept rank `r`.
+fn daleckii_krein(
+    mmat: MatRef<'_, f64>,
+    lam: &[f64],
+    r: usize,
+    mode: TruncatedGradient,
+) -> Mat<f64> {
+    let m = mmat.nrows();
+    let mut x = Mat::<f64>::zeros(m, m);
+    for j in 0..m {
+        for i in 0..m {
+            let (ki, kj) = (i < r, j < r);
+            x[(i, j)] = match (ki, kj, mode) {
+                (true, true, _) => -mmat[(i, j)] / (lam[i] * lam[j]),
+                (true, false, TruncatedGradient::Exact) => {
+                    (mmat[(i, j)] + mmat[(j, i)]) / (lam[i] * (lam[i] - lam[j]))
                 }
-            }
-            let mut tks = mul(t.as_ref(), ks.as_ref());
-            for j in 0..r {
-                for i in 0..m {
-                    tks[(i, j)] = -tks[(i, j)];
+                (false, true, TruncatedGradient::Exact) => {
+                    (mmat[(i, j)] + mmat[(j, i)]) / (lam[j] * (lam[j] - lam[i]))
                 }
-            }
-            let mut uxs = ux.subcols(0, p).to_owned();
-            for j in 0..p {
-                for i in 0..m {
-                    uxs[(i, j)] *= s[j];
-                }
-            }
-            // dY2 = (G U_r diag(1/s_r)) V_r^T
-            let mut gus = gu.subcols(0, r).to_owned();
-            for j in 0..r {
-                let inv = 1.0 / s[j];
-                for i in 0..m {
-                    gus[(i, j)] *= inv;
-                }
-            }
-            GradTerms {
-                dy1: vec![(t, Rhs::Y2), (tks, Rhs::Vt(r)), (uxs, Rhs::Vt(p))],
-                dy2: vec![(gus, Rhs::Vt(r))],
-            }
+                (true, false, TruncatedGradient::GolubPereyra) => 0.0,
+                (false, true, TruncatedGradient::GolubPereyra) => mmat[(j, i)] / (lam[j] * lam[j]),
+                (false, false, _) => 0.0,
+            };
         }
+    }
+    x
+}
+
+/// The SVD route's terms, from the singular values `s`, `K`, `U`, `T = Q G^T`, `U X` and `G U`.
+fn svd_grad_terms(
+    s: &[f64],
+    r: usize,
+    (k, u): (MatRef<'_, f64>, MatRef<'_, f64>),
+    (t, ux, gu): (Mat<f64>, Mat<f64>, Mat<f64>),
+) -> GradTerms {
+    let m = k.nrows();
+    let p = s.len();
+    // dY1 = T E + (U X S_p) V_p^T with E = Y2 - (Y2 V_r) V_r^T, i.e.
+    // dY1 = T Y2 - (T Y2 V_r) V_r^T + (U X S_p) V_p^T. Here Y2 V_r = K U_r S_r
+    // (K = (Y2 V_r) S_r^-1 U_r^T and U_r^T U_r = I), so no O(N) product is needed.
+    let mut ks = mul(k, u.subcols(0, r));
+    for j in 0..r {
+        for i in 0..m {
+            ks[(i, j)] *= s[j];
+        }
+    }
+    let mut tks = mul(t.as_ref(), ks.as_ref());
+    for j in 0..r {
+        for i in 0..m {
+            tks[(i, j)] = -tks[(i, j)];
+        }
+    }
+    let mut uxs = ux.subcols(0, p).to_owned();
+    for j in 0..p {
+        for i in 0..m {
+            uxs[(i, j)] *= s[j];
+        }
+    }
+    // dY2 = (G U_r diag(1/s_r)) V_r^T
+    let mut gus = gu.subcols(0, r).to_owned();
+    for j in 0..r {
+        let inv = 1.0 / s[j];
+        for i in 0..m {
+            gus[(i, j)] *= inv;
+        }
+    }
+    GradTerms {
+        dy1: vec![(t, Rhs::Y2), (tks, Rhs::Vt(r)), (uxs, Rhs::Vt(p))],
+        dy2: vec![(gus, Rhs::Vt(r))],
     }
 }

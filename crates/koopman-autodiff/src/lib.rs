@@ -86,7 +86,7 @@
 //!      (`W^{-1} G^T (Y2 - K Y1) - K^T G W^{-1} Y1`): there the m x m coefficients, of norm
 //!      `||G|| / sigma_min^2`, multiply `Y1` and `Y2` themselves, so rounding is amplified by
 //!      `cond(Y1)^2`, and after the chain rule's cancellations the encoder gradient on the real
-//!      letters was 1e-4 to 1e-1 off (issue 12; the training crate's finite-difference test on the
+//!      letters was 1e-4 to 1e-1 off (the training crate's finite-difference test on the
 //!      7 LASA training letters guards it). The Cholesky and Gram-eigen tiers keep the `W`-based
 //!      form: they only run where `cond(Y1) <= gram_max_cond`, where it is accurate.
 //!   3. else the **symmetric eigen-decomposition of `W`** (faer), if the kept part has
@@ -148,6 +148,7 @@ mod ops;
 mod params;
 mod qr;
 mod rollout;
+mod terms;
 
 pub use error::{Error, Result};
 pub use ops::{KoopmanFitOp, RolloutOp};

@@ -23,7 +23,7 @@
 //! coefficients have norm `||G|| / sigma_min^2` and multiply `Y1` and `Y2` themselves, so their
 //! rounding (of relative size `eps`, but spread over every direction of the data) is amplified by
 //! `cond(Y1)^2`; on the real LASA training codes (`cond(Y1)` ~ 1e5) the encoder gradient came out
-//! 1e-4 to 1e-1 off (issue 12). Here the large coefficient `Gw` multiplies only the residual
+//! 1e-4 to 1e-1 off. Here the large coefficient `Gw` multiplies only the residual
 //! coordinates `C` (computed backward-stably by the reflectors, never as a difference of large
 //! terms) and everything else multiplies orthonormal factors. `Q` is applied in compact WY form,
 //! `H_0 ... H_{m-1} = I - V T V^T` (Schreiber & Van Loan 1989): `Q B = B - V (T V^T B)`, where
@@ -63,7 +63,7 @@ pub(crate) struct QrFactor {
     /// `[V | [0; C]]` (N x 2m, column-major): the Householder vectors `v_k` as columns (unit
     /// diagonal and zeros above it written out, `H_k = I - tau_k v_k v_k^T`), then the residual
     /// coordinates `C = Qc^T Y2^T` below m rows of zeros. Its transpose is the right-hand factor of
-    /// [`crate::fit::Rhs::Ht`].
+    /// [`crate::terms::Rhs::Ht`].
     w: Vec<f64>,
     /// `[P | TS] = T [V[0..m, :]^T | S]` (m x 2m), with `T` the compact-WY factor
     /// (`H_0 H_1 ... H_{m-1} = I - V T V^T`) and `S = V^T [0; C]`: the parts of `T V^T B` that do
@@ -77,7 +77,7 @@ impl QrFactor {
     /// `W^{-1} = R11^{-1} R11^{-T}` (m x m).
     #[cfg(test)]
     pub(crate) fn w_inv(&self) -> Mat<f64> {
-        crate::fit::mul(self.ri.as_ref(), self.ri.as_ref().transpose())
+        crate::terms::mul(self.ri.as_ref(), self.ri.as_ref().transpose())
     }
 
     /// The gradient terms for `G = dL/dK` (see the module docs), as `coef * rhs` products with the
@@ -90,8 +90,8 @@ impl QrFactor {
         &self,
         k: MatRef<'_, f64>,
         g: MatRef<'_, f64>,
-    ) -> crate::fit::GradTerms {
-        use crate::fit::{mm, mul, Rhs};
+    ) -> crate::terms::GradTerms {
+        use crate::terms::{mm, mul, Rhs};
         use faer::Accum;
         let m = k.nrows();
         let ri = self.ri.as_ref();
@@ -135,7 +135,7 @@ impl QrFactor {
         let top1 = Mat::from_fn(m, m, |i, j| -xdk[(m + j, i)]);
         let top2 = d1.transpose().to_owned();
         let coef2 = Mat::from_fn(m, m, |i, j| -xd[(j, i)]);
-        crate::fit::GradTerms {
+        crate::terms::GradTerms {
             dy1: vec![(top1, Rhs::Top(m)), (coef1, Rhs::Ht(2 * m))],
             dy2: vec![(top2, Rhs::Top(m)), (coef2, Rhs::Ht(m))],
         }
@@ -148,7 +148,7 @@ impl QrFactor {
     }
 
     /// The first `rows` rows of `[V | [0; C]]^T` (`rows` = m: `V^T`; 2m: all), the right-hand
-    /// factor of [`crate::fit::Rhs::Ht`].
+    /// factor of [`crate::terms::Rhs::Ht`].
     pub(crate) fn wt(&self, rows: usize) -> MatRef<'_, f64> {
         self.wmat().subcols(0, rows).transpose()
     }
@@ -167,24 +167,7 @@ pub(crate) fn fit(y1: MatRef<'_, f64>, y2: MatRef<'_, f64>) -> Option<QrFit> {
     let (m, n) = y1.shape();
     debug_assert!(n >= m && y2.shape() == (m, n));
     let w = 2 * m;
-    // [Y1^T | Y2^T], column-major N x 2m (for a column-major samples-as-rows code matrix, each
-    // column is one contiguous read).
-    let mut a = vec![0.0; n * w];
-    for (k, src) in [y1.transpose(), y2.transpose()].into_iter().enumerate() {
-        if src.row_stride() == 1 {
-            for (j, dst) in a[k * m * n..(k + 1) * m * n]
-                .chunks_exact_mut(n)
-                .enumerate()
-            {
-                let c = src.col(j).try_as_col_major().expect("unit row stride");
-                dst.copy_from_slice(c.as_slice());
-            }
-        } else {
-            MatMut::from_column_major_slice_mut(&mut a[k * m * n..(k + 1) * m * n], n, m)
-                .copy_from(src);
-            clear_upper_avx_state();
-        }
-    }
+    let mut a = stacked_transposes(y1, y2);
     // m reflectors reduce Y1^T (giving R11) and, applied to Y2^T, give R12 = (Y2 Q1)^T and the
     // residual coordinates C.
     let mut taus = vec![0.0; m];
@@ -197,17 +180,7 @@ pub(crate) fn fit(y1: MatRef<'_, f64>, y2: MatRef<'_, f64>) -> Option<QrFit> {
     if !(0..m).all(|i| r[i * m + i] != 0.0 && r[i * m + i].is_finite()) {
         return None;
     }
-    let mut ri = vec![0.0; m * m];
-    for j in 0..m {
-        ri[j * m + j] = 1.0 / r[j * m + j];
-        for i in (0..j).rev() {
-            let mut s = 0.0;
-            for l in i + 1..=j {
-                s += r[l * m + i] * ri[j * m + l];
-            }
-            ri[j * m + i] = -s / r[i * m + i];
-        }
-    }
+    let ri = upper_inverse(&r, m);
     let frob = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
     let (rn, rin) = (frob(&r), frob(&ri));
     if !(rn.is_finite() && rin.is_finite()) {
@@ -226,7 +199,7 @@ pub(crate) fn fit(y1: MatRef<'_, f64>, y2: MatRef<'_, f64>) -> Option<QrFit> {
     // (Q^T Y2^T)_{1:m} = (Y2 Q)^T, m x m, rows 0..m of the last m columns.
     let qtb = af.subcols(m, m).subrows(0, m);
     // K = (Y2 Q) R^{-T} = qtb^T ri^T.
-    let k = crate::fit::mul(qtb.transpose(), ri.as_ref().transpose());
+    let k = crate::terms::mul(qtb.transpose(), ri.as_ref().transpose());
     // `a` becomes [V | [0; C]] in place: unit diagonal and zeros above it in the first m
     // columns (R is copied out above), zeros over C in the last m.
     for j in 0..m {
@@ -238,8 +211,8 @@ pub(crate) fn fit(y1: MatRef<'_, f64>, y2: MatRef<'_, f64>) -> Option<QrFit> {
     // V[m.., :]^T [V[m.., :] | C] plus the unit lower triangle's V[0..m, :]^T V[0..m, :].
     let wm = MatRef::from_column_major_slice(&a, n, w);
     let (vtop, wbot) = (wm.submatrix(0, 0, m, m), wm.subrows(m, n - m));
-    let mut vtw = crate::fit::mul(wbot.subcols(0, m).transpose(), wbot);
-    crate::fit::mm(
+    let mut vtw = crate::terms::mul(wbot.subcols(0, m).transpose(), wbot);
+    crate::terms::mm(
         vtw.as_mut().subcols_mut(0, m),
         faer::Accum::Add,
         vtop.transpose(),
@@ -250,13 +223,53 @@ pub(crate) fn fit(y1: MatRef<'_, f64>, y2: MatRef<'_, f64>) -> Option<QrFit> {
     // [P | TS] = T [V[0..m, :]^T | S].
     let mut rhs = vtw;
     rhs.as_mut().subcols_mut(0, m).copy_from(vtop.transpose());
-    let pts = crate::fit::mul(t.as_ref(), rhs.as_ref());
+    let pts = crate::terms::mul(t.as_ref(), rhs.as_ref());
     Some(QrFit {
         k,
         factor: QrFactor { w: a, pts, ri },
         sigma_min_lb,
         sigma_max_ub: rn + delta,
     })
+}
+
+/// `[Y1^T | Y2^T]`, column-major N x 2m (for a column-major samples-as-rows code matrix, each
+/// column is one contiguous read).
+fn stacked_transposes(y1: MatRef<'_, f64>, y2: MatRef<'_, f64>) -> Vec<f64> {
+    let (m, n) = y1.shape();
+    let mut a = vec![0.0; n * 2 * m];
+    for (k, src) in [y1.transpose(), y2.transpose()].into_iter().enumerate() {
+        if src.row_stride() == 1 {
+            for (j, dst) in a[k * m * n..(k + 1) * m * n]
+                .chunks_exact_mut(n)
+                .enumerate()
+            {
+                let c = src.col(j).try_as_col_major().expect("unit row stride");
+                dst.copy_from_slice(c.as_slice());
+            }
+        } else {
+            MatMut::from_column_major_slice_mut(&mut a[k * m * n..(k + 1) * m * n], n, m)
+                .copy_from(src);
+            clear_upper_avx_state();
+        }
+    }
+    a
+}
+
+/// The inverse of the upper-triangular `r` (column-major m x m, non-zero diagonal) by back
+/// substitution, column-major.
+fn upper_inverse(r: &[f64], m: usize) -> Vec<f64> {
+    let mut ri = vec![0.0; m * m];
+    for j in 0..m {
+        ri[j * m + j] = 1.0 / r[j * m + j];
+        for i in (0..j).rev() {
+            let mut s = 0.0;
+            for l in i + 1..=j {
+                s += r[l * m + i] * ri[j * m + l];
+            }
+            ri[j * m + i] = -s / r[i * m + i];
+        }
+    }
+    ri
 }
 
 /// The upper-triangular `T` of `H_0 H_1 ... H_{p-1} = I - V T V^T` (Schreiber & Van Loan 1989)

@@ -2,7 +2,7 @@
 
 use faer::{Accum, Mat, MatMut, MatRef};
 
-use crate::fit::mm;
+use crate::terms::mm;
 
 /// `y += a * x` (contiguous, auto-vectorised).
 #[inline(always)]

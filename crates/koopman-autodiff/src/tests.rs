@@ -627,7 +627,7 @@ fn auto_picks_the_tier_by_conditioning_and_the_eigen_skip_changes_nothing() -> R
     Ok(())
 }
 
-/// Issue 12's case: an ill-conditioned `Y1` (cond 1e5, like the LASA training codes) with a fit
+/// The real training codes' case: an ill-conditioned `Y1` (cond 1e5, like the LASA training codes) with a fit
 /// residual `Y2 - K Y1` far from zero and a large, unstructured `dL/dK`. The QR tier's backward
 /// must agree with the SVD tier's (the two compute the same derivative; the SVD's works on
 /// orthonormal factors) to `eps cond(Y1)`-level accuracy. The normal-equation form

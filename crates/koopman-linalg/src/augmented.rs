@@ -19,7 +19,7 @@ use faer::{Accum, Mat, MatRef, Par, Side};
 
 use crate::dmd::{fit_dmd, DmdFit};
 use crate::error::{Error, Result};
-use crate::svd::Truncation;
+use crate::truncation::Truncation;
 
 /// Smallest reciprocal condition number `sigma_min / sigma_max` of the stacked `Y1` (computed
 /// as the singular values of its Gram factor `L`) for which [`fit_dmd_augmented`] keeps the Gram

@@ -5,7 +5,8 @@ use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::{Accum, Conj, Mat, MatRef, Par};
 
 use crate::error::{check_matrix, Error, Result};
-use crate::svd::{thin_svd, ThinSvd, Truncation};
+use crate::svd::{thin_svd, ThinSvd};
+use crate::truncation::Truncation;
 
 /// A fitted linear operator with what the fit kept.
 #[derive(Debug, Clone)]

@@ -112,6 +112,7 @@ mod filter;
 mod qr;
 pub mod stable;
 mod svd;
+mod truncation;
 
 pub use augmented::{
     fit_dmd_augmented, fit_dmd_gram, stacked_pairs, AugmentedFit, FitRoute, GramRoute,
@@ -133,6 +134,7 @@ pub use stable::{
     fit_dmd_stable, fit_dmd_stable_from, fit_dmd_stable_shifted, StableFit, StableMethod,
     STABLE_MAX_ITER, STABLE_STEP_TOL,
 };
-pub use svd::{pinv, thin_svd, Pinv, ThinSvd, Truncation};
+pub use svd::{pinv, thin_svd, Pinv, ThinSvd};
+pub use truncation::Truncation;
 #[cfg(test)]
 mod tests;

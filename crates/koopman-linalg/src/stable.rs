@@ -68,9 +68,9 @@ use cpu_dispatch::clear_upper_avx_state;
 use faer::{Accum, Mat, MatRef, Par};
 
 use crate::dmd::{fit_dmd, shifted_pair, DmdFit};
-use crate::eigen::{eigen, lu_solve_seq, spectral_radius, Block};
+use crate::eigen::{eigen, lu_solve_seq, spectral_radius, Block, Eigen};
 use crate::error::{Error, Result};
-use crate::svd::Truncation;
+use crate::truncation::Truncation;
 
 /// Maximum projected-gradient iterations of the eigenvalue least squares.
 pub const STABLE_MAX_ITER: usize = 2000;
@@ -170,55 +170,12 @@ fn stable_impl(
     y2: MatRef<'_, f64>,
     rho_max: f64,
 ) -> Result<StableFit> {
-    if !(rho_max.is_finite() && rho_max > 0.0 && rho_max <= 1.0) {
-        return Err(Error::InvalidParameter {
-            what: "rho_max",
-            value: rho_max,
-            why: "must be finite and in (0, 1]",
-        });
-    }
-    if y1.nrows() != y2.nrows() {
-        return Err(Error::ShapeMismatch {
-            what: format!(
-                "stable fit needs a square K: Y1 has {} rows but Y2 has {}",
-                y1.nrows(),
-                y2.nrows()
-            ),
-        });
-    }
+    check_stable_inputs(y1, y2, rho_max)?;
     let eig = eigen(fit.k.as_ref())?;
     let rho_before = eig.spectral_radius();
     let blocks = eig.blocks()?;
     let n = eig.dim();
-
-    // Clipped parameters theta (real: d; pair at j: (a, b) at j, j + 1 for a + ib).
-    let mut theta = vec![0.0; n];
-    let mut n_clipped = 0;
-    for b in &blocks {
-        match *b {
-            Block::Real(j) => {
-                let l = eig.eigenvalues[j].re;
-                theta[j] = if l.abs() > rho_max {
-                    n_clipped += 1;
-                    rho_max * l.signum()
-                } else {
-                    l
-                };
-            }
-            Block::Pair(j) => {
-                let l = eig.eigenvalues[j];
-                let r = l.norm();
-                let m = if r > rho_max {
-                    n_clipped += 2;
-                    l * (rho_max / r)
-                } else {
-                    l
-                };
-                theta[j] = m.re;
-                theta[j + 1] = m.im;
-            }
-        }
-    }
+    let (theta, n_clipped) = clipped_parameters(&eig, &blocks, rho_max);
     if n_clipped == 0 {
         return Ok(StableFit {
             k: fit.k.clone(),
@@ -247,60 +204,11 @@ fn stable_impl(
     // f(theta) = theta^T H theta - 2 rhs^T theta (+ ||Y2||^2); grad = 2 (H theta - rhs), Lipschitz
     // constant 2 l_max(H), so the 1/L step is theta - (H theta - rhs) / l_max.
     let l_max = spectral_radius(h.as_ref())?;
-    // H row-major: the loop's products read it contiguously (same sums, same order, as
-    // `sum_l H[k, l] v[l]`).
-    let h_rows: Vec<f64> = (0..n * n).map(|q| h[(q / n, q % n)]).collect();
-    let hv_into = |v: &[f64], out: &mut [f64]| {
-        for (k, o) in out.iter_mut().enumerate() {
-            let row = &h_rows[k * n..(k + 1) * n];
-            *o = (0..n).map(|l| row[l] * v[l]).sum::<f64>();
-        }
-    };
-    let mut hbuf = vec![0.0; n];
-    let mut obj = |v: &[f64]| -> f64 {
-        hv_into(v, &mut hbuf);
-        (0..n).map(|k| v[k] * hbuf[k] - 2.0 * rhs[k] * v[k]).sum()
-    };
     let mut method = StableMethod::Clipped;
     let mut k_out = None;
     if l_max.is_finite() && l_max > 0.0 {
-        let step = 1.0 / (l_max * (1.0 + 1e-9));
         let theta0 = theta.clone();
-        // Monotone FISTA (Beck & Teboulle 2009, "Fast gradient-based algorithms for constrained total
-        // variation image denoising and deblurring", MFISTA): accelerated projected gradient whose
-        // iterate x_k never increases f. Buffers are reused across iterations.
-        let mut f_x = obj(&theta);
-        let mut yk = theta.clone();
-        let mut tk = 1.0f64;
-        let mut hy = vec![0.0; n];
-        let mut z = vec![0.0; n];
-        let mut x_new = vec![0.0; n];
-        for _ in 0..STABLE_MAX_ITER {
-            hv_into(&yk, &mut hy);
-            for k in 0..n {
-                z[k] = yk[k] - step * (hy[k] - rhs[k]);
-            }
-            project(&mut z, &blocks, rho_max);
-            let gap = norm(z.iter().zip(&yk).map(|(a, b)| a - b));
-            let f_z = obj(&z);
-            if f_z <= f_x {
-                f_x = f_z;
-                x_new.copy_from_slice(&z);
-            } else {
-                x_new.copy_from_slice(&theta);
-            }
-            let t_next = 0.5 * (1.0 + (1.0 + 4.0 * tk * tk).sqrt());
-            for k in 0..n {
-                yk[k] = x_new[k]
-                    + (tk / t_next) * (z[k] - x_new[k])
-                    + ((tk - 1.0) / t_next) * (x_new[k] - theta[k]);
-            }
-            std::mem::swap(&mut theta, &mut x_new);
-            tk = t_next;
-            if gap <= STABLE_STEP_TOL * norm(theta.iter().copied()).max(1.0) {
-                break;
-            }
-        }
+        let theta = eigenvalue_least_squares(h.as_ref(), &rhs, &blocks, rho_max, l_max, theta);
         if theta != theta0 && theta.iter().all(|v| v.is_finite()) {
             let k_s = assemble(&p, &pinv, &blocks, &theta);
             if residual(k_s.as_ref(), y1, y2) <= residual(k_c.as_ref(), y1, y2) {
@@ -319,6 +227,124 @@ fn stable_impl(
         n_clipped,
         method,
     })
+}
+
+/// `rho_max` in `(0, 1]` and a square `K` (`Y1`, `Y2` with as many rows).
+fn check_stable_inputs(y1: MatRef<'_, f64>, y2: MatRef<'_, f64>, rho_max: f64) -> Result<()> {
+    if !(rho_max.is_finite() && rho_max > 0.0 && rho_max <= 1.0) {
+        return Err(Error::InvalidParameter {
+            what: "rho_max",
+            value: rho_max,
+            why: "must be finite and in (0, 1]",
+        });
+    }
+    if y1.nrows() != y2.nrows() {
+        return Err(Error::ShapeMismatch {
+            what: format!(
+                "stable fit needs a square K: Y1 has {} rows but Y2 has {}",
+                y1.nrows(),
+                y2.nrows()
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// The clipped parameters theta (real: d; pair at j: (a, b) at j, j + 1 for a + ib), every
+/// eigenvalue of modulus above `rho_max` scaled onto the circle, and how many were.
+fn clipped_parameters(eig: &Eigen, blocks: &[Block], rho_max: f64) -> (Vec<f64>, usize) {
+    let mut theta = vec![0.0; eig.dim()];
+    let mut n_clipped = 0;
+    for b in blocks {
+        match *b {
+            Block::Real(j) => {
+                let l = eig.eigenvalues[j].re;
+                theta[j] = if l.abs() > rho_max {
+                    n_clipped += 1;
+                    rho_max * l.signum()
+                } else {
+                    l
+                };
+            }
+            Block::Pair(j) => {
+                let l = eig.eigenvalues[j];
+                let r = l.norm();
+                let m = if r > rho_max {
+                    n_clipped += 2;
+                    l * (rho_max / r)
+                } else {
+                    l
+                };
+                theta[j] = m.re;
+                theta[j + 1] = m.im;
+            }
+        }
+    }
+    (theta, n_clipped)
+}
+
+/// Minimises `theta^T H theta - 2 rhs^T theta` over the eigenvalue parameters with modulus at most
+/// `rho_max`, from `theta` (the clipped parameters), with step `1 / l_max(H)`: the iterate.
+fn eigenvalue_least_squares(
+    h: MatRef<'_, f64>,
+    rhs: &[f64],
+    blocks: &[Block],
+    rho_max: f64,
+    l_max: f64,
+    mut theta: Vec<f64>,
+) -> Vec<f64> {
+    let n = theta.len();
+    // H row-major: the loop's products read it contiguously (same sums, same order, as
+    // `sum_l H[k, l] v[l]`).
+    let h_rows: Vec<f64> = (0..n * n).map(|q| h[(q / n, q % n)]).collect();
+    let hv_into = |v: &[f64], out: &mut [f64]| {
+        for (k, o) in out.iter_mut().enumerate() {
+            let row = &h_rows[k * n..(k + 1) * n];
+            *o = (0..n).map(|l| row[l] * v[l]).sum::<f64>();
+        }
+    };
+    let mut hbuf = vec![0.0; n];
+    let mut obj = |v: &[f64]| -> f64 {
+        hv_into(v, &mut hbuf);
+        (0..n).map(|k| v[k] * hbuf[k] - 2.0 * rhs[k] * v[k]).sum()
+    };
+    let step = 1.0 / (l_max * (1.0 + 1e-9));
+    // Monotone FISTA (Beck & Teboulle 2009, "Fast gradient-based algorithms for constrained total
+    // variation image denoising and deblurring", MFISTA): accelerated projected gradient whose
+    // iterate x_k never increases f. Buffers are reused across iterations.
+    let mut f_x = obj(&theta);
+    let mut yk = theta.clone();
+    let mut tk = 1.0f64;
+    let mut hy = vec![0.0; n];
+    let mut z = vec![0.0; n];
+    let mut x_new = vec![0.0; n];
+    for _ in 0..STABLE_MAX_ITER {
+        hv_into(&yk, &mut hy);
+        for k in 0..n {
+            z[k] = yk[k] - step * (hy[k] - rhs[k]);
+        }
+        project(&mut z, blocks, rho_max);
+        let gap = norm(z.iter().zip(&yk).map(|(a, b)| a - b));
+        let f_z = obj(&z);
+        if f_z <= f_x {
+            f_x = f_z;
+            x_new.copy_from_slice(&z);
+        } else {
+            x_new.copy_from_slice(&theta);
+        }
+        let t_next = 0.5 * (1.0 + (1.0 + 4.0 * tk * tk).sqrt());
+        for k in 0..n {
+            yk[k] = x_new[k]
+                + (tk / t_next) * (z[k] - x_new[k])
+                + ((tk - 1.0) / t_next) * (x_new[k] - theta[k]);
+        }
+        std::mem::swap(&mut theta, &mut x_new);
+        tk = t_next;
+        if gap <= STABLE_STEP_TOL * norm(theta.iter().copied()).max(1.0) {
+            break;
+        }
+    }
+    theta
 }
 
 /// Real eigenbasis `P = [.., v_j, .., Re v_j, Im v_j, ..]` (real eigenvector; pair, `+im` member).

@@ -169,12 +169,69 @@ pub fn parse_clip(bytes: &[u8], file: &str, options: &ParseOptions) -> Result<Cl
         column: e.column(),
         reason: e.to_string(),
     })?;
+    let (loop_mode, frames_v) = clip_header(&root, file)?;
+    let n = frames_v.len();
+    let mut frames = Vec::with_capacity(n);
+    let mut norms = NormReport {
+        deviations: Vec::with_capacity(n * 9),
+        max_deviation: 0.0,
+        worst_frame: 0,
+        worst_joint: "root_orientation",
+    };
+    for (i, fv) in frames_v.iter().enumerate() {
+        let row = frame_row(fv, file, i, n)?;
+        let mut quat_at = |off: usize, joint: &'static str| -> Result<Quat> {
+            let q = [row[off], row[off + 1], row[off + 2], row[off + 3]];
+            let norm = quat::norm(&q);
+            let dev = (norm - 1.0).abs();
+            if dev > tol {
+                return Err(Error::QuaternionNorm {
+                    file: file.to_string(),
+                    frame: i,
+                    joint,
+                    norm,
+                    tolerance: tol,
+                });
+            }
+            norms.deviations.push(dev);
+            if dev > norms.max_deviation {
+                (norms.max_deviation, norms.worst_frame, norms.worst_joint) = (dev, i, joint);
+            }
+            Ok([q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm])
+        };
+        let root_orientation = quat_at(4, "root_orientation")?;
+        let mut joints = [JointValue::Revolute(0.0); 12];
+        let mut off = JOINTS_OFFSET;
+        for (slot, j) in joints.iter_mut().zip(JOINTS) {
+            *slot = match j.kind {
+                JointKind::Spherical => JointValue::Spherical(quat_at(off, j.name)?),
+                JointKind::Revolute => JointValue::Revolute(row[off]),
+            };
+            off += j.kind.width();
+        }
+        frames.push(Frame {
+            duration: row[0],
+            root_position: [row[1], row[2], row[3]],
+            root_orientation,
+            joints,
+        });
+    }
+    Ok(Clip {
+        name: file.to_string(),
+        loop_mode,
+        frames,
+        norms,
+    })
+}
+
+/// The clip's `Loop` mode and its array of at least [`MIN_FRAMES`] frames.
+fn clip_header<'v>(root: &'v Value, file: &str) -> Result<(LoopMode, &'v Vec<Value>)> {
     let obj = root.as_object().ok_or_else(|| {
         field(
             file,
             None,
             "<top level>",
-            format!("expected an object, found {}", json_kind(&root)),
+            format!("expected an object, found {}", json_kind(root)),
         )
     })?;
     let loop_mode = match obj.get("Loop") {
@@ -213,103 +270,55 @@ pub fn parse_clip(bytes: &[u8], file: &str, options: &ParseOptions) -> Result<Cl
             ),
         ));
     }
-    let n = frames_v.len();
-    let mut frames = Vec::with_capacity(n);
-    let mut deviations = Vec::with_capacity(n * 9);
-    let (mut max_dev, mut worst_frame, mut worst_joint) = (0.0f64, 0usize, "root_orientation");
+    Ok((loop_mode, frames_v))
+}
+
+/// Frame `i` of `n` as its [`FRAME_WIDTH`] finite numbers, with a valid duration.
+fn frame_row(fv: &Value, file: &str, i: usize, n: usize) -> Result<[f64; FRAME_WIDTH]> {
+    let arr = fv.as_array().ok_or_else(|| {
+        field(
+            file,
+            Some(i),
+            "<frame>",
+            format!(
+                "expected an array of {FRAME_WIDTH} numbers, found {}",
+                json_kind(fv)
+            ),
+        )
+    })?;
+    if arr.len() != FRAME_WIDTH {
+        return Err(field(
+            file,
+            Some(i),
+            "<frame>",
+            format!(
+                "{} numbers, the DeepMimic humanoid has {FRAME_WIDTH} (duration 1, root \
+                 position 3, root orientation 4, 8 spherical joints x 4, 4 revolute joints x 1)",
+                arr.len()
+            ),
+        ));
+    }
     let mut row = [0.0f64; FRAME_WIDTH];
-    for (i, fv) in frames_v.iter().enumerate() {
-        let arr = fv.as_array().ok_or_else(|| {
+    for (j, v) in arr.iter().enumerate() {
+        row[j] = v.as_f64().filter(|x| x.is_finite()).ok_or_else(|| {
             field(
                 file,
                 Some(i),
-                "<frame>",
-                format!(
-                    "expected an array of {FRAME_WIDTH} numbers, found {}",
-                    json_kind(fv)
-                ),
+                column_name(j),
+                format!("entry {j} of the frame is {v}, expected a finite number"),
             )
         })?;
-        if arr.len() != FRAME_WIDTH {
-            return Err(field(
-                file,
-                Some(i),
-                "<frame>",
-                format!(
-                    "{} numbers, the DeepMimic humanoid has {FRAME_WIDTH} (duration 1, root \
-                     position 3, root orientation 4, 8 spherical joints x 4, 4 revolute joints x 1)",
-                    arr.len()
-                ),
-            ));
-        }
-        for (j, v) in arr.iter().enumerate() {
-            row[j] = v.as_f64().filter(|x| x.is_finite()).ok_or_else(|| {
-                field(
-                    file,
-                    Some(i),
-                    column_name(j),
-                    format!("entry {j} of the frame is {v}, expected a finite number"),
-                )
-            })?;
-        }
-        let duration = row[0];
-        if duration < 0.0 || (duration == 0.0 && i + 1 < n) {
-            return Err(field(
-                file,
-                Some(i),
-                "duration",
-                format!(
-                    "{duration} s; every frame but the last must last > 0 s (the last may be 0)"
-                ),
-            ));
-        }
-        let mut quat_at = |off: usize, joint: &'static str| -> Result<Quat> {
-            let q = [row[off], row[off + 1], row[off + 2], row[off + 3]];
-            let norm = quat::norm(&q);
-            let dev = (norm - 1.0).abs();
-            if dev > tol {
-                return Err(Error::QuaternionNorm {
-                    file: file.to_string(),
-                    frame: i,
-                    joint,
-                    norm,
-                    tolerance: tol,
-                });
-            }
-            deviations.push(dev);
-            if dev > max_dev {
-                (max_dev, worst_frame, worst_joint) = (dev, i, joint);
-            }
-            Ok([q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm])
-        };
-        let root_orientation = quat_at(4, "root_orientation")?;
-        let mut joints = [JointValue::Revolute(0.0); 12];
-        let mut off = JOINTS_OFFSET;
-        for (slot, j) in joints.iter_mut().zip(JOINTS) {
-            *slot = match j.kind {
-                JointKind::Spherical => JointValue::Spherical(quat_at(off, j.name)?),
-                JointKind::Revolute => JointValue::Revolute(row[off]),
-            };
-            off += j.kind.width();
-        }
-        frames.push(Frame {
-            duration,
-            root_position: [row[1], row[2], row[3]],
-            root_orientation,
-            joints,
-        });
     }
-    Ok(Clip {
-        name: file.to_string(),
-        loop_mode,
-        frames,
-        norms: NormReport {
-            deviations,
-            max_deviation: max_dev,
-            worst_frame,
-            worst_joint,
-        },
-    })
+    let duration = row[0];
+    if duration < 0.0 || (duration == 0.0 && i + 1 < n) {
+        return Err(field(
+            file,
+            Some(i),
+            "duration",
+            format!("{duration} s; every frame but the last must last > 0 s (the last may be 0)"),
+        ));
+    }
+    Ok(row)
 }
 
 /// The name of entry `j` of a frame (for error messages).

@@ -69,6 +69,18 @@ pub struct Mocap {
     parse: ParseOptions,
 }
 
+/// Fetches every clip of [`crate::CLIP_NAMES`] that is missing from `dir` through `routes`.
+pub fn fetch(dir: &Path, routes: &[Route]) -> Result<FetchReport> {
+    Mocap::open_with(
+        dir,
+        &OpenOptions {
+            routes: routes.to_vec(),
+            ..OpenOptions::default()
+        },
+    )
+    .map(|m| m.fetch_report().clone())
+}
+
 impl Mocap {
     /// Opens `dir` with the default options: creates it if needed, fetches missing files
     /// through [`default_routes`], verifies every file's SHA-256 (no network if all 20 are

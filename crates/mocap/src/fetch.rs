@@ -125,18 +125,6 @@ impl fmt::Display for FetchReport {
     }
 }
 
-/// Fetches every clip of [`crate::CLIP_NAMES`] that is missing from `dir` through `routes`.
-pub fn fetch(dir: &Path, routes: &[Route]) -> Result<FetchReport> {
-    crate::Mocap::open_with(
-        dir,
-        &crate::OpenOptions {
-            routes: routes.to_vec(),
-            ..crate::OpenOptions::default()
-        },
-    )
-    .map(|m| m.fetch_report().clone())
-}
-
 /// Serialises fetches within one process (parallel tests share a cache and download once).
 pub(crate) static FETCH_LOCK: Mutex<()> = Mutex::new(());
 

@@ -114,9 +114,9 @@ pub use clip::{
     parse_clip, Clip, Frame, JointValue, LoopMode, NormReport, ParseOptions,
     DEFAULT_DT_REL_TOLERANCE, DEFAULT_QUATERNION_NORM_TOLERANCE, MIN_FRAMES,
 };
-pub use dataset::{default_dir, Mocap, OnCorrupt, OpenOptions, DATA_DIR_ENV, MOCAP_DIR_ENV};
+pub use dataset::{default_dir, fetch, Mocap, OnCorrupt, OpenOptions, DATA_DIR_ENV, MOCAP_DIR_ENV};
 pub use error::{Error, FetchError, Result, RouteFailure};
-pub use fetch::{default_routes, fetch, FetchReport, Route};
+pub use fetch::{default_routes, FetchReport, Route};
 pub use joint_space::{
     coordinate_names, poses_from_joint_space, to_joint_space, ConvertOptions, JointSpace, Pose,
 };
