@@ -9,7 +9,8 @@
 //! - `study`: the generalisation study of aDMD on the unseen letters (docs/generalisation.md).
 //! - `primitives`: movement primitives (arrival, starts, goal, tau, push) on LASA (docs/primitives.md).
 //! - `mocap`: rhythmic primitives on the DeepMimic walking clips (docs/mocap.md).
-//! - `tidy`: check `docs/architecture.md` against the workspace (dependencies, anyhow, I/O).
+//! - `tidy`: check `docs/architecture.md` against the workspace (dependencies, anyhow, I/O) and
+//!   the code rules (file and function length, module circles, unused dependencies).
 //!
 //! Run without a task, it prints the list of tasks.
 
@@ -66,7 +67,9 @@ enum Task {
     /// (aDMD, Hankel DMD, rhythmic DMP, discrete aDMD); writes target/mocap/.
     Mocap(mocap_task::MocapArgs),
     /// Check `docs/architecture.md` against the workspace: each crate's workspace dependencies,
-    /// `anyhow` only in edge crates, file and process I/O only where its entry allows.
+    /// `anyhow` only in edge crates, file and process I/O only where its entry allows; and the
+    /// code rules: files <= 800 and functions <= 80 lines, no module circles, no unused
+    /// dependencies.
     Tidy,
     /// Check a reproduce-table output directory: every output present, and aDMD below pEDMD n=3
     /// on the training letters (CI's comparison).
@@ -103,10 +106,10 @@ fn main() -> anyhow::Result<()> {
             }
             anyhow::ensure!(
                 violations.is_empty(),
-                "{} disagreement(s) between docs/architecture.md and the workspace",
+                "{} tidy violation(s)",
                 violations.len()
             );
-            println!("tidy: docs/architecture.md matches the workspace");
+            println!("tidy: docs/architecture.md matches the workspace; the code rules hold");
             Ok(())
         }
         Task::CheckResults { dir } => {

@@ -1,10 +1,13 @@
-//! Keeps `docs/architecture.md` true: every workspace crate's entry there states which workspace
-//! crates it may depend on and what I/O it may do, and [`check`] compares that with the workspace
-//! as it is (`cargo metadata`, the crates' sources). Modelled on rust-analyzer's `xtask/src/tidy.rs`;
-//! run by `cargo test -p xtask` (the `architecture_doc_is_true` test) and by `cargo xtask tidy`.
+//! `cargo xtask tidy`: keeps `docs/architecture.md` true and the code within the workspace's
+//! size and structure rules. Modelled on rust-analyzer's `xtask/src/tidy.rs`; run by
+//! `cargo test -p xtask` (the `workspace_is_tidy` test) and by `cargo xtask tidy`.
 //!
-//! The entry of a crate is the section under its heading (`` ### `crates/NAME` ``, or
-//! `` ### `xtask` `` / `` ### `tests` ``) and holds two machine-read lines:
+//! # The architecture doc
+//! Every workspace crate's entry there states which workspace crates it may depend on and what
+//! I/O it may do, and [`check`] compares that with the workspace as it is (`cargo metadata`, the
+//! crates' sources). The entry of a crate is the section under its heading
+//! (`` ### `crates/NAME` ``, or `` ### `xtask` `` / `` ### `tests` ``) and holds two machine-read
+//! lines:
 //!
 //! ```text
 //! **Depends on:** `koopman-linalg`, `metrics`.      (or: no workspace crate.)
@@ -21,12 +24,121 @@
 //!   includes `processes`. Non-test sources are the `.rs` files under the package's `src/` other
 //!   than `tests.rs` and `*_tests.rs`, each read up to its first `#[cfg(test)]` line (test
 //!   modules sit at the end of a file, the workspace's convention).
+//!
+//! # The code rules
+//! On every library and binary target, its non-test code as `code` reads it (test modules, in
+//! the file or in their own, do not count; `tests/`, `benches/`, `examples/` are not read):
+//! - a file has at most [`MAX_FILE_LINES`] lines outside `#[cfg(test)]` items;
+//! - a function has at most [`MAX_FN_LINES`] lines, from its `fn` to its closing brace;
+//! - no module circle: no modules of one crate that use each other, directly or through a chain
+//!   (`use crate::..`, `super::..`, paths in code; `pub use` re-exports and `mod` declarations
+//!   are not uses);
+//! - every normal dependency is named by the code (a path or `use` starting with it); one used
+//!   only by tests, benches or examples is a dev-dependency.
+//!
+//! The exceptions are [`ALLOWED`] (generated tables and SIMD twins only, each with its reason)
+//! and the temporary [`PENDING_REDESIGN`], which must become empty.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::fmt;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
+
+mod code;
+mod source;
+mod violation;
+
+pub use code::{MAX_FILE_LINES, MAX_FN_LINES};
+pub use violation::Violation;
+
+/// Exceptions to the code rules, each with its reason: only generated tables and SIMD twins (a
+/// kernel written once per instruction set, kept side by side so that they can be read against
+/// each other). Entries are `(rule, place, item, reason)`, with rule `file` (place: the file,
+/// item: empty), `function` (place: the file, item: the function's name), `circle` (place: the
+/// crate target, item: the circle's modules, sorted, joined by `, `) or `dependency` (place: the
+/// package, item: the dependency as code names it). An entry that matches nothing is a violation.
+pub const ALLOWED: &[(&str, &str, &str, &str)] = &[(
+    "circle",
+    "autoencoder",
+    "kernels, kernels::avx2",
+    "SIMD twins: `kernels` dispatches each kernel to its AVX2 twin in `kernels::avx2`, which \
+     shares the generic kernel's types and scalar tail so that the two can be read side by side",
+)];
+
+/// TEMPORARY, MUST BE EMPTY: the violations of the code rules in crates under redesign by issue
+/// work in progress (primitive, training's evaluation and trainer, protocol, kdmp-cli, kdmp-py,
+/// xtask's evaluation tasks), listed so that `cargo xtask tidy` passes while they are rewritten.
+/// Same entry form as [`ALLOWED`], without a reason. Remove each entry when its violation is
+/// fixed (an entry that matches nothing fails the check); no entry may be added.
+pub const PENDING_REDESIGN: &[(&str, &str, &str)] = &[
+    ("file", "crates/kdmp-cli/src/cli.rs", ""),
+    ("function", "crates/kdmp-cli/src/cli.rs", "generate_cmd"),
+    ("function", "crates/kdmp-cli/src/input.rs", "parse_csv"),
+    ("function", "crates/kdmp-cli/src/input.rs", "read_mcap"),
+    ("function", "crates/kdmp-py/src/primitive.rs", "from_kwargs"),
+    ("function", "crates/kdmp-py/src/trainer.rs", "run"),
+    ("circle", "kdmp-py", "crate, trainer"),
+    ("circle", "kdmp-py", "model, primitive"),
+    ("dependency", "kdmp-py", "bytemuck"),
+    ("dependency", "kdmp-py", "getrandom"),
+    ("dependency", "kdmp-py", "koopman_linalg"),
+    ("dependency", "kdmp-py", "simd_adler32"),
+    (
+        "function",
+        "crates/metrics/src/literature.rs",
+        "wavefront_portable",
+    ),
+    ("file", "crates/primitive/src/primitive.rs", ""),
+    ("function", "crates/primitive/src/fit.rs", "fit_frozen"),
+    ("function", "crates/primitive/src/params.rs", "check"),
+    ("function", "crates/primitive/src/primitive.rs", "generate"),
+    ("function", "crates/primitive/src/primitive.rs", "step_into"),
+    ("function", "crates/primitive/src/rhythmic.rs", "fit_cycle"),
+    (
+        "function",
+        "crates/primitive/src/rhythmic.rs",
+        "generate_rhythmic",
+    ),
+    (
+        "circle",
+        "primitive",
+        "encoder, error, fit, params, primitive, rhythmic",
+    ),
+    ("dependency", "primitive", "delay_coordinates"),
+    (
+        "function",
+        "crates/protocol/src/evaluate/errors.rs",
+        "centred_errors",
+    ),
+    ("circle", "protocol", "evaluate, evaluate::errors, params"),
+    (
+        "function",
+        "crates/training/src/eval/demo.rs",
+        "evaluate_demo",
+    ),
+    ("function", "crates/training/src/trainer.rs", "step_native"),
+    (
+        "circle",
+        "training",
+        "eval, eval::codes, eval::demo, eval::fit",
+    ),
+    ("function", "xtask/src/mocap.rs", "run"),
+    ("function", "xtask/src/mocap.rs", "markdown"),
+    ("function", "xtask/src/primitives.rs", "evaluate"),
+    ("function", "xtask/src/primitives.rs", "run"),
+    ("function", "xtask/src/report.rs", "table1_markdown"),
+    ("function", "xtask/src/reproduce.rs", "run"),
+    ("file", "xtask/src/study.rs", ""),
+    ("function", "xtask/src/study.rs", "eval_variants"),
+    ("function", "xtask/src/study.rs", "hankel_dmd"),
+    ("function", "xtask/src/study.rs", "reference_rows"),
+    (
+        "circle",
+        "xtask",
+        "reproduce, reproduce::table1, reproduce::table2, reproduce::writers",
+    ),
+    ("dependency", "xtask", "koopman_autodiff"),
+];
 
 /// What a crate's entry allows.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
@@ -50,66 +162,10 @@ pub struct Package {
     pub external_deps: BTreeSet<String>,
     /// I/O kinds its non-test sources use, with the first file and line of each.
     pub io_used: BTreeMap<String, String>,
-}
-
-/// A way the workspace and its architecture doc disagree.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum Violation {
-    /// A workspace package without an entry.
-    NoEntry(String),
-    /// An entry naming no workspace package.
-    UnknownEntry(String),
-    /// A dependency the entry does not list.
-    UndeclaredDependency {
-        /// The package.
-        package: String,
-        /// The workspace crate it depends on.
-        dependency: String,
-    },
-    /// A listed dependency the package does not have (the doc is stale).
-    StaleDependency {
-        /// The package.
-        package: String,
-        /// The workspace crate the entry lists.
-        dependency: String,
-    },
-    /// `anyhow` in a library.
-    AnyhowInLibrary(String),
-    /// I/O of a kind the entry does not allow.
-    UndeclaredIo {
-        /// The package.
-        package: String,
-        /// `files` or `processes`.
-        kind: String,
-        /// Where (`path:line`).
-        at: String,
-    },
-}
-
-impl fmt::Display for Violation {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Violation::NoEntry(p) => write!(f, "{p}: no entry in docs/architecture.md"),
-            Violation::UnknownEntry(p) => {
-                write!(f, "docs/architecture.md has an entry for `{p}`, which is no workspace package")
-            }
-            Violation::UndeclaredDependency { package, dependency } => write!(
-                f,
-                "{package} depends on {dependency}, which its architecture entry does not allow"
-            ),
-            Violation::StaleDependency { package, dependency } => write!(
-                f,
-                "{package}'s architecture entry lists {dependency}, but {package} does not depend on it"
-            ),
-            Violation::AnyhowInLibrary(p) => {
-                write!(f, "{p} is a library and depends on anyhow (typed errors only)")
-            }
-            Violation::UndeclaredIo { package, kind, at } => write!(
-                f,
-                "{package} does {kind} I/O at {at}, which its architecture entry does not allow"
-            ),
-        }
-    }
+    /// Every normal dependency as code names it (`candle_core`).
+    pub dependency_idents: BTreeSet<String>,
+    /// Its library and binary targets: label and root file.
+    pub roots: Vec<(String, PathBuf)>,
 }
 
 /// Parses the entries of `doc` (the text of `docs/architecture.md`).
@@ -296,12 +352,15 @@ pub fn workspace_packages(root: &Path) -> Result<Vec<Package>> {
                 continue; // dev- and build-dependencies
             }
             let dep = d["name"].as_str().context("dependency name")?.to_string();
+            let ident = d["rename"].as_str().unwrap_or(&dep).replace('-', "_");
+            package.dependency_idents.insert(ident);
             if members.contains(&dep) {
                 package.workspace_deps.insert(dep);
             } else {
                 package.external_deps.insert(dep);
             }
         }
+        package.roots = target_roots(p, &name)?;
         let manifest = PathBuf::from(p["manifest_path"].as_str().context("manifest path")?);
         let src = manifest.parent().context("manifest dir")?.join("src");
         let mut files = Vec::new();
@@ -327,6 +386,28 @@ pub fn workspace_packages(root: &Path) -> Result<Vec<Package>> {
     Ok(result)
 }
 
+/// The library and binary targets of package `p` (a `cargo metadata` package): label (the
+/// package's name; for a binary, `NAME (bin BIN)`) and root file.
+fn target_roots(p: &serde_json::Value, name: &str) -> Result<Vec<(String, PathBuf)>> {
+    let mut out = Vec::new();
+    for t in p["targets"].as_array().into_iter().flatten() {
+        let kinds: Vec<&str> = t["kind"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter_map(|k| k.as_str())
+            .collect();
+        let src = PathBuf::from(t["src_path"].as_str().context("target src_path")?);
+        if kinds.contains(&"bin") {
+            let bin = t["name"].as_str().unwrap_or("?");
+            out.push((format!("{name} (bin {bin})"), src));
+        } else if kinds.iter().any(|k| LIBRARY_KINDS.contains(k)) {
+            out.push((name.to_string(), src));
+        }
+    }
+    Ok(out)
+}
+
 fn collect_rs(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
     if !dir.is_dir() {
         return Ok(());
@@ -342,17 +423,94 @@ fn collect_rs(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
     Ok(())
 }
 
-/// Every violation in the workspace at `root` against its `docs/architecture.md`.
+/// Target kinds read as a library.
+const LIBRARY_KINDS: [&str; 6] = ["lib", "rlib", "dylib", "cdylib", "staticlib", "proc-macro"];
+
+/// The code rules ([`code`]) on every package: file and function length, module circles, unused
+/// dependencies, before the allowlists.
 ///
 /// # Errors
-/// The doc unreadable or malformed, or `cargo metadata` failing.
+/// A module file that cannot be read.
+pub fn code_violations(root: &Path, packages: &[Package]) -> Result<Vec<Violation>> {
+    let mut out = Vec::new();
+    for p in packages {
+        let mut targets = Vec::new();
+        for (label, file) in &p.roots {
+            let t = code::load_from_disk(root, label, file).map_err(anyhow::Error::msg)?;
+            out.extend(code::length_violations(&t));
+            out.extend(code::module_circles(&t));
+            targets.push(t);
+        }
+        out.extend(code::unused_dependencies(
+            &p.name,
+            &p.dependency_idents,
+            &targets,
+        ));
+    }
+    // A file shared by two targets (a binary including the library's modules) reports once.
+    let mut seen = Vec::new();
+    out.retain(|v| {
+        let new = !seen.contains(v);
+        seen.push(v.clone());
+        new
+    });
+    Ok(out)
+}
+
+/// `found` without the violations [`ALLOWED`] or [`PENDING_REDESIGN`] lists, plus one
+/// [`Violation::StaleAllowance`] per entry that matches nothing.
+pub fn apply_allowlists(
+    found: Vec<Violation>,
+    allowed: &[(&str, &str, &str, &str)],
+    pending: &[(&str, &str, &str)],
+) -> Vec<Violation> {
+    let lists: Vec<(&'static str, (&str, &str, &str))> = allowed
+        .iter()
+        .map(|&(r, p, i, _)| ("ALLOWED", (r, p, i)))
+        .chain(pending.iter().map(|&e| ("PENDING_REDESIGN", e)))
+        .collect();
+    let mut used = vec![false; lists.len()];
+    let mut out: Vec<Violation> = found
+        .into_iter()
+        .filter(|v| {
+            let Some((rule, place, item)) = v.key() else {
+                return true;
+            };
+            let hit = lists
+                .iter()
+                .position(|(_, (r, p, i))| *r == rule && *p == place && *i == item);
+            if let Some(k) = hit {
+                used[k] = true;
+            }
+            hit.is_none()
+        })
+        .collect();
+    for ((list, (r, p, i)), u) in lists.iter().zip(used) {
+        if !u {
+            out.push(Violation::StaleAllowance {
+                list,
+                key: (r.to_string(), p.to_string(), i.to_string()),
+            });
+        }
+    }
+    out
+}
+
+/// Every violation in the workspace at `root`: against its `docs/architecture.md`, and of the
+/// code rules after the allowlists.
+///
+/// # Errors
+/// The doc unreadable or malformed, `cargo metadata` failing, or unreadable sources.
 pub fn check(root: &Path) -> Result<Vec<Violation>> {
     let doc_path = root.join("docs/architecture.md");
     let doc = std::fs::read_to_string(&doc_path)
         .with_context(|| format!("reading {}", doc_path.display()))?;
     let entries = parse_entries(&doc)?;
     let packages = workspace_packages(root)?;
-    Ok(violations(&entries, &packages))
+    let mut out = violations(&entries, &packages);
+    let code = code_violations(root, &packages)?;
+    out.extend(apply_allowlists(code, ALLOWED, PENDING_REDESIGN));
+    Ok(out)
 }
 
 #[cfg(test)]
@@ -360,11 +518,11 @@ mod tests {
     use super::*;
 
     #[test]
-    fn architecture_doc_is_true() {
+    fn workspace_is_tidy() {
         let v = check(&crate::reproduce::workspace_root()).expect("tidy check");
         assert!(
             v.is_empty(),
-            "docs/architecture.md disagrees with the workspace:\n{}",
+            "cargo xtask tidy:\n{}",
             v.iter()
                 .map(|v| format!("- {v}"))
                 .collect::<Vec<_>>()
@@ -387,6 +545,7 @@ mod tests {
                 .iter()
                 .map(|k| (k.to_string(), "src/lib.rs:1".into()))
                 .collect(),
+            ..Default::default()
         }
     }
 
@@ -454,6 +613,38 @@ mod tests {
         assert_eq!(
             io_in_source("let c = Command::new(\"pip\");"),
             vec![("processes", 1)]
+        );
+    }
+
+    #[test]
+    fn allowlists_remove_their_violations_and_stale_entries_fire() {
+        let long = Violation::LongFile {
+            file: "a.rs".into(),
+            lines: 900,
+            limit: MAX_FILE_LINES,
+        };
+        let dep = Violation::UnusedDependency {
+            package: "p".into(),
+            dependency: "d".into(),
+        };
+        let out = apply_allowlists(
+            vec![long, dep.clone()],
+            &[("file", "a.rs", "", "a generated table")],
+            &[("function", "b.rs", "f")],
+        );
+        assert_eq!(
+            out,
+            vec![
+                dep,
+                Violation::StaleAllowance {
+                    list: "PENDING_REDESIGN",
+                    key: ("function".into(), "b.rs".into(), "f".into()),
+                },
+            ]
+        );
+        assert!(
+            ALLOWED.iter().all(|e| !e.3.trim().is_empty()),
+            "every exception has a reason"
         );
     }
 }

@@ -6,7 +6,6 @@
 use autoencoder::{AutoencoderConfig, ValidAutoencoderConfig};
 use serde::{Deserialize, Serialize};
 
-use crate::engine::Engine;
 use crate::{Error, Result};
 
 /// Weights of the loss `L = L_lin + alpha L_pred + L_recon + beta ||W||^2`.
@@ -311,65 +310,7 @@ impl RunConfig {
     /// `noise.sigma` finite and >= 0, `threads` 1 or 2), or the model's own check.
     pub fn check(&self) -> Result<ValidRunConfig> {
         let model = self.model.check()?;
-        let pos = |v: f64| v.is_finite() && v > 0.0;
-        let nonneg = |v: f64| v.is_finite() && v >= 0.0;
-        let unit = |v: f64| v.is_finite() && (0.0..1.0).contains(&v);
-        if !nonneg(self.loss.alpha) {
-            return Err(invalid(
-                "loss.alpha",
-                self.loss.alpha,
-                "must be finite and >= 0",
-            ));
-        }
-        if !nonneg(self.loss.beta) {
-            return Err(invalid(
-                "loss.beta",
-                self.loss.beta,
-                "must be finite and >= 0",
-            ));
-        }
-        if !pos(self.optimizer.lr) {
-            return Err(invalid(
-                "optimizer.lr",
-                self.optimizer.lr,
-                "must be finite and > 0",
-            ));
-        }
-        if !pos(self.optimizer.lr_final) {
-            return Err(invalid(
-                "optimizer.lr_final",
-                self.optimizer.lr_final,
-                "must be finite and > 0",
-            ));
-        }
-        if !unit(self.optimizer.beta1) {
-            return Err(invalid(
-                "optimizer.beta1",
-                self.optimizer.beta1,
-                "must be in [0, 1)",
-            ));
-        }
-        if !unit(self.optimizer.beta2) {
-            return Err(invalid(
-                "optimizer.beta2",
-                self.optimizer.beta2,
-                "must be in [0, 1)",
-            ));
-        }
-        if !pos(self.optimizer.eps) {
-            return Err(invalid(
-                "optimizer.eps",
-                self.optimizer.eps,
-                "must be finite and > 0",
-            ));
-        }
-        if !nonneg(self.noise.sigma) {
-            return Err(invalid(
-                "noise.sigma",
-                self.noise.sigma,
-                "must be finite and >= 0",
-            ));
-        }
+        self.check_reals()?;
         self.truncation.check()?;
         if !(1..=2).contains(&self.threads) {
             return Err(invalid(
@@ -388,25 +329,78 @@ impl RunConfig {
                 "must be >= 1 (omit it for no budget)",
             ));
         }
-        if !nonneg(self.eval.noisy_fit_sigma) {
-            return Err(invalid(
-                "eval.noisy_fit_sigma",
-                self.eval.noisy_fit_sigma,
-                "must be finite and >= 0",
-            ));
-        }
-        if !nonneg(self.eval.filter_tol) {
-            return Err(invalid(
-                "eval.filter_tol",
-                self.eval.filter_tol,
-                "must be finite and >= 0",
-            ));
+        for (field, value) in [
+            ("eval.noisy_fit_sigma", self.eval.noisy_fit_sigma),
+            ("eval.filter_tol", self.eval.filter_tol),
+        ] {
+            RealRule::NonNegative.check(field, value)?;
         }
         Ok(ValidRunConfig {
             config: self.clone(),
             model,
         })
     }
+}
+
+impl RunConfig {
+    /// The loss weights, the optimiser's reals and the noise, in that order (the first that
+    /// fails is the error).
+    fn check_reals(&self) -> Result<()> {
+        let (loss, opt) = (&self.loss, &self.optimizer);
+        for (field, value, rule) in [
+            ("loss.alpha", loss.alpha, RealRule::NonNegative),
+            ("loss.beta", loss.beta, RealRule::NonNegative),
+            ("optimizer.lr", opt.lr, RealRule::Positive),
+            ("optimizer.lr_final", opt.lr_final, RealRule::Positive),
+            ("optimizer.beta1", opt.beta1, RealRule::UnitInterval),
+            ("optimizer.beta2", opt.beta2, RealRule::UnitInterval),
+            ("optimizer.eps", opt.eps, RealRule::Positive),
+            ("noise.sigma", self.noise.sigma, RealRule::NonNegative),
+        ] {
+            rule.check(field, value)?;
+        }
+        Ok(())
+    }
+}
+
+/// What a real-valued field of [`RunConfig`] must be.
+#[derive(Debug, Clone, Copy)]
+enum RealRule {
+    /// Finite and > 0.
+    Positive,
+    /// Finite and >= 0.
+    NonNegative,
+    /// Finite and in `[0, 1)`.
+    UnitInterval,
+}
+
+impl RealRule {
+    fn check(self, field: &'static str, value: f64) -> Result<()> {
+        let (ok, reason) = match self {
+            RealRule::Positive => (value.is_finite() && value > 0.0, "must be finite and > 0"),
+            RealRule::NonNegative => (value.is_finite() && value >= 0.0, "must be finite and >= 0"),
+            RealRule::UnitInterval => (
+                value.is_finite() && (0.0..1.0).contains(&value),
+                "must be in [0, 1)",
+            ),
+        };
+        if ok {
+            Ok(())
+        } else {
+            Err(invalid(field, value, reason))
+        }
+    }
+}
+
+/// Which implementation computes the loss gradient during training (`RunConfig::engine`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Engine {
+    /// [`crate::NativeEngine`]: loss and exact gradient in one pass on faer (the default).
+    #[default]
+    Native,
+    /// The candle graph ([`crate::batch_loss`] and autograd), the reference.
+    Candle,
 }
 
 /// A run configuration that passed [`RunConfig::check`].

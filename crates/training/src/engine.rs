@@ -225,17 +225,31 @@ impl NativeEngine {
         self.sum_gradients(theta, grad);
         Ok(terms)
     }
-}
 
-/// Which implementation computes the loss gradient during training (`RunConfig::engine`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Engine {
-    /// [`NativeEngine`]: loss and exact gradient in one pass on faer (the default).
-    #[default]
-    Native,
-    /// The candle graph ([`crate::batch_loss`] and autograd), the reference.
-    Candle,
+    /// Runs the engine on `threads` threads (the calling thread and a dedicated rayon pool of
+    /// `threads - 1`; 1: everything on the calling thread). The trajectories are split into two
+    /// fixed groups whatever the count (the first `ceil(L/2)`, then the rest); each group runs
+    /// its whole pipeline (encoder, fits, rollouts, decoder, and their backward passes) on its own
+    /// buffers, and the two groups' loss sums and parameter gradients are added in group order,
+    /// so the results are bit-identical for every thread count.
+    ///
+    /// # Errors
+    /// [`crate::Error::Data`] if the thread pool cannot be created.
+    pub fn with_threads(mut self, threads: usize) -> Result<Self> {
+        self.pool = pool::for_threads(threads)?;
+        Ok(self)
+    }
+
+    /// Threads the engine runs on (the calling thread and its pool's).
+    pub fn threads(&self) -> usize {
+        1 + self.pool.as_ref().map_or(0, |p| p.current_num_threads())
+    }
+
+    /// Runs `f` on the calling thread with the engine's pool to fork on (`pool::join`).
+    fn run<R>(&mut self, f: impl FnOnce(&mut Self, Option<&rayon::ThreadPool>) -> R) -> R {
+        let pool = self.pool.clone();
+        f(self, pool.as_deref())
+    }
 }
 
 #[cfg(test)]

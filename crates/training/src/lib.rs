@@ -106,12 +106,13 @@ pub mod loss;
 mod normal;
 mod trainer;
 
+pub use config::Engine;
 pub use config::{
     AdamConfig, EvalConfig, LossConfig, NoiseConfig, RunConfig, TruncationConfig, ValidRunConfig,
     DEFAULT_EPOCHS,
 };
 pub use data::{noise_rng, EpochNoise, TrainingData, NOISE_WORDS_PER_TRAJECTORY};
-pub use engine::{Engine, NativeEngine};
+pub use engine::NativeEngine;
 pub use error::{Error, Result};
 pub use eval::{
     evaluate_demo, observables, Demo, DemoErrors, DemoFit, DemoFitParams, DemoResult, EvalSettings,

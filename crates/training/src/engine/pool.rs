@@ -5,7 +5,6 @@
 use std::sync::Arc;
 
 use super::buffers::Group;
-use super::NativeEngine;
 use crate::Result;
 
 /// `f` on every group, in group order of the results: the two groups forked ([`join`]) when
@@ -51,44 +50,21 @@ fn join<RA: Send, RB: Send>(
     }
 }
 
-impl NativeEngine {
-    /// Runs the engine on `threads` threads (the calling thread and a dedicated rayon pool of
-    /// `threads - 1`; 1: everything on the calling thread). The trajectories are split into two
-    /// fixed groups whatever the count (the first `ceil(L/2)`, then the rest); each group runs its whole pipeline (encoder, fits, rollouts,
-    /// decoder, and their backward passes) on its own buffers, and the two groups' loss sums and
-    /// parameter gradients are added in group order, so the results are bit-identical for every
-    /// thread count.
-    ///
-    /// # Errors
-    /// [`crate::Error::Data`] if the thread pool cannot be created.
-    pub fn with_threads(mut self, threads: usize) -> Result<Self> {
-        self.pool = if threads <= 1 {
-            None
-        } else {
-            // The calling thread runs one group (`join`): the pool holds the other threads.
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads - 1)
-                .thread_name(|i| format!("kdmp-engine-{i}"))
-                .build()
-                .map_err(|e| crate::Error::Data {
-                    what: format!("cannot start {threads} engine threads: {e}"),
-                })?;
-            Some(Arc::new(pool))
-        };
-        Ok(self)
+/// The engine's rayon pool for `threads` threads: `threads - 1` workers (the calling thread runs
+/// one group, [`join`]); `None` for 1 thread (everything on the calling thread).
+///
+/// # Errors
+/// [`crate::Error::Data`] if the thread pool cannot be created.
+pub(super) fn for_threads(threads: usize) -> Result<Option<Arc<rayon::ThreadPool>>> {
+    if threads <= 1 {
+        return Ok(None);
     }
-
-    /// Threads the engine runs on (the calling thread and its pool's).
-    pub fn threads(&self) -> usize {
-        1 + self.pool.as_ref().map_or(0, |p| p.current_num_threads())
-    }
-
-    /// Runs `f` on the calling thread with the engine's pool to fork on ([`join`]).
-    pub(super) fn run<R>(
-        &mut self,
-        f: impl FnOnce(&mut Self, Option<&rayon::ThreadPool>) -> R,
-    ) -> R {
-        let pool = self.pool.clone();
-        f(self, pool.as_deref())
-    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads - 1)
+        .thread_name(|i| format!("kdmp-engine-{i}"))
+        .build()
+        .map_err(|e| crate::Error::Data {
+            what: format!("cannot start {threads} engine threads: {e}"),
+        })?;
+    Ok(Some(Arc::new(pool)))
 }
