@@ -111,8 +111,8 @@ fn every_letter_arrives_from_its_start_new_starts_goals_and_pushes() {
             }
         }
         let back = back.unwrap_or(usize::MAX);
-        // This untrained encoder needs 1 to 21 steps (the trained one's figure, the target of
-        // issue 13, is `cargo xtask primitives`' push task: docs/primitives.md).
+        // This untrained encoder needs 1 to 21 steps (the trained one's figure is
+        // `cargo xtask primitives`' push task: docs/primitives.md).
         assert!(back <= 25, "{name}: {back} steps to return after the push");
         // Closed loop from far starts and with a push, without the blend: the rollout arrives.
         for start in [[x0[0] + unit, x0[1] - unit], [g[0] - 0.5, g[1] + 0.5]] {

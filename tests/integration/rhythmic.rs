@@ -1,4 +1,4 @@
-//! The rhythmic kind of the movement primitive (`primitive::Kind::Rhythmic`, issue 14) on the six
+//! The rhythmic kind of the movement primitive (`primitive::Kind::Rhythmic`) on the six
 //! DeepMimic walking clips (28 joint coordinates, one period = all frames; docs/mocap.md), with an
 //! untrained, seeded encoder (the attraction onto the cycle does not depend on the encoder) and
 //! the Hankel-DMD variant (identity encoder): 10 generated cycles keep the demo's amplitude and

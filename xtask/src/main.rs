@@ -60,10 +60,10 @@ enum Task {
     ReproduceTable(reproduce::ReproduceArgs),
     /// The generalisation study: aDMD on the unseen letters, one option changed at a time.
     Study(study::StudyArgs),
-    /// Movement primitives on the 26 letters (issue 13): arrival, random starts, new goals, tau
+    /// Movement primitives on the 26 letters: arrival, random starts, new goals, tau
     /// and output rate, pushes; per method (aDMD, DMP, pEDMD-3); writes target/primitives/.
     Primitives(primitives::PrimitivesArgs),
-    /// Rhythmic primitives on the DeepMimic walking clips (issue 14): train on 3 clips, fit all 6
+    /// Rhythmic primitives on the DeepMimic walking clips: train on 3 clips, fit all 6
     /// (aDMD, Hankel DMD, rhythmic DMP, discrete aDMD); writes target/mocap/.
     Mocap(mocap_task::MocapArgs),
     /// Check `docs/architecture.md` against the workspace: each crate's workspace dependencies,

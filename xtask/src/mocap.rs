@@ -1,4 +1,4 @@
-//! `cargo xtask mocap [--quick]`: rhythmic primitives on the DeepMimic walking clips (issue 14).
+//! `cargo xtask mocap [--quick]`: rhythmic primitives on the DeepMimic walking clips.
 //!
 //! An autoencoder is trained on [`TRAIN_CLIPS`] (each tiled twice, so the windows that cross the
 //! loop join are seen; 28 joint coordinates, `--delays` delays, one scale factor over the
@@ -7,7 +7,7 @@
 //! - `aDMD`: `primitive::Primitive` of kind rhythmic with the trained encoder;
 //! - `Hankel DMD`: the same fit with the identity encoder (observables = the delay window);
 //! - `DMP`: the rhythmic DMP (`dmp::Rhythmic`, default parameters);
-//! - `aDMD discrete`: the discrete primitive of issue 13 (the failure issue 14 starts from).
+//! - `aDMD discrete`: the discrete primitive (the failure the rhythmic kind answers).
 //!
 //! Metrics (rows `{method, clip, metric, value}`; joint angles in rad):
 //! - `e_pred_single`: the paper's E_pred (sum over the `P - 1` predicted samples of the MSE over

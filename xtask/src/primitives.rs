@@ -1,4 +1,4 @@
-//! `cargo xtask primitives [--quick]`: the movement-primitive tasks of issue 13 on the 26 LASA
+//! `cargo xtask primitives [--quick]`: the movement-primitive tasks on the 26 LASA
 //! letters, per method (aDMD through `primitive::Primitive`, the DMP baseline, pEDMD-3).
 //!
 //! Distances are in units of the demo's start-goal distance `|x_0 - g|` (scaled units). Tasks:

@@ -36,8 +36,8 @@
 //! - every normal dependency is named by the code (a path or `use` starting with it); one used
 //!   only by tests, benches or examples is a dev-dependency.
 //!
-//! The exceptions are [`ALLOWED`] (generated tables and SIMD twins only, each with its reason)
-//! and the temporary [`PENDING_REDESIGN`], which must become empty.
+//! The exceptions are [`ALLOWED`] (generated tables, SIMD twins and feature-alignment
+//! dependencies only, each with its reason) and the temporary [`PENDING_REDESIGN`], which must become empty.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -51,19 +51,57 @@ mod violation;
 pub use code::{MAX_FILE_LINES, MAX_FN_LINES};
 pub use violation::Violation;
 
-/// Exceptions to the code rules, each with its reason: only generated tables and SIMD twins (a
-/// kernel written once per instruction set, kept side by side so that they can be read against
+/// Exceptions to the code rules, each with its reason: only generated tables, feature-alignment
+/// dependencies and SIMD twins (a kernel written once per instruction set, kept side by side so that they can be read against
 /// each other). Entries are `(rule, place, item, reason)`, with rule `file` (place: the file,
 /// item: empty), `function` (place: the file, item: the function's name), `circle` (place: the
 /// crate target, item: the circle's modules, sorted, joined by `, `) or `dependency` (place: the
 /// package, item: the dependency as code names it). An entry that matches nothing is a violation.
-pub const ALLOWED: &[(&str, &str, &str, &str)] = &[(
-    "circle",
-    "autoencoder",
-    "kernels, kernels::avx2",
-    "SIMD twins: `kernels` dispatches each kernel to its AVX2 twin in `kernels::avx2`, which \
-     shares the generic kernel's types and scalar tail so that the two can be read side by side",
-)];
+pub const ALLOWED: &[(&str, &str, &str, &str)] = &[
+    (
+        "circle",
+        "autoencoder",
+        "kernels, kernels::avx2",
+        "SIMD twins: `kernels` dispatches each kernel to its AVX2 twin in `kernels::avx2`, which \
+         shares the generic kernel's types and scalar tail so that the two can be read side by side",
+    ),
+    (
+        "dependency",
+        "kdmp-py",
+        "bytemuck",
+        FEATURE_ALIGNMENT,
+    ),
+    (
+        "dependency",
+        "kdmp-py",
+        "getrandom",
+        FEATURE_ALIGNMENT,
+    ),
+    (
+        "dependency",
+        "kdmp-py",
+        "libc",
+        FEATURE_ALIGNMENT,
+    ),
+    (
+        "dependency",
+        "kdmp-py",
+        "simd_adler32",
+        FEATURE_ALIGNMENT,
+    ),
+    (
+        "dependency",
+        "kdmp-py",
+        "syn",
+        FEATURE_ALIGNMENT,
+    ),
+];
+
+/// The reason of the feature-alignment entries of [`ALLOWED`].
+const FEATURE_ALIGNMENT: &str =
+    "feature alignment: declared only to switch on the features the other workspace members \
+     switch on, so the wheel reuses the `cargo test --workspace` artefacts \
+     (crates/kdmp-py/Cargo.toml, ci/check_features.py)";
 
 /// TEMPORARY, MUST BE EMPTY: the violations of the code rules in crates under redesign by issue
 /// work in progress (primitive, training's evaluation and trainer, protocol, kdmp-cli, kdmp-py,
@@ -78,66 +116,34 @@ pub const PENDING_REDESIGN: &[(&str, &str, &str)] = &[
     ("function", "crates/kdmp-py/src/primitive.rs", "from_kwargs"),
     ("function", "crates/kdmp-py/src/trainer.rs", "run"),
     ("circle", "kdmp-py", "crate, trainer"),
-    ("circle", "kdmp-py", "model, primitive"),
-    ("dependency", "kdmp-py", "bytemuck"),
-    ("dependency", "kdmp-py", "getrandom"),
-    ("dependency", "kdmp-py", "koopman_linalg"),
-    ("dependency", "kdmp-py", "simd_adler32"),
     (
         "function",
         "crates/metrics/src/literature.rs",
         "wavefront_portable",
     ),
-    ("file", "crates/primitive/src/primitive.rs", ""),
+    ("file", "crates/primitive/src/rhythmic.rs", ""),
     ("function", "crates/primitive/src/fit.rs", "fit_frozen"),
     ("function", "crates/primitive/src/params.rs", "check"),
     ("function", "crates/primitive/src/primitive.rs", "generate"),
-    ("function", "crates/primitive/src/primitive.rs", "step_into"),
+    ("function", "crates/primitive/src/stepper.rs", "step_into"),
     ("function", "crates/primitive/src/rhythmic.rs", "fit_cycle"),
-    (
-        "function",
-        "crates/primitive/src/rhythmic.rs",
-        "generate_rhythmic",
-    ),
     (
         "circle",
         "primitive",
         "encoder, error, fit, params, primitive, rhythmic",
     ),
-    ("dependency", "primitive", "delay_coordinates"),
-    (
-        "function",
-        "crates/protocol/src/evaluate/errors.rs",
-        "centred_errors",
-    ),
-    ("circle", "protocol", "evaluate, evaluate::errors, params"),
-    (
-        "function",
-        "crates/training/src/eval/demo.rs",
-        "evaluate_demo",
-    ),
+    ("function", "crates/protocol/src/hankel.rs", "hankel_letter"),
     ("function", "crates/training/src/trainer.rs", "step_native"),
-    (
-        "circle",
-        "training",
-        "eval, eval::codes, eval::demo, eval::fit",
-    ),
     ("function", "xtask/src/mocap.rs", "run"),
     ("function", "xtask/src/mocap.rs", "markdown"),
     ("function", "xtask/src/primitives.rs", "evaluate"),
     ("function", "xtask/src/primitives.rs", "run"),
-    ("function", "xtask/src/report.rs", "table1_markdown"),
     ("function", "xtask/src/reproduce.rs", "run"),
-    ("file", "xtask/src/study.rs", ""),
-    ("function", "xtask/src/study.rs", "eval_variants"),
-    ("function", "xtask/src/study.rs", "hankel_dmd"),
-    ("function", "xtask/src/study.rs", "reference_rows"),
     (
         "circle",
         "xtask",
         "reproduce, reproduce::table1, reproduce::table2, reproduce::writers",
     ),
-    ("dependency", "xtask", "koopman_autodiff"),
 ];
 
 /// What a crate's entry allows.

@@ -46,6 +46,15 @@ pub enum FilterName {
 }
 
 impl FilterName {
+    /// Every value with its option name (`kdmp eval --filter`, `kdmp.eval(filter=)`), in the
+    /// order the front ends list them.
+    pub const NAMES: [(&'static str, Self); 4] = [
+        ("none", Self::None),
+        ("drop", Self::Drop),
+        ("stabilize", Self::Stabilize),
+        ("stable-fit", Self::StableFit),
+    ];
+
     /// As koopman-linalg's policy with tolerance `tol`.
     #[must_use]
     pub fn policy(self, tol: f64) -> FilterPolicy {
@@ -69,6 +78,10 @@ pub enum KFitName {
 }
 
 impl KFitName {
+    /// Every value with its option name (`--kfit`, `kfit=`), in the order the front ends list
+    /// them.
+    pub const NAMES: [(&'static str, Self); 2] = [("clean", Self::Clean), ("noisy", Self::Noisy)];
+
     /// As the training crate's type.
     #[must_use]
     pub fn kfit(self) -> KFit {
@@ -102,6 +115,13 @@ pub enum ReadoutName {
 }
 
 impl ReadoutName {
+    /// Every value with its option name (`--readout`, `readout=`), in the order the front ends
+    /// list them.
+    pub const NAMES: [(&'static str, Self); 2] = [
+        ("state-inclusive", Self::StateInclusive),
+        ("decoder", Self::Decoder),
+    ];
+
     /// As the training crate's type.
     #[must_use]
     pub fn readout(self) -> training::Readout {

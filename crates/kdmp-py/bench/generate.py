@@ -4,7 +4,7 @@ from Python against the same calls timed inside Rust (`kdmp._kdmp._time_generate
 
     python crates/kdmp-py/bench/generate.py        # after installing the package
 
-Targets (issue 15): generate within 1.5x of the Rust figure; `import kdmp` under 0.2 s.
+Targets: generate within 1.5x of the Rust figure; `import kdmp` under 0.2 s.
 """
 
 import statistics

@@ -1,7 +1,7 @@
 //! `kdmp.Model` and `kdmp.load`: the model directory of `kdmp_model` (module `model_dir`) as a
 //! Python object.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 
 use pyo3::prelude::*;

@@ -1,7 +1,6 @@
 //! The keyword options of `kdmp.eval`: the flags of `kdmp eval`
 //! (`kdmp_model::FitOptions`), with the same names (`_` for `-`) and defaults.
 
-use clap::ValueEnum;
 use kdmp_model::{FilterName, FitOptions, KFitName, ReadoutName};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -32,20 +31,23 @@ pub(crate) struct FitRequest {
     pub(crate) options: FitOptions,
 }
 
-fn parse_enum<T: ValueEnum>(key: &str, v: &Bound<'_, PyAny>) -> PyResult<T> {
+/// The value named `v` among `names` (case-insensitive, `_` read as `-`).
+fn parse_enum<T: Copy>(key: &str, v: &Bound<'_, PyAny>, names: &[(&str, T)]) -> PyResult<T> {
     let s: String = v
         .extract()
         .map_err(|_| type_err(format!("{key}: expected a string")))?;
-    T::from_str(&s.replace('_', "-"), true).map_err(|_| {
-        let names: Vec<String> = T::value_variants()
-            .iter()
-            .filter_map(|x| x.to_possible_value().map(|p| format!("'{}'", p.get_name())))
-            .collect();
-        value(format!(
-            "{key} = '{s}': expected one of {}",
-            names.join(", ")
-        ))
-    })
+    let wanted = s.replace('_', "-");
+    names
+        .iter()
+        .find(|(name, _)| name.eq_ignore_ascii_case(&wanted))
+        .map(|&(_, value)| value)
+        .ok_or_else(|| {
+            let names: Vec<String> = names.iter().map(|(n, _)| format!("'{n}'")).collect();
+            value(format!(
+                "{key} = '{s}': expected one of {}",
+                names.join(", ")
+            ))
+        })
 }
 
 fn extract<'py, T: FromPyObjectOwned<'py>>(
@@ -97,9 +99,9 @@ impl FitRequest {
                     }
                     r.subsample = Some(s);
                 }
-                "readout" => o.readout = parse_enum::<ReadoutName>(&key, &v)?,
-                "kfit" => o.kfit = parse_enum::<KFitName>(&key, &v)?,
-                "filter" => o.filter = parse_enum::<FilterName>(&key, &v)?,
+                "readout" => o.readout = parse_enum(&key, &v, &ReadoutName::NAMES)?,
+                "kfit" => o.kfit = parse_enum(&key, &v, &KFitName::NAMES)?,
+                "filter" => o.filter = parse_enum(&key, &v, &FilterName::NAMES)?,
                 "filter_tol" => o.filter_tol = Some(extract(&key, &v, "a number")?),
                 "noisy_sigma" => o.noisy_sigma = Some(extract(&key, &v, "a number")?),
                 "noisy_columns" => {

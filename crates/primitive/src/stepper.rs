@@ -17,8 +17,8 @@ use crate::{Error, Result};
 pub enum Stepper {
     /// A discrete primitive's ([`Primitive::discrete_stepper`]; boxed: it holds the primitive).
     Discrete(Box<DiscreteStepper>),
-    /// A rhythmic primitive's ([`Primitive::rhythmic_stepper`]).
-    Rhythmic(RhythmicStepper),
+    /// A rhythmic primitive's ([`Primitive::rhythmic_stepper`]; boxed like the discrete one).
+    Rhythmic(Box<RhythmicStepper>),
 }
 
 impl Stepper {
@@ -88,7 +88,7 @@ impl Primitive {
         if self.cycle.is_some() {
             return self
                 .rhythmic_stepper(opts, &Rhythm::default())
-                .map(Stepper::Rhythmic);
+                .map(|s| Stepper::Rhythmic(Box::new(s)));
         }
         self.discrete_stepper(opts)
             .map(|s| Stepper::Discrete(Box::new(s)))
@@ -500,8 +500,8 @@ impl RhythmicStepper {
                 crate::rhythmic::offset(&self.cycle, self.rows.clone(), self.theta, &y, a);
             self.relifts += 1;
         } else {
-            for i in 0..n {
-                self.offset[i] += y[i] - self.command[i];
+            for ((o, yi), ci) in self.offset.iter_mut().zip(&y).zip(&self.command) {
+                *o += yi - ci;
             }
         }
         self.theta += self.h;

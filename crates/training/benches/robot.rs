@@ -1,4 +1,4 @@
-//! Criterion benchmarks at robot scale (issue 17): one training epoch ([`Trainer::step`]) and the
+//! Criterion benchmarks at robot scale: one training epoch ([`Trainer::step`]) and the
 //! time to a converged model, for two shapes beyond the paper's 2-D letters.
 //!
 //! - `humanoid`: the DeepMimic humanoid's 28 joint coordinates (`mocap::Clip::to_joint_space`

@@ -10,7 +10,7 @@
 //! tiers' forwards are only `eps cond(Y1)^2` accurate, which on the clean codes, `cond(Y1)` ~ 1e5,
 //! would be FD noise, not signal). Only the forward is shared with the code under test, and the
 //! forward's value was checked against an independent implementation (least squares by QR plus
-//! reverse-mode autodiff, issue 12: the loss at the seed-0 initial weights equal to 1e-11).
+//! reverse-mode autodiff: the loss at the seed-0 initial weights equal to 1e-11).
 //!
 //! Which tiers are forced where: QR and SVD on every batch; the Gram tiers (Cholesky of `W`,
 //! eigen-decomposition of `W`) only on batches whose every letter has

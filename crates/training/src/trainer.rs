@@ -8,9 +8,10 @@ use autoencoder::Autoencoder;
 use candle_core::Tensor;
 
 use crate::adam::Adam;
+use crate::config::Engine;
 use crate::config::ValidRunConfig;
 use crate::data::{EpochNoise, TrainingData};
-use crate::engine::{read_theta, write_theta, Engine, NativeEngine};
+use crate::engine::{read_theta, write_theta, NativeEngine};
 use crate::loss::{batch_loss, LossTerms};
 use crate::{Error, Result};
 

@@ -245,14 +245,9 @@ fn item_end(code: &[char], mut i: usize) -> usize {
 }
 
 fn starts_with_at(code: &[char], i: usize, pat: &str) -> bool {
-    let mut k = i;
-    for p in pat.chars() {
-        if code.get(k) != Some(&p) {
-            return false;
-        }
-        k += 1;
-    }
-    true
+    pat.chars()
+        .enumerate()
+        .all(|(j, p)| code.get(i + j) == Some(&p))
 }
 
 /// The identifier starting at `i`, if any.
@@ -322,8 +317,9 @@ impl Source {
             }
             if test {
                 let end = item_end(&code, i);
-                for l in line_of[start]..=line_of[end.saturating_sub(1).max(start)] {
-                    test_line[l] = true;
+                let lines = line_of[start]..=line_of[end.saturating_sub(1).max(start)];
+                for flag in &mut test_line[lines] {
+                    *flag = true;
                 }
                 for ch in &mut code[start..end] {
                     if *ch != '\n' {
