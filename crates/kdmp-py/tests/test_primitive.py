@@ -123,8 +123,10 @@ def test_rhythmic_kind_repeats_the_cycle(model2):
     np.testing.assert_allclose(amp[-1], amp[0], rtol=1e-6)
     np.testing.assert_allclose(y[4 * p:5 * p], y[:p], atol=1e-6 * np.abs(cycle).max())
     np.testing.assert_allclose(y[:p], cycle, atol=1e-6 * np.abs(cycle).max())
-    with pytest.raises(ValueError):
-        prim.step(cycle[0])
+    # The rhythmic kind steps in closed loop too: fed the cycle's own samples, its commands are
+    # the cycle's next samples (a stepper that ignored its kind, or the phase, would not be).
+    commands = np.array([prim.step(cycle[k]) for k in range(p)])
+    np.testing.assert_allclose(commands[:-1], cycle[1:], atol=1e-6 * np.abs(cycle).max())
     with pytest.raises(TypeError):
         model2.fit(cycle, dt=0.01, kind=3)
     with pytest.raises(ValueError):
