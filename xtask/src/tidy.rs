@@ -172,6 +172,10 @@ pub struct Package {
     pub dependency_idents: BTreeSet<String>,
     /// Its library and binary targets: label and root file.
     pub roots: Vec<(String, PathBuf)>,
+    /// Every build-dependency as code names it: used only by the build script.
+    pub build_dependency_idents: BTreeSet<String>,
+    /// Its build script (`build.rs`), if it has one.
+    pub build_script: Option<PathBuf>,
 }
 
 /// Parses the entries of `doc` (the text of `docs/architecture.md`).
@@ -354,11 +358,16 @@ pub fn workspace_packages(root: &Path) -> Result<Vec<Package>> {
             ..Default::default()
         };
         for d in p["dependencies"].as_array().into_iter().flatten() {
-            if !d["kind"].is_null() {
-                continue; // dev- and build-dependencies
-            }
             let dep = d["name"].as_str().context("dependency name")?.to_string();
             let ident = d["rename"].as_str().unwrap_or(&dep).replace('-', "_");
+            match d["kind"].as_str() {
+                None => {}
+                Some("build") => {
+                    package.build_dependency_idents.insert(ident);
+                    continue;
+                }
+                Some(_) => continue, // dev-dependencies: tests may use anything
+            }
             package.dependency_idents.insert(ident);
             if members.contains(&dep) {
                 package.workspace_deps.insert(dep);
@@ -367,6 +376,7 @@ pub fn workspace_packages(root: &Path) -> Result<Vec<Package>> {
             }
         }
         package.roots = target_roots(p, &name)?;
+        package.build_script = build_script(p)?;
         let manifest = PathBuf::from(p["manifest_path"].as_str().context("manifest path")?);
         let src = manifest.parent().context("manifest dir")?.join("src");
         let mut files = Vec::new();
@@ -414,6 +424,22 @@ fn target_roots(p: &serde_json::Value, name: &str) -> Result<Vec<(String, PathBu
     Ok(out)
 }
 
+/// The package's build script (its `custom-build` target), if any.
+fn build_script(p: &serde_json::Value) -> Result<Option<PathBuf>> {
+    for t in p["targets"].as_array().into_iter().flatten() {
+        if t["kind"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .any(|k| k == "custom-build")
+        {
+            let src = t["src_path"].as_str().context("build script src_path")?;
+            return Ok(Some(PathBuf::from(src)));
+        }
+    }
+    Ok(None)
+}
+
 fn collect_rs(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
     if !dir.is_dir() {
         return Ok(());
@@ -451,6 +477,21 @@ pub fn code_violations(root: &Path, packages: &[Package]) -> Result<Vec<Violatio
             &p.name,
             &p.dependency_idents,
             &targets,
+        ));
+        // Build-dependencies serve the build script alone: without one, each is unused.
+        let build = match &p.build_script {
+            Some(file) => {
+                vec![
+                    code::load_from_disk(root, &format!("{} (build script)", p.name), file)
+                        .map_err(anyhow::Error::msg)?,
+                ]
+            }
+            None => Vec::new(),
+        };
+        out.extend(code::unused_dependencies(
+            &p.name,
+            &p.build_dependency_idents,
+            &build,
         ));
     }
     // A file shared by two targets (a binary including the library's modules) reports once.
@@ -610,6 +651,29 @@ mod tests {
             assert!(v.contains(&want), "{want} not reported: {v:?}");
         }
         assert_eq!(v.len(), 6);
+    }
+
+    #[test]
+    fn an_unused_build_dependency_fires() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("lib.rs"), "pub fn f() {}\n").unwrap();
+        std::fs::write(
+            dir.path().join("build.rs"),
+            "fn main() { cc::Build::new(); }\n",
+        )
+        .unwrap();
+        let mut p = pkg("alpha", &[], &[], &[]);
+        p.roots = vec![("alpha".into(), "lib.rs".into())];
+        p.build_dependency_idents = ["cc".to_string(), "syn".to_string()].into();
+        let unused = |p: &Package| code_violations(dir.path(), std::slice::from_ref(p)).unwrap();
+        let want = |d: &str| Violation::UnusedDependency {
+            package: "alpha".into(),
+            dependency: d.into(),
+        };
+        // Without a build script every build-dependency is unused; with one, those it names.
+        assert_eq!(unused(&p), vec![want("cc"), want("syn")]);
+        p.build_script = Some("build.rs".into());
+        assert_eq!(unused(&p), vec![want("syn")]);
     }
 
     #[test]

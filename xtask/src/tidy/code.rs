@@ -14,8 +14,9 @@
 //!   paths written in code; a name re-exported by a `pub use` resolves to the module it comes
 //!   from. A `pub use` itself (a facade) and a `mod` declaration are not dependencies. Every
 //!   strongly connected set of two or more modules is one circle.
-//! - **Unused dependencies**: a normal dependency (not dev-, not build-) whose name never starts a
-//!   path or a `use` in the package's non-test code (all its library and binary targets).
+//! - **Unused dependencies**: a normal dependency (not dev-) whose name never starts a path or a
+//!   `use` in the package's non-test code (all its library and binary targets); a
+//!   build-dependency likewise in its build script (every one, when it has none).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
