@@ -184,34 +184,15 @@ pub fn eigen(k: MatRef<'_, f64>) -> Result<Eigen> {
     let (re, im, u) = evd(k, true)?;
     let n = re.len();
     let u = u.unwrap_or_else(|| Mat::zeros(n, n));
-    // Units: (lambda with im >= 0, real eigenvector column(s), is_pair).
-    let mut units: Vec<(c64, usize, bool)> = Vec::with_capacity(n);
-    let mut j = 0;
-    while j < n {
-        if im[j] == 0.0 {
-            units.push((c64::new(re[j], 0.0), j, false));
-            j += 1;
-        } else {
-            // faer: columns j, j+1 hold Re v, Im v of the eigenvector of re[j] + i im[j].
-            units.push((c64::new(re[j], im[j]), j, true));
-            j += 2;
-        }
-    }
-    units.sort_by(|a, b| {
-        let key = |l: &c64| (l.norm(), l.re, l.im.abs());
-        let (ka, kb) = (key(&a.0), key(&b.0));
-        kb.0.total_cmp(&ka.0)
-            .then(kb.1.total_cmp(&ka.1))
-            .then(kb.2.total_cmp(&ka.2))
-    });
     let mut eigenvalues = Vec::with_capacity(n);
     let mut modes = Mat::<c64>::zeros(n, n);
     let mut col = 0;
-    for (l, src, pair) in units {
-        if pair {
-            // Eigenvector of lambda = re + i im is Re v + i Im v; flip to put +im first.
-            let sign = if l.im > 0.0 { 1.0 } else { -1.0 };
-            let lam = c64::new(l.re, l.im.abs());
+    for unit in sorted_units(&re, &im) {
+        let (l, src) = (unit.lambda, unit.column);
+        if unit.pair {
+            // faer: columns src, src + 1 hold Re v, Im v of the eigenvector of re + i im[src];
+            // the eigenvector of l = re + i |im| is Re v + i sign(im) Im v (+im first).
+            let sign = if im[src] > 0.0 { 1.0 } else { -1.0 };
             let norm = (0..n)
                 .map(|i| u[(i, src)].powi(2) + u[(i, src + 1)].powi(2))
                 .sum::<f64>()
@@ -221,8 +202,8 @@ pub fn eigen(k: MatRef<'_, f64>) -> Result<Eigen> {
                 modes[(i, col)] = v;
                 modes[(i, col + 1)] = v.conj();
             }
-            eigenvalues.push(lam);
-            eigenvalues.push(lam.conj());
+            eigenvalues.push(l);
+            eigenvalues.push(l.conj());
             col += 2;
         } else {
             let norm = (0..n).map(|i| u[(i, src)].powi(2)).sum::<f64>().sqrt();
@@ -246,34 +227,49 @@ pub fn eigen(k: MatRef<'_, f64>) -> Result<Eigen> {
 /// As [`eigen`].
 pub fn eigenvalues(k: MatRef<'_, f64>) -> Result<Vec<c64>> {
     let (re, im, _) = evd(k, false)?;
-    let n = re.len();
-    let mut units: Vec<(c64, bool)> = Vec::with_capacity(n);
-    let mut j = 0;
-    while j < n {
-        if im[j] == 0.0 {
-            units.push((c64::new(re[j], 0.0), false));
-            j += 1;
-        } else {
-            // faer: a pair re[j] +- i im[j] at j, j + 1.
-            units.push((c64::new(re[j], im[j].abs()), true));
-            j += 2;
+    let mut out = Vec::with_capacity(re.len());
+    for unit in sorted_units(&re, &im) {
+        out.push(unit.lambda);
+        if unit.pair {
+            out.push(unit.lambda.conj());
         }
     }
+    Ok(out)
+}
+
+/// One real eigenvalue, or one conjugate pair, of faer's real eigendecomposition.
+struct Unit {
+    /// The eigenvalue; of a pair, the one with positive imaginary part.
+    lambda: c64,
+    /// Its first column in faer's output.
+    column: usize,
+    /// A conjugate pair (columns `column`, `column + 1`).
+    pair: bool,
+}
+
+/// faer's eigenvalues (`re`, `im`: a pair `re[j] +- i im[j]` at `j, j + 1`) as units in the one
+/// order of this module, documented on [`Eigen`]: descending `|lambda|`, ties by descending real
+/// part, then descending imaginary part (a stable sort: exact ties keep faer's order).
+fn sorted_units(re: &[f64], im: &[f64]) -> Vec<Unit> {
+    let mut units = Vec::with_capacity(re.len());
+    let mut j = 0;
+    while j < re.len() {
+        let pair = im[j] != 0.0;
+        units.push(Unit {
+            lambda: c64::new(re[j], im[j].abs()),
+            column: j,
+            pair,
+        });
+        j += if pair { 2 } else { 1 };
+    }
     units.sort_by(|a, b| {
-        let key = |l: &c64| (l.norm(), l.re, l.im.abs());
-        let (ka, kb) = (key(&a.0), key(&b.0));
+        let key = |l: &c64| (l.norm(), l.re, l.im);
+        let (ka, kb) = (key(&a.lambda), key(&b.lambda));
         kb.0.total_cmp(&ka.0)
             .then(kb.1.total_cmp(&ka.1))
             .then(kb.2.total_cmp(&ka.2))
     });
-    let mut out = Vec::with_capacity(n);
-    for (l, pair) in units {
-        out.push(l);
-        if pair {
-            out.push(l.conj());
-        }
-    }
-    Ok(out)
+    units
 }
 
 /// Spectral radius `max |lambda_j(K)|` (eigenvalues only, no eigenvectors).
