@@ -111,16 +111,9 @@ const FEATURE_ALIGNMENT: &str =
 pub const PENDING_REDESIGN: &[(&str, &str, &str)] = &[
     ("file", "crates/kdmp-cli/src/cli.rs", ""),
     ("function", "crates/kdmp-cli/src/cli.rs", "generate_cmd"),
-    ("function", "crates/kdmp-cli/src/input.rs", "parse_csv"),
-    ("function", "crates/kdmp-cli/src/input.rs", "read_mcap"),
     ("function", "crates/kdmp-py/src/primitive.rs", "from_kwargs"),
     ("function", "crates/kdmp-py/src/trainer.rs", "run"),
     ("circle", "kdmp-py", "crate, trainer"),
-    (
-        "function",
-        "crates/metrics/src/literature.rs",
-        "wavefront_portable",
-    ),
     ("file", "crates/primitive/src/rhythmic.rs", ""),
     ("function", "crates/primitive/src/fit.rs", "fit_frozen"),
     ("function", "crates/primitive/src/params.rs", "check"),

@@ -115,112 +115,159 @@ pub fn parse_csv(text: &str, source: &Path, dt: Option<f64>) -> Result<Trajector
     let Some((header_line, header)) = lines.next() else {
         return Err(Error::input(source, "empty file (no header line)"));
     };
-    let names: Vec<String> = header.split(',').map(|c| c.trim().to_string()).collect();
-    if names.iter().all(|c| c.parse::<f64>().is_ok()) {
-        return Err(Error::input(
-            source,
-            format!(
-                "line {header_line} looks like data; a header line is required \
-                 (`t,x1,...,xn`, or `x1,...,xn` with --dt)"
-            ),
-        ));
-    }
-    if let Some(j) = names.iter().position(String::is_empty) {
-        return Err(Error::input(
-            source,
-            format!("line {header_line}: header column {} is empty", j + 1),
-        ));
-    }
-    let has_t = matches!(names[0].to_ascii_lowercase().as_str(), "t" | "time");
-    let first_state = usize::from(has_t);
-    if names.len() <= first_state {
-        return Err(Error::input(
-            source,
-            format!("line {header_line}: the header has no state column"),
-        ));
-    }
-    let n = names.len() - first_state;
-    let mut t = Vec::new();
-    let mut values: Vec<f64> = Vec::new();
-    let mut row_lines = Vec::new();
-    for (line, row) in lines {
-        let cells: Vec<&str> = row.split(',').map(str::trim).collect();
-        if cells.len() != names.len() {
-            return Err(Error::input(
-                source,
-                format!(
-                    "line {line}: {} cells, the header has {} (ragged row)",
-                    cells.len(),
-                    names.len()
-                ),
-            ));
-        }
-        for (j, cell) in cells.iter().enumerate() {
-            let v: f64 = cell.parse().map_err(|_| {
-                Error::input(
-                    source,
-                    format!(
-                        "line {line}, column `{}`: `{cell}` is not a number",
-                        names[j]
-                    ),
-                )
-            })?;
-            if !v.is_finite() {
-                return Err(Error::input(
-                    source,
-                    format!(
-                        "line {line}, column `{}`: non-finite value `{cell}`",
-                        names[j]
-                    ),
-                ));
-            }
-            if has_t && j == 0 {
-                t.push(v);
-            } else {
-                values.push(v);
-            }
-        }
-        row_lines.push(line);
-    }
-    let samples = row_lines.len();
-    if samples == 0 {
-        return Err(Error::input(source, "no data rows after the header"));
-    }
-    let (t, dt) = match (has_t, dt) {
-        (true, Some(_)) => {
-            return Err(Error::usage(format!(
-                "{}: the file has a `{}` column, so --dt must not be given",
-                source.display(),
-                names[0]
-            )))
-        }
-        (true, None) => {
-            let dt = check_times(&t, |j| format!("line {}", row_lines[j]), source)?;
-            (t, dt)
-        }
-        (false, Some(dt)) => {
-            check_dt(dt)?;
-            ((0..samples).map(|j| j as f64 * dt).collect(), dt)
-        }
-        (false, None) => {
-            return Err(Error::input(
-                source,
-                format!(
-                    "no time column (the header's first column is `{}`, not `t`); \
-                     add a `t` column or pass --dt",
-                    names[0]
-                ),
-            ))
-        }
-    };
-    let x = Mat::from_fn(n, samples, |i, j| values[j * n + i]);
+    let header = CsvHeader::parse(header_line, header, source)?;
+    let rows = CsvRows::parse(lines, &header, source)?;
+    let (t, dt) = csv_times(&header, &rows, dt, source)?;
+    let (n, samples) = (header.names.len() - header.first_state(), rows.lines.len());
+    let x = Mat::from_fn(n, samples, |i, j| rows.values[j * n + i]);
     Ok(Trajectory {
         name: stem(source),
-        columns: names[first_state..].to_vec(),
+        columns: header.names[header.first_state()..].to_vec(),
         t,
         dt,
         x,
     })
+}
+
+/// A CSV demo's header: its column names, the first possibly the time column.
+struct CsvHeader {
+    names: Vec<String>,
+    has_t: bool,
+}
+
+impl CsvHeader {
+    /// Reads the header line (`line` in the file): names, not numbers, none empty, at least one
+    /// state column.
+    fn parse(line: usize, header: &str, source: &Path) -> Result<Self> {
+        let names: Vec<String> = header.split(',').map(|c| c.trim().to_string()).collect();
+        if names.iter().all(|c| c.parse::<f64>().is_ok()) {
+            return Err(Error::input(
+                source,
+                format!(
+                    "line {line} looks like data; a header line is required \
+                     (`t,x1,...,xn`, or `x1,...,xn` with --dt)"
+                ),
+            ));
+        }
+        if let Some(j) = names.iter().position(String::is_empty) {
+            return Err(Error::input(
+                source,
+                format!("line {line}: header column {} is empty", j + 1),
+            ));
+        }
+        let has_t = matches!(names[0].to_ascii_lowercase().as_str(), "t" | "time");
+        if names.len() <= usize::from(has_t) {
+            return Err(Error::input(
+                source,
+                format!("line {line}: the header has no state column"),
+            ));
+        }
+        Ok(Self { names, has_t })
+    }
+
+    /// The index of the first state column.
+    fn first_state(&self) -> usize {
+        usize::from(self.has_t)
+    }
+}
+
+/// A CSV demo's data rows: the time column, the state values row by row, and each row's line.
+struct CsvRows {
+    t: Vec<f64>,
+    values: Vec<f64>,
+    lines: Vec<usize>,
+}
+
+impl CsvRows {
+    /// Reads every data row: as many cells as the header, each a finite number; at least one row.
+    fn parse<'a>(
+        rows: impl Iterator<Item = (usize, &'a str)>,
+        header: &CsvHeader,
+        source: &Path,
+    ) -> Result<Self> {
+        let names = &header.names;
+        let mut out = Self {
+            t: Vec::new(),
+            values: Vec::new(),
+            lines: Vec::new(),
+        };
+        for (line, row) in rows {
+            let cells: Vec<&str> = row.split(',').map(str::trim).collect();
+            if cells.len() != names.len() {
+                return Err(Error::input(
+                    source,
+                    format!(
+                        "line {line}: {} cells, the header has {} (ragged row)",
+                        cells.len(),
+                        names.len()
+                    ),
+                ));
+            }
+            for (j, cell) in cells.iter().enumerate() {
+                let v = csv_number(cell, line, &names[j], source)?;
+                if header.has_t && j == 0 {
+                    out.t.push(v);
+                } else {
+                    out.values.push(v);
+                }
+            }
+            out.lines.push(line);
+        }
+        if out.lines.is_empty() {
+            return Err(Error::input(source, "no data rows after the header"));
+        }
+        Ok(out)
+    }
+}
+
+/// One CSV cell as a finite number.
+fn csv_number(cell: &str, line: usize, column: &str, source: &Path) -> Result<f64> {
+    let v: f64 = cell.parse().map_err(|_| {
+        Error::input(
+            source,
+            format!("line {line}, column `{column}`: `{cell}` is not a number"),
+        )
+    })?;
+    if !v.is_finite() {
+        return Err(Error::input(
+            source,
+            format!("line {line}, column `{column}`: non-finite value `{cell}`"),
+        ));
+    }
+    Ok(v)
+}
+
+/// The sample times and step of a CSV demo: its time column (then `--dt` must not be given) or
+/// `--dt`.
+fn csv_times(
+    header: &CsvHeader,
+    rows: &CsvRows,
+    dt: Option<f64>,
+    source: &Path,
+) -> Result<(Vec<f64>, f64)> {
+    match (header.has_t, dt) {
+        (true, Some(_)) => Err(Error::usage(format!(
+            "{}: the file has a `{}` column, so --dt must not be given",
+            source.display(),
+            header.names[0]
+        ))),
+        (true, None) => {
+            let dt = check_times(&rows.t, |j| format!("line {}", rows.lines[j]), source)?;
+            Ok((rows.t.clone(), dt))
+        }
+        (false, Some(dt)) => {
+            check_dt(dt)?;
+            Ok(((0..rows.lines.len()).map(|j| j as f64 * dt).collect(), dt))
+        }
+        (false, None) => Err(Error::input(
+            source,
+            format!(
+                "no time column (the header's first column is `{}`, not `t`); \
+                 add a `t` column or pass --dt",
+                header.names[0]
+            ),
+        )),
+    }
 }
 
 fn check_dt(dt: f64) -> Result<()> {
@@ -314,6 +361,15 @@ fn json_time(v: &serde_json::Value) -> Option<f64> {
     Some(sec + 1e-9 * nsec)
 }
 
+/// Where a demo lives in an MCAP file: the channel, the numeric-array field and the time field
+/// (`log_time`, or a dotted path to a number or `{sec, nsec}`).
+struct McapSource<'a> {
+    path: &'a Path,
+    channel: &'a str,
+    field: &'a str,
+    time_field: &'a str,
+}
+
 /// Channel `channel` of an MCAP file, JSON messages with a numeric-array field and a time field.
 fn read_mcap(
     bytes: &[u8],
@@ -322,13 +378,17 @@ fn read_mcap(
     field: &str,
     time_field: &str,
 ) -> Result<Trajectory> {
+    let src = McapSource {
+        path,
+        channel,
+        field,
+        time_field,
+    };
     let bad = |e: mcap::McapError| Error::input(path, format!("not a readable MCAP file: {e}"));
     let stream = mcap::MessageStream::new(bytes).map_err(bad)?;
     let mut topics: Vec<String> = Vec::new();
-    let mut t = Vec::new();
-    let mut values = Vec::new();
-    let mut n = None;
-    for (index, message) in stream.enumerate() {
+    let (mut t, mut values, mut n) = (Vec::new(), Vec::new(), None);
+    for message in stream {
         let message = message.map_err(bad)?;
         let topic = &message.channel.topic;
         if topic != channel {
@@ -338,6 +398,34 @@ fn read_mcap(
             continue;
         }
         let at = format!("channel `{channel}`, message {}", t.len() + 1);
+        let (time, sample) = src.message(&message, &at, &mut n)?;
+        values.extend(sample);
+        t.push(time);
+    }
+    let Some(n) = n else {
+        return Err(Error::UnknownChannel {
+            file: path.to_path_buf(),
+            channel: channel.to_string(),
+            available: if topics.is_empty() {
+                "(none)".into()
+            } else {
+                topics.join(", ")
+            },
+        });
+    };
+    src.trajectory(t, &values, n)
+}
+
+impl McapSource<'_> {
+    /// One message of the channel: its time and its sample (`at` names it in errors), of the
+    /// length `n` of the first message's (set by the first).
+    fn message(
+        &self,
+        message: &mcap::Message<'_>,
+        at: &str,
+        n: &mut Option<usize>,
+    ) -> Result<(f64, Vec<f64>)> {
+        let (path, field, time_field) = (self.path, self.field, self.time_field);
         if message.channel.message_encoding != "json" {
             return Err(Error::input(
                 path,
@@ -375,51 +463,50 @@ fn read_mcap(
                 ),
             ));
         }
-        for (i, e) in arr.iter().enumerate() {
-            let x = e.as_f64().filter(|x| x.is_finite()).ok_or_else(|| {
-                Error::input(
-                    path,
-                    format!("{at}: `{field}[{i}]` = {e} is not a finite number"),
-                )
-            })?;
-            values.push(x);
-        }
+        let sample = arr
+            .iter()
+            .enumerate()
+            .map(|(i, e)| {
+                e.as_f64().filter(|x| x.is_finite()).ok_or_else(|| {
+                    Error::input(
+                        path,
+                        format!("{at}: `{field}[{i}]` = {e} is not a finite number"),
+                    )
+                })
+            })
+            .collect::<Result<Vec<f64>>>()?;
         if !time.is_finite() {
             return Err(Error::input(path, format!("{at}: time is not finite")));
         }
-        t.push(time);
-        let _ = index;
+        Ok((time, sample))
     }
-    let Some(n) = n else {
-        return Err(Error::UnknownChannel {
-            file: path.to_path_buf(),
-            channel: channel.to_string(),
-            available: if topics.is_empty() {
-                "(none)".into()
-            } else {
-                topics.join(", ")
-            },
-        });
-    };
-    if n == 0 {
-        return Err(Error::input(
+
+    /// The trajectory of `n`-dimensional samples `values` (sample by sample) at times `t`.
+    fn trajectory(&self, t: Vec<f64>, values: &[f64], n: usize) -> Result<Trajectory> {
+        let (path, channel) = (self.path, self.channel);
+        if n == 0 {
+            return Err(Error::input(
+                path,
+                format!(
+                    "channel `{channel}`: field `{}` is an empty array",
+                    self.field
+                ),
+            ));
+        }
+        let dt = check_times(
+            &t,
+            |j| format!("channel `{channel}`, message {}", j + 1),
             path,
-            format!("channel `{channel}`: field `{field}` is an empty array"),
-        ));
+        )?;
+        let samples = t.len();
+        Ok(Trajectory {
+            name: stem(path),
+            columns: (1..=n).map(|i| format!("x{i}")).collect(),
+            t,
+            dt,
+            x: Mat::from_fn(n, samples, |i, j| values[j * n + i]),
+        })
     }
-    let dt = check_times(
-        &t,
-        |j| format!("channel `{channel}`, message {}", j + 1),
-        path,
-    )?;
-    let samples = t.len();
-    Ok(Trajectory {
-        name: stem(path),
-        columns: (1..=n).map(|i| format!("x{i}")).collect(),
-        t,
-        dt,
-        x: Mat::from_fn(n, samples, |i, j| values[j * n + i]),
-    })
 }
 
 #[cfg(test)]

@@ -162,15 +162,7 @@ struct DiagBuf {
 
 #[inline(always)]
 fn wavefront_portable(ac: &[f64], br: &[f64], na: usize, nb: usize, dim: usize) -> f64 {
-    // Upper bound: the diagonal-then-straight path, accumulated like the recursion.
-    let (mut i, mut j) = (0, 0);
-    let mut ub = point_cost(ac, br, na, nb, dim, 0, 0) + 0.0;
-    while i + 1 < na || j + 1 < nb {
-        i = (i + 1).min(na - 1);
-        j = (j + 1).min(nb - 1);
-        // `ub + c` equals the recursion's `c + best` exactly (IEEE addition is commutative).
-        ub += point_cost(ac, br, na, nb, dim, i, j);
-    }
+    let ub = diagonal_path_cost(ac, br, na, nb, dim);
     let new_buf = || DiagBuf {
         v: vec![f64::INFINITY; na + 1],
         computed: None,
@@ -187,63 +179,16 @@ fn wavefront_portable(ac: &[f64], br: &[f64], na: usize, nb: usize, dim: usize) 
         if let Some((s, e)) = d0.computed.take() {
             d0.v[s + 1..e + 2].fill(f64::INFINITY);
         }
-        // Candidates: cells with an active predecessor (i-1 or i on d-1, i-1 on d-2).
         let range = if d == 0 {
             Some((0, 0))
         } else {
-            let mut cand: IndexRange = None;
-            let mut widen = |s: usize, e: usize| {
-                cand = Some(match cand {
-                    None => (s, e),
-                    Some((a, b)) => (a.min(s), b.max(e)),
-                });
-            };
-            if let Some((p, q)) = act1 {
-                widen(p, q + 1);
-            }
-            if let Some((r, t)) = act2 {
-                widen(r + 1, t + 1);
-            }
-            cand.map(|(s, e)| (s.max(lo), e.min(hi)))
-                .filter(|&(s, e)| s <= e)
+            candidates(act1, act2, lo, hi)
         };
         let mut act0 = None;
         if let Some((s, e)) = range {
-            let len = e + 1 - s;
-            // Squared distances, summed over the dimensions in order (as the row recursion).
-            // j = d - i  <->  reversed index m = nb - 1 - d + i, contiguous in i.
-            let m0 = nb - 1 + s - d;
-            let sqd = &mut sq[..len];
-            for r in 0..dim {
-                let ai = &ac[r * na + s..r * na + s + len];
-                let bj = &br[r * nb + m0..r * nb + m0 + len];
-                if r == 0 {
-                    for ((o, &x), &y) in sqd.iter_mut().zip(ai).zip(bj) {
-                        *o = (x - y) * (x - y);
-                    }
-                } else {
-                    for ((o, &x), &y) in sqd.iter_mut().zip(ai).zip(bj) {
-                        *o += (x - y) * (x - y);
-                    }
-                }
-            }
-            if d == 0 {
-                // D(0, 0) = c(0, 0) + 0 (the virtual D(-1, -1) = 0).
-                d0.v[1] = sqd[0].sqrt() + 0.0;
-            } else {
-                // Slot i + 1 of d0 gets cell (i, d - i), from
-                //   (i-1, j) = d1 slot i,   (i, j-1) = d1 slot i + 1,   (i-1, j-1) = d2 slot i.
-                let up = &d1.v[s..s + len];
-                let left = &d1.v[s + 1..s + 1 + len];
-                let diag = &d2.v[s..s + len];
-                let out = &mut d0.v[s + 1..s + 1 + len];
-                for ((((o, &c), &u), &l), &g) in
-                    out.iter_mut().zip(sqd.iter()).zip(up).zip(left).zip(diag)
-                {
-                    let best = min2(min2(g, u), l);
-                    *o = c.sqrt() + best;
-                }
-            }
+            let sqd = &mut sq[..e + 1 - s];
+            squared_distances(ac, br, (na, nb, dim), (s, d), sqd);
+            relax_diagonal(&mut d0, &d1, &d2, d, s, sqd);
             d0.computed = Some((s, e));
             let vals = &d0.v[s + 1..e + 2];
             if let (Some(f), Some(l)) = (
@@ -260,6 +205,87 @@ fn wavefront_portable(ac: &[f64], br: &[f64], na: usize, nb: usize, dim: usize) 
         act1 = act0;
     }
     d1.v[na]
+}
+
+/// The wavefront's upper bound: the cost of the diagonal-then-straight path, accumulated like the
+/// recursion.
+fn diagonal_path_cost(ac: &[f64], br: &[f64], na: usize, nb: usize, dim: usize) -> f64 {
+    let (mut i, mut j) = (0, 0);
+    let mut ub = point_cost(ac, br, na, nb, dim, 0, 0) + 0.0;
+    while i + 1 < na || j + 1 < nb {
+        i = (i + 1).min(na - 1);
+        j = (j + 1).min(nb - 1);
+        // `ub + c` equals the recursion's `c + best` exactly (IEEE addition is commutative).
+        ub += point_cost(ac, br, na, nb, dim, i, j);
+    }
+    ub
+}
+
+/// The cells of diagonal `d` (indices `lo..=hi`) worth computing: those with an active
+/// predecessor (`i-1` or `i` on `d-1`, `i-1` on `d-2`).
+fn candidates(act1: IndexRange, act2: IndexRange, lo: usize, hi: usize) -> IndexRange {
+    let mut cand: IndexRange = None;
+    let mut widen = |s: usize, e: usize| {
+        cand = Some(match cand {
+            None => (s, e),
+            Some((a, b)) => (a.min(s), b.max(e)),
+        });
+    };
+    if let Some((p, q)) = act1 {
+        widen(p, q + 1);
+    }
+    if let Some((r, t)) = act2 {
+        widen(r + 1, t + 1);
+    }
+    cand.map(|(s, e)| (s.max(lo), e.min(hi)))
+        .filter(|&(s, e)| s <= e)
+}
+
+/// Squared distances of the cells `(i, d - i)`, `i = s..s + sqd.len()`, summed over the dimensions
+/// in order (as the row recursion). `j = d - i` is the reversed index `m = nb - 1 - d + i` of
+/// `br`, contiguous in `i`.
+fn squared_distances(
+    ac: &[f64],
+    br: &[f64],
+    (na, nb, dim): (usize, usize, usize),
+    (s, d): (usize, usize),
+    sqd: &mut [f64],
+) {
+    let len = sqd.len();
+    let m0 = nb - 1 + s - d;
+    for r in 0..dim {
+        let ai = &ac[r * na + s..r * na + s + len];
+        let bj = &br[r * nb + m0..r * nb + m0 + len];
+        if r == 0 {
+            for ((o, &x), &y) in sqd.iter_mut().zip(ai).zip(bj) {
+                *o = (x - y) * (x - y);
+            }
+        } else {
+            for ((o, &x), &y) in sqd.iter_mut().zip(ai).zip(bj) {
+                *o += (x - y) * (x - y);
+            }
+        }
+    }
+}
+
+/// The recursion on diagonal `d`'s cells `i = s..s + sqd.len()`: slot `i + 1` of `d0` gets cell
+/// `(i, d - i)` from `(i-1, j)` = `d1` slot `i`, `(i, j-1)` = `d1` slot `i + 1` and
+/// `(i-1, j-1)` = `d2` slot `i`.
+fn relax_diagonal(d0: &mut DiagBuf, d1: &DiagBuf, d2: &DiagBuf, d: usize, s: usize, sqd: &[f64]) {
+    let len = sqd.len();
+    if d == 0 {
+        // D(0, 0) = c(0, 0) + 0 (the virtual D(-1, -1) = 0).
+        d0.v[1] = sqd[0].sqrt() + 0.0;
+        return;
+    }
+    let up = &d1.v[s..s + len];
+    let left = &d1.v[s + 1..s + 1 + len];
+    let diag = &d2.v[s..s + len];
+    let out = &mut d0.v[s + 1..s + 1 + len];
+    for ((((o, &c), &u), &l), &g) in out.iter_mut().zip(sqd.iter()).zip(up).zip(left).zip(diag) {
+        let best = min2(min2(g, u), l);
+        *o = c.sqrt() + best;
+    }
 }
 
 type P = (f64, f64);
