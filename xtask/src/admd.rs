@@ -65,7 +65,7 @@ pub fn evaluate_letter(
 /// [`evaluate_letter`] for every letter, in parallel across letters on a pool of
 /// `training::eval::FIT_THREADS` (2) threads built for the call (each fit forks its two encoder
 /// calls on it too: `training` owns no threads, and xtask's global pool has one,
-/// `RAYON_NUM_THREADS=1`, which keeps candle's matmul on one thread in this pool too); results
+/// `training::init_global_pool`); results
 /// in the letters' order, bit-identical for any thread count.
 ///
 /// # Errors

@@ -89,7 +89,7 @@ fn main() -> anyhow::Result<()> {
             | Task::Primitives(_)
             | Task::Mocap(_)
     ) {
-        prefer_single_threaded_candle();
+        training::init_global_pool();
     }
     match cli.task {
         Task::FetchData { dir, mocap_dir } => fetch_data(dir, mocap_dir),
@@ -155,13 +155,4 @@ fn fetch_data(dir: Option<PathBuf>, mocap_dir: Option<PathBuf>) -> anyhow::Resul
         started.elapsed().as_secs_f64()
     );
     Ok(())
-}
-
-/// Sets `RAYON_NUM_THREADS=1` unless the variable is already set: candle's CPU matmul splits its
-/// work over that many threads, and at this workspace's sizes one thread is the fastest (the
-/// `training` crate docs). Called at program start, before any rayon pool exists.
-fn prefer_single_threaded_candle() {
-    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
-        std::env::set_var("RAYON_NUM_THREADS", "1");
-    }
 }

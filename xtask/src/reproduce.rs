@@ -21,6 +21,7 @@ mod table1;
 mod table2;
 mod writers;
 
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, OnceLock};
@@ -276,10 +277,6 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
             trainer
         }
     };
-    if args.from_checkpoint.is_none() {
-        trainer.save_checkpoint(&model_dir.join(training::CHECKPOINT_FILE))?;
-        trainer.model().save(model_dir.join(training::MODEL_FILE))?;
-    }
     phases.say(&format!("aDMD trained ({} epochs)", trainer.epoch()));
 
     // 6. aDMD evaluation: every letter gets its own K from its own codes.
@@ -335,6 +332,10 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Trains up to the epoch budget through `Trainer::run` into `model_dir` (its checkpoints, its
+/// final checkpoint and model) with this task's display as the observer: every epoch's losses in
+/// the run log, a progress bar; Ctrl-C (`interrupted`) stops the run after its epoch, the trainer
+/// writes that epoch's checkpoint, and the task ends with the message to evaluate it.
 fn train(
     trainer: &mut training::Trainer,
     config: &ReproduceConfig,
@@ -357,17 +358,20 @@ fn train(
         .progress_chars("=> "),
     );
     let started = Instant::now();
-    let every = config.training.checkpoint_every.max(1);
-    while trainer.epoch() < epochs {
-        let report = trainer.step()?;
+    let mut log_error = None;
+    let summary = trainer.run(Some(model_dir), &mut |report| {
         let t = report.terms;
-        log.write(
+        let logged = log.write(
             "/train/loss",
             &json!({
                 "epoch": report.epoch, "total": t.total, "lin": t.lin, "pred": t.pred,
                 "recon": t.recon, "weights": t.weight_norm, "seconds": started.elapsed().as_secs_f64()
             }),
-        )?;
+        );
+        if let Err(e) = logged {
+            log_error = Some(e);
+            return ControlFlow::Break(());
+        }
         bar.set_position(report.epoch as u64);
         if report.epoch % 50 == 0 || report.epoch == epochs {
             bar.set_message(format!(
@@ -375,20 +379,24 @@ fn train(
                 t.total, t.lin, t.pred, t.recon
             ));
         }
-        if report.epoch % every == 0 {
-            trainer.save_checkpoint(&model_dir.join(training::CHECKPOINT_FILE))?;
-        }
         if interrupted.load(Ordering::SeqCst) {
-            bar.abandon();
-            trainer.save_checkpoint(&model_dir.join(training::CHECKPOINT_FILE))?;
-            log.finish()?;
-            bail!(
-                "interrupted at epoch {}: checkpoint {} and the run log are complete; resume with \
-                 --from-checkpoint to evaluate it",
-                report.epoch,
-                model_dir.join(training::CHECKPOINT_FILE).display()
-            );
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
         }
+    })?;
+    if let Some(e) = log_error {
+        return Err(e);
+    }
+    if summary.stopped() {
+        bar.abandon();
+        log.finish()?;
+        bail!(
+            "interrupted at epoch {}: checkpoint {} and the run log are complete; resume with \
+             --from-checkpoint to evaluate it",
+            summary.final_epoch,
+            model_dir.join(training::CHECKPOINT_FILE).display()
+        );
     }
     bar.finish_and_clear();
     Ok(())

@@ -163,7 +163,7 @@ fn train_model(
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     std::fs::write(&stamp, &trained_by)
         .with_context(|| format!("cannot write {}", stamp.display()))?;
-    trainer.run(Some(dir), &mut |_| {})?;
+    trainer.run(Some(dir), &mut |_| std::ops::ControlFlow::Continue(()))?;
     Ok(trainer)
 }
 

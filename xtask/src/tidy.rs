@@ -109,13 +109,10 @@ const FEATURE_ALIGNMENT: &str =
 /// Same entry form as [`ALLOWED`], without a reason. Remove each entry when its violation is
 /// fixed (an entry that matches nothing fails the check); no entry may be added.
 pub const PENDING_REDESIGN: &[(&str, &str, &str)] = &[
-    ("file", "crates/kdmp-cli/src/cli.rs", ""),
     ("function", "crates/kdmp-cli/src/cli.rs", "generate_cmd"),
     ("function", "crates/kdmp-cli/src/input.rs", "parse_csv"),
     ("function", "crates/kdmp-cli/src/input.rs", "read_mcap"),
     ("function", "crates/kdmp-py/src/primitive.rs", "from_kwargs"),
-    ("function", "crates/kdmp-py/src/trainer.rs", "run"),
-    ("circle", "kdmp-py", "crate, trainer"),
     (
         "function",
         "crates/metrics/src/literature.rs",

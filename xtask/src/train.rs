@@ -195,6 +195,7 @@ fn train(
                 config.loss.beta * t.weight_norm
             ));
         }
+        std::ops::ControlFlow::Continue(())
     });
     bar.finish();
     let summary = result.context("training stopped (the last good checkpoint is kept)")?;

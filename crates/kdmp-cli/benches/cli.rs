@@ -31,7 +31,7 @@ fn spiral_csv(samples: usize) -> String {
 }
 
 fn bench(c: &mut Criterion) {
-    prefer_single_threaded_candle();
+    training::init_global_pool();
     let dir = tempfile::tempdir().unwrap();
     let demo_path = dir.path().join("spiral.csv");
     std::fs::write(&demo_path, spiral_csv(1000)).unwrap();
@@ -95,12 +95,3 @@ fn bench(c: &mut Criterion) {
 
 criterion_group!(benches, bench);
 criterion_main!(benches);
-
-/// Sets `RAYON_NUM_THREADS=1` unless the variable is already set: candle's CPU matmul splits its
-/// work over that many threads, and at this workspace's sizes one thread is the fastest (the
-/// `training` crate docs). Called at program start, before any rayon pool exists.
-fn prefer_single_threaded_candle() {
-    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
-        std::env::set_var("RAYON_NUM_THREADS", "1");
-    }
-}

@@ -2,22 +2,22 @@
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use clap::{Args, Parser, Subcommand};
-use indicatif::{ProgressBar, ProgressStyle};
-use training::{RunConfig, Trainer, TrainingData, CHECKPOINT_FILE, MODEL_FILE};
 
 use kdmp_model::{
-    check_length, evaluate_demos, evaluate_rhythmic, fit_demo, fit_rhythmic, generate,
-    generate_rhythmic, is_rhythmic, write_atomic, DemoEval, DemoRecord, Error as ModelError,
-    FitOptions, GenerateRequest, KFile, Model, ModelMeta, RhythmicFile, RhythmicGenerate,
-    Trajectory, CONFIG_FILE, EVAL_CYCLES, META_FILE, MODEL_FORMAT,
+    evaluate_demos, evaluate_rhythmic, fit_demo, fit_rhythmic, generate, generate_rhythmic,
+    is_rhythmic, write_atomic, DemoEval, Error as ModelError, FitOptions, GenerateRequest, KFile,
+    Model, RhythmicFile, RhythmicGenerate, Trajectory, EVAL_CYCLES,
 };
 
-use crate::input::{read_trajectory, InputOptions};
+use crate::input::read_trajectory;
+pub use crate::input::InputArgs;
 use crate::output::write_trajectory;
+use crate::train::train;
+pub use crate::train::TrainArgs;
 use crate::values::{FilterArg, KFitArg, KindName, ReadoutArg};
 use crate::{Error, Result};
 
@@ -85,75 +85,6 @@ pub enum Command {
         kdmp eval --model model/ --demos walk.csv --kind rhythmic   (per-cycle error, amplitude drift)"
     )]
     Eval(EvalArgs),
-}
-
-/// How to read the input files.
-#[derive(Debug, Clone, Args)]
-pub struct InputArgs {
-    /// Sampling step for CSV files without a `t` column.
-    #[arg(long)]
-    pub dt: Option<f64>,
-    /// Demonstration of a `.mat` file (1-based).
-    #[arg(long, default_value_t = 1)]
-    pub demo_index: usize,
-    /// MCAP input: channel (topic) of JSON messages.
-    #[arg(long)]
-    pub channel: Option<String>,
-    /// MCAP input: message field with the state array (dotted path).
-    #[arg(long, default_value = "x")]
-    pub field: String,
-    /// MCAP input: message field with the time in seconds (number or {sec, nsec}); `log_time`
-    /// uses the MCAP log time.
-    #[arg(long, default_value = "t")]
-    pub time_field: String,
-}
-
-impl InputArgs {
-    fn options(&self) -> InputOptions {
-        InputOptions {
-            dt: self.dt,
-            demo_index: self.demo_index,
-            channel: self.channel.clone(),
-            field: self.field.clone(),
-            time_field: self.time_field.clone(),
-        }
-    }
-}
-
-/// `kdmp train`.
-#[derive(Debug, Args)]
-pub struct TrainArgs {
-    /// Demonstration files (.csv, .mat, .mcap), all with the same state dimension.
-    #[arg(long, required = true, num_args = 1..)]
-    pub demos: Vec<PathBuf>,
-    /// Run configuration (TOML, every key of training::RunConfig; model.input_dim is replaced by
-    /// n (d + 1)); default: the built-in defaults.
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Model directory to write.
-    #[arg(long)]
-    pub out: PathBuf,
-    /// Delay coordinates d (the encoder reads n (d + 1) values).
-    #[arg(long, default_value_t = 20)]
-    pub delays: usize,
-    /// Keep every K-th sample.
-    #[arg(long, default_value_t = 1)]
-    pub subsample: usize,
-    /// Override the config's epoch budget (with --resume: the total to reach).
-    #[arg(long)]
-    pub epochs: Option<usize>,
-    /// Override the config's seed.
-    #[arg(long)]
-    pub seed: Option<u64>,
-    /// Continue the run in MODEL_DIR/checkpoint.safetensors (same demos and config).
-    #[arg(long)]
-    pub resume: bool,
-    /// No progress bar.
-    #[arg(long)]
-    pub quiet: bool,
-    /// Input options.
-    #[command(flatten)]
-    pub input: InputArgs,
 }
 
 /// `kdmp fit`.
@@ -347,247 +278,6 @@ pub fn execute(cli: Cli, stop: &AtomicBool) -> Result<()> {
 /// Reads and subsamples one demonstration.
 fn read_demo(path: &Path, input: &InputArgs, subsample: usize) -> Result<Trajectory> {
     Ok(read_trajectory(path, &input.options())?.subsampled(subsample)?)
-}
-
-/// `kdmp train`: demos, configuration, data, trainer, model files, epochs, then the model.
-fn train(a: &TrainArgs, stop: &AtomicBool) -> Result<()> {
-    let demos = read_train_demos(a)?;
-    let config = train_config(a, demos[0].dim())?;
-    let (data, meta) = training_data(a, &demos)?;
-    let dir = &a.out;
-    let ck_path = dir.join(CHECKPOINT_FILE);
-    let mut trainer = open_trainer(a, &config, data, &meta, &ck_path)?;
-    write_model_files(dir, &config, &meta)?;
-    eprintln!(
-        "training on {} demos (n = {}, d = {}, {} delay states, scale 1/{:.6}), model {}-{:?}-{}, \
-         epochs {} -> {}",
-        demos.len(),
-        meta.state_dim,
-        a.delays,
-        trainer.data().total_states(),
-        meta.scale_factor,
-        config.model.input_dim,
-        config.model.hidden,
-        config.model.latent_dim,
-        trainer.epoch(),
-        config.epochs
-    );
-    let started = Instant::now();
-    let first = trainer.epoch();
-    run_epochs(a, &config, &mut trainer, &ck_path, stop)?;
-    trainer.save_checkpoint(&ck_path)?;
-    trainer.model().save(dir.join(MODEL_FILE))?;
-    let clean = trainer.clean_loss()?;
-    println!(
-        "trained epochs {first} -> {} in {:.1} s; clean loss {:.4e} (lin {:.3e}, pred {:.3e}, \
-         recon {:.3e}); model in {}",
-        trainer.epoch(),
-        started.elapsed().as_secs_f64(),
-        clean.total,
-        clean.lin,
-        clean.pred,
-        clean.recon,
-        dir.display()
-    );
-    Ok(())
-}
-
-/// `kdmp train`'s step 1: every demo, read and checked (one dimension, long enough), before
-/// anything is written.
-fn read_train_demos(a: &TrainArgs) -> Result<Vec<Trajectory>> {
-    let demos: Vec<Trajectory> = a
-        .demos
-        .iter()
-        .map(|p| read_demo(p, &a.input, a.subsample))
-        .collect::<Result<_>>()?;
-    let n = demos[0].dim();
-    for (path, demo) in a.demos.iter().zip(&demos) {
-        if demo.dim() != n {
-            return Err(ModelError::DimMismatch {
-                file: path.clone(),
-                found: demo.dim(),
-                expected: n,
-                expected_from: a.demos[0].display().to_string(),
-            }
-            .into());
-        }
-        check_length(path, demo, a.delays, a.subsample)?;
-    }
-    Ok(demos)
-}
-
-/// `kdmp train`'s step 2: the run configuration (`--config`, else the defaults; `--epochs`,
-/// `--seed`), its `model.input_dim` set to `n (d + 1)` for demos of dimension `n`, checked.
-fn train_config(a: &TrainArgs, n: usize) -> Result<training::ValidRunConfig> {
-    let mut config = match &a.config {
-        Some(path) => {
-            let text = std::fs::read_to_string(path).map_err(|source| ModelError::Read {
-                file: path.clone(),
-                source,
-            })?;
-            RunConfig::from_toml(&text).map_err(|e| Error::input(path, e.to_string()))?
-        }
-        None => RunConfig::default(),
-    };
-    if let Some(e) = a.epochs {
-        config.epochs = e;
-    }
-    if let Some(s) = a.seed {
-        config.seed = s;
-    }
-    let nd = n * (a.delays + 1);
-    if a.config.is_some() && config.model.input_dim != nd {
-        eprintln!(
-            "note: model.input_dim = {} in the config is replaced by n (d + 1) = {n} x {} = {nd}",
-            config.model.input_dim,
-            a.delays + 1
-        );
-    }
-    config.model.input_dim = nd;
-    config.check().map_err(|e| match &a.config {
-        Some(p) => Error::input(p, e.to_string()),
-        None => Error::usage(e.to_string()),
-    })
-}
-
-/// `kdmp train`'s step 3: the demos scaled together (by their largest absolute value) and
-/// delay-embedded, and the model directory's metadata.
-fn training_data(a: &TrainArgs, demos: &[Trajectory]) -> Result<(TrainingData, ModelMeta)> {
-    let scaling = delay_coordinates::scale_by_max_abs(
-        &demos.iter().map(|d| d.x.as_ref()).collect::<Vec<_>>(),
-    )
-    .map_err(|e| Error::usage(format!("scaling the demos: {e}")))?;
-    let scaled: Vec<_> = demos.iter().map(|d| scaling.apply(d.x.as_ref())).collect();
-    let views: Vec<(String, faer::MatRef<'_, f64>)> = demos
-        .iter()
-        .zip(&scaled)
-        .map(|(d, x)| (d.name.clone(), x.as_ref()))
-        .collect();
-    let data = TrainingData::from_trajectories(&views, a.delays)?;
-    let meta = ModelMeta {
-        format: MODEL_FORMAT.into(),
-        state_dim: demos[0].dim(),
-        delays: a.delays,
-        scale_factor: scaling.factor,
-        scale_factor_bits: scaling.factor.to_bits(),
-        subsample: a.subsample,
-        dt: demos[0].dt,
-        columns: demos[0].columns.clone(),
-        demos: a
-            .demos
-            .iter()
-            .zip(demos)
-            .map(|(p, d)| DemoRecord {
-                name: d.name.clone(),
-                path: p.display().to_string(),
-                samples: d.len(),
-            })
-            .collect(),
-    };
-    Ok((data, meta))
-}
-
-/// `kdmp train`'s step 4: the trainer, resumed from the checkpoint (`--resume`, same demos,
-/// delays and subsampling as the first run) or new (the output directory holds no model).
-fn open_trainer(
-    a: &TrainArgs,
-    config: &training::ValidRunConfig,
-    data: TrainingData,
-    meta: &ModelMeta,
-    ck_path: &Path,
-) -> Result<Trainer> {
-    let dir = &a.out;
-    if a.resume {
-        let old = ModelMeta::read(dir)?;
-        let same = old.state_dim == meta.state_dim
-            && old.delays == meta.delays
-            && old.subsample == meta.subsample
-            && old.scale_factor == meta.scale_factor
-            && old.demos == meta.demos;
-        if !same {
-            return Err(ModelError::ModelDir {
-                dir: dir.clone(),
-                file: META_FILE.into(),
-                what: "--resume needs the same demos, --delays and --subsample as the first run"
-                    .into(),
-            }
-            .into());
-        }
-        Ok(Trainer::resume(config, data, ck_path)?)
-    } else {
-        if dir.join(META_FILE).exists() || ck_path.exists() {
-            return Err(Error::usage(format!(
-                "{} already holds a model; pass --resume to continue it or choose another --out",
-                dir.display()
-            )));
-        }
-        Ok(Trainer::new(config, data)?)
-    }
-}
-
-/// `kdmp train`'s step 5: the model directory with its configuration and metadata files.
-fn write_model_files(
-    dir: &Path,
-    config: &training::ValidRunConfig,
-    meta: &ModelMeta,
-) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(|source| ModelError::Write {
-        file: dir.to_path_buf(),
-        source,
-    })?;
-    write_atomic(&dir.join(CONFIG_FILE), config.to_toml().as_bytes())?;
-    Ok(write_atomic(
-        &dir.join(META_FILE),
-        serde_json::to_string_pretty(meta)
-            .expect("metadata serialises")
-            .as_bytes(),
-    )?)
-}
-
-/// `kdmp train`'s step 6: the epochs up to `config.epochs` with a progress bar, a checkpoint every
-/// `checkpoint_every` epochs; on Ctrl-C (`stop`) a checkpoint and [`Error::Interrupted`].
-fn run_epochs(
-    a: &TrainArgs,
-    config: &training::ValidRunConfig,
-    trainer: &mut Trainer,
-    ck_path: &Path,
-    stop: &AtomicBool,
-) -> Result<()> {
-    let epochs = config.epochs;
-    let bar = if a.quiet {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::new(epochs as u64)
-    };
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:30}] epoch {pos}/{len} eta {eta} {msg}",
-        )
-        .expect("valid template")
-        .progress_chars("=> "),
-    );
-    bar.set_position(trainer.epoch() as u64);
-    let every = config.checkpoint_every;
-    while trainer.epoch() < epochs {
-        let report = trainer.step()?;
-        if report.epoch % 10 == 0 || report.epoch == epochs {
-            bar.set_position(report.epoch as u64);
-            bar.set_message(format!("loss {:.4e}", report.terms.total));
-        }
-        if every > 0 && report.epoch % every == 0 && report.epoch < epochs {
-            trainer.save_checkpoint(ck_path)?;
-        }
-        if stop.load(Ordering::SeqCst) {
-            bar.abandon();
-            trainer.save_checkpoint(ck_path)?;
-            return Err(Error::Interrupted {
-                epoch: report.epoch,
-                checkpoint: ck_path.to_path_buf(),
-            });
-        }
-    }
-    bar.finish_and_clear();
-    Ok(())
 }
 
 fn fit(a: &FitArgs) -> Result<()> {

@@ -5,11 +5,47 @@
 
 use std::path::Path;
 
+use clap::Args;
 use faer::Mat;
 
 use kdmp_model::{Error as ModelError, Trajectory, UNIFORM_DT_TOL};
 
 use crate::{Error, Result};
+
+/// How to read the input files.
+#[derive(Debug, Clone, Args)]
+pub struct InputArgs {
+    /// Sampling step for CSV files without a `t` column.
+    #[arg(long)]
+    pub dt: Option<f64>,
+    /// Demonstration of a `.mat` file (1-based).
+    #[arg(long, default_value_t = 1)]
+    pub demo_index: usize,
+    /// MCAP input: channel (topic) of JSON messages.
+    #[arg(long)]
+    pub channel: Option<String>,
+    /// MCAP input: message field with the state array (dotted path).
+    #[arg(long, default_value = "x")]
+    pub field: String,
+    /// MCAP input: message field with the time in seconds (number or {sec, nsec}); `log_time`
+    /// uses the MCAP log time.
+    #[arg(long, default_value = "t")]
+    pub time_field: String,
+}
+
+impl InputArgs {
+    /// As the reader's options.
+    #[must_use]
+    pub fn options(&self) -> InputOptions {
+        InputOptions {
+            dt: self.dt,
+            demo_index: self.demo_index,
+            channel: self.channel.clone(),
+            field: self.field.clone(),
+            time_field: self.time_field.clone(),
+        }
+    }
+}
 
 /// How to read an input file (the flags shared by every command).
 #[derive(Debug, Clone, PartialEq)]

@@ -131,6 +131,7 @@ pub mod cli;
 mod error;
 pub mod input;
 pub mod output;
+pub mod train;
 pub mod values;
 
 use std::ffi::OsString;

@@ -72,6 +72,24 @@ pub enum Error {
         /// What is wrong (the field where it applies).
         what: String,
     },
+    /// Training into a directory that already holds a model (its metadata or a checkpoint)
+    /// without resuming it.
+    #[error("{} already holds a model; resume it or choose another directory", dir.display())]
+    ModelExists {
+        /// The model directory.
+        dir: PathBuf,
+    },
+    /// Resuming a model directory with other demos, delays, subsampling or scale than its first
+    /// run (its `kdmp.json`).
+    #[error(
+        "model directory {}: kdmp.json: resuming needs the same demos, delays and subsample as \
+         the first run",
+        dir.display()
+    )]
+    ResumeDiffers {
+        /// The model directory.
+        dir: PathBuf,
+    },
     /// An option value is invalid or two options conflict.
     #[error("{what}")]
     Usage {
@@ -129,6 +147,8 @@ impl Error {
                 | Error::DimMismatch { .. }
                 | Error::TooShort { .. }
                 | Error::ModelDir { .. }
+                | Error::ModelExists { .. }
+                | Error::ResumeDiffers { .. }
                 | Error::KFile { .. }
                 | Error::Usage { .. }
                 | Error::Training(

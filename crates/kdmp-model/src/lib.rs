@@ -1,5 +1,6 @@
 //! `kdmp-model`: the model directory of the `kdmp` tool and the Python package, and what both
-//! front ends do with a model: fit a demonstration's primitive, generate from it, evaluate it.
+//! front ends do with a model: train it, fit a demonstration's primitive, generate from it,
+//! evaluate it.
 //!
 //! The `kdmp` command line (crate `kdmp-cli`) and the `kdmp` Python package (crate `kdmp-py`)
 //! are front ends over this crate: they read their input (files, numpy arrays) into a
@@ -18,6 +19,17 @@
 //! `model.input_dim = n (d + 1)`, the weights' architecture = `config.toml`'s); a mismatch is a
 //! one-line [`Error::ModelDir`] naming the file and field. Every file is written to a temporary
 //! name and renamed ([`write_atomic`]).
+//!
+//! # Training into a model directory
+//! [`TrainSpec::open`] is the one entry of `kdmp train` and Python's `kdmp.train`: it checks
+//! the demos ([`TrainDemo`]: one state dimension, at least `d + 2` samples), builds the run
+//! configuration (the file's or the defaults, `model.input_dim = n (d + 1)`), scales the demos
+//! together by `c` = max |x|, refuses a directory that already holds a model
+//! ([`Error::ModelExists`]) unless resuming, and a resume with other demos, delays, subsampling or
+//! scale ([`Error::ResumeDiffers`]), and writes `config.toml` and `kdmp.json`.
+//! [`ModelTraining::run`] runs `training::Trainer::run` with the caller's observer, which
+//! shows progress and may stop the run (`ControlFlow::Break`: the checkpoint of that epoch,
+//! [`TrainEnd::Stopped`]); at the end the directory holds the final checkpoint and model.
 //!
 //! # Maths
 //! A demo `x_0..x_{T-1}` (`n`-dimensional, uniform step `dt`) is divided by the model's scale
@@ -55,6 +67,7 @@ mod dir;
 mod error;
 pub mod motion;
 pub mod rhythmic;
+mod train;
 mod trajectory;
 
 pub use atomic::write_atomic;
@@ -69,4 +82,5 @@ pub use rhythmic::{
     evaluate_rhythmic, fit_rhythmic, generate_rhythmic, is_rhythmic, RhythmicEval, RhythmicFile,
     RhythmicGenerate, EVAL_CYCLES, RHYTHMIC_FORMAT,
 };
+pub use train::{read_run_config, ModelTraining, TrainDemo, TrainEnd, TrainSpec};
 pub use trajectory::{Trajectory, UNIFORM_DT_TOL};

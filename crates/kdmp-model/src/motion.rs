@@ -638,8 +638,7 @@ pub fn evaluate_demo(
 /// [`evaluate_demo`] for every `(file, demo)` in order, on a thread pool of
 /// `training::eval::FIT_THREADS` (2) threads built for the call, so each fit encodes its clean
 /// states and its noisy copies concurrently (`training` owns no threads: it forks on the
-/// caller's pool, and the program's global pool has one thread, `RAYON_NUM_THREADS=1`, which
-/// keeps candle's matmul on one thread in this pool too). The demos run one after the other, so
+/// caller's pool, and the program's global pool has one thread, `training::init_global_pool`). The demos run one after the other, so
 /// the error is the first failing demo's; the results do not depend on the threads. `kdmp eval`
 /// and Python's `Model.eval` call it; [`evaluate_demo`] alone runs on the caller's pool.
 ///

@@ -37,8 +37,8 @@
 //! - **GIL**: released while training, fitting, evaluating and loading; the training loop
 //!   re-attaches every 100 ms to run Python's signal handlers, so Ctrl-C writes a checkpoint and
 //!   raises `KeyboardInterrupt` naming it (`kdmp.train(..., out=DIR, resume=True)` continues).
-//! - **Threads**: importing sets `RAYON_NUM_THREADS=1` unless set
-//!   (as the CLI does: candle's matmul is fastest on one thread at these sizes); training uses the run
+//! - **Threads**: importing sizes rayon's global pool once, `training::init_global_pool` (one
+//!   thread unless `RAYON_NUM_THREADS` is set, as the CLI; no environment change); training uses the run
 //!   configuration's `threads`, and `Model.eval` a pool of `training::eval::FIT_THREADS` (2)
 //!   threads built per call (`kdmp_model::evaluate_demos`, as `kdmp eval`).
 //!
@@ -238,7 +238,8 @@ fn lasa_names(single_stroke: bool) -> Vec<&'static str> {
 /// The native module `kdmp._kdmp`.
 #[pymodule]
 fn _kdmp(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    prefer_single_threaded_candle();
+    // Before any rayon work of this module (importing runs no other thread of ours).
+    training::init_global_pool();
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("KdmpError", m.py().get_type::<KdmpError>())?;
     m.add_class::<Model>()?;
@@ -252,13 +253,4 @@ fn _kdmp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(primitive::_time_generate, m)?)?;
     m.add_function(wrap_pyfunction!(primitive::_time_step, m)?)?;
     Ok(())
-}
-
-/// Sets `RAYON_NUM_THREADS=1` unless the variable is already set: candle's CPU matmul splits its
-/// work over that many threads, and at this workspace's sizes one thread is the fastest (the
-/// `training` crate docs). Called at program start, before any rayon pool exists.
-pub(crate) fn prefer_single_threaded_candle() {
-    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
-        std::env::set_var("RAYON_NUM_THREADS", "1");
-    }
 }

@@ -1,10 +1,10 @@
 //! `kdmp.train`: the training of `kdmp train`, on numpy demos, with the GIL released.
 //!
-//! The steps are those of `kdmp train` (`kdmp_cli::cli`): check every demo, read the run
-//! configuration (`model.input_dim` = `n (d + 1)`), scale by max |x|, write `config.toml` and
-//! `kdmp.json` (`kdmp_model::ModelMeta`), run the `training::Trainer` epoch by epoch with a
-//! checkpoint every `checkpoint_every` epochs, then write the final checkpoint and
-//! `model.safetensors`, and load the directory back with `kdmp_model::Model::load` (the CLI's
+//! The steps are those of `kdmp train`, one library entry (`kdmp_model::TrainSpec`): check every
+//! demo, read the run configuration (`model.input_dim` = `n (d + 1)`), scale by max |x|, write
+//! `config.toml` and `kdmp.json`, run the epochs with a checkpoint every `checkpoint_every`, then
+//! write the final checkpoint and `model.safetensors`; this module supplies the progress lines
+//! and the stop signal, and loads the directory back with `kdmp_model::Model::load` (the CLI's
 //! checks), so the model returned is exactly what `kdmp` reads.
 //!
 //! The model directory is `out` or, without it, a temporary directory removed once the model is
@@ -13,16 +13,15 @@
 //! `KeyboardInterrupt` naming it (a temporary directory is then kept), and
 //! `kdmp.train(..., out=DIR, resume=True)` continues bit-identically, as `kdmp train --resume`.
 
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use kdmp_model::{
-    write_atomic, DemoRecord, Error, ModelMeta, Trajectory, CONFIG_FILE, META_FILE, MODEL_FORMAT,
-};
+use kdmp_model::{Error, ModelTraining, TrainDemo, TrainEnd, TrainSpec, Trajectory, META_FILE};
 use pyo3::exceptions::PyKeyboardInterrupt;
 use pyo3::prelude::*;
-use training::{RunConfig, Trainer, TrainingData, CHECKPOINT_FILE, MODEL_FILE};
+use training::CHECKPOINT_FILE;
 
 use crate::errors::{guard, to_py};
 use crate::model::Model;
@@ -81,6 +80,14 @@ impl Dir {
             Dir::Temp(t) => t.path(),
         }
     }
+
+    /// The directory's path, a temporary one kept on disk (the checkpoint of a stopped run).
+    fn keep(self) -> PathBuf {
+        match self {
+            Dir::Out(p) => p,
+            Dir::Temp(t) => t.keep(),
+        }
+    }
 }
 
 /// Python-side progress: one line per 10 % of the epochs through `sys.stderr` (so terminals,
@@ -116,110 +123,41 @@ fn usage(what: impl Into<String>) -> Error {
     Error::Usage { what: what.into() }
 }
 
-/// The training proper (no GIL held).
-fn run(req: TrainRequest) -> Result<ModelInner, Stop> {
-    crate::prefer_single_threaded_candle();
-    let TrainRequest {
-        demos,
-        delays,
-        subsample,
-        epochs,
-        seed,
-        config,
-        progress,
-        out,
-        resume,
-    } = req;
-    // 1. The demos, as `kdmp train` checks them.
-    let demos: Vec<Trajectory> = demos
-        .iter()
-        .map(|d| d.subsampled(subsample))
-        .collect::<kdmp_model::Result<_>>()?;
-    let n = demos[0].dim();
-    for (i, demo) in demos.iter().enumerate() {
-        let file = PathBuf::from(format!("demos[{i}]"));
-        if demo.dim() != n {
-            return Err(Error::DimMismatch {
-                file,
-                found: demo.dim(),
-                expected: n,
-                expected_from: "demos[0]".into(),
-            }
-            .into());
-        }
-        if demo.len() < delays + 2 {
-            return Err(Error::TooShort {
-                file,
-                samples: demo.len(),
-                subsample,
-                delays,
-                need: delays + 2,
-            }
-            .into());
-        }
-    }
-    // 2. The configuration.
-    let mut cfg = match &config {
-        Some(path) => {
-            let text = std::fs::read_to_string(path).map_err(|source| Error::Read {
-                file: path.clone(),
-                source,
-            })?;
-            RunConfig::from_toml(&text).map_err(|e| Error::Input {
-                file: path.clone(),
-                what: e.to_string(),
-            })?
-        }
-        None => RunConfig::default(),
-    };
-    if let Some(e) = epochs {
-        cfg.epochs = e;
-    }
-    if let Some(s) = seed {
-        cfg.seed = s;
-    }
-    cfg.model.input_dim = n * (delays + 1);
-    let cfg = cfg.check().map_err(|e| match &config {
-        Some(p) => Error::Input {
-            file: p.clone(),
-            what: e.to_string(),
+/// The library's model-directory refusals in Python's words (its keyword arguments).
+fn py_wording(e: Error) -> Error {
+    match e {
+        Error::ModelExists { dir } => usage(format!(
+            "{} already holds a model; pass resume=True to continue it or choose another out",
+            dir.display()
+        )),
+        Error::ResumeDiffers { dir } => Error::ModelDir {
+            dir,
+            file: META_FILE.into(),
+            what: "resume=True needs the same demos, names, delays and subsample as the first run"
+                .into(),
         },
-        None => usage(e.to_string()),
-    })?;
-    // 3. Scaling, data and metadata.
-    let views: Vec<_> = demos.iter().map(|d| d.x.as_ref()).collect();
-    let scaling = delay_coordinates::scale_by_max_abs(&views)
-        .map_err(|e| usage(format!("scaling the demos: {e}")))?;
-    let scaled: Vec<_> = demos.iter().map(|d| scaling.apply(d.x.as_ref())).collect();
-    let named: Vec<(String, faer::MatRef<'_, f64>)> = demos
+        e => e,
+    }
+}
+
+/// The training proper (no GIL held): [`kdmp_model::TrainSpec`] on the demos, this module's
+/// progress lines and Python's signal handlers as the observer, then the directory read back.
+fn run(req: TrainRequest) -> Result<ModelInner, Stop> {
+    let demos = req
+        .demos
         .iter()
-        .zip(&scaled)
-        .map(|(d, x)| (d.name.clone(), x.as_ref()))
-        .collect();
-    let data = TrainingData::from_trajectories(&named, delays)?;
-    let meta = ModelMeta {
-        format: MODEL_FORMAT.into(),
-        state_dim: n,
-        delays,
-        scale_factor: scaling.factor,
-        scale_factor_bits: scaling.factor.to_bits(),
-        subsample,
-        dt: demos[0].dt,
-        columns: demos[0].columns.clone(),
-        demos: demos
-            .iter()
-            .enumerate()
-            .map(|(i, d)| DemoRecord {
-                name: d.name.clone(),
-                path: format!("<numpy demos[{i}]>"),
-                samples: d.len(),
+        .enumerate()
+        .map(|(i, d)| {
+            Ok(TrainDemo {
+                demo: d.subsampled(req.subsample)?,
+                file: PathBuf::from(format!("demos[{i}]")),
+                recorded_as: format!("<numpy demos[{i}]>"),
             })
-            .collect(),
-    };
-    // 4. The directory and the trainer.
-    let dir = match out {
+        })
+        .collect::<kdmp_model::Result<Vec<_>>>()?;
+    let dir = match req.out {
         Some(p) => Dir::Out(p),
-        None if resume => {
+        None if req.resume => {
             return Err(usage("resume=True needs out=DIR, the directory to continue").into())
         }
         None => Dir::Temp(
@@ -233,63 +171,83 @@ fn run(req: TrainRequest) -> Result<ModelInner, Stop> {
         ),
     };
     let path = dir.path().to_path_buf();
-    let ck_path = path.join(CHECKPOINT_FILE);
-    let mut trainer = if resume {
-        let old = ModelMeta::read(&path)?;
-        let same = old.state_dim == meta.state_dim
-            && old.delays == meta.delays
-            && old.subsample == meta.subsample
-            && old.scale_factor == meta.scale_factor
-            && old.demos == meta.demos;
-        if !same {
-            return Err(Error::ModelDir {
-                dir: path.clone(),
-                file: META_FILE.into(),
-                what: "resume=True needs the same demos, names, delays and subsample as the \
-                       first run"
-                    .into(),
-            }
-            .into());
-        }
-        Trainer::resume(&cfg, data, &ck_path)?
-    } else {
-        if path.join(META_FILE).exists() || ck_path.exists() {
-            return Err(usage(format!(
-                "{} already holds a model; pass resume=True to continue it or choose another out",
-                path.display()
-            ))
-            .into());
-        }
-        Trainer::new(&cfg, data)?
+    let spec = TrainSpec {
+        demos,
+        delays: req.delays,
+        subsample: req.subsample,
+        config: req.config,
+        epochs: req.epochs,
+        seed: req.seed,
+        dir: path.clone(),
+        resume: req.resume,
     };
-    std::fs::create_dir_all(&path).map_err(|source| Error::Write {
-        file: path.clone(),
-        source,
-    })?;
-    write_atomic(&path.join(CONFIG_FILE), cfg.to_toml().as_bytes())?;
-    let meta_json = serde_json::to_string_pretty(&meta).map_err(|e| usage(e.to_string()))?;
-    write_atomic(&path.join(META_FILE), meta_json.as_bytes())?;
-    // 5. The loop.
-    let epochs = cfg.epochs;
-    let first = trainer.epoch();
-    if progress {
+    let mut training = spec.open().map_err(py_wording)?;
+    let first = training.trainer().epoch();
+    if req.progress {
+        py_stderr(&header(&training, spec.demos.len()));
+    }
+    let started = Instant::now();
+    let mut signal = None;
+    let epochs = training.config().epochs;
+    let end = training.run(&mut observer(req.progress, epochs, first, &mut signal))?;
+    if let (TrainEnd::Stopped { epoch, .. }, Some(err)) = (&end, signal) {
+        let (epoch, dir) = (*epoch, dir.keep());
+        return Err(Stop::Signal { err, epoch, dir });
+    }
+    if req.progress {
+        let clean = training.trainer().clean_loss()?;
         py_stderr(&format!(
-            "training on {} demos (n = {n}, d = {delays}, {} delay states, scale 1/{:.6}), model \
-             {}-{:?}-{}, epochs {first} -> {epochs}\n",
-            demos.len(),
-            trainer.data().total_states(),
-            scaling.factor,
-            cfg.model.input_dim,
-            cfg.model.hidden,
-            cfg.model.latent_dim,
+            "trained epochs {first} -> {} in {:.1} s; clean loss {:.4e} (lin {:.3e}, pred {:.3e}, \
+             recon {:.3e})\n",
+            training.trainer().epoch(),
+            started.elapsed().as_secs_f64(),
+            clean.total,
+            clean.lin,
+            clean.pred,
+            clean.recon,
         ));
     }
+    drop(training);
+    // Read the directory back with the CLI's loader (and its checks).
+    let mut inner = ModelInner::load(&path)?;
+    if let Dir::Temp(_) = dir {
+        inner.path = None;
+        inner.model.dir = PathBuf::from("<unsaved kdmp model>");
+    }
+    Ok(inner)
+}
+
+/// The first progress line: demos, dimensions, model and epochs.
+fn header(training: &ModelTraining, demos: usize) -> String {
+    let (cfg, meta, trainer) = (training.config(), training.meta(), training.trainer());
+    format!(
+        "training on {demos} demos (n = {}, d = {}, {} delay states, scale 1/{:.6}), model \
+         {}-{:?}-{}, epochs {} -> {}\n",
+        meta.state_dim,
+        meta.delays,
+        trainer.data().total_states(),
+        meta.scale_factor,
+        cfg.model.input_dim,
+        cfg.model.hidden,
+        cfg.model.latent_dim,
+        trainer.epoch(),
+        cfg.epochs,
+    )
+}
+
+/// The observer of the epochs: a progress line every 10 % of them, and every [`SIGNAL_EVERY`]
+/// Python's signal handlers, whose exception (`KeyboardInterrupt`) goes to `signal` and stops
+/// the run.
+fn observer(
+    progress: bool,
+    epochs: usize,
+    first: usize,
+    signal: &mut Option<PyErr>,
+) -> impl FnMut(&training::EpochReport) -> ControlFlow<()> + '_ {
     let mut bar = Progress::new(progress, epochs, first);
     let started = Instant::now();
     let mut last_check = Instant::now();
-    let every = cfg.checkpoint_every;
-    while trainer.epoch() < epochs {
-        let report = trainer.step()?;
+    move |report| {
         if bar.enabled && report.epoch >= bar.next_line {
             bar.next_line += bar.every_line;
             py_stderr(&format!(
@@ -299,51 +257,15 @@ fn run(req: TrainRequest) -> Result<ModelInner, Stop> {
                 started.elapsed().as_secs_f64()
             ));
         }
-        if every > 0 && report.epoch % every == 0 && report.epoch < epochs {
-            trainer.save_checkpoint(&ck_path)?;
-        }
         if last_check.elapsed() >= SIGNAL_EVERY {
             last_check = Instant::now();
             if let Err(err) = Python::attach(|py| py.check_signals()) {
-                trainer.save_checkpoint(&ck_path)?;
-                let dir = match dir {
-                    Dir::Out(p) => p,
-                    Dir::Temp(t) => t.keep(),
-                };
-                return Err(Stop::Signal {
-                    err,
-                    epoch: report.epoch,
-                    dir,
-                });
+                *signal = Some(err);
+                return ControlFlow::Break(());
             }
         }
+        ControlFlow::Continue(())
     }
-    trainer.save_checkpoint(&ck_path)?;
-    trainer
-        .model()
-        .save(path.join(MODEL_FILE))
-        .map_err(Error::Autoencoder)?;
-    if progress {
-        let clean = trainer.clean_loss()?;
-        py_stderr(&format!(
-            "trained epochs {first} -> {} in {:.1} s; clean loss {:.4e} (lin {:.3e}, pred {:.3e}, \
-             recon {:.3e})\n",
-            trainer.epoch(),
-            started.elapsed().as_secs_f64(),
-            clean.total,
-            clean.lin,
-            clean.pred,
-            clean.recon,
-        ));
-    }
-    drop(trainer);
-    // 6. Read the directory back with the CLI's loader (and its checks).
-    let mut inner = ModelInner::load(&path)?;
-    if let Dir::Temp(_) = dir {
-        inner.path = None;
-        inner.model.dir = PathBuf::from("<unsaved kdmp model>");
-    }
-    Ok(inner)
 }
 
 /// Runs a checked request with the GIL released; maps the outcome to Python.

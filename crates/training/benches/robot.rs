@@ -112,7 +112,7 @@ fn arm() -> (TrainingData, RunConfig) {
 }
 
 fn bench(c: &mut Criterion) {
-    common::prefer_single_threaded_candle();
+    training::init_global_pool();
     common::report_fma_peak();
     println!("load average: {}", load_average());
     let cases = [

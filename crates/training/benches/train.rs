@@ -60,7 +60,7 @@ fn flop(name: &str, trainer: &Trainer) -> Throughput {
 }
 
 fn bench(c: &mut Criterion) {
-    common::prefer_single_threaded_candle();
+    training::init_global_pool();
     common::report_fma_peak();
     let mut g = c.benchmark_group("train_epoch");
     let mut t100 = trainer(10);

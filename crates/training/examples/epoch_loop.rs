@@ -6,7 +6,7 @@ use std::time::Instant;
 use training::{Engine, RunConfig, Trainer, TrainingData};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    prefer_single_threaded_candle();
+    training::init_global_pool();
     let args: Vec<String> = std::env::args().collect();
     let subsample: usize = args.get(1).map_or(Ok(10), |s| s.parse())?;
     let epochs: usize = args.get(2).map_or(Ok(2000), |s| s.parse())?;
@@ -48,13 +48,4 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         s * 1e6 / epochs as f64
     );
     Ok(())
-}
-
-/// Sets `RAYON_NUM_THREADS=1` unless the variable is already set: candle's CPU matmul splits its
-/// work over that many threads, and at this workspace's sizes one thread is the fastest (the
-/// `training` crate docs). Called at program start, before any rayon pool exists.
-fn prefer_single_threaded_candle() {
-    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
-        std::env::set_var("RAYON_NUM_THREADS", "1");
-    }
 }

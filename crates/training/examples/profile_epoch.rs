@@ -7,7 +7,7 @@ use candle_core::Tensor;
 use training::{RunConfig, Trainer, TrainingData};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    prefer_single_threaded_candle();
+    training::init_global_pool();
     let lasa = lasa::Lasa::open_default()?;
     let shapes = lasa.single_stroke()?;
     let protocol = protocol::ProtocolParams::default().check()?;
@@ -154,13 +154,4 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         trainer.step().unwrap();
     });
     Ok(())
-}
-
-/// Sets `RAYON_NUM_THREADS=1` unless the variable is already set: candle's CPU matmul splits its
-/// work over that many threads, and at this workspace's sizes one thread is the fastest (the
-/// `training` crate docs). Called at program start, before any rayon pool exists.
-fn prefer_single_threaded_candle() {
-    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
-        std::env::set_var("RAYON_NUM_THREADS", "1");
-    }
 }

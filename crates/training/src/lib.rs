@@ -49,11 +49,9 @@
 //! - Threads: the native engine splits the trajectories into two fixed groups (the first
 //!   `ceil(L/2)`, then the rest), each running its whole pipeline on its own buffers, on
 //!   [`RunConfig::threads`] (1 or 2) threads (the calling thread and the engine's own pool); the groups' sums are added in group order, so one
-//!   and two threads give bit-identical results. candle's CPU matmul (gemm) splits its work over
-//!   `RAYON_NUM_THREADS` threads (default: all cores) and is slower on 2 threads than on 1 at
-//!   these sizes (a 20 x 20 product: 0.8 us vs 16 us), so the programs of this workspace set
-//!   `RAYON_NUM_THREADS=1` at start unless it is set; the variable does not limit the engine's
-//!   pool. The evaluation owns no threads either: a demo's fit forks its two encoder calls (clean
+//!   and two threads give bit-identical results. rayon's global pool is sized once per program by [`init_global_pool`]
+//!   ([`DEFAULT_GLOBAL_THREADS`] = 1 unless `RAYON_NUM_THREADS` is set), called first in every
+//!   `main`; it does not limit the engine's pool. The evaluation owns no threads either: a demo's fit forks its two encoder calls (clean
 //!   states, noisy copies) with `rayon::join` on the caller's current pool, and the letter loops
 //!   of the callers run letters in parallel on it, so the caller decides the threads by the pool
 //!   it runs the evaluation in (`rayon::ThreadPool::install`; [`eval::FIT_THREADS`] = 2 is the
@@ -63,10 +61,8 @@
 //!   groups are its own, whereas a fit is a per-demo call inside the caller's loop (a pool per
 //!   fit would spawn threads per demo, and one held in [`DemoFitParams`] would nest inside the
 //!   caller's pool), and rayon's convention is that libraries fork on the current pool while
-//!   programs choose pools. Such a pool does not make candle multi-threaded: its CPU matmul
-//!   splits its work only when `RAYON_NUM_THREADS` (read at each call) exceeds 1, and then over
-//!   the current pool; with the programs' `RAYON_NUM_THREADS=1` it stays on one thread in a pool
-//!   of two (measured: the second worker gets no CPU time). faer's default parallelism does
+//!   programs choose pools. No path runs a candle CPU matmul (every model is f64 through the
+//!   autoencoder's fused faer op), so candle's own threads never enter. faer's default parallelism does
 //!   follow the current pool, so the evaluation's rollout products name `Par::Seq`, as every
 //!   faer kernel of the workspace does (split over two threads they made the evaluation of a
 //!   1000-sample demo ~40% slower). The codes, fits and errors are bit-identical on one and two
@@ -87,8 +83,10 @@
 //! let config = config.check()?;
 //! let data = TrainingData::from_trajectories(&[("spiral".into(), traj.as_ref())], 4)?;
 //! let mut trainer = Trainer::new(&config, data)?;
-//! let summary = trainer.run(None, &mut |_| {})?;
+//! // The observer sees every epoch and may stop the run (`ControlFlow::Break`).
+//! let summary = trainer.run(None, &mut |_| std::ops::ControlFlow::Continue(()))?;
 //! assert_eq!(summary.final_epoch, 5);
+//! assert!(!summary.stopped());
 //! let demo = delay_coordinates::embed(traj.as_ref(), 4)?;
 //! let fit = training::DemoFitParams::default().check()?.fit(trainer.model(), demo.as_ref())?;
 //! assert_eq!(fit.fit.k.nrows(), 6);
@@ -104,6 +102,7 @@ mod data;
 pub mod engine;
 mod error;
 pub mod eval;
+mod global_pool;
 pub mod loss;
 mod normal;
 mod trainer;
@@ -120,8 +119,9 @@ pub use eval::{
     evaluate_demo, observables, Demo, DemoErrors, DemoFit, DemoFitParams, DemoResult, EvalSettings,
     Horizon, KFit, Readout, Reconstruction, StableDemoFit, StateRows, ValidDemoFitParams,
 };
+pub use global_pool::{init_global_pool, GlobalPool, DEFAULT_GLOBAL_THREADS, RAYON_THREADS_VAR};
 pub use loss::{batch_loss, LossTerms};
-pub use trainer::{EpochReport, RunSummary, Trainer, CHECKPOINT_FILE, MODEL_FILE};
+pub use trainer::{EpochReport, RunOutcome, RunSummary, Trainer, CHECKPOINT_FILE, MODEL_FILE};
 
 #[cfg(test)]
 mod tests;

@@ -1,5 +1,7 @@
 //! Trainer-level tests: determinism, checkpoint round trip and exact resume, NaN detection.
 
+use std::ops::ControlFlow::{Break, Continue};
+
 use super::*;
 use autoencoder::{Activation, AutoencoderConfig};
 use candle_core::Tensor;
@@ -57,8 +59,14 @@ fn same_seed_same_bits_and_loss_decreases() -> Result<()> {
     let mut b = Trainer::new(&cfg, tiny_data(3))?;
     let mut la = Vec::new();
     let mut lb = Vec::new();
-    a.run(None, &mut |r| la.push(r.terms))?;
-    b.run(None, &mut |r| lb.push(r.terms))?;
+    a.run(None, &mut |r| {
+        la.push(r.terms);
+        Continue(())
+    })?;
+    b.run(None, &mut |r| {
+        lb.push(r.terms);
+        Continue(())
+    })?;
     assert_eq!(la, lb);
     assert_eq!(weights(&a), weights(&b));
     assert!(la[29].total < la[0].total, "{:?} -> {:?}", la[0], la[29]);
@@ -66,7 +74,7 @@ fn same_seed_same_bits_and_loss_decreases() -> Result<()> {
     let mut other = tiny_config(30).get().clone();
     other.seed = 2;
     let mut c = Trainer::new(&other.check()?, tiny_data(3))?;
-    c.run(None, &mut |_| {})?;
+    c.run(None, &mut |_| Continue(()))?;
     assert_ne!(weights(&a), weights(&c));
     Ok(())
 }
@@ -77,7 +85,10 @@ fn resume_equals_uninterrupted_run_bit_for_bit() -> Result<()> {
     let full_cfg = tiny_config(10);
     let mut full = Trainer::new(&full_cfg, tiny_data(3))?;
     let mut full_losses = Vec::new();
-    full.run(None, &mut |r| full_losses.push(r.terms))?;
+    full.run(None, &mut |r| {
+        full_losses.push(r.terms);
+        Continue(())
+    })?;
 
     // Stop after 6 of the 10 epochs (the learning-rate schedule is the 10-epoch one), checkpoint,
     // then resume to 10.
@@ -95,10 +106,67 @@ fn resume_equals_uninterrupted_run_bit_for_bit() -> Result<()> {
     assert_eq!(resumed.epoch(), 6);
     assert_eq!(resumed.adam(), first.adam());
     assert_eq!(weights(&resumed), weights(&first));
-    resumed.run(None, &mut |r| losses.push(r.terms))?;
+    resumed.run(None, &mut |r| {
+        losses.push(r.terms);
+        Continue(())
+    })?;
     assert_eq!(losses, full_losses);
     assert_eq!(weights(&resumed), weights(&full));
     assert_eq!(resumed.adam(), full.adam());
+    Ok(())
+}
+
+/// An observer that breaks after epoch 5 of 10 (checkpoint_every = 3, so the last periodic
+/// checkpoint is at epoch 3): the run stops there, says so, leaves the checkpoint of epoch 5 and
+/// no model file, and resuming it to 10 epochs gives the bits of the uninterrupted run.
+#[test]
+fn a_break_leaves_the_checkpoint_of_its_epoch_which_resumes_to_the_same_bits() -> Result<()> {
+    let cfg = tiny_config(10);
+    let full_dir = tempfile::tempdir().expect("tempdir");
+    let mut full = Trainer::new(&cfg, tiny_data(3))?;
+    let whole = full.run(Some(full_dir.path()), &mut |_| Continue(()))?;
+    assert!(!whole.stopped());
+    assert_eq!(whole.outcome, RunOutcome::Finished);
+
+    let dir = tempfile::tempdir().expect("tempdir");
+    let mut first = Trainer::new(&cfg, tiny_data(3))?;
+    let mut seen = Vec::new();
+    let stopped = first.run(Some(dir.path()), &mut |r| {
+        seen.push(r.epoch);
+        if r.epoch == 5 {
+            Break(())
+        } else {
+            Continue(())
+        }
+    })?;
+    assert_eq!(seen, [1, 2, 3, 4, 5]);
+    assert_eq!(stopped.outcome, RunOutcome::Stopped);
+    assert_eq!((stopped.final_epoch, stopped.epochs_run), (5, 5));
+    let path = dir.path().join(CHECKPOINT_FILE);
+    assert_eq!(stopped.checkpoint.as_deref(), Some(path.as_path()));
+    assert!(!dir.path().join(MODEL_FILE).exists());
+    assert_eq!(crate::checkpoint::read(&path)?.epoch, 5);
+
+    let mut resumed = Trainer::resume(&cfg, tiny_data(3), &path)?;
+    assert_eq!(resumed.epoch(), 5);
+    let rest = resumed.run(Some(dir.path()), &mut |_| Continue(()))?;
+    assert_eq!((rest.outcome, rest.epochs_run), (RunOutcome::Finished, 5));
+    assert_eq!(weights(&resumed), weights(&full));
+    assert_eq!(resumed.adam(), full.adam());
+    // The files' bytes are not comparable (safetensors writes its metadata map in hash order):
+    // compare what they hold.
+    let read = |d: &std::path::Path| crate::checkpoint::read(&d.join(CHECKPOINT_FILE));
+    let (a, b) = (read(dir.path())?, read(full_dir.path())?);
+    assert_eq!((a.epoch, a.last, &a.adam), (b.epoch, b.last, &b.adam));
+    let flat = |m: &autoencoder::Autoencoder| -> Vec<Vec<f64>> {
+        m.params()
+            .iter()
+            .map(|p| p.var.as_tensor().flatten_all().unwrap().to_vec1().unwrap())
+            .collect()
+    };
+    assert_eq!(flat(&a.model), flat(&b.model));
+    let load = |d: &std::path::Path| autoencoder::Autoencoder::load(d.join(MODEL_FILE));
+    assert_eq!(flat(&load(dir.path())?), flat(&load(full_dir.path())?));
     Ok(())
 }
 
@@ -106,7 +174,7 @@ fn resume_equals_uninterrupted_run_bit_for_bit() -> Result<()> {
 fn resume_rejects_a_different_run() -> Result<()> {
     let dir = tempfile::tempdir().expect("tempdir");
     let cfg = tiny_config(2);
-    Trainer::new(&cfg, tiny_data(3))?.run(Some(dir.path()), &mut |_| {})?;
+    Trainer::new(&cfg, tiny_data(3))?.run(Some(dir.path()), &mut |_| Continue(()))?;
     let mut other = cfg.get().clone();
     other.loss.alpha = 1.0;
     let e = Trainer::resume(
@@ -134,7 +202,7 @@ fn nan_stop(engine: Engine) -> Result<()> {
     cfg.engine = engine;
     let cfg = cfg.check()?;
     let mut t = Trainer::new(&cfg, tiny_data(3))?;
-    t.run(Some(dir.path()), &mut |_| {})?;
+    t.run(Some(dir.path()), &mut |_| Continue(()))?;
     let path = dir.path().join(CHECKPOINT_FILE);
     let before = std::fs::read(&path).expect("checkpoint");
     let mut more = cfg.get().clone();
@@ -143,7 +211,7 @@ fn nan_stop(engine: Engine) -> Result<()> {
     // Poison the decoder's output bias: L_lin stays finite, L_pred is the first non-finite term.
     let p = t.model().params().last().expect("params").var.clone();
     p.set(&Tensor::full(f64::NAN, p.dims(), p.device())?)?;
-    match t.run(Some(dir.path()), &mut |_| {}) {
+    match t.run(Some(dir.path()), &mut |_| Continue(())) {
         Err(Error::NonFiniteLoss { epoch, term, .. }) => {
             assert_eq!((epoch, term), (4, "L_pred"), "{engine:?}");
         }
@@ -246,7 +314,10 @@ fn native_and_candle_engines_train_the_same_run() -> Result<()> {
         c.engine = engine;
         let mut t = Trainer::new(&c.check()?, tiny_data(3))?;
         let mut losses = Vec::new();
-        t.run(None, &mut |r| losses.push(r.terms))?;
+        t.run(None, &mut |r| {
+            losses.push(r.terms);
+            Continue(())
+        })?;
         Ok((losses, weights(&t)))
     };
     let (ln, wn) = run(Engine::Native)?;

@@ -1,5 +1,6 @@
 //! The training loop: full-batch Adam, one step per epoch, noise redrawn each epoch, checkpoints.
 
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -304,15 +305,18 @@ impl Trainer {
 
     /// Trains up to `config.epochs`, calling `observer` after every epoch; with `out_dir`, writes
     /// [`CHECKPOINT_FILE`] every `checkpoint_every` epochs and at the end, and [`MODEL_FILE`] at the
-    /// end. On a non-finite loss or gradient the error is returned and the files on disk stay at the
-    /// last good checkpoint.
+    /// end. When the observer returns [`ControlFlow::Break`] the run stops after that epoch: with
+    /// `out_dir` it writes [`CHECKPOINT_FILE`] (not [`MODEL_FILE`]) and returns a summary whose
+    /// [`RunSummary::outcome`] is [`RunOutcome::Stopped`], so a caller's stop signal (Ctrl-C) is
+    /// one `Break` and [`Trainer::resume`] continues from it bit for bit. On a non-finite loss or
+    /// gradient the error is returned and the files on disk stay at the last good checkpoint.
     ///
     /// # Errors
     /// As [`Trainer::step`]; I/O errors writing checkpoints.
     pub fn run(
         &mut self,
         out_dir: Option<&Path>,
-        observer: &mut dyn FnMut(&EpochReport),
+        observer: &mut dyn FnMut(&EpochReport) -> ControlFlow<()>,
     ) -> Result<RunSummary> {
         if let Some(dir) = out_dir {
             std::fs::create_dir_all(dir).map_err(|source| Error::Io {
@@ -323,21 +327,24 @@ impl Trainer {
         let started = Instant::now();
         let first = self.epoch;
         let every = self.config.checkpoint_every;
+        let checkpoint = out_dir.map(|dir| dir.join(CHECKPOINT_FILE));
+        let mut outcome = RunOutcome::Finished;
         while self.epoch < self.config.epochs {
             let report = self.step()?;
-            observer(&report);
-            if let Some(dir) = out_dir {
-                if every > 0 && report.epoch % every == 0 && report.epoch < self.config.epochs {
-                    self.save_checkpoint(&dir.join(CHECKPOINT_FILE))?;
-                }
+            let flow = observer(&report);
+            let periodic =
+                every > 0 && report.epoch % every == 0 && report.epoch < self.config.epochs;
+            if let (Some(path), true) = (&checkpoint, periodic || flow.is_break()) {
+                self.save_checkpoint(path)?;
+            }
+            if flow.is_break() {
+                outcome = RunOutcome::Stopped;
+                break;
             }
         }
-        let mut checkpoint = None;
-        if let Some(dir) = out_dir {
-            let path = dir.join(CHECKPOINT_FILE);
-            self.save_checkpoint(&path)?;
+        if let (Some(dir), Some(path), RunOutcome::Finished) = (out_dir, &checkpoint, outcome) {
+            self.save_checkpoint(path)?;
             self.model().save(dir.join(MODEL_FILE))?;
-            checkpoint = Some(path);
         }
         Ok(RunSummary {
             epochs_run: self.epoch - first,
@@ -345,6 +352,7 @@ impl Trainer {
             seconds: started.elapsed().as_secs_f64(),
             last: self.last,
             checkpoint,
+            outcome,
         })
     }
 
@@ -390,6 +398,28 @@ pub struct RunSummary {
     pub seconds: f64,
     /// Loss terms of the last epoch.
     pub last: Option<LossTerms<f64>>,
-    /// Path of the final checkpoint, if written.
+    /// Path of the last checkpoint written (at the end, or where the run stopped), if any.
     pub checkpoint: Option<PathBuf>,
+    /// Whether the run reached `config.epochs` or its observer stopped it.
+    pub outcome: RunOutcome,
+}
+
+impl RunSummary {
+    /// True if the observer stopped the run before `config.epochs` (or at it, before the model
+    /// file was written).
+    #[must_use]
+    pub fn stopped(&self) -> bool {
+        self.outcome == RunOutcome::Stopped
+    }
+}
+
+/// How [`Trainer::run`] ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RunOutcome {
+    /// Every epoch up to `config.epochs` ran; with an output directory the final checkpoint and
+    /// [`MODEL_FILE`] are written.
+    Finished,
+    /// The observer returned [`ControlFlow::Break`] after epoch [`RunSummary::final_epoch`];
+    /// with an output directory the checkpoint of that epoch is written, [`MODEL_FILE`] is not.
+    Stopped,
 }

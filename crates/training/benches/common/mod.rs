@@ -11,15 +11,6 @@ use koopman_autodiff::FitMethod;
 use training::cost::{epoch_cost, EpochCost, EpochShape};
 use training::{RunConfig, Trainer, TrainingData};
 
-/// Sets `RAYON_NUM_THREADS=1` unless the variable is already set: candle's CPU matmul splits its
-/// work over that many threads, and at this workspace's sizes one thread is the fastest (the
-/// `training` crate docs). Called at program start, before any rayon pool exists.
-pub fn prefer_single_threaded_candle() {
-    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
-        std::env::set_var("RAYON_NUM_THREADS", "1");
-    }
-}
-
 /// The engine threads of the benchmarks' trainers: `KDMP_BENCH_THREADS` (1 or 2) if set, else
 /// `RunConfig`'s default.
 ///

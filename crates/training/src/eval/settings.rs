@@ -195,7 +195,7 @@ pub fn noisy_fit(noisy: &EvalConfig) -> Result<metrics::NoisyFit> {
 /// are two tasks forked with `rayon::join` on the caller's current rayon pool
 /// ([`ValidDemoFitParams::fit`](crate::ValidDemoFitParams::fit)), so a pool of more threads gives
 /// one fit no more speed (it can still run several fits at once). The library owns no threads:
-/// on a one-thread pool (programs that start with `RAYON_NUM_THREADS=1`, such as `kdmp`) the two
+/// on a one-thread pool (the programs' global pool, [`crate::init_global_pool`]) the two
 /// calls run one after the other; the programs that want them concurrent build a pool of this
 /// many threads and run their fits inside it (`rayon::ThreadPool::install`: `kdmp eval`, Python's
 /// `Model.eval`, xtask's letter loops). The codes do not depend on the threads.
