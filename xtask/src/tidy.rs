@@ -109,11 +109,8 @@ const FEATURE_ALIGNMENT: &str =
 /// Same entry form as [`ALLOWED`], without a reason. Remove each entry when its violation is
 /// fixed (an entry that matches nothing fails the check); no entry may be added.
 pub const PENDING_REDESIGN: &[(&str, &str, &str)] = &[
-    ("file", "crates/kdmp-cli/src/cli.rs", ""),
     ("function", "crates/kdmp-cli/src/cli.rs", "generate_cmd"),
     ("function", "crates/kdmp-py/src/primitive.rs", "from_kwargs"),
-    ("function", "crates/kdmp-py/src/trainer.rs", "run"),
-    ("circle", "kdmp-py", "crate, trainer"),
     ("file", "crates/primitive/src/rhythmic.rs", ""),
     ("function", "crates/primitive/src/fit.rs", "fit_frozen"),
     ("function", "crates/primitive/src/params.rs", "check"),
