@@ -9,8 +9,8 @@ use autoencoder::{Autoencoder, AutoencoderConfig};
 use faer::Mat;
 use mocap::{ConvertOptions, Mocap, WALKING_CLIPS};
 use primitive::{
-    mean_amplitude, per_cycle_stats, FrozenEncoder, GenerateOptions, Kind, Primitive,
-    PrimitiveParams, Rhythm,
+    mean_amplitude, per_cycle_stats, FrozenEncoder, GenerateOptions, Kind, PrimitiveParams, Rhythm,
+    RhythmicPrimitive,
 };
 
 const DELAYS: usize = 8;
@@ -41,7 +41,7 @@ impl Normals {
     }
 }
 
-fn fits(x: &Mat<f64>, dt: f64) -> Vec<(&'static str, Primitive)> {
+fn fits(x: &Mat<f64>, dt: f64) -> Vec<(&'static str, RhythmicPrimitive)> {
     let n = x.nrows();
     let config = AutoencoderConfig {
         input_dim: n * (DELAYS + 1),
@@ -59,11 +59,11 @@ fn fits(x: &Mat<f64>, dt: f64) -> Vec<(&'static str, Primitive)> {
     vec![
         (
             "aDMD",
-            Primitive::fit(&model, x.as_ref(), dt, &params).unwrap(),
+            RhythmicPrimitive::fit(&model, x.as_ref(), dt, &params).unwrap(),
         ),
         (
             "Hankel DMD",
-            Primitive::fit_frozen(
+            RhythmicPrimitive::fit_frozen(
                 FrozenEncoder::identity(n * (DELAYS + 1)).unwrap(),
                 x.as_ref(),
                 dt,
@@ -82,8 +82,8 @@ fn every_walking_clip_keeps_walking_and_attracts_its_starts() {
         let p_len = x.ncols();
         for (method, p) in fits(&x, dt) {
             let tag = format!("{name} {method}");
-            assert_eq!(p.kind(), Kind::Rhythmic);
-            let cy = p.cycle().unwrap();
+            assert_eq!(primitive::Primitive::from(p.clone()).kind(), Kind::Rhythmic);
+            let cy = p.cycle();
             assert_eq!(cy.period(), p_len, "{tag}");
             assert!(cy.rho() < 1.0);
             assert!(cy.energy_kept() >= 0.9995, "{tag}");
@@ -161,7 +161,7 @@ fn every_walking_clip_keeps_walking_and_attracts_its_starts() {
             // Amplitude 1.5 about a new centre, half a period later.
             let centre: Vec<f64> = p.goal().iter().map(|g| g + 0.1).collect();
             let big = p
-                .generate_rhythmic(
+                .generate_with(
                     &GenerateOptions {
                         goal: Some(centre.clone()),
                         ..GenerateOptions::new(p_len)
@@ -173,7 +173,7 @@ fn every_walking_clip_keeps_walking_and_attracts_its_starts() {
                 )
                 .unwrap();
             let same = p
-                .generate_rhythmic(
+                .generate_with(
                     &GenerateOptions::new(p_len),
                     &Rhythm {
                         amplitude: 1.0,

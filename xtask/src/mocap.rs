@@ -207,20 +207,22 @@ impl Method {
         known_phase: bool,
     ) -> anyhow::Result<Mat<f64>> {
         Ok(match self {
-            Method::Koopman(p) if p.kind() == Kind::Rhythmic => p.generate_rhythmic(
-                &GenerateOptions {
+            Method::Koopman(p) => match &**p {
+                Primitive::Rhythmic(p) => p.generate_with(
+                    &GenerateOptions {
+                        start: Some(start.to_vec()),
+                        ..GenerateOptions::new(samples)
+                    },
+                    &Rhythm {
+                        amplitude: 1.0,
+                        phase: known_phase.then_some(0.0),
+                    },
+                )?,
+                Primitive::Discrete(p) => p.generate(&GenerateOptions {
                     start: Some(start.to_vec()),
                     ..GenerateOptions::new(samples)
-                },
-                &Rhythm {
-                    amplitude: 1.0,
-                    phase: known_phase.then_some(0.0),
-                },
-            )?,
-            Method::Koopman(p) => p.generate(&GenerateOptions {
-                start: Some(start.to_vec()),
-                ..GenerateOptions::new(samples)
-            })?,
+                })?,
+            },
             Method::Dmp(d, _) => {
                 let mut o = d.rollout_options(Length::Steps(samples));
                 o.start = Some(start.to_vec());
@@ -232,10 +234,10 @@ impl Method {
     /// Distance of `x` to the method's cycle (`None` for the discrete kind).
     fn distance(&self, x: &[f64]) -> anyhow::Result<Option<f64>> {
         Ok(match self {
-            Method::Koopman(p) if p.kind() == Kind::Rhythmic => {
-                Some(p.distance_to_cycle(x, 1.0, None)?.0)
-            }
-            Method::Koopman(_) => None,
+            Method::Koopman(p) => match &**p {
+                Primitive::Rhythmic(p) => Some(p.distance_to_cycle(x, 1.0, None)?.0),
+                Primitive::Discrete(_) => None,
+            },
             Method::Dmp(_, cycle) => Some(
                 (0..cycle.ncols())
                     .map(|j| {
@@ -423,8 +425,8 @@ pub fn run(args: MocapArgs) -> anyhow::Result<()> {
             push(name, c, "starts_total", starts.len() as f64);
             push(name, c, "starts_worst_distance", na(worst));
             if let Method::Koopman(pr) = &method {
-                if let Some(cy) = pr.cycle() {
-                    push(name, c, "harmonics", cy.harmonics().len() as f64);
+                if let Primitive::Rhythmic(pr) = &**pr {
+                    push(name, c, "harmonics", pr.cycle().harmonics().len() as f64);
                 }
             }
             generated.push((name, long));

@@ -110,7 +110,6 @@ const FEATURE_ALIGNMENT: &str =
 /// fixed (an entry that matches nothing fails the check); no entry may be added.
 pub const PENDING_REDESIGN: &[(&str, &str, &str)] = &[
     ("file", "crates/kdmp-cli/src/cli.rs", ""),
-    ("function", "crates/kdmp-cli/src/cli.rs", "generate_cmd"),
     ("function", "crates/kdmp-cli/src/input.rs", "parse_csv"),
     ("function", "crates/kdmp-cli/src/input.rs", "read_mcap"),
     ("function", "crates/kdmp-py/src/primitive.rs", "from_kwargs"),
@@ -120,17 +119,6 @@ pub const PENDING_REDESIGN: &[(&str, &str, &str)] = &[
         "function",
         "crates/metrics/src/literature.rs",
         "wavefront_portable",
-    ),
-    ("file", "crates/primitive/src/rhythmic.rs", ""),
-    ("function", "crates/primitive/src/fit.rs", "fit_frozen"),
-    ("function", "crates/primitive/src/params.rs", "check"),
-    ("function", "crates/primitive/src/primitive.rs", "generate"),
-    ("function", "crates/primitive/src/stepper.rs", "step_into"),
-    ("function", "crates/primitive/src/rhythmic.rs", "fit_cycle"),
-    (
-        "circle",
-        "primitive",
-        "encoder, error, fit, params, primitive, rhythmic",
     ),
     ("function", "crates/protocol/src/hankel.rs", "hankel_letter"),
     ("function", "crates/training/src/trainer.rs", "step_native"),

@@ -11,9 +11,9 @@ use training::{RunConfig, Trainer, TrainingData, CHECKPOINT_FILE, MODEL_FILE};
 
 use kdmp_model::{
     check_length, evaluate_demos, evaluate_rhythmic, fit_demo, fit_rhythmic, generate,
-    generate_rhythmic, is_rhythmic, write_atomic, DemoEval, DemoRecord, Error as ModelError,
-    FitOptions, GenerateRequest, KFile, Model, ModelMeta, RhythmicFile, RhythmicGenerate,
-    Trajectory, CONFIG_FILE, EVAL_CYCLES, META_FILE, MODEL_FORMAT,
+    generate_rhythmic, write_atomic, DemoEval, DemoRecord, Error as ModelError, FitOptions,
+    GenerateRequest, KFile, Model, ModelMeta, RhythmicGenerate, Trajectory, CONFIG_FILE,
+    EVAL_CYCLES, META_FILE, MODEL_FORMAT,
 };
 
 use crate::input::{read_trajectory, InputOptions};
@@ -690,8 +690,8 @@ fn fit_rhythmic_cmd(a: &FitArgs, model: &Model, demo: &Trajectory, subsample: us
     let f = fit_rhythmic(model, demo, &a.demo, subsample, a.k.period)?;
     let seconds = started.elapsed().as_secs_f64();
     write_atomic(&a.out, f.to_json().as_bytes())?;
-    let p = &f.primitive;
-    if let Some(c) = p.cycle() {
+    if let primitive::Primitive::Rhythmic(p) = &f.primitive {
+        let c = p.cycle();
         println!(
             "{}: {} samples (subsample {subsample}, dt {}), rhythmic: period {} samples ({:.4} s), \
              {} harmonics ({:.6} of the cycle's variance) on the unit circle, every other mode \
@@ -714,48 +714,54 @@ fn fit_rhythmic_cmd(a: &FitArgs, model: &Model, demo: &Trajectory, subsample: us
 
 fn generate_cmd(a: &GenerateArgs) -> Result<()> {
     crate::output::Format::of(&a.out)?;
-    let text = std::fs::read_to_string(&a.koopman).map_err(|source| ModelError::Read {
-        file: a.koopman.clone(),
-        source,
-    })?;
-    if is_rhythmic(&text) {
-        let f = RhythmicFile::from_json(&text, &a.koopman)?;
-        f.check_model(&Model::load(&a.model)?, &a.koopman)?;
-        if a.goal.is_some() || a.dt.is_some() {
-            return Err(Error::usage(format!(
-                "--goal and --dt need a discrete K file (`kdmp fit`); {} is a rhythmic one",
-                a.koopman.display()
-            )));
-        }
-        let traj = generate_rhythmic(
-            &f,
-            &a.koopman,
-            &RhythmicGenerate {
-                start: a.start.clone(),
-                steps: a.steps,
-                cycles: a.cycles,
-                tau: a.tau,
-                amplitude: a.amplitude,
-                phase: a.phase,
-            },
-        )?;
-        write_trajectory(&a.out, &traj)?;
-        println!(
-            "generated {} samples of {} (dt {}, tau {}, amplitude {}) from {}; wrote {}",
-            traj.len(),
-            traj.dim(),
-            traj.dt,
-            a.tau,
-            a.amplitude,
-            if a.start.is_some() {
-                "the start (drawn onto the cycle)"
-            } else {
-                "the cycle"
-            },
-            a.out.display()
-        );
-        return Ok(());
+    let k = KFile::read(&a.koopman)?;
+    match k.kind() {
+        primitive::Kind::Rhythmic => generate_rhythmic_cmd(a, &k),
+        primitive::Kind::Discrete => generate_discrete_cmd(a, &k),
     }
+}
+
+/// `kdmp generate` from a rhythmic K file.
+fn generate_rhythmic_cmd(a: &GenerateArgs, k: &KFile) -> Result<()> {
+    k.check_model(&Model::load(&a.model)?, &a.koopman)?;
+    if a.goal.is_some() || a.dt.is_some() {
+        return Err(Error::usage(format!(
+            "--goal and --dt need a discrete K file (`kdmp fit`); {} is a rhythmic one",
+            a.koopman.display()
+        )));
+    }
+    let traj = generate_rhythmic(
+        k,
+        &a.koopman,
+        &RhythmicGenerate {
+            start: a.start.clone(),
+            steps: a.steps,
+            cycles: a.cycles,
+            tau: a.tau,
+            amplitude: a.amplitude,
+            phase: a.phase,
+        },
+    )?;
+    write_trajectory(&a.out, &traj)?;
+    println!(
+        "generated {} samples of {} (dt {}, tau {}, amplitude {}) from {}; wrote {}",
+        traj.len(),
+        traj.dim(),
+        traj.dt,
+        a.tau,
+        a.amplitude,
+        if a.start.is_some() {
+            "the start (drawn onto the cycle)"
+        } else {
+            "the cycle"
+        },
+        a.out.display()
+    );
+    Ok(())
+}
+
+/// `kdmp generate` from a discrete K file.
+fn generate_discrete_cmd(a: &GenerateArgs, k: &KFile) -> Result<()> {
     if a.cycles.is_some() || a.amplitude != 1.0 || a.phase.is_some() {
         return Err(Error::usage(format!(
             "--cycles, --amplitude and --phase need a rhythmic K file (`kdmp fit --kind \
@@ -764,10 +770,9 @@ fn generate_cmd(a: &GenerateArgs) -> Result<()> {
         )));
     }
     let model = Model::load(&a.model)?;
-    let k = KFile::from_json(&text, &a.koopman)?;
     let traj = generate(
         &model,
-        &k,
+        k,
         &a.koopman,
         &GenerateRequest {
             start: a.start.clone(),

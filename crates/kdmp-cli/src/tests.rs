@@ -479,7 +479,7 @@ fn k_files_only_work_with_their_model() {
     let old = tmp.path().join("old.k.json");
     std::fs::write(
         &old,
-        serde_json::json!({"format": kdmp_model::motion::OLD_KFILE_FORMAT, "k": [1.0]}).to_string(),
+        serde_json::json!({"format": kdmp_model::OLD_KFILE_FORMAT, "k": [1.0]}).to_string(),
     )
     .unwrap();
     let e = kdmp_model::KFile::read(&old).unwrap_err();
@@ -706,9 +706,12 @@ fn rhythmic_fit_generates_cycles_and_evaluates() {
         "rhythmic",
     ])
     .unwrap();
-    let file =
-        kdmp_model::RhythmicFile::from_json(&std::fs::read_to_string(&kf).unwrap(), &kf).unwrap();
-    assert_eq!(file.primitive.cycle().unwrap().period(), 32);
+    let file = kdmp_model::KFile::read(&kf).unwrap();
+    assert_eq!(file.format, kdmp_model::RHYTHMIC_FORMAT);
+    let primitive::Primitive::Rhythmic(p) = &file.primitive else {
+        panic!("a rhythmic K file holds a rhythmic primitive")
+    };
+    assert_eq!(p.cycle().period(), 32);
     let out = tmp.path().join("walk10.csv");
     run(&[
         "generate",

@@ -24,7 +24,7 @@
 //! factor `c` (max |x| over the training demos, `delay_coordinates::scale_by_max_abs`) and
 //! delay-embedded with `d` delays (`x^(d)_i = [x_i; ...; x_{i+d}]`, `n (d + 1)` values); the
 //! frozen encoder `Phi` of the trained autoencoder maps each delay state to `m` codes.
-//! - [`fit_demo`] is `primitive::Primitive::fit` with the model's encoder and scale factor: the
+//! - [`fit_demo`] is `primitive::DiscretePrimitive::fit` with the model's encoder and scale factor: the
 //!   goal-relative observables `z(w) = [Phi(w) - Phi(w_g); x_newest(w) - g]` and a `K` capped at a
 //!   spectral radius below 1, so every generated motion converges to the goal `g` (the argument is
 //!   in the crate doc of `primitive`); [`generate`] rolls it out from a new start and goal, `tau`
@@ -33,7 +33,8 @@
 //!   (`training::evaluate_demo`, options [`FitOptions`]) and reports `E_pred`, `E_lin` and the
 //!   literature metrics.
 //! - The rhythmic kind ([`fit_rhythmic`], [`generate_rhythmic`], [`evaluate_rhythmic`]): one
-//!   cycle of a demo as a periodic primitive ([`RhythmicFile`]).
+//!   cycle of a demo as a periodic primitive, stored in the same [`KFile`] (its `format` names
+//!   the kind).
 //!
 //! # Example
 //! ```
@@ -53,6 +54,7 @@
 mod atomic;
 mod dir;
 mod error;
+mod kfile;
 pub mod motion;
 pub mod rhythmic;
 mod trajectory;
@@ -60,13 +62,14 @@ mod trajectory;
 pub use atomic::write_atomic;
 pub use dir::{check_length, DemoRecord, Model, ModelMeta, CONFIG_FILE, META_FILE, MODEL_FORMAT};
 pub use error::{Error, Result};
+pub use kfile::{
+    check_primitive_model, format_of, KFile, KFILE_FORMAT, OLD_KFILE_FORMAT, RHYTHMIC_FORMAT,
+};
 pub use motion::{
-    check_primitive_model, default_samples, evaluate_demo, evaluate_demos, fit_demo, generate,
-    primitive_params, DemoEval, FilterName, FitOptions, GenerateRequest, KFile, KFitName,
-    ReadoutName, KFILE_FORMAT, STATE_INCLUSIVE_NOISY_SIGMA,
+    default_samples, evaluate_demo, evaluate_demos, fit_demo, generate, primitive_params, DemoEval,
+    FilterName, FitOptions, GenerateRequest, KFitName, ReadoutName, STATE_INCLUSIVE_NOISY_SIGMA,
 };
 pub use rhythmic::{
-    evaluate_rhythmic, fit_rhythmic, generate_rhythmic, is_rhythmic, RhythmicEval, RhythmicFile,
-    RhythmicGenerate, EVAL_CYCLES, RHYTHMIC_FORMAT,
+    evaluate_rhythmic, fit_rhythmic, generate_rhythmic, RhythmicEval, RhythmicGenerate, EVAL_CYCLES,
 };
 pub use trajectory::{Trajectory, UNIFORM_DT_TOL};

@@ -13,20 +13,14 @@
 use std::path::Path;
 
 use koopman_linalg::FilterPolicy;
-use primitive::{GenerateOptions, Kind, Primitive, PrimitiveParams};
+use primitive::{DiscretePrimitive, GenerateOptions, Kind, Primitive, PrimitiveParams};
 use serde::{Deserialize, Serialize};
 use training::{EvalSettings, KFit};
 
 use crate::dir::Model;
+use crate::kfile::KFile;
 use crate::trajectory::Trajectory;
 use crate::{Error, Result};
-
-/// Format tag of [`KFile`].
-pub const KFILE_FORMAT: &str = "kdmp-primitive-1";
-
-/// Format tag of a bare-`K` file (a `K` rolled out from the demo's first window, with no
-/// primitive around it); such a file is refused with a message to re-run `kdmp fit`.
-pub const OLD_KFILE_FORMAT: &str = "kdmp-koopman-v1";
 
 /// Eigenmode filter applied to a fitted `K` (`--filter`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -242,130 +236,6 @@ impl FitOptions {
     }
 }
 
-/// The K file of the discrete kind: the demo's name, columns, start time and subsampling, and the
-/// self-contained `primitive::Primitive` (goal, `dt`, scale factor, parameters, `K`, eigenvalues,
-/// fit report and the frozen encoder), so `generate` needs nothing else.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct KFile {
-    /// [`KFILE_FORMAT`].
-    pub format: String,
-    /// The demonstration's name.
-    pub demo: String,
-    /// State column names.
-    pub columns: Vec<String>,
-    /// Time of the demo's first sample.
-    pub t0: f64,
-    /// Subsampling step used.
-    pub subsample: usize,
-    /// The fitted primitive (kind discrete).
-    pub primitive: Primitive,
-}
-
-impl KFile {
-    /// Parses a K file.
-    ///
-    /// # Errors
-    /// [`Error::KFile`] naming the problem (an old-format file, invalid JSON or field, a
-    /// rhythmic primitive).
-    pub fn from_json(text: &str, file: &Path) -> Result<Self> {
-        let bad = |what: String| Error::KFile {
-            file: file.to_path_buf(),
-            what,
-        };
-        let raw: serde_json::Value =
-            serde_json::from_str(text).map_err(|e| bad(format!("invalid JSON: {e}")))?;
-        let format = raw.get("format").and_then(|f| f.as_str()).unwrap_or("");
-        if format == OLD_KFILE_FORMAT {
-            return Err(bad(format!(
-                "field `format` is `{OLD_KFILE_FORMAT}`, a K file of an earlier kdmp (a bare K); \
-                 re-run `kdmp fit` to write a `{KFILE_FORMAT}` file"
-            )));
-        }
-        if format != KFILE_FORMAT {
-            return Err(bad(format!(
-                "field `format` is `{format}`, this kdmp reads `{KFILE_FORMAT}` (a file from `kdmp fit`)"
-            )));
-        }
-        let k: KFile =
-            serde_json::from_value(raw).map_err(|e| bad(format!("invalid field: {e}")))?;
-        // A hand-edited or truncated file is an error, not a panic.
-        k.primitive.validate().map_err(|e| bad(e.to_string()))?;
-        if k.primitive.kind() != Kind::Discrete {
-            return Err(bad("the primitive must be of kind `discrete`".into()));
-        }
-        Ok(k)
-    }
-
-    /// Reads a K file.
-    ///
-    /// # Errors
-    /// [`Error::Read`], then as [`KFile::from_json`].
-    pub fn read(file: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(file).map_err(|source| Error::Read {
-            file: file.to_path_buf(),
-            source,
-        })?;
-        Self::from_json(&text, file)
-    }
-
-    /// The file as JSON text.
-    #[must_use]
-    pub fn to_json(&self) -> String {
-        serde_json::to_string_pretty(self).expect("K file serialises")
-    }
-
-    /// Checks that this K file was fitted with `model` (see [`check_primitive_model`]).
-    ///
-    /// # Errors
-    /// [`Error::KFile`] naming the mismatching field and both values.
-    pub fn check_model(&self, model: &Model, file: &Path) -> Result<()> {
-        check_primitive_model(&self.primitive, model, file)
-    }
-}
-
-/// Checks that a primitive was fitted with `model`: state dimension, delays, latent dimension
-/// (the frozen encoder's) and scale factor (bit for bit: the fit copied the model's).
-///
-/// # Errors
-/// [`Error::KFile`] naming the mismatching field and both values.
-pub fn check_primitive_model(p: &Primitive, model: &Model, file: &Path) -> Result<()> {
-    let meta = &model.meta;
-    let latent = p.observables() - p.state_dim();
-    let mismatch = if p.state_dim() != meta.state_dim {
-        Some((
-            "state_dim",
-            p.state_dim().to_string(),
-            meta.state_dim.to_string(),
-        ))
-    } else if p.delays() != meta.delays {
-        Some(("delays", p.delays().to_string(), meta.delays.to_string()))
-    } else if p.kind() == Kind::Discrete && latent != model.config.model.latent_dim {
-        Some((
-            "latent_dim",
-            latent.to_string(),
-            model.config.model.latent_dim.to_string(),
-        ))
-    } else if p.params().scale_factor.to_bits() != meta.scale_factor.to_bits() {
-        Some((
-            "scale_factor",
-            p.params().scale_factor.to_string(),
-            meta.scale_factor.to_string(),
-        ))
-    } else {
-        None
-    };
-    match mismatch {
-        Some((field, here, there)) => Err(Error::KFile {
-            file: file.to_path_buf(),
-            what: format!(
-                "{field} is {here} but the model's is {there}: the file was fitted with another model"
-            ),
-        }),
-        None => Ok(()),
-    }
-}
-
 /// Maps a primitive error on user input to exit code 2 ([`Error::Input`] naming `file`).
 pub(crate) fn prim(file: &Path, e: primitive::Error) -> Error {
     if e.is_caller_input() {
@@ -416,16 +286,9 @@ pub fn fit_demo(
         ));
     }
     let p = primitive_params(model, &demo.name, params)?;
-    let primitive = Primitive::fit(&model.autoencoder, demo.x.as_ref(), demo.dt, &p)
+    let primitive = DiscretePrimitive::fit(&model.autoencoder, demo.x.as_ref(), demo.dt, &p)
         .map_err(|e| prim(file, e))?;
-    Ok(KFile {
-        format: KFILE_FORMAT.into(),
-        demo: demo.name.clone(),
-        columns: demo.columns.clone(),
-        t0: demo.t.first().copied().unwrap_or(0.0),
-        subsample,
-        primitive,
-    })
+    Ok(KFile::new(demo, subsample, primitive.into()))
 }
 
 /// What `generate` makes of a K file: a new start and goal, the time scale, the output period and
@@ -485,7 +348,13 @@ pub fn generate(
     req: &GenerateRequest,
 ) -> Result<Trajectory> {
     kfile.check_model(model, kfile_path)?;
-    let p = &kfile.primitive;
+    let Primitive::Discrete(p) = &kfile.primitive else {
+        return Err(Error::usage(format!(
+            "{} holds a rhythmic primitive: generate it with the rhythmic options (--cycles, \
+             --amplitude, --phase)",
+            kfile_path.display()
+        )));
+    };
     let n = p.state_dim();
     if let Some(s) = &req.start {
         check_point("--start", s, n)?;
@@ -501,7 +370,9 @@ pub fn generate(
     if !(dt.is_finite() && dt > 0.0) {
         return Err(Error::usage(format!("--dt {dt}: must be finite and > 0")));
     }
-    let samples = req.samples.unwrap_or_else(|| default_samples(p, tau, dt));
+    let samples = req
+        .samples
+        .unwrap_or_else(|| default_samples(&kfile.primitive, tau, dt));
     if samples == 0 {
         return Err(Error::usage("--steps must be >= 1"));
     }

@@ -1,23 +1,21 @@
 //! The rhythmic kind (`kdmp fit --kind rhythmic`, `kdmp generate --cycles`,
-//! `kdmp eval --kind rhythmic`): a `primitive::Primitive` of kind rhythmic fitted with the
-//! model's frozen encoder, stored in its own file format ([`RHYTHMIC_FORMAT`]).
+//! `kdmp eval --kind rhythmic`): a `primitive::RhythmicPrimitive` fitted with the model's frozen
+//! encoder, stored in the K file ([`KFile`], format [`crate::RHYTHMIC_FORMAT`]).
 
 use std::path::Path;
 
 use faer::Mat;
 use primitive::{
     mean_amplitude, per_cycle_stats, CycleParams, CyclePeriod, GenerateOptions, Kind, Primitive,
-    PrimitiveParams, Rhythm,
+    PrimitiveParams, Rhythm, RhythmicPrimitive,
 };
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
 use crate::dir::Model;
+use crate::kfile::KFile;
 use crate::motion::prim;
 use crate::trajectory::Trajectory;
 use crate::{Error, Result};
-
-/// `format` field of a rhythmic K file.
-pub const RHYTHMIC_FORMAT: &str = "kdmp-rhythmic-1";
 
 /// Cycles `kdmp eval --kind rhythmic` generates per demo.
 pub const EVAL_CYCLES: usize = 10;
@@ -25,74 +23,6 @@ pub const EVAL_CYCLES: usize = 10;
 /// Per-cycle errors below this fraction of the demo's amplitude count as this (rounding), so the
 /// error ratio is defined when the cycle passes through the demo's samples.
 pub const ERROR_FLOOR: f64 = 1e-9;
-
-/// A rhythmic K file: the demo's name, columns and start time, and the self-contained
-/// `primitive::Primitive` (frozen encoder included).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct RhythmicFile {
-    /// [`RHYTHMIC_FORMAT`].
-    pub format: String,
-    /// The demonstration's name.
-    pub demo: String,
-    /// State column names.
-    pub columns: Vec<String>,
-    /// Time of the demo's first sample.
-    pub t0: f64,
-    /// Subsampling step used.
-    pub subsample: usize,
-    /// The fitted primitive.
-    pub primitive: Primitive,
-}
-
-impl RhythmicFile {
-    /// Parses a rhythmic K file.
-    ///
-    /// # Errors
-    /// [`Error::KFile`] naming the problem.
-    pub fn from_json(text: &str, file: &Path) -> Result<Self> {
-        let f: RhythmicFile = serde_json::from_str(text).map_err(|e| Error::KFile {
-            file: file.to_path_buf(),
-            what: format!("invalid rhythmic K file: {e}"),
-        })?;
-        if f.format != RHYTHMIC_FORMAT || f.primitive.kind() != Kind::Rhythmic {
-            return Err(Error::KFile {
-                file: file.to_path_buf(),
-                what: format!(
-                    "field `format` must be `{RHYTHMIC_FORMAT}` with a rhythmic primitive"
-                ),
-            });
-        }
-        // A hand-edited or truncated file is an error, not a panic.
-        f.primitive.validate().map_err(|e| Error::KFile {
-            file: file.to_path_buf(),
-            what: e.to_string(),
-        })?;
-        Ok(f)
-    }
-
-    /// The file as JSON text.
-    #[must_use]
-    pub fn to_json(&self) -> String {
-        serde_json::to_string_pretty(self).expect("rhythmic K file serialises")
-    }
-
-    /// Checks that this file was fitted with `model` (state dimension, delays, scale factor).
-    ///
-    /// # Errors
-    /// [`Error::KFile`] naming the mismatching field and both values.
-    pub fn check_model(&self, model: &Model, file: &Path) -> Result<()> {
-        crate::motion::check_primitive_model(&self.primitive, model, file)
-    }
-}
-
-/// Whether the JSON text is a rhythmic K file (its `format` field).
-#[must_use]
-pub fn is_rhythmic(text: &str) -> bool {
-    serde_json::from_str::<serde_json::Value>(text)
-        .ok()
-        .and_then(|v| v.get("format").and_then(|f| f.as_str()).map(str::to_owned))
-        .is_some_and(|f| f == RHYTHMIC_FORMAT)
-}
 
 /// The rhythmic parameters for `model` (its scale factor) and an optional period.
 fn params(model: &Model, period: Option<usize>) -> Result<primitive::ValidPrimitiveParams> {
@@ -120,19 +50,23 @@ pub fn fit_rhythmic(
     file: &Path,
     subsample: usize,
     period: Option<usize>,
-) -> Result<RhythmicFile> {
+) -> Result<KFile> {
+    let primitive = fit_cycle(model, demo, file, subsample, period)?;
+    Ok(KFile::new(demo, subsample, primitive.into()))
+}
+
+/// The rhythmic primitive of [`fit_rhythmic`].
+fn fit_cycle(
+    model: &Model,
+    demo: &Trajectory,
+    file: &Path,
+    subsample: usize,
+    period: Option<usize>,
+) -> Result<RhythmicPrimitive> {
     model.check_demo(file, demo, subsample)?;
     let p = params(model, period)?;
-    let primitive = Primitive::fit(&model.autoencoder, demo.x.as_ref(), demo.dt, &p)
-        .map_err(|e| prim(file, e))?;
-    Ok(RhythmicFile {
-        format: RHYTHMIC_FORMAT.into(),
-        demo: demo.name.clone(),
-        columns: demo.columns.clone(),
-        t0: demo.t.first().copied().unwrap_or(0.0),
-        subsample,
-        primitive,
-    })
+    RhythmicPrimitive::fit(&model.autoencoder, demo.x.as_ref(), demo.dt, &p)
+        .map_err(|e| prim(file, e))
 }
 
 /// How long and how a rhythmic motion is generated.
@@ -155,13 +89,16 @@ pub struct RhythmicGenerate {
 /// Generates from a rhythmic K file.
 ///
 /// # Errors
-/// [`Error::Input`] (naming the K file) for bad options (lengths, tau, amplitude).
-pub fn generate_rhythmic(
-    f: &RhythmicFile,
-    file: &Path,
-    g: &RhythmicGenerate,
-) -> Result<Trajectory> {
-    let p = &f.primitive;
+/// [`Error::Usage`] for a K file of the discrete kind; [`Error::Input`] (naming the K file) for
+/// bad options (lengths, tau, amplitude).
+pub fn generate_rhythmic(f: &KFile, file: &Path, g: &RhythmicGenerate) -> Result<Trajectory> {
+    let Primitive::Rhythmic(p) = &f.primitive else {
+        return Err(Error::usage(format!(
+            "--cycles, --amplitude and --phase need a rhythmic K file (`kdmp fit --kind \
+             rhythmic`); {} is a discrete one",
+            file.display()
+        )));
+    };
     let samples = match g.steps {
         Some(s) => s,
         None => p
@@ -169,7 +106,7 @@ pub fn generate_rhythmic(
             .map_err(|e| prim(file, e))?,
     };
     let x = p
-        .generate_rhythmic(
+        .generate_with(
             &GenerateOptions {
                 start: g.start.clone(),
                 tau: g.tau,
@@ -226,12 +163,11 @@ pub fn evaluate_rhythmic(
     subsample: usize,
     period: Option<usize>,
 ) -> Result<RhythmicEval> {
-    let f = fit_rhythmic(model, demo, file, subsample, period)?;
-    let p = &f.primitive;
-    let per = p.cycle().map_or(demo.len(), primitive::Cycle::period);
+    let p = fit_cycle(model, demo, file, subsample, period)?;
+    let per = p.cycle().period();
     let x0: Vec<f64> = demo.x.col(0).iter().copied().collect();
     let out: Mat<f64> = p
-        .generate_rhythmic(
+        .generate_with(
             &GenerateOptions {
                 start: Some(x0),
                 ..GenerateOptions::new(EVAL_CYCLES * per + 1)
@@ -263,7 +199,7 @@ pub fn evaluate_rhythmic(
         name: demo.name.clone(),
         samples: demo.len(),
         period: per,
-        harmonics: p.cycle().map_or(0, |c| c.harmonics().len()),
+        harmonics: p.cycle().harmonics().len(),
         e_pred,
         cycle_errors,
         amplitude_drift,

@@ -19,7 +19,7 @@ pub struct FrozenEncoder {
 
 impl FrozenEncoder {
     /// Checks that the layers chain from `input_dim` inputs to `latent_dim` codes and that
-    /// `theta` holds exactly their weights and biases (a stored encoder, [`crate::Primitive::validate`]).
+    /// `theta` holds exactly their weights and biases (a stored encoder, [`crate::Lifting`]'s checks).
     pub(crate) fn check_shape(&self, input_dim: usize, latent_dim: usize) -> Result<()> {
         let chained = self.layers.windows(2).all(|w| w[0].1 == w[1].0);
         let ends = (

@@ -92,15 +92,6 @@ pub enum Error {
     /// The rhythmic fit found no usable period.
     #[error("period: {0}")]
     Period(String),
-    /// An operation of the other kind (e.g. cycles of a discrete primitive, or the closed-loop
-    /// stepper of a rhythmic one).
-    #[error("{what} is not available for a {} primitive", kind.as_str())]
-    WrongKind {
-        /// The operation.
-        what: &'static str,
-        /// The primitive's kind.
-        kind: crate::Kind,
-    },
     /// The encoder's weights could not be read.
     #[error("encoder: {0}")]
     Encoder(String),
@@ -129,7 +120,6 @@ impl Error {
                 | Error::DegenerateDemo { .. }
                 | Error::DegenerateStartGoal { .. }
                 | Error::Period(_)
-                | Error::WrongKind { .. }
                 | Error::Inconsistent(_)
         )
     }

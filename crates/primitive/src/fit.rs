@@ -1,105 +1,26 @@
-//! The fit: padded demo -> delay windows -> goal-relative observables (clean and noisy) ->
-//! `K` by least squares with a spectral-radius cap.
+//! The discrete kind's fit: padded demo -> delay windows -> goal-relative observables (clean and
+//! noisy) -> `K` by least squares with a spectral-radius cap -> the rollout readout. Each step is
+//! a function; [`fit_discrete`] runs them in order and gives the [`Lifting`] and the readout that
+//! [`crate::DiscretePrimitive::fit_frozen`] assembles.
 
 use autoencoder::dense::Tape;
-use autoencoder::Autoencoder;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
 use koopman_linalg::{DmdFit, GramRoute, StableMethod, Truncation};
-use serde::{Deserialize, Serialize};
 
 use crate::encoder::FrozenEncoder;
 use crate::error::check_finite;
-use crate::params::{NoiseTargets, StateReadout, ValidPrimitiveParams};
-use crate::primitive::{Modal, Primitive};
+use crate::lifting::{check_demo, FitReport, FitRoute, Lifting, Operator, Origin};
+use crate::modal::Modal;
+use crate::params::{NoiseTargets, PrimitiveParams, StateReadout};
 use crate::similarity::norm;
 use crate::{Error, Result};
-
-/// Fewest demo samples [`Primitive::fit`] accepts (two snapshot pairs).
-pub const MIN_SAMPLES: usize = 3;
 
 /// Smallest reciprocal condition number `sigma_min / sigma_max` of the stacked `Y1` for which
 /// `K` is solved through the Gram matrices: koopman-linalg's (the one owner of the Gram route,
 /// `koopman_linalg::fit_dmd_gram`), re-exported here for the crate's docs: the default of
 /// `PrimitiveParams::gram_min_rcond`.
 pub use koopman_linalg::GRAM_MIN_RCOND;
-
-/// How `K` was solved.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum FitRoute {
-    /// Cholesky of the Gram matrix (certified by `PrimitiveParams::gram_min_rcond`, default
-    /// [`GRAM_MIN_RCOND`]).
-    Gram,
-    /// Truncated SVD of the stacked snapshot pairs.
-    Stack,
-}
-
-/// What the fit did.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FitReport {
-    /// Rank kept by the pseudo-inverse.
-    pub rank: usize,
-    /// Route used.
-    pub route: FitRoute,
-    /// Spectral radius of the unconstrained least-squares `K`.
-    pub spectral_radius_unconstrained: f64,
-    /// The cap `rho_max` ([`crate::PrimitiveParams::rho_max`]).
-    pub rho_max: f64,
-    /// Eigenvalues clipped by the stable fit (a pair counts 2).
-    pub n_clipped: usize,
-    /// `unchanged`, `clipped` or `eigenvalue_ls` (koopman-linalg's stable-fit path).
-    pub stable_method: String,
-    /// Noisy copies drawn and their weight.
-    pub copies: usize,
-    /// Weight of each noisy copy's pairs.
-    pub copy_weight: f64,
-    /// Windows per block (`T + goal_padding`).
-    pub windows: usize,
-}
-
-/// The checks every fit makes on the demo and `dt`; returns the delays `d`.
-pub(crate) fn check_demo(encoder: &FrozenEncoder, demo: MatRef<'_, f64>, dt: f64) -> Result<usize> {
-    let (n, t) = (demo.nrows(), demo.ncols());
-    let input_dim = encoder.input_dim();
-    if n == 0 || !input_dim.is_multiple_of(n) {
-        return Err(Error::DimMismatch {
-            state_dim: n,
-            input_dim,
-        });
-    }
-    let d = input_dim / n - 1;
-    if t < MIN_SAMPLES {
-        return Err(Error::TooShort {
-            samples: t,
-            min: MIN_SAMPLES,
-        });
-    }
-    if !dt.is_finite() {
-        return Err(Error::NonFinite {
-            what: "dt",
-            index: 0,
-        });
-    }
-    if dt <= 0.0 {
-        return Err(Error::InvalidParameter {
-            field: "dt",
-            value: dt.to_string(),
-            reason: "must be > 0",
-        });
-    }
-    for j in 0..t {
-        for i in 0..n {
-            if !demo[(i, j)].is_finite() {
-                return Err(Error::NonFinite {
-                    what: "demo",
-                    index: j * n + i,
-                });
-            }
-        }
-    }
-    Ok(d)
-}
 
 /// Windows of the padded demo as rows, `N x n (d + 1)` row-major: window `j` holds padded
 /// samples `j..=j + d`, oldest first; the padded demo is `d` copies of `x_0`, the demo, then
@@ -120,62 +41,53 @@ pub(crate) fn padded_windows(xs: MatRef<'_, f64>, d: usize, pad: usize) -> (Vec<
     (rows, windows)
 }
 
-impl Primitive {
-    /// Fits the primitive of one demonstration (`n x T`, columns = samples at period `dt`, in
-    /// user units) with the frozen encoder of `model` (see the crate docs for the maths).
-    ///
-    /// # Errors
-    /// [`Error::DimMismatch`] if `n` does not divide the encoder's input dimension;
-    /// [`Error::TooShort`] below [`MIN_SAMPLES`]; [`Error::NonFinite`] for NaN/inf samples or
-    /// `dt`; [`Error::InvalidParameter`] for `dt <= 0`; [`Error::DegenerateDemo`] for a constant
-    /// demo; [`Error::NotContracting`] if the fitted `K` is not contracting; linear-algebra
-    /// errors.
-    pub fn fit(
-        model: &Autoencoder,
-        demo: MatRef<'_, f64>,
-        dt: f64,
-        params: &ValidPrimitiveParams,
-    ) -> Result<Primitive> {
-        let encoder = FrozenEncoder::from_model(model)?;
-        Self::fit_frozen(encoder, demo, dt, params)
+/// The demo in the encoder's units and its goal: `(x / c, g, max_t |x_t - g|)`.
+///
+/// # Errors
+/// [`Error::DegenerateDemo`] for a constant demo.
+fn goal_frame(demo: MatRef<'_, f64>, p: &PrimitiveParams) -> Result<(Mat<f64>, Vec<f64>, f64)> {
+    let (n, t) = (demo.nrows(), demo.ncols());
+    let c = p.scale_factor;
+    let xs = Mat::from_fn(n, t, |i, j| demo[(i, j)] / c);
+    let goal: Vec<f64> = (0..n).map(|i| demo[(i, t - 1)]).collect();
+    let extent = (0..t)
+        .map(|j| norm(&(0..n).map(|i| demo[(i, j)] - goal[i]).collect::<Vec<_>>()))
+        .fold(0.0, f64::max);
+    if extent == 0.0 {
+        return Err(Error::DegenerateDemo {
+            distance: 0.0,
+            min_span: p.min_span,
+        });
     }
+    Ok((xs, goal, extent))
+}
 
-    /// [`Primitive::fit`] with an already frozen encoder (no candle).
-    ///
-    /// # Errors
-    /// As [`Primitive::fit`].
-    pub fn fit_frozen(
-        encoder: FrozenEncoder,
-        demo: MatRef<'_, f64>,
-        dt: f64,
-        params: &ValidPrimitiveParams,
-    ) -> Result<Primitive> {
-        let p = params.get();
-        if p.kind == crate::Kind::Rhythmic {
-            return Self::fit_cycle(encoder, demo, dt, params);
-        }
-        let d = check_demo(&encoder, demo, dt)?;
-        let (n, t) = (demo.nrows(), demo.ncols());
-        let input_dim = encoder.input_dim();
-        let c = p.scale_factor;
-        let xs = Mat::from_fn(n, t, |i, j| demo[(i, j)] / c);
-        let start: Vec<f64> = (0..n).map(|i| demo[(i, 0)]).collect();
-        let goal: Vec<f64> = (0..n).map(|i| demo[(i, t - 1)]).collect();
-        let gs: Vec<f64> = (0..n).map(|i| xs[(i, t - 1)]).collect();
-        let extent = (0..t)
-            .map(|j| norm(&(0..n).map(|i| demo[(i, j)] - goal[i]).collect::<Vec<_>>()))
-            .fold(0.0, f64::max);
-        if extent == 0.0 {
-            return Err(Error::DegenerateDemo {
-                distance: 0.0,
-                min_span: p.min_span,
-            });
-        }
+/// The encoded windows of a fit: the clean windows, `copies` noisy copies of them (weight
+/// `weight` each), then the window resting at the goal; their codes and the goal's code.
+struct Encoded {
+    rows: Vec<f64>,
+    codes: Mat<f64>,
+    goal_code: Vec<f64>,
+    input_dim: usize,
+    windows: usize,
+    copies: usize,
+    weight: f64,
+}
+
+impl Encoded {
+    /// The windows of the padded demo `xs` (scaled), their noisy copies (drawn by
+    /// `metrics::NoisyFit` copy by copy, window by window, component by component: the windows
+    /// are its states) and the goal's window `[g .. g]`, encoded.
+    fn of(
+        encoder: &FrozenEncoder,
+        xs: MatRef<'_, f64>,
+        d: usize,
+        gs: &[f64],
+        p: &PrimitiveParams,
+    ) -> Result<Self> {
         let pad = p.goal_padding.unwrap_or(d);
-        let (clean, windows) = padded_windows(xs.as_ref(), d, pad);
+        let (clean, windows) = padded_windows(xs, d, pad);
         let (copies, weight) = p.copies(windows);
-        // The noisy copies of the windows, drawn by `metrics::NoisyFit` (copy by copy, window by
-        // window, component by component: the windows are its states).
         let mut rows = clean.clone();
         if copies > 0 {
             rows.extend(
@@ -183,10 +95,10 @@ impl Primitive {
                     .perturb_column_major(&clean, copies, p.noise_stream),
             );
         }
-        // The window resting at the goal, last.
         for _ in 0..=d {
-            rows.extend_from_slice(&gs);
+            rows.extend_from_slice(gs);
         }
+        let input_dim = encoder.input_dim();
         let total = rows.len() / input_dim;
         let mut tape = Tape::new();
         let codes = encoder.encode_rows(
@@ -194,127 +106,181 @@ impl Primitive {
             &mut tape,
         );
         koopman_linalg::clear_upper_avx_state();
-        let m = codes.ncols();
-        let r = m + n;
-        let goal_code: Vec<f64> = (0..m).map(|i| codes[(total - 1, i)]).collect();
+        let goal_code: Vec<f64> = (0..codes.ncols()).map(|i| codes[(total - 1, i)]).collect();
         check_finite("encoder output", &goal_code)?;
-        // Observables of row `q` (a window): [Phi(w) - Phi(w_g); newest(w) - g].
-        let z_of = |q: usize, i: usize| -> f64 {
-            if i < m {
-                codes[(q, i)] - goal_code[i]
-            } else {
-                rows[q * input_dim + n * d + (i - m)] - gs[i - m]
-            }
-        };
-        let blocks = copies + 1;
-        let pairs = windows - 1;
-        let mut y1 = Mat::<f64>::zeros(r, blocks * pairs);
-        let mut y2 = Mat::<f64>::zeros(r, blocks * pairs);
-        for b in 0..blocks {
-            let s = if b == 0 { 1.0 } else { weight.sqrt() };
-            for j in 0..pairs {
-                let q = b * windows + j;
-                for i in 0..r {
-                    y1[(i, b * pairs + j)] = s * z_of(q, i);
-                    let target = match p.noise_targets {
-                        NoiseTargets::Both => q + 1,
-                        NoiseTargets::Input => j + 1,
-                    };
-                    y2[(i, b * pairs + j)] = s * z_of(target, i);
-                }
-            }
-        }
-        check_finite(
-            "observables",
-            &(0..r).map(|i| y1[(i, 0)]).collect::<Vec<_>>(),
-        )?;
-        let z0: Vec<f64> = (0..r).map(|i| z_of(0, i)).collect();
-        let truncation = Truncation::RelTol(p.rel_tol);
-        let gram = GramRoute {
-            min_rcond: p.gram_min_rcond,
-        };
-        let (fit, ey1, ey2, route) = if copies > 0 && p.noise_targets == NoiseTargets::Both {
-            // Noisy copies of whole trajectories: the shared noise-augmented fit.
-            let clean = Mat::from_fn(r, windows, |i, j| z_of(j, i));
-            let noisy = Mat::from_fn(r, copies * windows, |i, j| z_of(windows + j, i));
-            let a = koopman_linalg::fit_dmd_augmented(
-                clean.as_ref(),
-                noisy.as_ref(),
-                weight,
-                truncation,
-                koopman_linalg::FitRoute::Gram,
-                gram,
-            )?;
-            let route = match a.route {
-                koopman_linalg::FitRoute::Gram => FitRoute::Gram,
-                koopman_linalg::FitRoute::Stack => FitRoute::Stack,
-            };
-            (a.fit, a.y1, a.y2, route)
-        } else {
-            match gram_fit(y1.as_ref(), y2.as_ref(), truncation, gram) {
-                Some((fit, l, w)) => (fit, l, w, FitRoute::Gram),
-                None => {
-                    let fit = koopman_linalg::fit_dmd(y1.as_ref(), y2.as_ref(), truncation)?;
-                    (fit, y1, y2, FitRoute::Stack)
-                }
-            }
-        };
-        let rho_max = p.rho_max(t);
-        let rho_plain = koopman_linalg::spectral_radius(fit.k.as_ref())?;
-        let (k, n_clipped, method) = if rho_plain <= rho_max {
-            (fit.k.clone(), 0, StableMethod::Unchanged)
-        } else {
-            let s = koopman_linalg::fit_dmd_stable_from(&fit, ey1.as_ref(), ey2.as_ref(), rho_max)?;
-            (s.k, s.n_clipped, s.method)
-        };
-        let report = FitReport {
-            rank: fit.rank,
-            route,
-            spectral_radius_unconstrained: rho_plain,
-            rho_max,
-            n_clipped,
-            stable_method: match method {
-                StableMethod::Unchanged => "unchanged",
-                StableMethod::Clipped => "clipped",
-                StableMethod::EigenvalueLs => "eigenvalue_ls",
-            }
-            .into(),
-            copies,
-            copy_weight: weight,
-            windows,
-        };
-        let readout = match p.readout {
-            StateReadout::StateRows => None,
-            StateReadout::Rollout => Some(fit_readout(k.as_ref(), &z0, xs.as_ref(), &gs, m, p)?),
-        };
-        let c_mat = readout_matrix(readout.as_deref(), m, n);
-        let modal = Modal::new(k.as_ref(), &z0, c_mat.as_ref(), p.max_mode_condition)?;
-        let rho = modal.spectral_radius;
-        if rho.is_nan() || rho >= 1.0 {
-            return Err(Error::NotContracting { rho, bound: 1.0 });
-        }
-        let start_distance = norm(&(0..n).map(|i| start[i] - goal[i]).collect::<Vec<_>>());
-        Ok(Primitive {
-            params: p.clone(),
-            encoder,
-            state_dim: n,
-            delays: d,
-            dt,
-            samples: t,
-            start,
-            goal,
-            goal_scaled: gs,
+        Ok(Self {
+            rows,
+            codes,
             goal_code,
-            k: (0..r * r).map(|q| k[(q / r, q % r)]).collect(),
-            z0,
-            extent,
-            start_distance,
-            report,
-            modal,
-            readout,
-            cycle: None,
+            input_dim,
+            windows,
+            copies,
+            weight,
         })
     }
+
+    /// Observable `i` of row `q` (a window): `[Phi(w) - Phi(w_g); newest(w) - g]`.
+    fn z(&self, q: usize, i: usize, (n, d): (usize, usize), gs: &[f64]) -> f64 {
+        let m = self.codes.ncols();
+        if i < m {
+            self.codes[(q, i)] - self.goal_code[i]
+        } else {
+            self.rows[q * self.input_dim + n * d + (i - m)] - gs[i - m]
+        }
+    }
+}
+
+/// The least-squares `K` of a fit: the fit, the (possibly Gram-factored) pairs the stable fit
+/// re-uses, and the route.
+type Solved = (DmdFit, Mat<f64>, Mat<f64>, FitRoute);
+
+/// The stacked, weighted snapshot pairs `(Y1, Y2)` of the clean block and every noisy copy.
+fn stacked_pairs(
+    e: &Encoded,
+    z: &dyn Fn(usize, usize) -> f64,
+    r: usize,
+    targets: NoiseTargets,
+) -> (Mat<f64>, Mat<f64>) {
+    let blocks = e.copies + 1;
+    let pairs = e.windows - 1;
+    let mut y1 = Mat::<f64>::zeros(r, blocks * pairs);
+    let mut y2 = Mat::<f64>::zeros(r, blocks * pairs);
+    for b in 0..blocks {
+        let s = if b == 0 { 1.0 } else { e.weight.sqrt() };
+        for j in 0..pairs {
+            let q = b * e.windows + j;
+            for i in 0..r {
+                y1[(i, b * pairs + j)] = s * z(q, i);
+                let target = match targets {
+                    NoiseTargets::Both => q + 1,
+                    NoiseTargets::Input => j + 1,
+                };
+                y2[(i, b * pairs + j)] = s * z(target, i);
+            }
+        }
+    }
+    (y1, y2)
+}
+
+/// `K` by least squares: noisy copies of whole trajectories through the shared noise-augmented
+/// fit (`koopman_linalg::fit_dmd_augmented`), otherwise the Gram route of the stacked pairs when
+/// certified, else the truncated SVD.
+fn solve(
+    e: &Encoded,
+    z: &dyn Fn(usize, usize) -> f64,
+    r: usize,
+    p: &PrimitiveParams,
+) -> Result<Solved> {
+    let (y1, y2) = stacked_pairs(e, z, r, p.noise_targets);
+    check_finite(
+        "observables",
+        &(0..r).map(|i| y1[(i, 0)]).collect::<Vec<_>>(),
+    )?;
+    let truncation = Truncation::RelTol(p.rel_tol);
+    let gram = GramRoute {
+        min_rcond: p.gram_min_rcond,
+    };
+    if e.copies > 0 && p.noise_targets == NoiseTargets::Both {
+        let windows = e.windows;
+        let clean = Mat::from_fn(r, windows, |i, j| z(j, i));
+        let noisy = Mat::from_fn(r, e.copies * windows, |i, j| z(windows + j, i));
+        let a = koopman_linalg::fit_dmd_augmented(
+            clean.as_ref(),
+            noisy.as_ref(),
+            e.weight,
+            truncation,
+            koopman_linalg::FitRoute::Gram,
+            gram,
+        )?;
+        let route = match a.route {
+            koopman_linalg::FitRoute::Gram => FitRoute::Gram,
+            koopman_linalg::FitRoute::Stack => FitRoute::Stack,
+        };
+        return Ok((a.fit, a.y1, a.y2, route));
+    }
+    Ok(match gram_fit(y1.as_ref(), y2.as_ref(), truncation, gram) {
+        Some((fit, l, w)) => (fit, l, w, FitRoute::Gram),
+        None => {
+            let fit = koopman_linalg::fit_dmd(y1.as_ref(), y2.as_ref(), truncation)?;
+            (fit, y1, y2, FitRoute::Stack)
+        }
+    })
+}
+
+/// The stable fit: `K` unchanged when `rho(K) <= rho_max`, else re-fitted with its eigenvalues
+/// clipped to `rho_max` (`koopman_linalg::fit_dmd_stable_from`); with the report.
+fn stabilise(
+    solved: Solved,
+    e: &Encoded,
+    t: usize,
+    p: &PrimitiveParams,
+) -> Result<(Mat<f64>, FitReport)> {
+    let (fit, ey1, ey2, route) = solved;
+    let rho_max = p.rho_max(t);
+    let rho_plain = koopman_linalg::spectral_radius(fit.k.as_ref())?;
+    let (k, n_clipped, method) = if rho_plain <= rho_max {
+        (fit.k.clone(), 0, StableMethod::Unchanged)
+    } else {
+        let s = koopman_linalg::fit_dmd_stable_from(&fit, ey1.as_ref(), ey2.as_ref(), rho_max)?;
+        (s.k, s.n_clipped, s.method)
+    };
+    let report = FitReport {
+        rank: fit.rank,
+        route,
+        spectral_radius_unconstrained: rho_plain,
+        rho_max,
+        n_clipped,
+        stable_method: match method {
+            StableMethod::Unchanged => "unchanged",
+            StableMethod::Clipped => "clipped",
+            StableMethod::EigenvalueLs => "eigenvalue_ls",
+        }
+        .into(),
+        copies: e.copies,
+        copy_weight: e.weight,
+        windows: e.windows,
+    };
+    Ok((k, report))
+}
+
+/// The discrete fit (crate docs, "Maths"): the [`Lifting`] of `demo` with `encoder` and the
+/// fitted readout (`None`: the state rows).
+///
+/// # Errors
+/// As [`crate::DiscretePrimitive::fit`].
+pub(crate) fn fit_discrete(
+    encoder: FrozenEncoder,
+    demo: MatRef<'_, f64>,
+    dt: f64,
+    p: &PrimitiveParams,
+) -> Result<(Lifting, Option<Vec<f64>>)> {
+    let checked = check_demo(&encoder, demo, dt)?;
+    let (n, d, t) = checked.sizes();
+    let (xs, goal, extent) = goal_frame(demo, p)?;
+    let gs: Vec<f64> = (0..n).map(|i| xs[(i, t - 1)]).collect();
+    let e = Encoded::of(&encoder, xs.as_ref(), d, &gs, p)?;
+    let m = e.codes.ncols();
+    let r = m + n;
+    let z = |q: usize, i: usize| e.z(q, i, (n, d), &gs);
+    let z0: Vec<f64> = (0..r).map(|i| z(0, i)).collect();
+    let solved = solve(&e, &z, r, p)?;
+    let (k, report) = stabilise(solved, &e, t, p)?;
+    let readout = match p.readout {
+        StateReadout::StateRows => None,
+        StateReadout::Rollout => Some(fit_readout(k.as_ref(), &z0, xs.as_ref(), &gs, m, p)?),
+    };
+    let c_mat = readout_matrix(readout.as_deref(), m, n);
+    let modal = Modal::new(k.as_ref(), &z0, c_mat.as_ref(), p.max_mode_condition)?;
+    let rho = modal.spectral_radius;
+    if rho.is_nan() || rho >= 1.0 {
+        return Err(Error::NotContracting { rho, bound: 1.0 });
+    }
+    let origin = Origin::new(goal, gs, e.goal_code, extent);
+    let operator = Operator::new(k.as_ref(), z0, modal, report);
+    Ok((
+        Lifting::new(p.clone(), encoder, checked, origin, operator),
+        readout,
+    ))
 }
 
 /// The readout `C` (`n x (m + n)`, row-major): `readout` or the state rows `[0 I_n]`.
@@ -335,7 +301,7 @@ fn fit_readout(
     xs: MatRef<'_, f64>,
     gs: &[f64],
     m: usize,
-    p: &crate::PrimitiveParams,
+    p: &PrimitiveParams,
 ) -> Result<Vec<f64>> {
     let (tail_durations, ridge, arrival_window) =
         (p.readout_tail_durations, p.readout_ridge, p.arrival_window);
@@ -353,7 +319,7 @@ fn fit_readout(
     let mut b = Mat::<f64>::zeros(r, n);
     for j in 0..len {
         let keep = if j < t {
-            1.0 - crate::primitive::blend(arrival_window, t, j as f64)
+            1.0 - blend(arrival_window, t, j as f64)
         } else {
             1.0
         };
@@ -430,6 +396,23 @@ fn gram_fit(
         Par::Seq,
     );
     koopman_linalg::fit_dmd_gram(g.as_ref(), c.as_ref(), truncation, gram)
+}
+
+/// The arrival blend of window `a` for a demo of `samples` samples at demo time `s`
+/// ([`crate::DiscretePrimitive::arrival_blend`]).
+pub(crate) fn blend(a: f64, samples: usize, s: f64) -> f64 {
+    if a == 0.0 {
+        return 0.0;
+    }
+    let end = (samples - 1) as f64;
+    let u = (s - (1.0 - a) * end) / (a * end);
+    if u <= 0.0 {
+        0.0
+    } else if u >= 1.0 {
+        1.0
+    } else {
+        (u * u * u * (u * (6.0 * u - 15.0) + 10.0)).clamp(0.0, 1.0)
+    }
 }
 
 #[cfg(test)]

@@ -1,16 +1,21 @@
 //! Koopman movement primitives that arrive: one demonstration and a frozen encoder give a
-//! [`Primitive`] that converges to its goal from any start, can be sent to a new start and goal,
-//! played faster or slower at any output rate, and stepped in closed loop; or, of the rhythmic
-//! kind ([`Kind::Rhythmic`]), one that repeats a cycle for any number of periods, draws any
-//! start onto it and is stepped in closed loop likewise.
+//! [`DiscretePrimitive`] that converges to its goal from any start, can be sent to a new start
+//! and goal, played faster or slower at any output rate, and stepped in closed loop; or a
+//! [`RhythmicPrimitive`] that repeats a cycle for any number of periods, draws any start onto it
+//! and is stepped in closed loop likewise.
 //!
 //! # Pipeline
 //!
-//! [`PrimitiveParams`] -> [`PrimitiveParams::check`] -> [`Primitive::fit`]`(model, demo, dt,
-//! params)` -> [`Primitive::generate`] / [`Primitive::stepper`] + [`Stepper::step`] (a
-//! [`DiscreteStepper`] or a [`RhythmicStepper`], by kind).
-//! A primitive is serialisable (serde); one read back from storage (a K file, a pickle) is
-//! checked by [`Primitive::validate`] before use.
+//! [`PrimitiveParams`] -> [`PrimitiveParams::check`] -> [`DiscretePrimitive::fit`] or
+//! [`RhythmicPrimitive::fit`] `(model, demo, dt, params)` -> the kind's `generate` / `stepper`
+//! (a [`DiscreteStepper`] or a [`RhythmicStepper`]) + `step`. Each kind is its own type, with
+//! only the methods that make sense for it; what both share (the encoder, the observables, `K`,
+//! its modes, the fit's report) is their [`Lifting`]. [`Primitive`] is either kind:
+//! [`Primitive::fit`] fits the kind [`PrimitiveParams::kind`] names, and its `generate`,
+//! `stepper` ([`Stepper`]) and accessors work for both; match it for the kind's own methods.
+//! A primitive is serialisable (serde; the stored form names the kind by the presence of the
+//! rhythmic kind's cycle); one read back from storage (a K file, a pickle) is checked by
+//! [`Primitive::validate`] before use.
 //!
 //! # Maths
 //!
@@ -32,7 +37,7 @@
 //! the clean pairs and those of `noisy_copies` copies of the windows with `N(0, noise_sigma^2)`
 //! on every component (the noise-augmented fit of `docs/protocol.md`, which makes `K` robust to
 //! states off the demo), solved through the Gram matrices when certified
-//! (`PrimitiveParams::gram_min_rcond`, default [`fit::GRAM_MIN_RCOND`]) or the truncated SVD of the stacked pairs. Then, if its spectral
+//! (`PrimitiveParams::gram_min_rcond`, default [`GRAM_MIN_RCOND`]) or the truncated SVD of the stacked pairs. Then, if its spectral
 //! radius exceeds
 //!
 //! ```text
@@ -63,7 +68,7 @@
 //!
 //! **Arrival.** The output is blended onto the goal over the last `arrival_window` of the
 //! demo's duration: `x(s) = g + (1 - beta(s)) c C z(s)`, `beta` the quintic smoothstep
-//! ([`Primitive::arrival_blend`]; zero velocity and acceleration change at both ends of the
+//! ([`DiscretePrimitive::arrival_blend`]; zero velocity and acceleration change at both ends of the
 //! window), `beta = 1` from the demo's end `s = T - 1` on. Every motion is therefore exactly at
 //! its goal at the demo's end (scaled by `tau`) and stays there, whatever the start. This is
 //! the DMP's device (a phase-gated forcing term that vanishes, leaving the goal attractor) on a
@@ -79,7 +84,7 @@
 //! `z_k = K^k z_0 -> 0` geometrically, at a rate that is eventually `rho(K)^k` up to a
 //! polynomial factor, and the readout `x_k = g + c C z_k -> g` (and from the demo's end on, the arrival blend
 //! makes `x = g` exactly). No condition on the start or the
-//! encoder is needed; the argument is about the linear rollout, which is what [`Primitive::
+//! encoder is needed; the argument is about the linear rollout, which is what [`DiscretePrimitive::
 //! generate`] computes. (3) The similarity transform below is an affine bijection fixing
 //! `S(g) = g'`, so the transformed motion converges to `g'`. (4) In closed loop
 //! ([`Stepper::step`]) the re-lifted measured window changes `z_k`; once disturbances stop and
@@ -151,7 +156,7 @@
 //! `P`, so the cycle closes (the DeepMimic clips do not repeat their first frame; the window
 //! across the join is part of the cycle). Observables are centred on the cycle:
 //! `z_j = [Phi(w_j) - mean_j Phi(w_j); x_j - c]`, `c = mean_j x_j` (the **centre**, the rhythmic
-//! counterpart of the goal: [`Primitive::goal`]).
+//! counterpart of the goal: [`RhythmicPrimitive::goal`]).
 //!
 //! **Periodic modes.** The least-squares `K` of the circular pairs `(z_j, z_{j+1 mod P})`
 //! maps the `P`-periodic sequence `z_j` one step on, so on `span(z_j)` it is the cyclic shift,
@@ -165,7 +170,7 @@
 //! [`CycleParams::harmonic_energy`] of the cycle's state variance (default all: the generated
 //! cycle passes through every demo sample, a trigonometric interpolation of the lifted cycle).
 //! With `V` the real basis of the kept modes and `B` their rotations,
-//! `K = V B V^+ + rho (I - V V^+)` ([`Primitive::k`]): every other direction decays with
+//! `K = V B V^+ + rho (I - V V^+)` ([`RhythmicPrimitive::k`]): every other direction decays with
 //! modulus `rho = settle_residual^(1 / (settle_cycles P)) < 1` per sample.
 //!
 //! **Why not just `K^s z_0`, and what attracts onto THE cycle.** A linear map with eigenvalues
@@ -202,7 +207,7 @@
 //! reported modes. (For the encoder to shape the return onto the cycle, `K`'s decaying part
 //! would have to be fitted from off-cycle data, which one demonstrated cycle does not hold.)
 //!
-//! **Closed loop.** [`Primitive::stepper`] of a rhythmic primitive is a [`RhythmicStepper`]: it
+//! **Closed loop.** [`RhythmicPrimitive::stepper`] gives a [`RhythmicStepper`]: it
 //! carries the phase and the offset, re-estimates the offset from the measurement after a push
 //! (more than `relift_tolerance` times the extent from the last command) or otherwise corrects it
 //! by the tracking error, and advances `theta += h`, `e <- rho^h e`: a pushed robot is back on
@@ -210,7 +215,7 @@
 //! `settle_residual`).
 //!
 //! ```
-//! use primitive::{FrozenEncoder, GenerateOptions, Kind, Primitive, PrimitiveParams, Rhythm};
+//! use primitive::{FrozenEncoder, GenerateOptions, Kind, PrimitiveParams, Rhythm, RhythmicPrimitive};
 //!
 //! // One cycle (40 samples) of a 2-D periodic motion; a Hankel encoder of 5 delays.
 //! let demo = faer::Mat::from_fn(2, 40, |i, j| {
@@ -218,8 +223,8 @@
 //!     if i == 0 { a.cos() + 0.3 * (2.0 * a).sin() } else { 0.5 * a.sin() }
 //! });
 //! let params = PrimitiveParams { kind: Kind::Rhythmic, ..Default::default() }.check()?;
-//! let p = Primitive::fit_frozen(FrozenEncoder::identity(12)?, demo.as_ref(), 0.02, &params)?;
-//! assert_eq!(p.cycle().unwrap().period(), 40);
+//! let p = RhythmicPrimitive::fit_frozen(FrozenEncoder::identity(12)?, demo.as_ref(), 0.02, &params)?;
+//! assert_eq!(p.cycle().period(), 40);
 //!
 //! // 10 cycles repeat the demo exactly.
 //! let x = p.generate(&GenerateOptions::new(p.cycle_samples(10.0, 1.0, None)?))?;
@@ -234,7 +239,7 @@
 //! assert!(before > 0.1 && after < 1e-9);
 //!
 //! // Twice as slow, 1.5 times the amplitude, half a period ahead.
-//! let z = p.generate_rhythmic(
+//! let z = p.generate_with(
 //!     &GenerateOptions { tau: 2.0, ..GenerateOptions::new(81) },
 //!     &Rhythm { amplitude: 1.5, phase: Some(std::f64::consts::PI) },
 //! )?;
@@ -247,7 +252,7 @@
 //!
 //! ```
 //! use autoencoder::{Autoencoder, AutoencoderConfig};
-//! use primitive::{GenerateOptions, Primitive, PrimitiveParams};
+//! use primitive::{DiscretePrimitive, GenerateOptions, Primitive, PrimitiveParams};
 //!
 //! // A random encoder on 2-D windows of 5 delays, and a curved 2-D demo ending at (0, 0).
 //! let config = AutoencoderConfig { input_dim: 12, latent_dim: 6, hidden: vec![8], ..Default::default() }
@@ -259,7 +264,7 @@
 //!     if i == 0 { r * (3.0 * u).cos() } else { r * (3.0 * u).sin() }
 //! });
 //! let params = PrimitiveParams::default().check()?;
-//! let p = Primitive::fit(&model, demo.as_ref(), 0.01, &params)?;
+//! let p = DiscretePrimitive::fit(&model, demo.as_ref(), 0.01, &params)?;
 //! assert!(p.spectral_radius() < 1.0);
 //!
 //! // A new goal, twice as slow, at a 10x output rate, for 20 demo durations.
@@ -272,29 +277,45 @@
 //! // Closed loop: the commanded state from a measured one.
 //! let mut s = p.stepper(&GenerateOptions::new(0))?;
 //! let next = s.step(&[1.0, 0.0])?;
+//!
+//! // Either kind, as a K file stores it: the kind the parameters name.
+//! let any = Primitive::fit(&model, demo.as_ref(), 0.01, &params)?;
+//! assert_eq!(any.kind(), primitive::Kind::Discrete);
+//! assert_eq!(any.generate(&GenerateOptions::new(60))?, p.generate(&GenerateOptions::new(60))?);
 //! assert!((next[0] - x[(0, 0)]).abs() < 0.5);
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 #![deny(missing_docs)]
 
+mod cycle;
+mod discrete;
 mod encoder;
 mod error;
-pub mod fit;
+mod fit;
+mod lifting;
+mod modal;
 mod params;
 mod primitive;
-pub mod rhythmic;
+mod rhythmic;
+mod rhythmic_stepper;
 pub mod similarity;
 mod stepper;
 
+pub use cycle::{mean_amplitude, per_cycle_stats, Cycle, CycleStats, Rhythm};
+pub use discrete::{DiscretePrimitive, INTEGER_STEP_REL_TOL};
 pub use encoder::FrozenEncoder;
 pub use error::{Error, Result};
-pub use fit::{FitReport, FitRoute, MIN_SAMPLES};
-pub use params::{NoiseTargets, PrimitiveParams, StateReadout, ValidPrimitiveParams};
-pub use primitive::{GenerateOptions, Modal, Primitive, READOUT_PINV_REL_TOL};
-pub use rhythmic::{
-    mean_amplitude, per_cycle_stats, Cycle, CycleParams, CyclePeriod, CycleStats, Kind, Rhythm,
+pub use fit::GRAM_MIN_RCOND;
+pub use lifting::{FitReport, FitRoute, Lifting, MIN_SAMPLES};
+pub use modal::Modal;
+pub use params::{
+    CycleParams, CyclePeriod, GenerateOptions, Kind, NoiseTargets, PrimitiveParams, StateReadout,
+    ValidPrimitiveParams, MIN_PERIOD_SAMPLES,
 };
-pub use stepper::{DiscreteStepper, RhythmicStepper, Stepper};
+pub use primitive::Primitive;
+pub use rhythmic::RhythmicPrimitive;
+pub use rhythmic_stepper::RhythmicStepper;
+pub use stepper::{DiscreteStepper, Stepper, READOUT_PINV_REL_TOL};
 
 #[cfg(test)]
 mod tests;

@@ -3,8 +3,171 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::rhythmic::{CycleParams, Kind};
 use crate::{Error, Result};
+
+/// Fewest samples in one period (as the rhythmic DMP's `dmp::rhythmic::MIN_PERIOD_SAMPLES`).
+pub const MIN_PERIOD_SAMPLES: usize = dmp::rhythmic::MIN_PERIOD_SAMPLES;
+
+/// Which primitive [`crate::Primitive::fit`] builds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Kind {
+    /// A point-to-point motion that arrives at its goal (`rho(K) < 1`).
+    #[default]
+    Discrete,
+    /// A periodic motion: the demo is (at least) one cycle; generation repeats it for any number
+    /// of cycles and attracts any start onto it.
+    Rhythmic,
+}
+
+impl Kind {
+    /// `"discrete"` or `"rhythmic"`.
+    #[must_use]
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Kind::Discrete => "discrete",
+            Kind::Rhythmic => "rhythmic",
+        }
+    }
+}
+
+/// How the rhythmic fit finds the period `P` (in samples).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CyclePeriod {
+    /// The demo is exactly one cycle: `P = T` (the last sample is followed by the first; the
+    /// DeepMimic walking clips, which do not repeat their first frame). The default.
+    #[default]
+    Demo,
+    /// `P` samples: the first `P` samples are one cycle.
+    Samples(usize),
+    /// Detected by the rhythmic DMP's YIN-style detector (`dmp::detect_period`, threshold
+    /// [`CycleParams::detect_threshold`]); the demo must hold at least two periods.
+    Detect,
+}
+
+/// Parameters of the rhythmic kind (the `cycle` field of [`crate::PrimitiveParams`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CycleParams {
+    /// How the period is found. Default [`CyclePeriod::Demo`].
+    pub period: CyclePeriod,
+    /// Threshold of the period detector (cumulative-mean-normalised difference). Default `0.1`
+    /// (`dmp::rhythmic::DEFAULT_DETECT_THRESHOLD`).
+    pub detect_threshold: f64,
+    /// Fraction of the cycle's state variance (about its centre) the kept harmonics must carry:
+    /// harmonics `k = 1, 2, ..` (up to Nyquist, `P / 2`) are kept in order until their share
+    /// reaches it. In `(0, 1]`. Default `1`: every harmonic, so the generated cycle passes
+    /// through every demo sample (trigonometric interpolation of the lifted cycle); lower values
+    /// smooth it (on the DeepMimic walking clips `0.9995` keeps 12-18 of 19 harmonics and costs
+    /// a first-cycle RMS error of 3e-3 to 1e-2 rad, `docs/mocap.md`).
+    pub harmonic_energy: f64,
+    /// Largest number of harmonics kept (`None`: no cap beyond Nyquist). Default `None`.
+    pub max_harmonics: Option<usize>,
+    /// Settling horizon of the deviation from the cycle, in periods: every non-periodic mode has
+    /// modulus `rho = settle_residual^(1 / (settle_cycles P))` per demo sample, so a deviation
+    /// has shrunk by `settle_residual` ([`crate::PrimitiveParams::settle_residual`]) after
+    /// `settle_cycles` periods. Default `0.25` (a start 5 % off the cycle is within `5e-5` of
+    /// it after a quarter period and `5e-17` after one; the target is "back within one
+    /// period"; a longer horizon is a gentler return, measured in `docs/mocap.md`).
+    pub settle_cycles: f64,
+    /// Resolution of the phase search of a start, in grid points per demo sample (the start's
+    /// phase is the nearest point of the cycle on this grid). Default 16 (phase error at most
+    /// `1/32` of a sample).
+    pub phase_grid: usize,
+}
+
+impl Default for CycleParams {
+    fn default() -> Self {
+        Self {
+            period: CyclePeriod::Demo,
+            detect_threshold: dmp::rhythmic::DEFAULT_DETECT_THRESHOLD,
+            harmonic_energy: 1.0,
+            max_harmonics: None,
+            settle_cycles: 0.25,
+            phase_grid: 16,
+        }
+    }
+}
+
+impl CycleParams {
+    /// Validates every field.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming the first bad field.
+    pub fn check(&self) -> Result<()> {
+        let bad = |field: &'static str, value: String, reason: &'static str| {
+            Err(Error::InvalidParameter {
+                field,
+                value,
+                reason,
+            })
+        };
+        if let CyclePeriod::Samples(p) = self.period {
+            if p < MIN_PERIOD_SAMPLES {
+                return bad("cycle.period", p.to_string(), "must be >= 4 samples");
+            }
+        }
+        if !(self.detect_threshold.is_finite() && self.detect_threshold > 0.0) {
+            return bad(
+                "cycle.detect_threshold",
+                self.detect_threshold.to_string(),
+                "must be finite and > 0",
+            );
+        }
+        if !(self.harmonic_energy > 0.0 && self.harmonic_energy <= 1.0) {
+            return bad(
+                "cycle.harmonic_energy",
+                self.harmonic_energy.to_string(),
+                "must be in (0, 1]",
+            );
+        }
+        if self.max_harmonics == Some(0) {
+            return bad("cycle.max_harmonics", "0".into(), "must be >= 1 (or none)");
+        }
+        if !(self.settle_cycles.is_finite() && self.settle_cycles > 0.0) {
+            return bad(
+                "cycle.settle_cycles",
+                self.settle_cycles.to_string(),
+                "must be finite and > 0",
+            );
+        }
+        if self.phase_grid == 0 {
+            return bad("cycle.phase_grid", "0".into(), "must be >= 1");
+        }
+        Ok(())
+    }
+}
+
+/// What to generate: a new start and goal (default: the demo's), the time scale `tau`
+/// (0.5 = twice as fast) and the output period `dt` (default: the demo's), and how many samples.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GenerateOptions {
+    /// New start (user units); `None`: the demo's.
+    pub start: Option<Vec<f64>>,
+    /// New goal (user units); `None`: the demo's.
+    pub goal: Option<Vec<f64>>,
+    /// Time scale: the motion takes `tau` times the demo's duration. Default 1.
+    pub tau: f64,
+    /// Output sample period; `None`: the demo's `dt`.
+    pub dt: Option<f64>,
+    /// Output samples, column 0 = the start (ignored by the steppers).
+    pub samples: usize,
+}
+
+impl GenerateOptions {
+    /// The demo's own start and goal, `tau = 1`, the demo's rate, `samples` samples.
+    #[must_use]
+    pub fn new(samples: usize) -> Self {
+        Self {
+            start: None,
+            goal: None,
+            tau: 1.0,
+            dt: None,
+            samples,
+        }
+    }
+}
 
 /// Which side of a noisy snapshot pair is perturbed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -91,7 +254,7 @@ pub struct PrimitiveParams {
     /// steps interpolate the integer-step rollout instead (see the crate docs). Default `1e8`.
     pub max_mode_condition: f64,
     /// Closed-loop re-lifting threshold, relative to the demo's extent (in the demo's frame):
-    /// [`crate::Stepper::step`] re-lifts the measured delay window (re-encodes it) when the
+    /// [`crate::DiscreteStepper::step`] re-lifts the measured delay window (re-encodes it) when the
     /// measured state is farther than this from the state it expected; otherwise it keeps its
     /// lifted state and only replaces its state rows by the measurement (see the crate docs).
     /// `0`: re-lift at every step (no convergence guarantee in closed loop); infinity: never.
@@ -111,7 +274,7 @@ pub struct PrimitiveParams {
     /// Arrival window, as a fraction of the demo's duration: over the last
     /// `arrival_window (T - 1)` demo samples the output is blended onto the goal,
     /// `x = g + (1 - beta(s)) (x_K(s) - g)` with `beta` a quintic smoothstep from 0 to 1, so every
-    /// motion is exactly at the goal from the demo's end on ([`crate::Primitive::arrival_blend`],
+    /// motion is exactly at the goal from the demo's end on ([`crate::DiscretePrimitive::arrival_blend`],
     /// crate docs, "Arrival"). In `[0, 1]`; 0: no blend (the rollout's own convergence only).
     /// Default 0.05 (measured, `docs/primitives.md`).
     pub arrival_window: f64,
@@ -180,6 +343,16 @@ impl PrimitiveParams {
     /// # Errors
     /// [`Error::InvalidParameter`] naming the first bad field.
     pub fn check(&self) -> Result<ValidPrimitiveParams> {
+        self.check_fit()?;
+        self.check_settling()?;
+        self.check_generation()?;
+        self.check_readout()?;
+        self.cycle.check()?;
+        Ok(ValidPrimitiveParams(self.clone()))
+    }
+
+    /// The least squares and the noise-augmented copies.
+    fn check_fit(&self) -> Result<()> {
         let p = self;
         if !(p.rel_tol.is_finite() && p.rel_tol >= 0.0 && p.rel_tol < 1.0) {
             return Err(bad("rel_tol", p.rel_tol, "must be finite and in [0, 1)"));
@@ -197,6 +370,12 @@ impl PrimitiveParams {
         if p.noisy_column_budget == Some(0) {
             return Err(bad("noisy_column_budget", 0, "must be >= 1 (or none)"));
         }
+        Ok(())
+    }
+
+    /// The settling horizon and the units.
+    fn check_settling(&self) -> Result<()> {
+        let p = self;
         if !(p.settle_durations.is_finite() && p.settle_durations > 0.0) {
             return Err(bad(
                 "settle_durations",
@@ -218,6 +397,12 @@ impl PrimitiveParams {
                 "must be finite and > 0",
             ));
         }
+        Ok(())
+    }
+
+    /// Generation's modal route, degenerate spans and the closed loop's re-lift threshold.
+    fn check_generation(&self) -> Result<()> {
+        let p = self;
         if p.max_mode_condition.is_nan() || p.max_mode_condition < 1.0 {
             return Err(bad(
                 "max_mode_condition",
@@ -235,6 +420,12 @@ impl PrimitiveParams {
                 "must be >= 0 (infinity allowed)",
             ));
         }
+        Ok(())
+    }
+
+    /// The rollout readout, the closed loop's deviation decay and the arrival blend.
+    fn check_readout(&self) -> Result<()> {
+        let p = self;
         if !(p.readout_tail_durations.is_finite() && p.readout_tail_durations >= 0.0) {
             return Err(bad(
                 "readout_tail_durations",
@@ -259,8 +450,7 @@ impl PrimitiveParams {
                 "must be finite and > 0",
             ));
         }
-        p.cycle.check()?;
-        Ok(ValidPrimitiveParams(p.clone()))
+        Ok(())
     }
 
     /// The per-step spectral-radius cap for a demo of `samples` samples:

@@ -1,435 +1,102 @@
-//! The rhythmic kind ([`Kind::Rhythmic`]): a periodic primitive whose Koopman modes sit on the
+//! The rhythmic kind: [`RhythmicPrimitive`], a periodic primitive whose Koopman modes sit on the
 //! unit circle at the harmonics of the demo's base frequency, with everything else decaying onto
-//! the cycle. The maths and the attraction argument are in the crate docs ("Rhythmic kind").
+//! the cycle; its generator is the truncated Fourier series of the cycle's state rows with a
+//! decaying offset. The maths and the attraction argument are in the crate docs ("Rhythmic
+//! kind"); its closed-loop stepper is in `rhythmic_stepper.rs`.
 
 use autoencoder::dense::Tape;
+use autoencoder::Autoencoder;
 use faer::{Mat, MatRef};
 use koopman_linalg::Truncation;
 use serde::{Deserialize, Serialize};
 
+use crate::cycle::{check_rhythm, half_ranges, offset, Cycle, Rhythm};
+use crate::discrete::check_kind;
 use crate::encoder::FrozenEncoder;
 use crate::error::check_finite;
-use crate::fit::{check_demo, FitReport, FitRoute};
-use crate::params::ValidPrimitiveParams;
-use crate::primitive::{GenerateOptions, Modal, Primitive};
+use crate::lifting::{
+    check_demo, lifting_accessors, FitReport, FitRoute, Lifting, Operator, Origin, Stored,
+};
+use crate::modal::Modal;
+use crate::params::{CycleParams, CyclePeriod, GenerateOptions, Kind};
+use crate::params::{ValidPrimitiveParams, MIN_PERIOD_SAMPLES};
 use crate::similarity::norm;
 use crate::{Error, Result};
 
-/// Fewest samples in one period (as the rhythmic DMP's `dmp::rhythmic::MIN_PERIOD_SAMPLES`).
-pub const MIN_PERIOD_SAMPLES: usize = dmp::rhythmic::MIN_PERIOD_SAMPLES;
-
-/// Which primitive [`Primitive::fit`] builds.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Kind {
-    /// A point-to-point motion that arrives at its goal (`rho(K) < 1`).
-    #[default]
-    Discrete,
-    /// A periodic motion: the demo is (at least) one cycle; generation repeats it for any number
-    /// of cycles and attracts any start onto it.
-    Rhythmic,
-}
-
-impl Kind {
-    /// `"discrete"` or `"rhythmic"`.
-    #[must_use]
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Kind::Discrete => "discrete",
-            Kind::Rhythmic => "rhythmic",
-        }
-    }
-}
-
-/// How the rhythmic fit finds the period `P` (in samples).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum CyclePeriod {
-    /// The demo is exactly one cycle: `P = T` (the last sample is followed by the first; the
-    /// DeepMimic walking clips, which do not repeat their first frame). The default.
-    #[default]
-    Demo,
-    /// `P` samples: the first `P` samples are one cycle.
-    Samples(usize),
-    /// Detected by the rhythmic DMP's YIN-style detector (`dmp::detect_period`, threshold
-    /// [`CycleParams::detect_threshold`]); the demo must hold at least two periods.
-    Detect,
-}
-
-/// Parameters of the rhythmic kind (the `cycle` field of [`crate::PrimitiveParams`]).
+/// A rhythmic movement primitive fitted from one cycle of a periodic demonstration (see the
+/// crate docs, "Rhythmic kind"): it repeats the cycle for any number of periods, at any
+/// amplitude, phase, centre and tempo, draws any start onto it, and is stepped in closed loop
+/// ([`RhythmicPrimitive::stepper`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct CycleParams {
-    /// How the period is found. Default [`CyclePeriod::Demo`].
-    pub period: CyclePeriod,
-    /// Threshold of the period detector (cumulative-mean-normalised difference). Default `0.1`
-    /// (`dmp::rhythmic::DEFAULT_DETECT_THRESHOLD`).
-    pub detect_threshold: f64,
-    /// Fraction of the cycle's state variance (about its centre) the kept harmonics must carry:
-    /// harmonics `k = 1, 2, ..` (up to Nyquist, `P / 2`) are kept in order until their share
-    /// reaches it. In `(0, 1]`. Default `1`: every harmonic, so the generated cycle passes
-    /// through every demo sample (trigonometric interpolation of the lifted cycle); lower values
-    /// smooth it (on the DeepMimic walking clips `0.9995` keeps 12-18 of 19 harmonics and costs
-    /// a first-cycle RMS error of 3e-3 to 1e-2 rad, `docs/mocap.md`).
-    pub harmonic_energy: f64,
-    /// Largest number of harmonics kept (`None`: no cap beyond Nyquist). Default `None`.
-    pub max_harmonics: Option<usize>,
-    /// Settling horizon of the deviation from the cycle, in periods: every non-periodic mode has
-    /// modulus `rho = settle_residual^(1 / (settle_cycles P))` per demo sample, so a deviation
-    /// has shrunk by `settle_residual` ([`crate::PrimitiveParams::settle_residual`]) after
-    /// `settle_cycles` periods. Default `0.25` (a start 5 % off the cycle is within `5e-5` of
-    /// it after a quarter period and `5e-17` after one; the target is "back within one
-    /// period"; a longer horizon is a gentler return, measured in `docs/mocap.md`).
-    pub settle_cycles: f64,
-    /// Resolution of the phase search of a start, in grid points per demo sample (the start's
-    /// phase is the nearest point of the cycle on this grid). Default 16 (phase error at most
-    /// `1/32` of a sample).
-    pub phase_grid: usize,
+#[serde(try_from = "Stored", into = "Stored")]
+pub struct RhythmicPrimitive {
+    lifting: Lifting,
+    cycle: Cycle,
 }
 
-impl Default for CycleParams {
-    fn default() -> Self {
-        Self {
-            period: CyclePeriod::Demo,
-            detect_threshold: dmp::rhythmic::DEFAULT_DETECT_THRESHOLD,
-            harmonic_energy: 1.0,
-            max_harmonics: None,
-            settle_cycles: 0.25,
-            phase_grid: 16,
+impl TryFrom<Stored> for RhythmicPrimitive {
+    type Error = Error;
+
+    fn try_from(stored: Stored) -> Result<Self> {
+        match stored.into_parts() {
+            (lifting, None, Some(cycle)) => Ok(Self { lifting, cycle }),
+            (_, _, None) => Err(Error::Inconsistent(
+                "a rhythmic primitive needs its cycle (this is a discrete one)".into(),
+            )),
+            (_, Some(_), Some(_)) => Err(Error::Inconsistent(
+                "a rhythmic primitive has no fitted readout".into(),
+            )),
         }
     }
 }
 
-impl CycleParams {
-    /// Validates every field.
-    ///
-    /// # Errors
-    /// [`Error::InvalidParameter`] naming the first bad field.
-    pub fn check(&self) -> Result<()> {
-        let bad = |field: &'static str, value: String, reason: &'static str| {
-            Err(Error::InvalidParameter {
-                field,
-                value,
-                reason,
-            })
-        };
-        if let CyclePeriod::Samples(p) = self.period {
-            if p < MIN_PERIOD_SAMPLES {
-                return bad("cycle.period", p.to_string(), "must be >= 4 samples");
-            }
-        }
-        if !(self.detect_threshold.is_finite() && self.detect_threshold > 0.0) {
-            return bad(
-                "cycle.detect_threshold",
-                self.detect_threshold.to_string(),
-                "must be finite and > 0",
-            );
-        }
-        if !(self.harmonic_energy > 0.0 && self.harmonic_energy <= 1.0) {
-            return bad(
-                "cycle.harmonic_energy",
-                self.harmonic_energy.to_string(),
-                "must be in (0, 1]",
-            );
-        }
-        if self.max_harmonics == Some(0) {
-            return bad("cycle.max_harmonics", "0".into(), "must be >= 1 (or none)");
-        }
-        if !(self.settle_cycles.is_finite() && self.settle_cycles > 0.0) {
-            return bad(
-                "cycle.settle_cycles",
-                self.settle_cycles.to_string(),
-                "must be finite and > 0",
-            );
-        }
-        if self.phase_grid == 0 {
-            return bad("cycle.phase_grid", "0".into(), "must be >= 1");
-        }
-        Ok(())
+impl From<RhythmicPrimitive> for Stored {
+    fn from(p: RhythmicPrimitive) -> Self {
+        Stored::new(p.lifting, None, Some(p.cycle))
     }
 }
 
-/// Amplitude and phase of a rhythmic generation ([`Primitive::generate_rhythmic`]).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Rhythm {
-    /// Amplitude factor (finite, `> 0`): the cycle is `centre + amplitude (x_demo - centre)`
-    /// (the nominal moduli of the periodic modes scaled). Default 1.
-    pub amplitude: f64,
-    /// Phase at the start, radians (`0` = the demo's first sample, `2 pi` = one period later).
-    /// `None` (the default): the phase of the given start, estimated as that of the nearest
-    /// point of the cycle, or 0 without a start. With `Some`, a given start is a deviation from
-    /// the cycle's point at this phase (the phase is known, e.g. a noisy initial condition).
-    pub phase: Option<f64>,
+/// The period `P` (samples) of a demo of `t` samples by `cp.period`.
+fn find_period(demo: MatRef<'_, f64>, cp: &CycleParams) -> Result<usize> {
+    let t = demo.ncols();
+    let period = match cp.period {
+        CyclePeriod::Demo => t,
+        CyclePeriod::Samples(q) => q,
+        CyclePeriod::Detect => dmp::rhythmic::detect_period(demo, cp.detect_threshold)
+            .map_err(|e| Error::Period(e.to_string()))?,
+    };
+    if period < MIN_PERIOD_SAMPLES || period > t {
+        return Err(Error::Period(format!(
+            "a period of {period} samples does not fit a demo of {t} samples (at least \
+             {MIN_PERIOD_SAMPLES})"
+        )));
+    }
+    Ok(period)
 }
 
-impl Default for Rhythm {
-    fn default() -> Self {
-        Self {
-            amplitude: 1.0,
-            phase: None,
-        }
-    }
+/// The kept harmonics, their modes (per harmonic, `r` complex entries) and the share of the
+/// state variance they carry.
+type KeptHarmonics = (Vec<usize>, Vec<Vec<[f64; 2]>>, f64);
+
+/// The lifted, centred cycle: `z_j = [Phi(w_j) - mean Phi; x_j - c]` over the circular windows
+/// (`r x P`), with the centre (scaled and in user units), the mean code and `m`.
+struct CentredCycle {
+    z: Mat<f64>,
+    centre_scaled: Vec<f64>,
+    centre: Vec<f64>,
+    code_mean: Vec<f64>,
+    m: usize,
 }
 
-/// The fitted cycle of a rhythmic [`Primitive`]: the periodic Koopman modes (harmonics of the
-/// base frequency) of the lifted, centred cycle and the decay rate of everything else.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Cycle {
-    period: usize,
-    harmonics: Vec<usize>,
-    /// Per kept harmonic, the `r` complex entries of its mode `z_hat_k` (scaled units).
-    modes: Vec<Vec<[f64; 2]>>,
-    rho: f64,
-    energy_kept: f64,
-    ls_harmonic_gap: f64,
-    /// Per state row, half the demo cycle's range (user units).
-    joint_amplitude: Vec<f64>,
-}
-
-impl Cycle {
-    /// Checks a stored cycle against `r` observables and `n` state rows
-    /// ([`crate::Primitive::validate`]).
-    pub(crate) fn check_shape(&self, r: usize, n: usize) -> crate::Result<()> {
-        let ok = self.period >= 2
-            && self.harmonics.len() == self.modes.len()
-            && self
-                .harmonics
-                .iter()
-                .all(|&k| k >= 1 && 2 * k <= self.period)
-            && self.modes.iter().all(|m| m.len() == r)
-            && self.joint_amplitude.len() == n
-            && self.rho.is_finite()
-            && self.rho < 1.0;
-        if ok {
-            Ok(())
-        } else {
-            Err(crate::Error::Inconsistent(format!(
-                "the cycle (period {}, {} harmonics) does not fit r = {r} observables and n = {n} states",
-                self.period,
-                self.harmonics.len()
-            )))
-        }
-    }
-
-    /// The period `P` in demo samples.
-    #[must_use]
-    pub fn period(&self) -> usize {
-        self.period
-    }
-
-    /// The kept harmonics `k` (base frequency `2 pi / P` per sample; harmonic `k` at `k` times it).
-    #[must_use]
-    pub fn harmonics(&self) -> &[usize] {
-        &self.harmonics
-    }
-
-    /// The per-sample modulus `rho < 1` of every non-periodic mode.
-    #[must_use]
-    pub fn rho(&self) -> f64 {
-        self.rho
-    }
-
-    /// Share of the cycle's state variance the kept harmonics carry.
-    #[must_use]
-    pub fn energy_kept(&self) -> f64 {
-        self.energy_kept
-    }
-
-    /// The least-squares check: `max_k min_j |lambda_j - exp(i 2 pi k / P)|` over the kept
-    /// harmonics, `lambda_j` the eigenvalues of the unconstrained least-squares `K` of the
-    /// circular snapshot pairs (0 when those pairs determine `K` on the cycle exactly).
-    #[must_use]
-    pub fn ls_harmonic_gap(&self) -> f64 {
-        self.ls_harmonic_gap
-    }
-
-    /// Per state row, half the demo cycle's range `(max - min) / 2` (user units).
-    #[must_use]
-    pub fn joint_amplitude(&self) -> &[f64] {
-        &self.joint_amplitude
-    }
-
-    /// Base angular frequency per demo sample, `2 pi / P`.
-    #[must_use]
-    pub fn omega(&self) -> f64 {
-        std::f64::consts::TAU / self.period as f64
-    }
-
-    /// `(min |y - x*(theta)|^2, theta)` over a grid of `per_sample` phases per demo sample,
-    /// `x*` the series of the state rows `rows`, `y` relative to the centre in scaled units
-    /// divided by the amplitude.
-    pub(crate) fn nearest_phase(
-        &self,
-        rows: std::ops::Range<usize>,
-        per_sample: usize,
-        y: &[f64],
-    ) -> (f64, f64) {
-        let n = y.len();
-        let grid = per_sample * self.period;
-        let step = self.period as f64 / grid as f64;
-        let mut x = vec![0.0; n];
-        let mut best = (f64::INFINITY, 0.0);
-        for g in 0..grid {
-            let theta = g as f64 * step;
-            self.series(theta, rows.clone(), &mut x);
-            let d2: f64 = (0..n).map(|i| (y[i] - x[i]).powi(2)).sum();
-            if d2 < best.0 {
-                best = (d2, theta);
-            }
-        }
-        best
-    }
-
-    /// `sum_k 2 Re(z_hat_k[rows] exp(i omega k theta))` into `out` (`rows` a range of
-    /// observables), `theta` in demo samples.
-    pub(crate) fn series(&self, theta: f64, rows: std::ops::Range<usize>, out: &mut [f64]) {
-        out.iter_mut().for_each(|v| *v = 0.0);
-        let w = self.omega();
-        for (k, mode) in self.harmonics.iter().zip(&self.modes) {
-            let a = w * *k as f64 * theta;
-            let (s, c) = a.sin_cos();
-            for (o, z) in out.iter_mut().zip(&mode[rows.clone()]) {
-                *o += 2.0 * (z[0] * c - z[1] * s);
-            }
-        }
-    }
-}
-
-/// `y - a x*(theta)`: the offset of `y` (scaled, about the centre) from the cycle's point at
-/// phase `theta` (`rows` the state rows of the modes).
-pub(crate) fn offset(
-    cy: &Cycle,
-    rows: std::ops::Range<usize>,
-    theta: f64,
-    y: &[f64],
-    a: f64,
-) -> Vec<f64> {
-    let mut xc = vec![0.0; y.len()];
-    cy.series(theta, rows, &mut xc);
-    (0..y.len()).map(|i| y[i] - a * xc[i]).collect()
-}
-
-/// Checks a [`Rhythm`]: a finite amplitude `> 0`, a finite phase.
-pub(crate) fn check_rhythm(rhythm: &Rhythm) -> Result<()> {
-    let a = rhythm.amplitude;
-    if !(a.is_finite() && a > 0.0) {
-        return Err(Error::InvalidParameter {
-            field: "amplitude",
-            value: a.to_string(),
-            reason: "must be finite and > 0",
-        });
-    }
-    if let Some(ph) = rhythm.phase {
-        if !ph.is_finite() {
-            return Err(Error::InvalidParameter {
-                field: "phase",
-                value: ph.to_string(),
-                reason: "must be finite",
-            });
-        }
-    }
-    Ok(())
-}
-
-/// Half the range of each row of `x` (columns `0..p`).
-fn half_ranges(x: MatRef<'_, f64>, p: usize) -> Vec<f64> {
-    (0..x.nrows())
-        .map(|i| {
-            let (lo, hi) = (0..p).fold((f64::MAX, f64::MIN), |(a, b), j| {
-                (a.min(x[(i, j)]), b.max(x[(i, j)]))
-            });
-            (hi - lo) / 2.0
-        })
-        .collect()
-}
-
-/// The mean over rows of half the range, `mean_i (max - min) / 2`, of columns
-/// `from .. from + len` of `x`: the per-cycle mean amplitude.
-///
-/// # Panics
-/// If the columns are out of range (caller bug).
-#[track_caller]
-#[must_use]
-pub fn mean_amplitude(x: MatRef<'_, f64>, from: usize, len: usize) -> f64 {
-    assert!(
-        from + len <= x.ncols() && len > 0,
-        "mean_amplitude: columns out of range"
-    );
-    let sub = x.subcols(from, len);
-    let h = half_ranges(sub, len);
-    h.iter().sum::<f64>() / h.len().max(1) as f64
-}
-
-/// Per generated cycle: its mean amplitude ([`mean_amplitude`]) and its RMS error against the
-/// demo's cycle aligned by phase (sample `k` of cycle `c`, column `c P + k` of `x`, against
-/// demo column `k`; so `x` must start at the demo's phase 0 at the demo's rate and tau 1).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct CycleStats {
-    /// `mean_i (max - min) / 2` over the cycle.
-    pub amplitude: f64,
-    /// `sqrt(mean_{k, i} (x[i, c P + k] - demo[i, k])^2)`.
-    pub error: f64,
-}
-
-/// [`CycleStats`] of every complete cycle of `x` (period `P = period` samples) against the
-/// first `P` samples of `demo`.
-///
-/// # Panics
-/// If the row counts differ or `demo` has fewer than `period` samples (caller bug).
-#[track_caller]
-#[must_use]
-pub fn per_cycle_stats(
-    x: MatRef<'_, f64>,
-    demo: MatRef<'_, f64>,
-    period: usize,
-) -> Vec<CycleStats> {
-    assert!(
-        x.nrows() == demo.nrows() && demo.ncols() >= period && period > 0,
-        "per_cycle_stats: shapes"
-    );
-    let n = x.nrows();
-    (0..x.ncols() / period)
-        .map(|c| {
-            let mut se = 0.0;
-            for k in 0..period {
-                for i in 0..n {
-                    se += (x[(i, c * period + k)] - demo[(i, k)]).powi(2);
-                }
-            }
-            CycleStats {
-                amplitude: mean_amplitude(x, c * period, period),
-                error: (se / (n * period) as f64).sqrt(),
-            }
-        })
-        .collect()
-}
-
-impl Primitive {
-    /// The rhythmic fit (see the crate docs): called by [`Primitive::fit_frozen`] for
-    /// [`Kind::Rhythmic`].
-    pub(crate) fn fit_cycle(
-        encoder: FrozenEncoder,
+impl CentredCycle {
+    fn of(
+        encoder: &FrozenEncoder,
         demo: MatRef<'_, f64>,
-        dt: f64,
-        params: &ValidPrimitiveParams,
-    ) -> Result<Primitive> {
-        let p = params.get();
-        let cp = &p.cycle;
-        let d = check_demo(&encoder, demo, dt)?;
-        let (n, t) = (demo.nrows(), demo.ncols());
-        let period = match cp.period {
-            CyclePeriod::Demo => t,
-            CyclePeriod::Samples(q) => q,
-            CyclePeriod::Detect => dmp::rhythmic::detect_period(demo, cp.detect_threshold)
-                .map_err(|e| Error::Period(e.to_string()))?,
-        };
-        if period < MIN_PERIOD_SAMPLES || period > t {
-            return Err(Error::Period(format!(
-                "a period of {period} samples does not fit a demo of {t} samples (at least \
-                 {MIN_PERIOD_SAMPLES})"
-            )));
-        }
-        let c = p.scale_factor;
+        d: usize,
+        period: usize,
+        c: f64,
+    ) -> Result<Self> {
+        let n = demo.nrows();
         let xs = Mat::from_fn(n, period, |i, j| demo[(i, j)] / c);
         let centre_scaled: Vec<f64> = (0..n)
             .map(|i| (0..period).map(|j| xs[(i, j)]).sum::<f64>() / period as f64)
@@ -448,49 +115,67 @@ impl Primitive {
         let codes = encoder.encode_rows(MatRef::from_row_major_slice(&rows, period, nd), &mut tape);
         koopman_linalg::clear_upper_avx_state();
         let m = codes.ncols();
-        let r = m + n;
         let code_mean: Vec<f64> = (0..m)
             .map(|i| (0..period).map(|j| codes[(j, i)]).sum::<f64>() / period as f64)
             .collect();
         check_finite("encoder output", &code_mean)?;
-        let z = Mat::from_fn(r, period, |i, j| {
+        let z = Mat::from_fn(m + n, period, |i, j| {
             if i < m {
                 codes[(j, i)] - code_mean[i]
             } else {
                 xs[(i - m, j)] - centre_scaled[i - m]
             }
         });
-        let extent = (0..period)
-            .map(|j| norm(&(0..n).map(|i| z[(m + i, j)] * c).collect::<Vec<_>>()))
-            .fold(0.0, f64::max);
-        if extent == 0.0 {
-            return Err(Error::DegenerateDemo {
-                distance: 0.0,
-                min_span: p.min_span,
-            });
-        }
-        // DFT of the lifted cycle: z_hat_k = (1/P) sum_j z_j exp(-i omega k j).
+        Ok(Self {
+            z,
+            centre_scaled,
+            centre,
+            code_mean,
+            m,
+        })
+    }
+
+    /// `max_j |x_j - c|` (user units).
+    fn extent(&self, c: f64) -> f64 {
+        let (m, n) = (self.m, self.centre.len());
+        (0..self.z.ncols())
+            .map(|j| norm(&(0..n).map(|i| self.z[(m + i, j)] * c).collect::<Vec<_>>()))
+            .fold(0.0, f64::max)
+    }
+
+    /// The DFT coefficient `z_hat_k = (1/P) sum_j z_j exp(-i omega k j)` (the Nyquist term of
+    /// an even period, real and counted once, stored halved so that `2 Re(z_hat e^{i pi theta})`
+    /// gives `z_hat cos(pi theta)`).
+    fn dft(&self, k: usize) -> Vec<[f64; 2]> {
+        let (r, period) = (self.z.nrows(), self.z.ncols());
         let omega = std::f64::consts::TAU / period as f64;
-        let nyquist = period / 2;
-        let even = period % 2 == 0;
-        let dft = |k: usize| -> Vec<[f64; 2]> {
-            // The Nyquist term of an even period is real and counted once: stored halved, so
-            // `2 Re(z_hat e^{i pi theta})` gives `z_hat cos(pi theta)`.
-            let w = if even && k == nyquist { 0.5 } else { 1.0 };
-            (0..r)
-                .map(|i| {
-                    let (mut re, mut im) = (0.0, 0.0);
-                    for j in 0..period {
-                        let a = omega * ((k * j) % period) as f64;
-                        re += z[(i, j)] * a.cos();
-                        im -= z[(i, j)] * a.sin();
-                    }
-                    [w * re / period as f64, w * im / period as f64]
-                })
-                .collect()
+        let w = if period.is_multiple_of(2) && k == period / 2 {
+            0.5
+        } else {
+            1.0
         };
+        (0..r)
+            .map(|i| {
+                let (mut re, mut im) = (0.0, 0.0);
+                for j in 0..period {
+                    let a = omega * ((k * j) % period) as f64;
+                    re += self.z[(i, j)] * a.cos();
+                    im -= self.z[(i, j)] * a.sin();
+                }
+                [w * re / period as f64, w * im / period as f64]
+            })
+            .collect()
+    }
+
+    /// The kept harmonics `1, 2, ..` (up to Nyquist and `max_harmonics`) until they carry
+    /// `harmonic_energy` of the state variance, their modes, and the share they carry.
+    fn harmonics(&self, cp: &CycleParams) -> Result<KeptHarmonics> {
+        let (m, period) = (self.m, self.z.ncols());
+        let n = self.centre.len();
+        let nyquist = period / 2;
+        let even = period.is_multiple_of(2);
         let variance: f64 = (0..period)
-            .map(|j| (0..n).map(|i| z[(m + i, j)].powi(2)).sum::<f64>())
+            .map(|j| (0..n).map(|i| self.z[(m + i, j)].powi(2)).sum::<f64>())
             .sum::<f64>()
             / period as f64;
         let cap = cp.max_harmonics.unwrap_or(usize::MAX).min(nyquist);
@@ -501,7 +186,7 @@ impl Primitive {
             if kept >= cp.harmonic_energy * variance {
                 break;
             }
-            let mode = dft(k);
+            let mode = self.dft(k);
             let share = if even && k == nyquist { 4.0 } else { 2.0 };
             kept += share
                 * mode[m..]
@@ -516,14 +201,20 @@ impl Primitive {
                 "a period of {period} samples keeps no harmonic"
             )));
         }
-        let energy_kept = kept / variance;
-        // The least-squares K of the circular pairs, as a check of the closed form.
-        let y1 = z.clone();
-        let y2 = Mat::from_fn(r, period, |i, j| z[(i, (j + 1) % period)]);
-        let ls = koopman_linalg::fit_dmd(y1.as_ref(), y2.as_ref(), Truncation::RelTol(p.rel_tol))?;
+        Ok((harmonics, modes, kept / variance))
+    }
+
+    /// The least-squares `K` of the circular pairs, as a check of the closed form: its rank, its
+    /// spectral radius and `max_k min_j |lambda_j - exp(i omega k)|` over the kept harmonics.
+    fn least_squares_check(&self, harmonics: &[usize], rel_tol: f64) -> Result<(usize, f64, f64)> {
+        let (r, period) = (self.z.nrows(), self.z.ncols());
+        let omega = std::f64::consts::TAU / period as f64;
+        let y1 = self.z.clone();
+        let y2 = Mat::from_fn(r, period, |i, j| self.z[(i, (j + 1) % period)]);
+        let ls = koopman_linalg::fit_dmd(y1.as_ref(), y2.as_ref(), Truncation::RelTol(rel_tol))?;
         let ls_eigs = koopman_linalg::eigenvalues(ls.k.as_ref())?;
         let ls_rho = ls_eigs.iter().map(|l| l.norm()).fold(0.0, f64::max);
-        let ls_harmonic_gap = harmonics
+        let gap = harmonics
             .iter()
             .map(|&k| {
                 let (s, co) = (omega * k as f64).sin_cos();
@@ -533,110 +224,171 @@ impl Primitive {
                     .fold(f64::INFINITY, f64::min)
             })
             .fold(0.0, f64::max);
-        let steps = cp.settle_cycles * period as f64;
-        let rho = p.settle_residual.powf(1.0 / steps);
-        // K = V B V^+ + rho (I - V V^+): the periodic modes rotate, the rest decays.
-        // (The Nyquist mode's imaginary column is zero; the truncated pseudo-inverse drops it.)
-        let h = harmonics.len();
-        let v = Mat::from_fn(r, 2 * h, |i, col| modes[col / 2][i][col % 2]);
-        let vp = koopman_linalg::pinv(v.as_ref(), Truncation::RelTol(p.rel_tol))?.pinv;
-        let b = Mat::from_fn(2 * h, 2 * h, |i, j| {
-            if i / 2 != j / 2 {
-                return 0.0;
-            }
-            let (s, co) = (omega * harmonics[i / 2] as f64).sin_cos();
-            match (i % 2, j % 2) {
-                (0, 0) | (1, 1) => co,
-                (0, 1) => s,
-                _ => -s,
-            }
-        });
-        let proj = &v * &vp;
-        let vbvp = &(&v * &b) * &vp;
-        let k = Mat::from_fn(r, r, |i, j| {
-            let id = if i == j { 1.0 } else { 0.0 };
-            vbvp[(i, j)] + rho * (id - proj[(i, j)])
-        });
-        koopman_linalg::clear_upper_avx_state();
-        let mut eigenvalues: Vec<[f64; 2]> = Vec::with_capacity(r);
-        for &kk in &harmonics {
-            if even && kk == nyquist {
-                eigenvalues.push([-1.0, 0.0]);
-            } else {
-                let (s, co) = (omega * kk as f64).sin_cos();
-                eigenvalues.push([co, s]);
-                eigenvalues.push([co, -s]);
-            }
+        Ok((ls.rank, ls_rho, gap))
+    }
+}
+
+/// `K = V B V^+ + rho (I - V V^+)`: the periodic modes (real basis `V`) rotate by `B`, the rest
+/// decays at `rho`. (The Nyquist mode's imaginary column is zero; the truncated pseudo-inverse
+/// drops it.)
+fn designed_k(
+    modes: &[Vec<[f64; 2]>],
+    harmonics: &[usize],
+    period: usize,
+    rho: f64,
+    rel_tol: f64,
+) -> Result<Mat<f64>> {
+    let omega = std::f64::consts::TAU / period as f64;
+    let r = modes[0].len();
+    let h = harmonics.len();
+    let v = Mat::from_fn(r, 2 * h, |i, col| modes[col / 2][i][col % 2]);
+    let vp = koopman_linalg::pinv(v.as_ref(), Truncation::RelTol(rel_tol))?.pinv;
+    let b = Mat::from_fn(2 * h, 2 * h, |i, j| {
+        if i / 2 != j / 2 {
+            return 0.0;
         }
-        let periodic = eigenvalues.len();
-        eigenvalues.extend(std::iter::repeat_n([rho, 0.0], r.saturating_sub(periodic)));
-        let cycle = Cycle {
+        let (s, co) = (omega * harmonics[i / 2] as f64).sin_cos();
+        match (i % 2, j % 2) {
+            (0, 0) | (1, 1) => co,
+            (0, 1) => s,
+            _ => -s,
+        }
+    });
+    let proj = &v * &vp;
+    let vbvp = &(&v * &b) * &vp;
+    let k = Mat::from_fn(r, r, |i, j| {
+        let id = if i == j { 1.0 } else { 0.0 };
+        vbvp[(i, j)] + rho * (id - proj[(i, j)])
+    });
+    koopman_linalg::clear_upper_avx_state();
+    Ok(k)
+}
+
+/// The designed `K`'s eigenvalues: `exp(+-i omega k)` per kept harmonic (`-1` once for an even
+/// period's Nyquist), then `rho` for the other `r - periodic` directions.
+fn designed_eigenvalues(harmonics: &[usize], period: usize, rho: f64, r: usize) -> Vec<[f64; 2]> {
+    let omega = std::f64::consts::TAU / period as f64;
+    let (nyquist, even) = (period / 2, period.is_multiple_of(2));
+    let mut eigenvalues: Vec<[f64; 2]> = Vec::with_capacity(r);
+    for &kk in harmonics {
+        if even && kk == nyquist {
+            eigenvalues.push([-1.0, 0.0]);
+        } else {
+            let (s, co) = (omega * kk as f64).sin_cos();
+            eigenvalues.push([co, s]);
+            eigenvalues.push([co, -s]);
+        }
+    }
+    let periodic = eigenvalues.len();
+    eigenvalues.extend(std::iter::repeat_n([rho, 0.0], r.saturating_sub(periodic)));
+    eigenvalues
+}
+
+impl RhythmicPrimitive {
+    /// Fits the rhythmic primitive of a periodic demonstration (`n x T`, user units; one period
+    /// by [`CycleParams::period`]) with the frozen encoder of `model`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for parameters of the discrete kind; as
+    /// [`crate::DiscretePrimitive::fit`] for the demo; [`Error::Period`] for a period that does
+    /// not fit or keeps no harmonic.
+    pub fn fit(
+        model: &Autoencoder,
+        demo: MatRef<'_, f64>,
+        dt: f64,
+        params: &ValidPrimitiveParams,
+    ) -> Result<Self> {
+        Self::fit_frozen(FrozenEncoder::from_model(model)?, demo, dt, params)
+    }
+
+    /// [`RhythmicPrimitive::fit`] with an already frozen encoder (no candle).
+    ///
+    /// # Errors
+    /// As [`RhythmicPrimitive::fit`].
+    pub fn fit_frozen(
+        encoder: FrozenEncoder,
+        demo: MatRef<'_, f64>,
+        dt: f64,
+        params: &ValidPrimitiveParams,
+    ) -> Result<Self> {
+        check_kind(params, Kind::Rhythmic)?;
+        let p = params.get();
+        let cp = &p.cycle;
+        let checked = check_demo(&encoder, demo, dt)?;
+        let (n, d, _) = checked.sizes();
+        let period = find_period(demo, cp)?;
+        let c = p.scale_factor;
+        let lifted = CentredCycle::of(&encoder, demo, d, period, c)?;
+        let extent = lifted.extent(c);
+        if extent == 0.0 {
+            return Err(Error::DegenerateDemo {
+                distance: 0.0,
+                min_span: p.min_span,
+            });
+        }
+        let (harmonics, modes, energy_kept) = lifted.harmonics(cp)?;
+        let (rank, ls_rho, ls_harmonic_gap) = lifted.least_squares_check(&harmonics, p.rel_tol)?;
+        let rho = p
+            .settle_residual
+            .powf(1.0 / (cp.settle_cycles * period as f64));
+        let r = lifted.m + n;
+        let k = designed_k(&modes, &harmonics, period, rho, p.rel_tol)?;
+        let eigenvalues = designed_eigenvalues(&harmonics, period, rho, r);
+        let cycle = Cycle::new(
             period,
-            harmonics,
-            modes,
+            (harmonics, modes),
             rho,
-            energy_kept,
-            ls_harmonic_gap,
-            joint_amplitude: half_ranges(demo, period),
-        };
+            (energy_kept, ls_harmonic_gap),
+            half_ranges(demo, period),
+        );
         let mut z0 = vec![0.0; r];
         cycle.series(0.0, 0..r, &mut z0);
-        let start: Vec<f64> = (0..n).map(|i| demo[(i, 0)]).collect();
-        let start_distance = norm(&(0..n).map(|i| start[i] - centre[i]).collect::<Vec<_>>());
-        let report = FitReport {
-            rank: ls.rank,
-            route: FitRoute::Stack,
-            spectral_radius_unconstrained: ls_rho,
-            rho_max: 1.0,
-            n_clipped: 0,
-            stable_method: "rhythmic".into(),
-            copies: 0,
-            copy_weight: 1.0,
-            windows: period,
-        };
-        Ok(Primitive {
-            params: p.clone(),
-            encoder,
-            state_dim: n,
-            delays: d,
-            dt,
-            samples: t,
-            start,
-            goal: centre,
-            goal_scaled: centre_scaled,
-            goal_code: code_mean,
-            k: (0..r * r).map(|q| k[(q / r, q % r)]).collect(),
-            z0,
+        let report = designed_report(rank, ls_rho, period);
+        let origin = Origin::new(
+            lifted.centre,
+            lifted.centre_scaled,
+            lifted.code_mean,
             extent,
-            start_distance,
-            report,
-            modal: Modal::designed(eigenvalues, 1.0),
-            readout: None,
-            cycle: Some(cycle),
+        );
+        let operator = Operator::new(k.as_ref(), z0, Modal::designed(eigenvalues, 1.0), report);
+        Ok(Self {
+            lifting: Lifting::new(p.clone(), encoder, checked, origin, operator),
+            cycle,
         })
     }
 
-    /// The kind it was fitted as.
+    /// What both kinds share: the encoder, the observables, `K` and its modes.
     #[must_use]
-    pub fn kind(&self) -> Kind {
-        if self.cycle.is_some() {
-            Kind::Rhythmic
-        } else {
-            Kind::Discrete
-        }
+    pub fn lifting(&self) -> &Lifting {
+        &self.lifting
     }
 
-    /// The fitted cycle (`None` for the discrete kind).
+    lifting_accessors!();
+
+    /// The fitted cycle.
     #[must_use]
-    pub fn cycle(&self) -> Option<&Cycle> {
-        self.cycle.as_ref()
+    pub fn cycle(&self) -> &Cycle {
+        &self.cycle
     }
 
-    fn need_cycle(&self, what: &'static str) -> Result<&Cycle> {
-        self.cycle.as_ref().ok_or(Error::WrongKind {
-            what,
-            kind: Kind::Discrete,
-        })
+    /// The state rows `m .. m + n` of the observables.
+    pub(crate) fn state_rows(&self) -> std::ops::Range<usize> {
+        let l = &self.lifting;
+        let m = l.observables() - l.state_dim();
+        m..m + l.state_dim()
+    }
+
+    /// Checks that the parts of a stored primitive fit together: the lifting's checks
+    /// ([`Lifting`]) and the cycle's shape (period, harmonics, modes of `m + n` entries, `n`
+    /// amplitudes, `rho < 1`).
+    ///
+    /// # Errors
+    /// [`Error::Inconsistent`] naming the first part that does not fit; [`Error::NonFinite`];
+    /// [`Error::InvalidParameter`] for bad stored parameters.
+    pub fn validate(&self) -> Result<()> {
+        self.lifting.validate()?;
+        self.cycle
+            .check_shape(self.lifting.observables(), self.lifting.state_dim())
     }
 
     /// Output samples of `cycles` periods at time scale `tau` and output period `dt` (`None`:
@@ -644,10 +396,8 @@ impl Primitive {
     /// `h = dt / (tau dt_demo)`.
     ///
     /// # Errors
-    /// [`Error::WrongKind`] for a discrete primitive; [`Error::InvalidParameter`] for `cycles`
-    /// not finite and `>= 0` or a bad `tau`/`dt`.
+    /// [`Error::InvalidParameter`] for `cycles` not finite and `>= 0` or a bad `tau`/`dt`.
     pub fn cycle_samples(&self, cycles: f64, tau: f64, dt: Option<f64>) -> Result<usize> {
-        let cy = self.need_cycle("cycle_samples")?;
         if !(cycles.is_finite() && cycles >= 0.0) {
             return Err(Error::InvalidParameter {
                 field: "cycles",
@@ -655,27 +405,26 @@ impl Primitive {
                 reason: "must be finite and >= 0",
             });
         }
-        let h = self.step_ratio(tau, dt)?;
-        Ok((cycles * cy.period as f64 / h).round() as usize + 1)
+        let h = self.lifting.step_ratio(tau, dt)?;
+        Ok((cycles * self.cycle.period() as f64 / h).round() as usize + 1)
     }
 
     /// The point of the (amplitude-scaled) cycle at phase `theta` demo samples, user units,
     /// about `centre` (`None`: the demo's).
     ///
     /// # Errors
-    /// [`Error::WrongKind`] for a discrete primitive; bad lengths or non-finite values.
+    /// Bad lengths or non-finite values of `centre`.
     pub fn cycle_point(
         &self,
         theta: f64,
         amplitude: f64,
         centre: Option<&[f64]>,
     ) -> Result<Vec<f64>> {
-        let cy = self.need_cycle("cycle_point")?;
-        let (n, m) = (self.state_dim, self.encoder.latent_dim());
+        let n = self.lifting.state_dim();
         let g = self.checked_centre(centre)?;
-        let c = self.params.scale_factor;
+        let c = self.lifting.params().scale_factor;
         let mut x = vec![0.0; n];
-        cy.series(theta, m..m + n, &mut x);
+        self.cycle.series(theta, self.state_rows(), &mut x);
         Ok((0..n).map(|i| g[i] + c * amplitude * x[i]).collect())
     }
 
@@ -684,15 +433,14 @@ impl Primitive {
     /// the phase (demo samples) where it is attained.
     ///
     /// # Errors
-    /// As [`Primitive::cycle_point`].
+    /// As [`RhythmicPrimitive::cycle_point`], and for `x`.
     pub fn distance_to_cycle(
         &self,
         x: &[f64],
         amplitude: f64,
         centre: Option<&[f64]>,
     ) -> Result<(f64, f64)> {
-        let cy = self.need_cycle("distance_to_cycle")?;
-        let n = self.state_dim;
+        let n = self.lifting.state_dim();
         if x.len() != n {
             return Err(Error::WrongLength {
                 what: "state",
@@ -702,34 +450,45 @@ impl Primitive {
         }
         check_finite("state", x)?;
         let g = self.checked_centre(centre)?;
-        let c = self.params.scale_factor;
+        let c = self.lifting.params().scale_factor;
         let y: Vec<f64> = (0..n).map(|i| (x[i] - g[i]) / (c * amplitude)).collect();
-        let (d2, theta) = self.nearest_phase(cy, &y);
+        let (d2, theta) = self.nearest_phase(&y);
         Ok((d2.sqrt() * c * amplitude.abs(), theta))
     }
 
     /// `(min |y - x*(theta)|^2, theta)` over the phase grid, `y` relative to the centre in
     /// scaled units divided by the amplitude.
-    fn nearest_phase(&self, cy: &Cycle, y: &[f64]) -> (f64, f64) {
-        let (n, m) = (self.state_dim, self.encoder.latent_dim());
-        cy.nearest_phase(m..m + n, self.params.cycle.phase_grid, y)
+    fn nearest_phase(&self, y: &[f64]) -> (f64, f64) {
+        let grid = self.lifting.params().cycle.phase_grid;
+        self.cycle.nearest_phase(self.state_rows(), grid, y)
     }
 
+    /// The centre `centre` (checked) or the demo's.
     pub(crate) fn checked_centre(&self, centre: Option<&[f64]>) -> Result<Vec<f64>> {
+        let n = self.lifting.state_dim();
         match centre {
             Some(g) => {
-                if g.len() != self.state_dim {
+                if g.len() != n {
                     return Err(Error::WrongLength {
                         what: "centre",
                         got: g.len(),
-                        expected: self.state_dim,
+                        expected: n,
                     });
                 }
                 check_finite("centre", g)?;
                 Ok(g.to_vec())
             }
-            None => Ok(self.goal.clone()),
+            None => Ok(self.lifting.goal().to_vec()),
         }
+    }
+
+    /// [`RhythmicPrimitive::generate_with`] with [`Rhythm::default`] (`opts.goal` is the
+    /// cycle's centre).
+    ///
+    /// # Errors
+    /// As [`RhythmicPrimitive::generate_with`].
+    pub fn generate(&self, opts: &GenerateOptions) -> Result<Mat<f64>> {
+        self.generate_with(opts, &Rhythm::default())
     }
 
     /// Generates a rhythmic motion (see the crate docs, "Rhythmic kind"): `opts.samples`
@@ -740,10 +499,10 @@ impl Primitive {
     /// cycle); its deviation from the cycle decays at rate `rho` per demo sample.
     ///
     /// # Errors
-    /// [`Error::WrongKind`] for a discrete primitive; as [`Primitive::generate`] for bad
-    /// options; [`Error::InvalidParameter`] for an amplitude not finite and `> 0`.
-    pub fn generate_rhythmic(&self, opts: &GenerateOptions, rhythm: &Rhythm) -> Result<Mat<f64>> {
-        let cy = self.need_cycle("generate_rhythmic")?;
+    /// [`Error::InvalidParameter`] for `samples == 0`, `tau` or `dt` not finite and positive, an
+    /// amplitude not finite and `> 0`; [`Error::WrongLength`] / [`Error::NonFinite`] for a bad
+    /// start or centre; [`Error::Diverged`] if a value is not finite.
+    pub fn generate_with(&self, opts: &GenerateOptions, rhythm: &Rhythm) -> Result<Mat<f64>> {
         if opts.samples == 0 {
             return Err(Error::InvalidParameter {
                 field: "samples",
@@ -752,40 +511,17 @@ impl Primitive {
             });
         }
         check_rhythm(rhythm)?;
-        let a = rhythm.amplitude;
-        let h = self.step_ratio(opts.tau, opts.dt)?;
+        let h = self.lifting.step_ratio(opts.tau, opts.dt)?;
         let g = self.checked_centre(opts.goal.as_deref())?;
-        let (n, m) = (self.state_dim, self.encoder.latent_dim());
-        let c = self.params.scale_factor;
-        // The start: its phase theta0 and its offset e0 = y_start - a x*(theta0).
-        let (theta0, e0) = match opts.start.as_deref() {
-            None => (rhythm.phase.unwrap_or(0.0) / cy.omega(), vec![0.0; n]),
-            Some(s) => {
-                if s.len() != n {
-                    return Err(Error::WrongLength {
-                        what: "start",
-                        got: s.len(),
-                        expected: n,
-                    });
-                }
-                check_finite("start", s)?;
-                let y: Vec<f64> = (0..n).map(|i| (s[i] - g[i]) / c).collect();
-                let ya: Vec<f64> = y.iter().map(|v| v / a).collect();
-                let theta0 = match rhythm.phase {
-                    Some(ph) => ph / cy.omega(),
-                    None => self.nearest_phase(cy, &ya).1,
-                };
-                // The start's offset from the cycle's point at theta0 (state rows only: the
-                // generator reads nothing else, crate docs, "Rhythmic kind").
-                (theta0, offset(cy, m..m + n, theta0, &y, a))
-            }
-        };
+        let (theta0, e0) = self.start_phase_and_offset(opts.start.as_deref(), &g, rhythm)?;
+        let (n, a) = (self.lifting.state_dim(), rhythm.amplitude);
+        let c = self.lifting.params().scale_factor;
         let mut out = Mat::<f64>::zeros(n, opts.samples);
         let mut xc = vec![0.0; n];
         for k in 0..opts.samples {
             let s = k as f64 * h;
-            cy.series(theta0 + s, m..m + n, &mut xc);
-            let decay = cy.rho.powf(s);
+            self.cycle.series(theta0 + s, self.state_rows(), &mut xc);
+            let decay = self.cycle.rho().powf(s);
             for i in 0..n {
                 let v = g[i] + c * (a * xc[i] + decay * e0[i]);
                 if !v.is_finite() {
@@ -804,12 +540,66 @@ impl Primitive {
         }
         Ok(out)
     }
+
+    /// The start's phase `theta0` (demo samples) and its offset `e0 = y_start - a x*(theta0)`
+    /// from the cycle about the centre `g` (zero without a start).
+    fn start_phase_and_offset(
+        &self,
+        start: Option<&[f64]>,
+        g: &[f64],
+        rhythm: &Rhythm,
+    ) -> Result<(f64, Vec<f64>)> {
+        let n = self.lifting.state_dim();
+        let (a, c) = (rhythm.amplitude, self.lifting.params().scale_factor);
+        let Some(s) = start else {
+            return Ok((
+                rhythm.phase.unwrap_or(0.0) / self.cycle.omega(),
+                vec![0.0; n],
+            ));
+        };
+        if s.len() != n {
+            return Err(Error::WrongLength {
+                what: "start",
+                got: s.len(),
+                expected: n,
+            });
+        }
+        check_finite("start", s)?;
+        let y: Vec<f64> = (0..n).map(|i| (s[i] - g[i]) / c).collect();
+        let ya: Vec<f64> = y.iter().map(|v| v / a).collect();
+        let theta0 = match rhythm.phase {
+            Some(ph) => ph / self.cycle.omega(),
+            None => self.nearest_phase(&ya).1,
+        };
+        // The start's offset from the cycle's point at theta0 (state rows only: the generator
+        // reads nothing else, crate docs, "Rhythmic kind").
+        Ok((
+            theta0,
+            offset(&self.cycle, self.state_rows(), theta0, &y, a),
+        ))
+    }
+}
+
+/// The rhythmic kind's report: the least-squares check's rank and spectral radius, no cap, no
+/// clipping, no noisy copies, the period's windows.
+fn designed_report(rank: usize, ls_rho: f64, period: usize) -> FitReport {
+    FitReport {
+        rank,
+        route: FitRoute::Stack,
+        spectral_radius_unconstrained: ls_rho,
+        rho_max: 1.0,
+        n_clipped: 0,
+        stable_method: "rhythmic".into(),
+        copies: 0,
+        copy_weight: 1.0,
+        windows: period,
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::PrimitiveParams;
+    use crate::{Primitive, PrimitiveParams};
 
     /// `cycles` periods of `p` samples of a 2-D motion with three harmonics.
     fn demo(p: usize, cycles: usize) -> Mat<f64> {
@@ -823,7 +613,7 @@ mod tests {
         })
     }
 
-    fn fit(x: &Mat<f64>, d: usize, cycle: CycleParams) -> Primitive {
+    fn fit(x: &Mat<f64>, d: usize, cycle: CycleParams) -> RhythmicPrimitive {
         let params = PrimitiveParams {
             kind: Kind::Rhythmic,
             cycle,
@@ -832,7 +622,7 @@ mod tests {
         .check()
         .unwrap();
         let enc = FrozenEncoder::identity(x.nrows() * (d + 1)).unwrap();
-        Primitive::fit_frozen(enc, x.as_ref(), 0.01, &params).unwrap()
+        RhythmicPrimitive::fit_frozen(enc, x.as_ref(), 0.01, &params).unwrap()
     }
 
     #[test]
@@ -840,7 +630,7 @@ mod tests {
         for p in [25, 24] {
             let x = demo(p, 1);
             let prim = fit(&x, 3, CycleParams::default());
-            let cy = prim.cycle().unwrap();
+            let cy = prim.cycle();
             assert_eq!(cy.period(), p);
             assert!(cy.ls_harmonic_gap() < 1e-9, "{}", cy.ls_harmonic_gap());
             let out = prim.generate(&GenerateOptions::new(3 * p + 1)).unwrap();
@@ -899,7 +689,7 @@ mod tests {
         }
         // Serialisation round trip keeps the primitive (JSON parsing is exact to ~1 ulp).
         let text = serde_json::to_string(&prim).unwrap();
-        let back: Primitive = serde_json::from_str(&text).unwrap();
+        let back: RhythmicPrimitive = serde_json::from_str(&text).unwrap();
         let again = back.generate(&GenerateOptions::new(p)).unwrap();
         for k in 0..p {
             for i in 0..2 {
@@ -919,7 +709,7 @@ mod tests {
                 ..Default::default()
             },
         );
-        assert_eq!(prim.cycle().unwrap().period(), 20);
+        assert_eq!(prim.cycle().period(), 20);
         let smooth = fit(
             &demo(20, 1),
             2,
@@ -928,16 +718,24 @@ mod tests {
                 ..Default::default()
             },
         );
-        assert_eq!(smooth.cycle().unwrap().harmonics(), &[1]);
+        assert_eq!(smooth.cycle().harmonics(), &[1]);
+        let any = Primitive::from(smooth.clone());
         assert!(matches!(
-            smooth.stepper(&GenerateOptions::new(0)),
+            any.stepper(&GenerateOptions::new(0)),
             Ok(crate::Stepper::Rhythmic(_))
         ));
+        // The discrete kind's fit refuses rhythmic parameters (the kind is the type's).
+        let rhythmic_params = smooth.params().clone().check().unwrap();
         assert!(matches!(
-            smooth.discrete_stepper(&GenerateOptions::new(0)),
-            Err(Error::WrongKind { .. })
+            crate::DiscretePrimitive::fit_frozen(
+                FrozenEncoder::identity(6).unwrap(),
+                demo(20, 1).as_ref(),
+                0.01,
+                &rhythmic_params
+            ),
+            Err(Error::InvalidParameter { field: "kind", .. })
         ));
-        let bad = smooth.generate_rhythmic(
+        let bad = smooth.generate_with(
             &GenerateOptions::new(5),
             &Rhythm {
                 amplitude: 0.0,
@@ -960,9 +758,16 @@ mod tests {
         .unwrap();
         assert_eq!(discrete.kind(), Kind::Discrete);
         assert!(matches!(
-            discrete.cycle_samples(1.0, 1.0, None),
-            Err(Error::WrongKind { .. })
+            RhythmicPrimitive::try_from(discrete.clone()),
+            Err(Error::Inconsistent(_))
         ));
+        // Stored, the kind is the cycle's presence: a discrete primitive reads back as one.
+        let text = serde_json::to_string(&discrete).unwrap();
+        assert!(matches!(
+            serde_json::from_str::<Primitive>(&text).unwrap(),
+            Primitive::Discrete(_)
+        ));
+        assert!(serde_json::from_str::<RhythmicPrimitive>(&text).is_err());
     }
 
     #[test]
@@ -970,7 +775,7 @@ mod tests {
         let p = 30;
         let x = demo(p, 1);
         let prim = fit(&x, 3, CycleParams::default());
-        let amp = prim.cycle().unwrap().joint_amplitude()[0];
+        let amp = prim.cycle().joint_amplitude()[0];
         // Following its own commands from the demo's first sample: the generated motion.
         let reference = prim.generate(&GenerateOptions::new(6 * p + 1)).unwrap();
         let mut s = prim.stepper(&GenerateOptions::new(0)).unwrap();

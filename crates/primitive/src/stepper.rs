@@ -6,18 +6,26 @@ use std::collections::VecDeque;
 
 use autoencoder::dense::{DenseMlp, Tape};
 
+use crate::discrete::DiscretePrimitive;
 use crate::error::check_finite;
-use crate::primitive::{lift_into, GenerateOptions, Primitive, READOUT_PINV_REL_TOL};
-use crate::rhythmic::{Cycle, Rhythm};
+use crate::fit::readout_matrix;
+use crate::params::GenerateOptions;
+use crate::rhythmic_stepper::RhythmicStepper;
 use crate::similarity::Similarity;
 use crate::{Error, Result};
 
-/// A closed-loop stepper of either kind ([`Primitive::stepper`]).
+/// Relative truncation of the pseudo-inverse of `C C^T` in the stepper's correction
+/// `P = C^T (C C^T)^+` (`C` has full row rank near the state rows `[0 I]`; the cut only guards
+/// a degenerate fitted readout).
+pub const READOUT_PINV_REL_TOL: f64 = 1e-12;
+
+/// A closed-loop stepper of either kind ([`crate::Primitive::stepper`]).
 #[derive(Debug, Clone)]
 pub enum Stepper {
-    /// A discrete primitive's ([`Primitive::discrete_stepper`]; boxed: it holds the primitive).
+    /// A discrete primitive's ([`DiscretePrimitive::stepper`]; boxed: it holds the primitive).
     Discrete(Box<DiscreteStepper>),
-    /// A rhythmic primitive's ([`Primitive::rhythmic_stepper`]; boxed like the discrete one).
+    /// A rhythmic primitive's ([`crate::RhythmicPrimitive::stepper`]; boxed like the discrete
+    /// one).
     Rhythmic(Box<RhythmicStepper>),
 }
 
@@ -77,77 +85,39 @@ impl Stepper {
     }
 }
 
-impl Primitive {
-    /// A closed-loop stepper of either kind: [`Primitive::discrete_stepper`] or, for a rhythmic
-    /// primitive, [`Primitive::rhythmic_stepper`] with [`Rhythm::default`] (`opts.goal` is then
-    /// the cycle's centre and `opts.start` is ignored: the first observation is the start).
+impl DiscretePrimitive {
+    /// The closed-loop stepper for a new start/goal, `tau` and control period `opts.dt`
+    /// (`opts.samples` is ignored). Its window starts at rest at the start.
     ///
     /// # Errors
-    /// As the kind's own stepper.
-    pub fn stepper(&self, opts: &GenerateOptions) -> Result<Stepper> {
-        if self.cycle.is_some() {
-            return self
-                .rhythmic_stepper(opts, &Rhythm::default())
-                .map(|s| Stepper::Rhythmic(Box::new(s)));
-        }
-        self.discrete_stepper(opts)
-            .map(|s| Stepper::Discrete(Box::new(s)))
-    }
-
-    /// The discrete kind's closed-loop stepper for a new start/goal, `tau` and control period
-    /// `opts.dt` (`opts.samples` is ignored). Its window starts at rest at the start.
-    ///
-    /// # Errors
-    /// [`Error::WrongKind`] for a rhythmic primitive;
-    /// as [`Primitive::generate`] (except `samples`); linear-algebra errors of `A_h`.
-    pub fn discrete_stepper(&self, opts: &GenerateOptions) -> Result<DiscreteStepper> {
-        if self.cycle.is_some() {
-            return Err(Error::WrongKind {
-                what: "the discrete closed-loop stepper",
-                kind: crate::Kind::Rhythmic,
-            });
-        }
-        let h = self.step_ratio(opts.tau, opts.dt)?;
+    /// As [`DiscretePrimitive::generate`] (except `samples`); linear-algebra errors of `A_h`.
+    pub fn stepper(&self, opts: &GenerateOptions) -> Result<DiscreteStepper> {
+        let l = self.lifting();
+        let h = l.step_ratio(opts.tau, opts.dt)?;
         let sim = self.similarity(opts.start.as_deref(), opts.goal.as_deref())?;
         let a = self.step_operator(h)?;
         let r = a.nrows();
-        let n = self.state_dim;
-        let c = self.params.scale_factor;
-        let x0: Vec<f64> = self.start.iter().map(|v| v / c).collect();
-        let m = r - n;
-        // The minimum-norm correction of z that makes its readout the measurement:
-        // P = C^T (C C^T)^{-1} (`None`: the state rows, replaced directly).
-        let cm = crate::fit::readout_matrix(self.readout.as_deref(), m, n);
-        let pm = if self.readout.is_none() {
-            cm.transpose().to_owned()
-        } else {
-            let cct = &cm * cm.transpose();
-            let inv = koopman_linalg::pinv(
-                cct.as_ref(),
-                koopman_linalg::Truncation::RelTol(READOUT_PINV_REL_TOL),
-            )?;
-            koopman_linalg::clear_upper_avx_state();
-            cm.transpose() * &inv.pinv
-        };
-        let readout = (0..n * r).map(|q| cm[(q / r, q % r)]).collect();
-        let correction = (0..r * n).map(|q| pm[(q / n, q % n)]).collect();
+        let n = l.state_dim();
+        let c = l.params().scale_factor;
+        let x0: Vec<f64> = l.start().iter().map(|v| v / c).collect();
+        let (readout, correction) = readout_and_correction(self.readout(), r - n, n)?;
         let mut history = VecDeque::new();
         history.push_back((0.0, x0));
         Ok(DiscreteStepper {
             prim: self.clone(),
-            mlp: self.encoder.mlp(),
+            mlp: l.mlp(),
             tape: Tape::new(),
             a: (0..r * r).map(|q| a[(q / r, q % r)]).collect(),
             sim,
             h,
             steps: 0,
             history,
-            window: vec![0.0; n * (self.delays + 1)],
+            window: vec![0.0; n * (l.delays() + 1)],
             z: vec![0.0; r],
             x: vec![0.0; n],
             command: vec![0.0; n],
             nominal: vec![0.0; r],
-            decay: self.params.deviation_decay.powf(h),
+            decay: l.params().deviation_decay.powf(h),
             readout,
             correction,
             started: false,
@@ -157,12 +127,38 @@ impl Primitive {
     }
 }
 
-/// Closed-loop execution of a discrete [`Primitive`]: each [`DiscreteStepper::step`] takes the
+/// The readout `C` (`n x r`) and the minimum-norm correction of `z` that makes its readout the
+/// measurement, `P = C^T (C C^T)^{-1}` (`r x n`; the state rows' `[0; I]` when `readout` is
+/// `None`), both row-major.
+fn readout_and_correction(
+    readout: Option<&[f64]>,
+    m: usize,
+    n: usize,
+) -> Result<(Vec<f64>, Vec<f64>)> {
+    let r = m + n;
+    let cm = readout_matrix(readout, m, n);
+    let pm = if readout.is_none() {
+        cm.transpose().to_owned()
+    } else {
+        let cct = &cm * cm.transpose();
+        let inv = koopman_linalg::pinv(
+            cct.as_ref(),
+            koopman_linalg::Truncation::RelTol(READOUT_PINV_REL_TOL),
+        )?;
+        koopman_linalg::clear_upper_avx_state();
+        cm.transpose() * &inv.pinv
+    };
+    let readout = (0..n * r).map(|q| cm[(q / r, q % r)]).collect();
+    let correction = (0..r * n).map(|q| pm[(q / n, q % n)]).collect();
+    Ok((readout, correction))
+}
+
+/// Closed-loop execution of a [`DiscretePrimitive`]: each [`DiscreteStepper::step`] takes the
 /// state actually measured, re-lifts the measured delay window and returns the next commanded
 /// state.
 #[derive(Debug, Clone)]
 pub struct DiscreteStepper {
-    prim: Primitive,
+    prim: DiscretePrimitive,
     mlp: DenseMlp,
     tape: Tape,
     /// `A_h`, row-major.
@@ -220,7 +216,7 @@ impl DiscreteStepper {
     /// # Errors
     /// As [`DiscreteStepper::step_into`].
     pub fn step(&mut self, observed: &[f64]) -> Result<Vec<f64>> {
-        let mut out = vec![0.0; self.prim.state_dim];
+        let mut out = vec![0.0; self.prim.state_dim()];
         self.step_into(observed, &mut out)?;
         Ok(out)
     }
@@ -240,9 +236,20 @@ impl DiscreteStepper {
     /// If `out` is not `n` long (caller bug).
     #[track_caller]
     pub fn step_into(&mut self, observed: &[f64], out: &mut [f64]) -> Result<()> {
-        let p = &self.prim;
-        let (n, d) = (p.state_dim, p.delays);
+        let n = self.prim.state_dim();
         assert_eq!(out.len(), n, "Stepper::step_into: out has the wrong length");
+        self.observe(observed)?;
+        self.update_lift();
+        self.advance();
+        self.command_into(out)
+    }
+
+    /// Checks the observation, maps it into the demo frame (`S^{-1}`, scaled), appends it to the
+    /// history (the first replaces the resting start) and rebuilds the delay window at demo
+    /// spacing from it.
+    fn observe(&mut self, observed: &[f64]) -> Result<()> {
+        let l = self.prim.lifting();
+        let (n, d) = (l.state_dim(), l.delays());
         if observed.len() != n {
             return Err(Error::WrongLength {
                 what: "observed state",
@@ -251,7 +258,7 @@ impl DiscreteStepper {
             });
         }
         check_finite("observed state", observed)?;
-        let c = p.params.scale_factor;
+        let c = l.params().scale_factor;
         self.sim.invert(observed, &mut self.x);
         let xs: Vec<f64> = self.x.iter().map(|v| v / c).collect();
         let now = self.steps as f64 * self.h;
@@ -273,25 +280,32 @@ impl DiscreteStepper {
             let dst = &mut self.window[j * n..(j + 1) * n];
             interpolate(&self.history, t, dst);
         }
-        let m = p.encoder.latent_dim();
-        let r = m + n;
-        // Expected state: the state rows of the lifted state carried from the last step.
+        Ok(())
+    }
+
+    /// Re-lifts the measured window when the measurement is farther than the tolerance from the
+    /// last command (or at the first step), else corrects the carried lifted state by the
+    /// tracking error.
+    fn update_lift(&mut self) {
+        let l = self.prim.lifting();
+        let n = l.state_dim();
+        let r = l.observables();
+        let c = l.params().scale_factor;
         // Expected state: the last command.
         let gap = (0..n)
             .map(|i| (self.command[i] - xs_now(&self.history)[i]).powi(2))
             .sum::<f64>()
             .sqrt();
-        let tol = p.params.relift_tolerance * p.extent / c;
+        let tol = l.params().relift_tolerance * l.extent() / c;
         if !self.started_lift || gap > tol {
-            lift_into(p, &self.mlp, &self.window, &mut self.tape, &mut self.z);
+            l.lift_into(&self.mlp, &self.window, &mut self.tape, &mut self.z);
             // A re-lift after the first: make the lifted state read out the measurement,
             // z += P (x - g - C z) (the first lift is the fit's own z_0 at the demo's start).
             if self.started_lift {
                 let x = xs_now(&self.history);
+                let gs = l.goal_scaled();
                 let e: Vec<f64> = (0..n)
-                    .map(|i| {
-                        x[i] - p.goal_scaled[i] - dot(&self.readout[i * r..(i + 1) * r], &self.z)
-                    })
+                    .map(|i| x[i] - gs[i] - dot(&self.readout[i * r..(i + 1) * r], &self.z))
                     .collect();
                 correct(&mut self.z, &self.correction, &e);
             } else {
@@ -305,8 +319,12 @@ impl DiscreteStepper {
             let e: Vec<f64> = (0..n).map(|i| x[i] - self.command[i]).collect();
             correct(&mut self.z, &self.correction, &e);
         }
-        // z = z_nom + e: z_nom <- A z_nom, e <- gamma^h A e (crate docs, "Closed loop"); with
-        // gamma = 1 that is z <- A z and the nominal is not needed.
+    }
+
+    /// `z = z_nom + e`: `z_nom <- A z_nom`, `e <- gamma^h A e` (crate docs, "Closed loop"); with
+    /// `gamma = 1` that is `z <- A z` and the nominal is not needed.
+    fn advance(&mut self) {
+        let r = self.z.len();
         let mut next = vec![0.0; r];
         for (i, v) in next.iter_mut().enumerate() {
             *v = dot(&self.a[i * r..(i + 1) * r], &self.z);
@@ -323,16 +341,23 @@ impl DiscreteStepper {
             }
             self.nominal.copy_from_slice(&nom);
         }
-        let keep = 1.0 - p.arrival_blend((self.steps + 1) as f64 * self.h);
-        for i in 0..n {
+    }
+
+    /// The command `S(g + (1 - beta) c C z)` into `out`.
+    fn command_into(&mut self, out: &mut [f64]) -> Result<()> {
+        let l = self.prim.lifting();
+        let (n, r) = (l.state_dim(), l.observables());
+        let c = l.params().scale_factor;
+        let gs = l.goal_scaled();
+        let keep = 1.0 - self.prim.arrival_blend((self.steps + 1) as f64 * self.h);
+        for (i, g) in gs.iter().enumerate().take(n) {
             let cz = dot(&self.readout[i * r..(i + 1) * r], &self.z);
-            self.command[i] = p.goal_scaled[i] + keep * cz;
+            self.command[i] = g + keep * cz;
             self.x[i] = c * self.command[i];
         }
         self.sim.apply(&self.x, out);
         self.steps += 1;
-        if let Some(i) = out.iter().position(|v| !v.is_finite()) {
-            let _ = i;
+        if out.iter().any(|v| !v.is_finite()) {
             return Err(Error::Diverged {
                 what: "commanded state",
                 sample: self.steps,
@@ -381,187 +406,4 @@ fn interpolate(history: &VecDeque<(f64, Vec<f64>)>, t: f64, dst: &mut [f64]) {
         }
     }
     dst.copy_from_slice(&history[history.len() - 1].1);
-}
-
-/// Closed-loop execution of a rhythmic [`Primitive`] ([`Primitive::rhythmic_stepper`]): it
-/// carries the phase `theta` and the offset `e` of the robot from the cycle (scaled units, about
-/// the centre). Each step takes the measured state `y`; at the first step, or when `y` is farther
-/// than `relift_tolerance` times the cycle's extent from the last command (a push), the offset
-/// is re-estimated, `e = y - a x*(theta)` (the first step also estimates the phase, as
-/// [`Primitive::generate_rhythmic`] does for a start); otherwise it is corrected by the tracking
-/// error, `e += y - command` (zero when the robot followed). Then
-/// `theta += h`, `e <- rho^h e`, command `= c' + scale (a x*(theta) + e)`: the phase runs on
-/// (the neutral direction of the cycle) and a push decays at `rho` per demo sample, so the robot
-/// is back on the cycle, in phase with the unpushed motion, within `settle_cycles` periods up
-/// to `settle_residual`. Without disturbance it reproduces [`Primitive::generate_rhythmic`] from
-/// the first observation.
-#[derive(Debug, Clone)]
-pub struct RhythmicStepper {
-    cycle: Cycle,
-    /// The state rows of the cycle's modes (`m .. m + n`).
-    rows: std::ops::Range<usize>,
-    centre: Vec<f64>,
-    scale: f64,
-    amplitude: f64,
-    /// The given phase (radians) of the first observation, or `None`: estimated.
-    phase: Option<f64>,
-    phase_grid: usize,
-    h: f64,
-    /// `rho^h`: the offset's decay per control step.
-    decay: f64,
-    /// Re-estimation threshold (scaled units).
-    tolerance: f64,
-    theta: f64,
-    offset: Vec<f64>,
-    /// The last command (scaled, about the centre).
-    command: Vec<f64>,
-    steps: usize,
-    relifts: usize,
-}
-
-impl RhythmicStepper {
-    /// Demo samples per control step, `h`.
-    #[must_use]
-    pub fn step_ratio(&self) -> f64 {
-        self.h
-    }
-
-    /// How many steps re-estimated the offset from the measurement (the first always does).
-    #[must_use]
-    pub fn relifts(&self) -> usize {
-        self.relifts
-    }
-
-    /// Steps taken so far.
-    #[must_use]
-    pub fn steps(&self) -> usize {
-        self.steps
-    }
-
-    /// The current phase, demo samples (that of the last command).
-    #[must_use]
-    pub fn phase(&self) -> f64 {
-        self.theta
-    }
-
-    /// [`RhythmicStepper::step_into`] returning a new vector.
-    ///
-    /// # Errors
-    /// As [`RhythmicStepper::step_into`].
-    pub fn step(&mut self, observed: &[f64]) -> Result<Vec<f64>> {
-        let mut out = vec![0.0; self.centre.len()];
-        self.step_into(observed, &mut out)?;
-        Ok(out)
-    }
-
-    /// Takes the measured state (user units) and writes the next commanded state into `out`
-    /// (see [`RhythmicStepper`]).
-    ///
-    /// # Errors
-    /// [`Error::WrongLength`], [`Error::NonFinite`] for a bad observation; [`Error::Diverged`].
-    ///
-    /// # Panics
-    /// If `out` is not `n` long (caller bug).
-    #[track_caller]
-    pub fn step_into(&mut self, observed: &[f64], out: &mut [f64]) -> Result<()> {
-        let n = self.centre.len();
-        assert_eq!(
-            out.len(),
-            n,
-            "RhythmicStepper::step_into: out has the wrong length"
-        );
-        if observed.len() != n {
-            return Err(Error::WrongLength {
-                what: "observed state",
-                got: observed.len(),
-                expected: n,
-            });
-        }
-        check_finite("observed state", observed)?;
-        let (a, c) = (self.amplitude, self.scale);
-        let y: Vec<f64> = (0..n).map(|i| (observed[i] - self.centre[i]) / c).collect();
-        if self.steps == 0 {
-            self.theta = match self.phase {
-                Some(ph) => ph / self.cycle.omega(),
-                None => {
-                    let ya: Vec<f64> = y.iter().map(|v| v / a).collect();
-                    self.cycle
-                        .nearest_phase(self.rows.clone(), self.phase_grid, &ya)
-                        .1
-                }
-            };
-        }
-        let gap = (0..n)
-            .map(|i| (y[i] - self.command[i]).powi(2))
-            .sum::<f64>()
-            .sqrt();
-        if self.steps == 0 || gap > self.tolerance {
-            self.offset =
-                crate::rhythmic::offset(&self.cycle, self.rows.clone(), self.theta, &y, a);
-            self.relifts += 1;
-        } else {
-            for ((o, yi), ci) in self.offset.iter_mut().zip(&y).zip(&self.command) {
-                *o += yi - ci;
-            }
-        }
-        self.theta += self.h;
-        let mut xc = vec![0.0; n];
-        self.cycle.series(self.theta, self.rows.clone(), &mut xc);
-        for i in 0..n {
-            self.offset[i] *= self.decay;
-            self.command[i] = a * xc[i] + self.offset[i];
-            out[i] = self.centre[i] + c * self.command[i];
-        }
-        self.steps += 1;
-        if out.iter().any(|v| !v.is_finite()) {
-            return Err(Error::Diverged {
-                what: "commanded state",
-                sample: self.steps,
-            });
-        }
-        Ok(())
-    }
-}
-
-impl Primitive {
-    /// The rhythmic kind's closed-loop stepper ([`RhythmicStepper`]) at time scale `opts.tau`
-    /// and control period `opts.dt`, about the centre `opts.goal` (`None`: the demo's), with the
-    /// cycle scaled by `rhythm.amplitude`; the first observation's phase is `rhythm.phase` if
-    /// given, else estimated. `opts.start` and `opts.samples` are ignored.
-    ///
-    /// # Errors
-    /// [`Error::WrongKind`] for a discrete primitive; as [`Primitive::generate_rhythmic`] for bad
-    /// options.
-    pub fn rhythmic_stepper(
-        &self,
-        opts: &GenerateOptions,
-        rhythm: &Rhythm,
-    ) -> Result<RhythmicStepper> {
-        let cy = self.cycle.as_ref().ok_or(Error::WrongKind {
-            what: "the rhythmic closed-loop stepper",
-            kind: crate::Kind::Discrete,
-        })?;
-        crate::rhythmic::check_rhythm(rhythm)?;
-        let h = self.step_ratio(opts.tau, opts.dt)?;
-        let centre = self.checked_centre(opts.goal.as_deref())?;
-        let (n, m) = (self.state_dim, self.encoder.latent_dim());
-        let c = self.params.scale_factor;
-        Ok(RhythmicStepper {
-            cycle: cy.clone(),
-            rows: m..m + n,
-            centre,
-            scale: c,
-            amplitude: rhythm.amplitude,
-            phase: rhythm.phase,
-            phase_grid: self.params.cycle.phase_grid,
-            h,
-            decay: cy.rho().powf(h),
-            tolerance: self.params.relift_tolerance * self.extent / c,
-            theta: 0.0,
-            offset: vec![0.0; n],
-            command: vec![0.0; n],
-            steps: 0,
-            relifts: 0,
-        })
-    }
 }

@@ -3,7 +3,7 @@
 use autoencoder::{Autoencoder, AutoencoderConfig};
 use faer::Mat;
 
-use crate::{Error, GenerateOptions, Primitive, PrimitiveParams};
+use crate::{DiscretePrimitive, Error, GenerateOptions, Primitive, PrimitiveParams};
 
 /// A random encoder for `n`-D windows of `d` delays.
 fn model(n: usize, d: usize) -> Autoencoder {
@@ -32,21 +32,21 @@ fn spiral(t: usize) -> Mat<f64> {
     })
 }
 
-fn fit(demo: &Mat<f64>, d: usize) -> Primitive {
+fn fit(demo: &Mat<f64>, d: usize) -> DiscretePrimitive {
     let params = PrimitiveParams::default().check().expect("params");
-    Primitive::fit(&model(demo.nrows(), d), demo.as_ref(), 0.01, &params).expect("fit")
+    DiscretePrimitive::fit(&model(demo.nrows(), d), demo.as_ref(), 0.01, &params).expect("fit")
 }
 
 /// The primitive of `demo` without the arrival blend (`arrival_window = 0`): generation and the
 /// stepper are then the rollout `g + c C K^s z_0` alone, so convergence is the rollout's.
-fn fit_unblended(demo: &Mat<f64>, d: usize) -> Primitive {
+fn fit_unblended(demo: &Mat<f64>, d: usize) -> DiscretePrimitive {
     let params = PrimitiveParams {
         arrival_window: 0.0,
         ..Default::default()
     }
     .check()
     .expect("params");
-    Primitive::fit(&model(demo.nrows(), d), demo.as_ref(), 0.01, &params).expect("fit")
+    DiscretePrimitive::fit(&model(demo.nrows(), d), demo.as_ref(), 0.01, &params).expect("fit")
 }
 
 fn dist(x: &Mat<f64>, j: usize, g: &[f64]) -> f64 {
@@ -70,7 +70,7 @@ fn reconstruction_covers_the_demo_and_arrives() {
     }
     .check()
     .expect("params");
-    let p = Primitive::fit(&model(2, 5), demo.as_ref(), 0.01, &params).expect("fit");
+    let p = DiscretePrimitive::fit(&model(2, 5), demo.as_ref(), 0.01, &params).expect("fit");
     assert!(p.spectral_radius() < 1.0);
     assert!(p.spectral_radius() <= p.report().rho_max * (1.0 + 1e-9));
     let x = p
@@ -240,14 +240,14 @@ fn ill_conditioned_modes_fall_back_to_interpolation() {
     // max_mode_condition = 1 forces the fallback; at integer steps it equals the modal result.
     let demo = spiral(60);
     let m = model(2, 4);
-    let modal = Primitive::fit(
+    let modal = DiscretePrimitive::fit(
         &m,
         demo.as_ref(),
         0.01,
         &PrimitiveParams::default().check().expect("params"),
     )
     .expect("fit");
-    let fallback = Primitive::fit(
+    let fallback = DiscretePrimitive::fit(
         &m,
         demo.as_ref(),
         0.01,
@@ -304,7 +304,7 @@ fn a_negative_real_eigenvalue_is_handled() {
     // Direct check of the branch: Re(lambda^s) = |lambda|^s cos(pi s), lambda^s at integers.
     let l = [-0.5, 0.0];
     for s in [0.5, 1.0, 1.5, 2.0, 3.0] {
-        let v = super::primitive::cpow_for_tests(l, s);
+        let v = crate::modal::cpow_for_tests(l, s);
         let want = 0.5f64.powf(s) * (std::f64::consts::PI * s).cos();
         assert!((v[0] - want).abs() < 1e-15, "s = {s}");
         assert!(v[0].hypot(v[1]) <= 0.5f64.powf(s) * (1.0 + 1e-15));
@@ -368,27 +368,27 @@ fn bad_demos_are_errors() {
     let params = PrimitiveParams::default().check().expect("params");
     let short = Mat::<f64>::zeros(2, 2);
     assert!(matches!(
-        Primitive::fit(&m, short.as_ref(), 0.01, &params),
+        DiscretePrimitive::fit(&m, short.as_ref(), 0.01, &params),
         Err(Error::TooShort { .. })
     ));
     let three = Mat::<f64>::zeros(3, 20);
     assert!(matches!(
-        Primitive::fit(&m, three.as_ref(), 0.01, &params),
+        DiscretePrimitive::fit(&m, three.as_ref(), 0.01, &params),
         Err(Error::DimMismatch { .. })
     ));
     let mut nan = spiral(20);
     nan[(1, 5)] = f64::NAN;
     assert!(matches!(
-        Primitive::fit(&m, nan.as_ref(), 0.01, &params),
+        DiscretePrimitive::fit(&m, nan.as_ref(), 0.01, &params),
         Err(Error::NonFinite { index: 11, .. })
     ));
     let constant = Mat::<f64>::from_fn(2, 20, |_, _| 0.5);
     assert!(matches!(
-        Primitive::fit(&m, constant.as_ref(), 0.01, &params),
+        DiscretePrimitive::fit(&m, constant.as_ref(), 0.01, &params),
         Err(Error::DegenerateDemo { .. })
     ));
     assert!(matches!(
-        Primitive::fit(&m, spiral(20).as_ref(), -1.0, &params),
+        DiscretePrimitive::fit(&m, spiral(20).as_ref(), -1.0, &params),
         Err(Error::InvalidParameter { field: "dt", .. })
     ));
     // A loop (start == goal) fits and generates, but refuses a new goal.
@@ -400,7 +400,7 @@ fn bad_demos_are_errors() {
             a.sin()
         }
     });
-    let p = Primitive::fit(&m, lp.as_ref(), 0.01, &params).expect("loop fits");
+    let p = DiscretePrimitive::fit(&m, lp.as_ref(), 0.01, &params).expect("loop fits");
     assert!(p.generate(&GenerateOptions::new(40)).is_ok());
     assert!(matches!(
         p.generate(&GenerateOptions {
@@ -451,7 +451,7 @@ fn arrival_blend_pins_every_motion_to_the_goal_from_the_demo_end() {
     }
     .check()
     .expect("params");
-    let q = Primitive::fit(&model(2, 4), demo.as_ref(), 0.01, &params).expect("fit");
+    let q = DiscretePrimitive::fit(&model(2, 4), demo.as_ref(), 0.01, &params).expect("fit");
     let x = q.generate(&GenerateOptions::new(60)).expect("generate");
     assert!(dist(&x, 59, &g) > 1e-9);
 }
@@ -468,7 +468,7 @@ fn rollout_readout_fits_the_demo_at_least_as_well_as_the_state_rows() {
         }
         .check()
         .expect("params");
-        let p = Primitive::fit(&model(2, 4), demo.as_ref(), 0.01, &params).expect("fit");
+        let p = DiscretePrimitive::fit(&model(2, 4), demo.as_ref(), 0.01, &params).expect("fit");
         // The demo and one duration resting at the goal: the readout's objective.
         let x = p.generate(&GenerateOptions::new(119)).expect("generate");
         (0..119)
@@ -500,7 +500,7 @@ fn deviation_decay_shortens_push_recovery_and_keeps_arrival() {
         }
         .check()
         .expect("params");
-        let p = Primitive::fit(&model(2, 4), demo.as_ref(), 0.01, &params).expect("fit");
+        let p = DiscretePrimitive::fit(&model(2, 4), demo.as_ref(), 0.01, &params).expect("fit");
         let x = p.generate(&GenerateOptions::new(2000)).expect("generate");
         let mut s = p.stepper(&GenerateOptions::new(0)).expect("stepper");
         let mut cur = vec![1.0, 0.0];
@@ -549,13 +549,13 @@ fn gram_min_rcond_chooses_the_route() {
         }
         .check()
         .expect("params");
-        Primitive::fit(&model(2, 5), demo.as_ref(), 0.01, &params)
+        DiscretePrimitive::fit(&model(2, 5), demo.as_ref(), 0.01, &params)
             .expect("fit")
             .report()
             .route
     };
-    assert_eq!(route(0.0), crate::fit::FitRoute::Gram);
-    assert_eq!(route(1.0), crate::fit::FitRoute::Stack);
+    assert_eq!(route(0.0), crate::FitRoute::Gram);
+    assert_eq!(route(1.0), crate::FitRoute::Stack);
 }
 
 #[test]
@@ -647,7 +647,7 @@ fn the_noisy_fit_is_the_stacked_least_squares_on_either_route() {
         }
         .check()
         .expect("params");
-        let p = Primitive::fit(&model(2, 5), demo.as_ref(), 0.01, &params).expect("fit");
+        let p = DiscretePrimitive::fit(&model(2, 5), demo.as_ref(), 0.01, &params).expect("fit");
         assert_eq!(p.report().copies, 10);
         (
             p.report().route,
