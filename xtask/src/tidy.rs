@@ -112,7 +112,6 @@ pub const PENDING_REDESIGN: &[(&str, &str, &str)] = &[
     ("file", "crates/kdmp-cli/src/cli.rs", ""),
     ("function", "crates/kdmp-cli/src/input.rs", "parse_csv"),
     ("function", "crates/kdmp-cli/src/input.rs", "read_mcap"),
-    ("function", "crates/kdmp-py/src/primitive.rs", "from_kwargs"),
     ("function", "crates/kdmp-py/src/trainer.rs", "run"),
     ("circle", "kdmp-py", "crate, trainer"),
     (

@@ -181,3 +181,97 @@ pub fn check_primitive_model(p: &Primitive, model: &Model, file: &Path) -> Resul
         None => Ok(()),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use primitive::{FrozenEncoder, PrimitiveParams};
+
+    /// The K file of a primitive of `kind` fitted with a Hankel encoder (identity, 2 delays) on
+    /// a 2-D demo of one cycle.
+    fn kfile(kind: Kind) -> KFile {
+        let x = faer::Mat::from_fn(2, 24, |i, j| {
+            let a = std::f64::consts::TAU * j as f64 / 24.0;
+            if i == 0 {
+                a.cos() + 0.5 * j as f64 / 24.0
+            } else {
+                a.sin()
+            }
+        });
+        let demo = Trajectory {
+            name: "demo".into(),
+            columns: vec!["a".into(), "b".into()],
+            t: (0..24).map(|j| 0.1 * j as f64).collect(),
+            dt: 0.1,
+            x,
+        };
+        let params = PrimitiveParams {
+            kind,
+            ..Default::default()
+        }
+        .check()
+        .unwrap();
+        let enc = FrozenEncoder::identity(6).unwrap();
+        let p = Primitive::fit_frozen(enc, demo.x.as_ref(), demo.dt, &params).unwrap();
+        KFile::new(&demo, 1, p)
+    }
+
+    #[test]
+    fn one_k_file_reads_and_writes_both_kinds_and_its_format_names_the_kind() {
+        let file = Path::new("k.json");
+        for (kind, format) in [
+            (Kind::Discrete, KFILE_FORMAT),
+            (Kind::Rhythmic, RHYTHMIC_FORMAT),
+        ] {
+            let k = kfile(kind);
+            assert_eq!(k.format, format);
+            let text = k.to_json();
+            let back = KFile::from_json(&text, file).unwrap();
+            assert_eq!(back.kind(), kind);
+            // (JSON parsing is exact to ~1 ulp.)
+            let gap = (&back.primitive.k() - &k.primitive.k()).norm_max();
+            assert!(gap < 1e-12, "{gap}");
+            // The stored layout of both kinds (the files users already have): the lifting's
+            // fields, the discrete readout and the rhythmic cycle, `null` for the other kind.
+            let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+            let p = &v["primitive"];
+            for field in ["params", "encoder", "goal", "goal_code", "k", "z0", "modal"] {
+                assert!(p.get(field).is_some(), "{field}");
+            }
+            assert_eq!(p["cycle"].is_null(), kind == Kind::Discrete);
+            assert_eq!(p["readout"].is_null(), kind == Kind::Rhythmic);
+            // A format that names the other kind is refused, naming both.
+            let other = if kind == Kind::Discrete {
+                RHYTHMIC_FORMAT
+            } else {
+                KFILE_FORMAT
+            };
+            let mut w = v.clone();
+            w["format"] = serde_json::Value::from(other);
+            let e = KFile::from_json(&w.to_string(), file)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(other) && e.contains(kind.as_str()), "{e}");
+        }
+    }
+
+    #[test]
+    fn a_k_file_from_before_the_kind_types_still_loads() {
+        // The discrete file as the single `Primitive` struct wrote it: a `cycle: null` field;
+        // the rhythmic one with `readout: null`. Both are what `to_json` writes today, so
+        // rebuild them by hand from the current output with the fields in place.
+        for kind in [Kind::Discrete, Kind::Rhythmic] {
+            let mut v: serde_json::Value = serde_json::from_str(&kfile(kind).to_json()).unwrap();
+            let p = v["primitive"].as_object_mut().unwrap();
+            let (kept, dropped) = match kind {
+                Kind::Discrete => ("readout", "cycle"),
+                Kind::Rhythmic => ("cycle", "readout"),
+            };
+            assert!(!p[kept].is_null());
+            // An older writer may also omit the other kind's field (serde default).
+            p.remove(dropped);
+            let k = KFile::from_json(&v.to_string(), Path::new("old.json")).unwrap();
+            assert_eq!(k.kind(), kind);
+        }
+    }
+}

@@ -104,31 +104,10 @@ impl FitArgs {
         let (mut seed, mut stream) = (None, None);
         for (k, v) in kwargs.iter() {
             let key: String = k.extract()?;
+            if r.front_end_option(&key, &v)? {
+                continue;
+            }
             match key.as_str() {
-                "name" => {
-                    r.name = v
-                        .extract()
-                        .map_err(|_| type_err("name: expected a string"))?
-                }
-                "dt" if !v.is_none() => {
-                    let dt: f64 = v.extract().map_err(|_| type_err("dt: expected a number"))?;
-                    r.dt = Some(crate::arrays::check_dt(dt)?);
-                }
-                "subsample" if !v.is_none() => {
-                    let s: usize = v
-                        .extract()
-                        .map_err(|_| type_err("subsample: expected an integer >= 1"))?;
-                    if s == 0 {
-                        return Err(value("subsample = 0: must be >= 1"));
-                    }
-                    r.subsample = Some(s);
-                }
-                "dt" | "subsample" => {}
-                "scale_factor" => {
-                    return Err(value(
-                        "scale_factor is the model's (Model.scale_factor), not an option",
-                    ))
-                }
                 // `None`: the field's default.
                 _ if v.is_none() => {}
                 // 0: no budget, always `noisy_copies` copies (the CLI's `--noisy-columns 0`).
@@ -145,25 +124,7 @@ impl FitArgs {
                         stream = Some(u);
                     }
                 }
-                _ => {
-                    let mut one = toml::Table::new();
-                    one.insert(key.clone(), toml_value(&key, &v)?);
-                    // Field by field, so a type error names its field.
-                    toml::Value::Table(one.clone())
-                        .try_into::<PrimitiveParams>()
-                        .map_err(|e| {
-                            let e = e.to_string();
-                            let e = e.trim().lines().last().unwrap_or("").trim().to_string();
-                            if e.contains("unknown field") {
-                                type_err(format!(
-                                    "unexpected option `{key}`: {e}; and name, dt, subsample"
-                                ))
-                            } else {
-                                value(format!("{key} = {v}: {e}"))
-                            }
-                        })?;
-                    table.extend(one);
-                }
+                _ => table.extend(param_field(&key, &v)?),
             }
         }
         let mut params: PrimitiveParams = toml::Value::Table(table)
@@ -181,6 +142,60 @@ impl FitArgs {
         r.params = params;
         Ok(r)
     }
+
+    /// The options that are not `PrimitiveParams` fields (`name`, `dt`, `subsample`; and
+    /// `scale_factor`, refused): whether `key` was one of them.
+    fn front_end_option(&mut self, key: &str, v: &Bound<'_, PyAny>) -> PyResult<bool> {
+        match key {
+            "name" => {
+                self.name = v
+                    .extract()
+                    .map_err(|_| type_err("name: expected a string"))?
+            }
+            "dt" if !v.is_none() => {
+                let dt: f64 = v.extract().map_err(|_| type_err("dt: expected a number"))?;
+                self.dt = Some(crate::arrays::check_dt(dt)?);
+            }
+            "subsample" if !v.is_none() => {
+                let s: usize = v
+                    .extract()
+                    .map_err(|_| type_err("subsample: expected an integer >= 1"))?;
+                if s == 0 {
+                    return Err(value("subsample = 0: must be >= 1"));
+                }
+                self.subsample = Some(s);
+            }
+            "dt" | "subsample" => {}
+            "scale_factor" => {
+                return Err(value(
+                    "scale_factor is the model's (Model.scale_factor), not an option",
+                ))
+            }
+            _ => return Ok(false),
+        }
+        Ok(true)
+    }
+}
+
+/// One `PrimitiveParams` field as a TOML table, checked on its own so that a type error names its
+/// field (an unknown key is a `TypeError` listing the other options).
+fn param_field(key: &str, v: &Bound<'_, PyAny>) -> PyResult<toml::Table> {
+    let mut one = toml::Table::new();
+    one.insert(key.to_string(), toml_value(key, v)?);
+    toml::Value::Table(one.clone())
+        .try_into::<PrimitiveParams>()
+        .map_err(|e| {
+            let e = e.to_string();
+            let e = e.trim().lines().last().unwrap_or("").trim().to_string();
+            if e.contains("unknown field") {
+                type_err(format!(
+                    "unexpected option `{key}`: {e}; and name, dt, subsample"
+                ))
+            } else {
+                value(format!("{key} = {v}: {e}"))
+            }
+        })?;
+    Ok(one)
 }
 
 /// A movement primitive fitted from one demonstration: it converges to its goal from
