@@ -99,32 +99,8 @@ impl ProtocolConfig {
     }
 }
 
-/// Eigenmode filtering policy names in the config.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum FilterName {
-    /// No filtering.
-    None,
-    /// Drop modes with |lambda| > 1 + tol (the paper).
-    Drop,
-    /// Project such eigenvalues onto the unit circle.
-    Stabilize,
-    /// No filter, but `K` from the stable fit (`koopman_linalg::fit_dmd_stable`, spectral radius at
-    /// most `stable_rho_max` by construction). aDMD only.
-    StableFit,
-}
-
-impl FilterName {
-    /// The name as written in the config.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            FilterName::None => "none",
-            FilterName::Drop => "drop",
-            FilterName::Stabilize => "stabilize",
-            FilterName::StableFit => "stable_fit",
-        }
-    }
-}
+/// Eigenmode filtering policy names in the config (`stable_fit`: the stable fit instead).
+pub use training::FilterName;
 
 /// `[evaluation]`: how every method is evaluated.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -175,14 +151,18 @@ pub struct AdmdVariant {
 }
 
 impl AdmdVariant {
-    /// The Table-1 method name, `aDMD[readout, filter, sigma s]`.
-    pub fn method(&self) -> String {
-        format!(
-            "aDMD[{}, {}, sigma {}]",
-            self.readout.as_str(),
-            self.filter.as_str(),
-            self.noisy_fit_sigma
-        )
+    /// Its aDMD label, `aDMD[readout, filter, sigma s]` in the tables.
+    pub fn label(&self) -> protocol::AdmdLabel {
+        protocol::AdmdLabel::Variant {
+            readout: self.readout,
+            filter: self.filter,
+            noisy_fit_sigma: self.noisy_fit_sigma,
+        }
+    }
+
+    /// Its Table-1 method.
+    pub fn method(&self) -> protocol::Method {
+        protocol::Method::Admd(self.label())
     }
 }
 
@@ -249,15 +229,7 @@ impl EvaluationConfig {
 
     /// A filter name as a koopman-linalg policy (`stable_fit` is a fit, not a filter: `None`).
     pub fn policy(&self, name: FilterName) -> FilterPolicy {
-        match name {
-            FilterName::None | FilterName::StableFit => FilterPolicy::None,
-            FilterName::Drop => FilterPolicy::Drop {
-                tol: self.filter_tol,
-            },
-            FilterName::Stabilize => FilterPolicy::Stabilize {
-                tol: self.filter_tol,
-            },
-        }
+        name.policy(self.filter_tol)
     }
 }
 
@@ -286,7 +258,9 @@ impl EvaluationConfig {
                 noisy_fit_sigma: variant.noisy_fit_sigma,
                 ..noisy
             },
-            stable_rho_max: (variant.filter == FilterName::StableFit)
+            stable_rho_max: variant
+                .filter
+                .is_stable_fit()
                 .then_some(self.stable_rho_max),
             readout: variant.readout,
         }

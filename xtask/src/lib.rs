@@ -6,7 +6,6 @@
 //! line.
 #![deny(missing_docs)]
 
-pub mod admd;
 pub mod augment;
 pub mod config;
 pub mod mocap;
@@ -19,3 +18,4 @@ pub mod runlog;
 pub mod study;
 pub mod tidy;
 pub mod train;
+pub mod workspace;

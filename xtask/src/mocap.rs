@@ -250,7 +250,8 @@ impl Method {
     }
 }
 
-/// Runs the task.
+/// Runs the task: training and its timing grid, then every method on every clip, then the
+/// report.
 ///
 /// # Errors
 /// Data, training, fitting or output failures.
@@ -261,8 +262,6 @@ pub fn run(args: MocapArgs) -> anyhow::Result<()> {
         .clone()
         .unwrap_or_else(|| workspace_root().join("target/mocap"));
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
-    let epochs = args.epochs.unwrap_or(if args.quick { 20 } else { 20_000 });
-    let (n_starts, n_noisy) = if args.quick { (20, 10) } else { (100, 100) };
     let mocap = Mocap::open_default().context("the DeepMimic clips")?;
     let clips: Vec<ClipData> = WALKING_CLIPS
         .iter()
@@ -272,170 +271,20 @@ pub fn run(args: MocapArgs) -> anyhow::Result<()> {
         .iter()
         .filter(|c| TRAIN_CLIPS.contains(&c.name.as_str()))
         .collect();
-    let n = clips[0].x.nrows();
-    let d = args.delays;
-    // 1. Training.
-    let (trainer, factor, steps) = train(&train_set, n, d, epochs, args.seed)?;
-    let total: f64 = steps.iter().sum();
-    let per_epoch = median(&steps[steps.len().min(1)..]);
-    println!(
-        "trained {epochs} epochs on {} clips (n = {n}, d = {d}) in {total:.2} s ({:.2} ms per epoch)",
-        train_set.len(),
-        per_epoch * 1e3
-    );
-    let mut rows = Vec::new();
-    let mut push = |method: &str, clip: &str, metric: &str, value: f64| {
-        rows.push(Row {
-            method: method.into(),
-            clip: clip.into(),
-            metric: metric.into(),
-            value,
-        });
-    };
-    push("aDMD", "training", "train_seconds_total", total);
-    push("aDMD", "training", "train_seconds_per_epoch", per_epoch);
-    push("aDMD", "training", "epochs", epochs as f64);
-    // 2. Scaling of the time per epoch with n and d.
-    let (ns, ds, scale_epochs): (Vec<usize>, Vec<usize>, usize) = if args.quick {
-        (vec![14, 28], vec![4, 8], 3)
-    } else {
-        (vec![7, 14, 28], vec![4, 8, 16], 20)
-    };
-    let mut scaling = Vec::new();
-    for &sn in &ns {
-        for &sd in &ds {
-            let (_, _, st) = train(&train_set, sn, sd, scale_epochs, args.seed)?;
-            let e = median(&st[1.min(st.len())..]);
-            println!("  n = {sn:2}, d = {sd:2}: {:.2} ms per epoch", e * 1e3);
-            scaling.push((sn, sd, e));
-        }
-    }
-    // 3. Fits and metrics.
-    let encoder = FrozenEncoder::from_model(trainer.model())?;
-    let rhythmic = PrimitiveParams {
-        kind: Kind::Rhythmic,
-        scale_factor: factor,
-        ..Default::default()
-    }
-    .check()?;
-    let discrete = PrimitiveParams {
-        scale_factor: factor,
-        ..Default::default()
-    }
-    .check()?;
+    let (n, d) = (clips[0].x.nrows(), args.delays);
+    let mut rows = Rows::default();
+    let (trainer, factor) = train_timed(&args, &train_set, n, &mut rows)?;
+    let scaling = timing_grid(&args, &train_set)?;
+    let fit = Fits::new(trainer.model(), factor, n * (d + 1))?;
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
     for clip in &clips {
-        let (x, p) = (&clip.x, clip.x.ncols());
-        let amp: Vec<f64> = (0..n)
-            .map(|i| mean_amplitude(x.as_ref().subrows(i, 1), 0, p))
-            .collect();
-        let amp_norm = amp.iter().map(|a| a * a).sum::<f64>().sqrt();
-        let x0: Vec<f64> = x.col(0).iter().copied().collect();
-        let noisy: Vec<Vec<f64>> = (0..n_noisy).map(|_| perturb(&x0, &amp, &mut rng)).collect();
-        let starts: Vec<Vec<f64>> = (0..n_starts)
-            .map(|_| {
-                let j = Uniform::new(0, p).expect("p > 0").sample(&mut rng);
-                let on: Vec<f64> = x.col(j).iter().copied().collect();
-                perturb(&on, &amp, &mut rng)
-            })
-            .collect();
-        let mut generated = Vec::new();
-        for name in ["aDMD", "Hankel DMD", "DMP", "aDMD discrete"] {
-            let t = Instant::now();
-            let method = match name {
-                "aDMD" => Method::Koopman(Box::new(Primitive::fit_frozen(
-                    encoder.clone(),
-                    x.as_ref(),
-                    clip.dt,
-                    &rhythmic,
-                )?)),
-                "Hankel DMD" => Method::Koopman(Box::new(Primitive::fit_frozen(
-                    FrozenEncoder::identity(n * (d + 1))?,
-                    x.as_ref(),
-                    clip.dt,
-                    &rhythmic,
-                )?)),
-                "DMP" => {
-                    let dm = Rhythmic::fit(
-                        x.as_ref(),
-                        clip.dt,
-                        Period::Samples(p),
-                        &RhythmicParams::default(),
-                    )?;
-                    let mut o = dm.rollout_options(Length::Cycles(1.0));
-                    o.tau = 16.0 * dm.tau();
-                    let cycle = dm.rollout_with(&o)?;
-                    Method::Dmp(Box::new(dm), cycle)
-                }
-                _ => Method::Koopman(Box::new(Primitive::fit_frozen(
-                    encoder.clone(),
-                    x.as_ref(),
-                    clip.dt,
-                    &discrete,
-                )?)),
-            };
-            let fit_seconds = t.elapsed().as_secs_f64();
-            let c = clip.name.as_str();
-            push(name, c, "fit_seconds", fit_seconds);
-            let long = method.generate(&x0, CYCLES * p + 1, true)?;
-            let first = long.as_ref().subcols(0, p);
-            let e_single = e_pred(first, x.as_ref());
-            push(name, c, "e_pred_single", e_single);
-            let mut e_noisy = 0.0;
-            for s in &noisy {
-                e_noisy += e_pred(method.generate(s, p, true)?.as_ref(), x.as_ref());
-            }
-            push(name, c, "e_pred_noisy", e_noisy / noisy.len() as f64);
-            push(name, c, "dtw", metrics::dtw_distance(first, x.as_ref())?);
-            let stats = per_cycle_stats(long.as_ref(), x.as_ref(), p);
-            let demo_amp = mean_amplitude(x.as_ref(), 0, p);
-            let floor = ERROR_FLOOR * demo_amp;
-            let mut drift_max: f64 = 0.0;
-            let mut ratio_max: f64 = 0.0;
-            for (k, s) in stats.iter().enumerate() {
-                let drift = s.amplitude / demo_amp - 1.0;
-                drift_max = drift_max.max(drift.abs());
-                ratio_max = ratio_max.max(s.error.max(floor) / stats[0].error.max(floor));
-                push(name, c, &format!("amplitude_drift_c{}", k + 1), drift);
-                push(name, c, &format!("cycle_error_c{}", k + 1), s.error);
-            }
-            push(name, c, "amplitude_drift_max", drift_max);
-            push(name, c, "cycle_error_ratio_max", ratio_max);
-            let mut on = 0usize;
-            let mut worst: f64 = 0.0;
-            let mut applicable = true;
-            for s in &starts {
-                let o = method.generate(s, p + 1, false)?;
-                let last: Vec<f64> = o.col(p).iter().copied().collect();
-                match method.distance(&last)? {
-                    Some(dist) => {
-                        let rel = dist / amp_norm;
-                        worst = worst.max(rel);
-                        if rel <= ON_CYCLE_TOLERANCE {
-                            on += 1;
-                        }
-                    }
-                    None => applicable = false,
-                }
-            }
-            let na = |v: f64| if applicable { v } else { f64::NAN };
-            push(name, c, "starts_on_cycle", na(on as f64));
-            push(name, c, "starts_total", starts.len() as f64);
-            push(name, c, "starts_worst_distance", na(worst));
-            if let Method::Koopman(pr) = &method {
-                if let Some(cy) = pr.cycle() {
-                    push(name, c, "harmonics", cy.harmonics().len() as f64);
-                }
-            }
-            generated.push((name, long));
-        }
-        plot_clip(&out, clip, &generated)?;
+        clip_rows(&args, clip, &fit, &mut rng, &mut rows, &out)?;
     }
     let seconds = started.elapsed().as_secs_f64();
     let report = Report {
         profile: if args.quick { "quick" } else { "full" }.into(),
         train_clips: TRAIN_CLIPS.iter().map(|s| s.to_string()).collect(),
-        rows,
+        rows: rows.0,
         scaling,
         seconds,
     };
@@ -449,6 +298,265 @@ pub fn run(args: MocapArgs) -> anyhow::Result<()> {
         out.join("mocap.md").display(),
         out.join("mocap.json").display()
     );
+    Ok(())
+}
+
+/// The report's rows, in the order they are measured.
+#[derive(Default)]
+struct Rows(Vec<Row>);
+
+impl Rows {
+    fn push(&mut self, method: &str, clip: &str, metric: &str, value: f64) {
+        self.0.push(Row {
+            method: method.into(),
+            clip: clip.into(),
+            metric: metric.into(),
+            value,
+        });
+    }
+}
+
+/// Step 1: the encoder trained on the training clips, its training time recorded; returns the trainer
+/// and the scale factor.
+fn train_timed(
+    args: &MocapArgs,
+    train_set: &[&ClipData],
+    n: usize,
+    rows: &mut Rows,
+) -> anyhow::Result<(training::Trainer, f64)> {
+    let epochs = args.epochs.unwrap_or(if args.quick { 20 } else { 20_000 });
+    let d = args.delays;
+    let (trainer, factor, steps) = train(train_set, n, d, epochs, args.seed)?;
+    let total: f64 = steps.iter().sum();
+    let per_epoch = median(&steps[steps.len().min(1)..]);
+    println!(
+        "trained {epochs} epochs on {} clips (n = {n}, d = {d}) in {total:.2} s ({:.2} ms per epoch)",
+        train_set.len(),
+        per_epoch * 1e3
+    );
+    rows.push("aDMD", "training", "train_seconds_total", total);
+    rows.push("aDMD", "training", "train_seconds_per_epoch", per_epoch);
+    rows.push("aDMD", "training", "epochs", epochs as f64);
+    Ok((trainer, factor))
+}
+
+/// Step 2: scaling of the time per epoch with n and d: `(n, d, seconds per epoch)`.
+fn timing_grid(
+    args: &MocapArgs,
+    train_set: &[&ClipData],
+) -> anyhow::Result<Vec<(usize, usize, f64)>> {
+    let (ns, ds, scale_epochs): (Vec<usize>, Vec<usize>, usize) = if args.quick {
+        (vec![14, 28], vec![4, 8], 3)
+    } else {
+        (vec![7, 14, 28], vec![4, 8, 16], 20)
+    };
+    let mut scaling = Vec::new();
+    for &sn in &ns {
+        for &sd in &ds {
+            let (_, _, st) = train(train_set, sn, sd, scale_epochs, args.seed)?;
+            let e = median(&st[1.min(st.len())..]);
+            println!("  n = {sn:2}, d = {sd:2}: {:.2} ms per epoch", e * 1e3);
+            scaling.push((sn, sd, e));
+        }
+    }
+    Ok(scaling)
+}
+
+/// The methods of the table, in its order.
+const METHODS: [&str; 4] = ["aDMD", "Hankel DMD", "DMP", "aDMD discrete"];
+
+/// What every clip's fits share: the trained encoder, the identity encoder of the windows, and
+/// the rhythmic and discrete primitive parameters.
+struct Fits {
+    encoder: FrozenEncoder,
+    identity: FrozenEncoder,
+    rhythmic: primitive::ValidPrimitiveParams,
+    discrete: primitive::ValidPrimitiveParams,
+}
+
+impl Fits {
+    fn new(model: &autoencoder::Autoencoder, factor: f64, window: usize) -> anyhow::Result<Self> {
+        Ok(Self {
+            encoder: FrozenEncoder::from_model(model)?,
+            identity: FrozenEncoder::identity(window)?,
+            rhythmic: PrimitiveParams {
+                kind: Kind::Rhythmic,
+                scale_factor: factor,
+                ..Default::default()
+            }
+            .check()?,
+            discrete: PrimitiveParams {
+                scale_factor: factor,
+                ..Default::default()
+            }
+            .check()?,
+        })
+    }
+
+    /// Method `name` of [`METHODS`] fitted on `clip`.
+    fn fit(&self, name: &str, clip: &ClipData) -> anyhow::Result<Method> {
+        let (x, p) = (clip.x.as_ref(), clip.x.ncols());
+        Ok(match name {
+            "aDMD" => Method::Koopman(Box::new(Primitive::fit_frozen(
+                self.encoder.clone(),
+                x,
+                clip.dt,
+                &self.rhythmic,
+            )?)),
+            "Hankel DMD" => Method::Koopman(Box::new(Primitive::fit_frozen(
+                self.identity.clone(),
+                x,
+                clip.dt,
+                &self.rhythmic,
+            )?)),
+            "DMP" => {
+                let dm = Rhythmic::fit(x, clip.dt, Period::Samples(p), &RhythmicParams::default())?;
+                let mut o = dm.rollout_options(Length::Cycles(1.0));
+                o.tau = 16.0 * dm.tau();
+                let cycle = dm.rollout_with(&o)?;
+                Method::Dmp(Box::new(dm), cycle)
+            }
+            _ => Method::Koopman(Box::new(Primitive::fit_frozen(
+                self.encoder.clone(),
+                x,
+                clip.dt,
+                &self.discrete,
+            )?)),
+        })
+    }
+}
+
+/// What every method of one clip is measured from: the clip's amplitudes, its first frame, the
+/// noisy first frames and the random starts.
+struct ClipStarts {
+    amp_norm: f64,
+    x0: Vec<f64>,
+    noisy: Vec<Vec<f64>>,
+    starts: Vec<Vec<f64>>,
+}
+
+impl ClipStarts {
+    /// Draws the noisy first frames, then the random starts (near a uniformly drawn frame), from
+    /// `rng`.
+    fn draw(clip: &ClipData, quick: bool, rng: &mut ChaCha8Rng) -> Self {
+        let (n_starts, n_noisy) = if quick { (20, 10) } else { (100, 100) };
+        let (x, p) = (&clip.x, clip.x.ncols());
+        let amp: Vec<f64> = (0..x.nrows())
+            .map(|i| mean_amplitude(x.as_ref().subrows(i, 1), 0, p))
+            .collect();
+        let amp_norm = amp.iter().map(|a| a * a).sum::<f64>().sqrt();
+        let x0: Vec<f64> = x.col(0).iter().copied().collect();
+        let noisy: Vec<Vec<f64>> = (0..n_noisy).map(|_| perturb(&x0, &amp, rng)).collect();
+        let starts: Vec<Vec<f64>> = (0..n_starts)
+            .map(|_| {
+                let j = Uniform::new(0, p).expect("p > 0").sample(rng);
+                let on: Vec<f64> = x.col(j).iter().copied().collect();
+                perturb(&on, &amp, rng)
+            })
+            .collect();
+        Self {
+            amp_norm,
+            x0,
+            noisy,
+            starts,
+        }
+    }
+}
+
+/// Step 3: every method fitted on `clip` and measured (its rows), and the clip's plot.
+fn clip_rows(
+    args: &MocapArgs,
+    clip: &ClipData,
+    fits: &Fits,
+    rng: &mut ChaCha8Rng,
+    rows: &mut Rows,
+    out: &Path,
+) -> anyhow::Result<()> {
+    let starts = ClipStarts::draw(clip, args.quick, rng);
+    let mut generated = Vec::new();
+    for name in METHODS {
+        let t = Instant::now();
+        let method = fits.fit(name, clip)?;
+        rows.push(name, &clip.name, "fit_seconds", t.elapsed().as_secs_f64());
+        let long = cycle_rows(name, &method, clip, &starts, rows)?;
+        start_rows(name, &method, clip, &starts, rows)?;
+        if let Method::Koopman(pr) = &method {
+            if let Some(cy) = pr.cycle() {
+                rows.push(name, &clip.name, "harmonics", cy.harmonics().len() as f64);
+            }
+        }
+        generated.push((name, long));
+    }
+    plot_clip(out, clip, &generated)
+}
+
+/// The generated cycles from the demo's first frame (single and noisy E_pred, DTW, per-cycle
+/// amplitude drift and error); returns the long generation for the plot.
+fn cycle_rows(
+    name: &str,
+    method: &Method,
+    clip: &ClipData,
+    starts: &ClipStarts,
+    rows: &mut Rows,
+) -> anyhow::Result<Mat<f64>> {
+    let (x, p, c) = (clip.x.as_ref(), clip.x.ncols(), clip.name.as_str());
+    let long = method.generate(&starts.x0, CYCLES * p + 1, true)?;
+    let first = long.as_ref().subcols(0, p);
+    rows.push(name, c, "e_pred_single", e_pred(first, x));
+    let mut e_noisy = 0.0;
+    for s in &starts.noisy {
+        e_noisy += e_pred(method.generate(s, p, true)?.as_ref(), x);
+    }
+    rows.push(name, c, "e_pred_noisy", e_noisy / starts.noisy.len() as f64);
+    rows.push(name, c, "dtw", metrics::dtw_distance(first, x)?);
+    let stats = per_cycle_stats(long.as_ref(), x, p);
+    let demo_amp = mean_amplitude(x, 0, p);
+    let floor = ERROR_FLOOR * demo_amp;
+    let mut drift_max: f64 = 0.0;
+    let mut ratio_max: f64 = 0.0;
+    for (k, s) in stats.iter().enumerate() {
+        let drift = s.amplitude / demo_amp - 1.0;
+        drift_max = drift_max.max(drift.abs());
+        ratio_max = ratio_max.max(s.error.max(floor) / stats[0].error.max(floor));
+        rows.push(name, c, &format!("amplitude_drift_c{}", k + 1), drift);
+        rows.push(name, c, &format!("cycle_error_c{}", k + 1), s.error);
+    }
+    rows.push(name, c, "amplitude_drift_max", drift_max);
+    rows.push(name, c, "cycle_error_ratio_max", ratio_max);
+    Ok(long)
+}
+
+/// The random starts after one period: how many are on the method's cycle, and the worst
+/// distance (NaN for the discrete kind, which has no cycle).
+fn start_rows(
+    name: &str,
+    method: &Method,
+    clip: &ClipData,
+    starts: &ClipStarts,
+    rows: &mut Rows,
+) -> anyhow::Result<()> {
+    let (p, c) = (clip.x.ncols(), clip.name.as_str());
+    let mut on = 0usize;
+    let mut worst: f64 = 0.0;
+    let mut applicable = true;
+    for s in &starts.starts {
+        let o = method.generate(s, p + 1, false)?;
+        let last: Vec<f64> = o.col(p).iter().copied().collect();
+        match method.distance(&last)? {
+            Some(dist) => {
+                let rel = dist / starts.amp_norm;
+                worst = worst.max(rel);
+                if rel <= ON_CYCLE_TOLERANCE {
+                    on += 1;
+                }
+            }
+            None => applicable = false,
+        }
+    }
+    let na = |v: f64| if applicable { v } else { f64::NAN };
+    rows.push(name, c, "starts_on_cycle", na(on as f64));
+    rows.push(name, c, "starts_total", starts.starts.len() as f64);
+    rows.push(name, c, "starts_worst_distance", na(worst));
     Ok(())
 }
 
@@ -479,6 +587,7 @@ fn value(report: &Report, method: &str, clip: &str, metric: &str) -> f64 {
         .map_or(f64::NAN, |r| r.value)
 }
 
+/// `mocap.md`: the per-clip table, the per-cycle amplitudes and the training time.
 fn markdown(report: &Report, n: usize, d: usize) -> String {
     let mut s = String::new();
     let _ = writeln!(
@@ -499,7 +608,15 @@ fn markdown(report: &Report, n: usize, d: usize) -> String {
          {ON_CYCLE_TOLERANCE} |A| of the method's cycle after one period.\n",
         report.train_clips.join(", ")
     );
-    let methods = ["aDMD", "Hankel DMD", "DMP", "aDMD discrete"];
+    clip_table(&mut s, report);
+    amplitude_table(&mut s, report);
+    training_table(&mut s, report);
+    let _ = writeln!(s, "\nWall time of the task: {:.1} s.", report.seconds);
+    s
+}
+
+/// The per-clip table of [`markdown`]: one line per clip and method.
+fn clip_table(s: &mut String, report: &Report) {
     let _ = writeln!(
         s,
         "| clip | split | method | E_pred single | E_pred noisy | DTW | drift | ratio | first-cycle RMS (rad) | on cycle | worst start |"
@@ -511,7 +628,7 @@ fn markdown(report: &Report, n: usize, d: usize) -> String {
         } else {
             "unseen"
         };
-        for m in methods {
+        for m in METHODS {
             let v = |k: &str| value(report, m, clip, k);
             let on = v("starts_on_cycle");
             let _ = writeln!(
@@ -532,6 +649,10 @@ fn markdown(report: &Report, n: usize, d: usize) -> String {
             );
         }
     }
+}
+
+/// The per-cycle amplitude table of [`markdown`].
+fn amplitude_table(s: &mut String, report: &Report) {
     let _ = writeln!(s, "\n## Per-cycle amplitude (relative to the demo's)\n");
     let _ = writeln!(
         s,
@@ -543,7 +664,7 @@ fn markdown(report: &Report, n: usize, d: usize) -> String {
     );
     let _ = writeln!(s, "|---|---|{}", "---|".repeat(CYCLES));
     for clip in WALKING_CLIPS {
-        for m in methods {
+        for m in METHODS {
             let cells: Vec<String> = (1..=CYCLES)
                 .map(|c| {
                     format!(
@@ -555,6 +676,10 @@ fn markdown(report: &Report, n: usize, d: usize) -> String {
             let _ = writeln!(s, "| {clip} | {m} | {} |", cells.join(" | "));
         }
     }
+}
+
+/// The training-time section of [`markdown`]: the run's, then the (n, d) grid.
+fn training_table(s: &mut String, report: &Report) {
     let _ = writeln!(s, "\n## Training time\n");
     let _ = writeln!(
         s,
@@ -568,8 +693,6 @@ fn markdown(report: &Report, n: usize, d: usize) -> String {
     for (sn, sd, e) in &report.scaling {
         let _ = writeln!(s, "| {sn} | {sd} | {} | {:.2} |", sn * (sd + 1), e * 1e3);
     }
-    let _ = writeln!(s, "\nWall time of the task: {:.1} s.", report.seconds);
-    s
 }
 
 /// `<out>/<clip>.png`: the 4 joints of largest amplitude against time, demo tiled (black) and

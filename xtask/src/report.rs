@@ -9,6 +9,7 @@
 //! paper's value or null. Mean and median are over the letters whose error is finite; `diverged`
 //! counts the others, which are never averaged in.
 
+use protocol::{AdmdLabel, Method, PaperMethod};
 use serde::{Deserialize, Serialize};
 
 /// One letter's errors for one method (`None` = the rollout diverged: non-finite values).
@@ -61,13 +62,7 @@ pub struct Table1Row {
 
 /// The paper's Table 1 (Han & Henshaw), average error per trajectory over all letters
 /// (`protocol::paper_table1`, lines in [`LINES`]' order).
-pub fn paper_value(method: &str, reconstruction: &str, metric: &str) -> Option<f64> {
-    let paper = match method {
-        "aDMD" => protocol::PaperMethod::Admd,
-        "pEDMD-3" => protocol::PaperMethod::Pedmd3,
-        "pEDMD-4" => protocol::PaperMethod::Pedmd4,
-        _ => return None,
-    };
+pub fn paper_value(paper: PaperMethod, reconstruction: &str, metric: &str) -> Option<f64> {
     let line = LINES.iter().position(|l| *l == (reconstruction, metric))?;
     Some(protocol::paper_table1(paper)[line])
 }
@@ -89,7 +84,7 @@ pub fn summarise(values: &[Option<f64>]) -> (Option<f64>, Option<f64>, usize, us
 /// Table 1 rows of one method: `groups` lists which letter groups get rows (the paper's value is
 /// attached to the `all` group, the only one the paper reports).
 pub fn method_rows(
-    method: &str,
+    method: Method,
     letters: &[LetterErrors],
     groups: &[&str],
     with_lin: bool,
@@ -127,11 +122,9 @@ pub fn method_rows(
                     median,
                     n,
                     diverged,
-                    paper: if group == "all" {
-                        paper_value(method, reconstruction, metric)
-                    } else {
-                        None
-                    },
+                    paper: paper_row(method)
+                        .filter(|_| group == "all")
+                        .and_then(|p| paper_value(p, reconstruction, metric)),
                     k_fit: String::new(),
                     horizon: String::new(),
                 });
@@ -141,18 +134,43 @@ pub fn method_rows(
     rows
 }
 
-/// The method-name prefix of the paper's own aDMD variant: the decoder readout `h(Psi(z))` with
-/// the paper's eigenvalue drop filter (`aDMD[decoder, drop, sigma 0.05]` by default).
-pub const PAPER_VARIANT_PREFIX: &str = "aDMD[decoder, drop,";
+/// The paper's method whose values `table1.json` records beside a row of `method`: only the
+/// rows the paper itself reports (the default aDMD and the clean pEDMD fits); the variants are
+/// compared with their method's values in the Markdown only ([`Method::paper`]).
+fn paper_row(method: Method) -> Option<PaperMethod> {
+    match method {
+        Method::Admd(AdmdLabel::Default)
+        | Method::Pedmd {
+            noisy_fit: false, ..
+        } => method.paper(),
+        _ => None,
+    }
+}
+
+/// Which method fills a column of the paper-layout table.
+type ColumnOf = fn(Method) -> bool;
 
 /// The columns of the paper-layout table (the first table of `table1.md`), in order: header and
-/// the method whose rows fill it (`None`: the paper's variant, found by [`PAPER_VARIANT_PREFIX`]).
-pub const PAPER_COLUMNS: [(&str, Option<&str>); 5] = [
-    ("aDMD (kdmp)", Some("aDMD")),
-    ("aDMD (paper's variant: decoder, drop filter)", None),
-    ("pEDMD n = 3", Some("pEDMD-3")),
-    ("pEDMD n = 4", Some("pEDMD-4")),
-    ("DMP", Some("DMP")),
+/// which method fills it (the first run method it accepts).
+pub const PAPER_COLUMNS: [(&str, ColumnOf); 5] = [
+    ("aDMD (kdmp)", |m| m == Method::Admd(AdmdLabel::Default)),
+    (
+        "aDMD (paper's variant: decoder, drop filter)",
+        Method::is_paper_variant,
+    ),
+    ("pEDMD n = 3", |m| {
+        m == Method::Pedmd {
+            degree: 3,
+            noisy_fit: false,
+        }
+    }),
+    ("pEDMD n = 4", |m| {
+        m == Method::Pedmd {
+            degree: 4,
+            noisy_fit: false,
+        }
+    }),
+    ("DMP", |m| m == Method::Dmp),
 ];
 
 /// The paper's (reconstruction, metric) lines, in its order.
@@ -180,25 +198,11 @@ fn fmt(value: Option<f64>) -> String {
     }
 }
 
-/// The method of the paper's Table 1 whose value a row of `method` is compared with (`aDMD`
-/// for every aDMD variant, `pEDMD-3` for `pEDMD-3[noisy fit]`, ...).
-fn paper_family(method: &str) -> &str {
-    method.split('[').next().unwrap_or(method)
-}
-
-/// The methods filling [`PAPER_COLUMNS`] (`None`: not in `rows`).
-fn headline_methods(rows: &[Table1Row]) -> Vec<Option<String>> {
+/// The methods filling [`PAPER_COLUMNS`] (`None`: not among `methods`).
+fn headline_methods(methods: &[Method]) -> Vec<Option<Method>> {
     PAPER_COLUMNS
         .iter()
-        .map(|(_, method)| {
-            rows.iter()
-                .map(|r| &r.method)
-                .find(|m| match method {
-                    Some(name) => m.as_str() == *name,
-                    None => m.starts_with(PAPER_VARIANT_PREFIX),
-                })
-                .cloned()
-        })
+        .map(|(_, accepts)| methods.iter().copied().find(|&m| accepts(m)))
         .collect()
 }
 
@@ -207,7 +211,7 @@ fn headline_methods(rows: &[Table1Row]) -> Vec<Option<String>> {
 /// `not run` when the method is absent.
 fn cell(
     rows: &[Table1Row],
-    method: Option<&str>,
+    method: Option<Method>,
     (reconstruction, metric): (&str, &str),
     letters: &str,
     with_median: bool,
@@ -215,8 +219,9 @@ fn cell(
     let Some(method) = method else {
         return "not run".to_string();
     };
+    let name = method.to_string();
     let Some(r) = rows.iter().find(|r| {
-        r.method == method
+        r.method == name
             && r.letters == letters
             && r.reconstruction == reconstruction
             && r.metric == metric
@@ -231,7 +236,10 @@ fn cell(
         out.push_str(&format!(" ({} div.)", r.diverged));
     }
     if letters == "all" {
-        if let Some(p) = paper_value(paper_family(method), reconstruction, metric) {
+        if let Some(p) = method
+            .paper()
+            .and_then(|p| paper_value(p, reconstruction, metric))
+        {
             out.push_str(&format!(" [{p}]"));
         }
     }
@@ -248,7 +256,7 @@ fn group_size(rows: &[Table1Row], letters: &str) -> usize {
 /// A table of `columns` (header, method) with one line per (reconstruction, metric, group).
 fn grouped_table(
     rows: &[Table1Row],
-    columns: &[(String, Option<String>)],
+    columns: &[(String, Option<Method>)],
     groups: &[&str],
     with_median: bool,
 ) -> String {
@@ -271,7 +279,7 @@ fn grouped_table(
             for (_, method) in columns {
                 out.push_str(&format!(
                     " {} |",
-                    cell(rows, method.as_deref(), line, group, with_median)
+                    cell(rows, *method, line, group, with_median)
                 ));
             }
             out.push('\n');
@@ -284,21 +292,23 @@ fn grouped_table(
 /// one column per [`PAPER_COLUMNS`] method, `ours [paper]` means over all letters); the train /
 /// unseen split of the same methods (mean / median); every other method (the variants: the
 /// paper's horizon, the stable fits, the same-fit pEDMD rows). Then which K fit, filter and
-/// samples each column uses (`filters`: (method, filter policy) pairs, may be empty) and how to
-/// read the cells.
-pub fn table1_markdown(rows: &[Table1Row], filters: &[(String, String)]) -> String {
-    let headline = headline_methods(rows);
-    let columns: Vec<(String, Option<String>)> = PAPER_COLUMNS
+/// samples each column uses (`methods`: every method of `rows`, in their order; `filters`:
+/// (method, filter policy) pairs, may be empty) and how to read the cells.
+pub fn table1_markdown(
+    rows: &[Table1Row],
+    methods: &[Method],
+    filters: &[(Method, String)],
+) -> String {
+    let headline = headline_methods(methods);
+    let columns: Vec<(String, Option<Method>)> = PAPER_COLUMNS
         .iter()
         .zip(&headline)
-        .map(|((header, _), method)| (header.to_string(), method.clone()))
+        .map(|((header, _), method)| (header.to_string(), *method))
         .collect();
-    let mut variants: Vec<(String, Option<String>)> = Vec::new();
-    for row in rows {
-        if !headline.contains(&Some(row.method.clone()))
-            && !variants.iter().any(|(m, _)| *m == row.method)
-        {
-            variants.push((row.method.clone(), Some(row.method.clone())));
+    let mut variants: Vec<(String, Option<Method>)> = Vec::new();
+    for &method in methods {
+        if !headline.contains(&Some(method)) && !variants.iter().any(|(_, m)| *m == Some(method)) {
+            variants.push((method.to_string(), Some(method)));
         }
     }
     let mut out = format!(
@@ -354,19 +364,19 @@ pub fn table1_markdown(rows: &[Table1Row], filters: &[(String, String)]) -> Stri
 /// One line per column (header, method): its K fit, filter and scored samples.
 fn column_notes<'a>(
     rows: &[Table1Row],
-    columns: impl Iterator<Item = &'a (String, Option<String>)>,
-    filters: &[(String, String)],
+    columns: impl Iterator<Item = &'a (String, Option<Method>)>,
+    filters: &[(Method, String)],
 ) -> String {
     let mut out = String::new();
     for (header, method) in columns {
-        let Some(method) = method else {
+        let Some(method) = *method else {
             out.push_str(&format!("- {header}: not run\n"));
             continue;
         };
-        let Some(row) = rows.iter().find(|r| &r.method == method) else {
+        let Some(row) = rows.iter().find(|r| r.method == method.to_string()) else {
             continue;
         };
-        let name = if header == method {
+        let name = if *header == method.to_string() {
             format!("`{method}`")
         } else {
             format!("{header} (`{method}`)")
@@ -378,7 +388,7 @@ fn column_notes<'a>(
         };
         let filter = filters
             .iter()
-            .find(|(m, _)| m == method)
+            .find(|(m, _)| *m == method)
             .map_or(String::new(), |(_, f)| format!("; filter {f}"));
         let horizon = if row.horizon.is_empty() {
             String::new()
@@ -473,7 +483,11 @@ mod tests {
                 noisy_lin: Some(4.0),
             },
         ];
-        let rows = method_rows("pEDMD-3", &letters, &["train", "unseen", "all"], true);
+        let pedmd3 = Method::Pedmd {
+            degree: 3,
+            noisy_fit: false,
+        };
+        let rows = method_rows(pedmd3, &letters, &["train", "unseen", "all"], true);
         assert_eq!(rows.len(), 12);
         let all_single = rows
             .iter()
@@ -489,7 +503,7 @@ mod tests {
             (noisy_train.n, noisy_train.diverged, noisy_train.paper),
             (0, 1, None)
         );
-        let md = table1_markdown(&rows, &[]);
+        let md = table1_markdown(&rows, &[pedmd3], &[]);
         assert!(md.contains("| 2.00 [0.1961263] |"), "{md}");
         assert!(md.contains("| 5.00 / 5.00 (1 div.) [0.5516364] |"), "{md}");
     }
@@ -508,26 +522,43 @@ mod tests {
             .to_vec()
     }
 
-    /// Rows of every method `reproduce-table` writes, in its order.
-    fn all_rows(with_paper_variant: bool) -> Vec<Table1Row> {
+    /// The paper's aDMD variant, `aDMD[decoder, drop, sigma 0.05]`.
+    const PAPER_VARIANT: Method = Method::Admd(AdmdLabel::Variant {
+        readout: training::Readout::Decoder,
+        filter: training::FilterName::Drop,
+        noisy_fit_sigma: 0.05,
+    });
+
+    /// Every method `reproduce-table` writes, in its order.
+    fn all_methods(with_paper_variant: bool) -> Vec<Method> {
+        let pedmd = |degree, noisy_fit| Method::Pedmd { degree, noisy_fit };
         let mut methods = vec![
-            "aDMD",
-            "aDMD[paper horizon]",
-            "aDMD[decoder, stable_fit, sigma 0.05]",
+            Method::Admd(AdmdLabel::Default),
+            Method::Admd(AdmdLabel::PaperHorizon),
+            Method::Admd(AdmdLabel::Variant {
+                readout: training::Readout::Decoder,
+                filter: training::FilterName::StableFit,
+                noisy_fit_sigma: 0.05,
+            }),
         ];
         if with_paper_variant {
-            methods.push("aDMD[decoder, drop, sigma 0.05]");
+            methods.push(PAPER_VARIANT);
         }
         methods.extend([
-            "pEDMD-3",
-            "pEDMD-4",
-            "pEDMD-3[noisy fit]",
-            "pEDMD-4[noisy fit]",
-            "DMP",
+            pedmd(3, false),
+            pedmd(4, false),
+            pedmd(3, true),
+            pedmd(4, true),
+            Method::Dmp,
         ]);
+        methods
+    }
+
+    /// Rows of every method of [`all_methods`], in its order.
+    fn all_rows(with_paper_variant: bool) -> Vec<Table1Row> {
         let mut rows = Vec::new();
-        for (i, method) in methods.into_iter().enumerate() {
-            let with_lin = method != "DMP";
+        for (i, method) in all_methods(with_paper_variant).into_iter().enumerate() {
+            let with_lin = method.has_lin();
             rows.extend(
                 method_rows(
                     method,
@@ -573,9 +604,9 @@ mod tests {
     #[test]
     fn the_layout_check_accepts_the_rendering_and_refuses_the_old_wide_table() {
         assert_eq!(paper_header(), PAPER_HEADER);
-        let md = table1_markdown(&all_rows(true), &[]);
+        let md = table1_markdown(&all_rows(true), &all_methods(true), &[]);
         check_table1_layout(&md).unwrap();
-        check_table1_layout(&table1_markdown(&all_rows(false), &[])).unwrap();
+        check_table1_layout(&table1_markdown(&all_rows(false), &all_methods(false), &[])).unwrap();
         let wide = "| error | aDMD (train) | aDMD (unseen) | aDMD (all) |\n|---|---|---|---|\n";
         assert!(check_table1_layout(wide).is_err());
         // A paper cell lost, or the lines reordered.
@@ -587,7 +618,7 @@ mod tests {
     #[test]
     fn the_first_table_is_the_papers_layout_with_ours_beside_the_paper() {
         let rows = all_rows(true);
-        let md = table1_markdown(&rows, &[]);
+        let md = table1_markdown(&rows, &all_methods(true), &[]);
         let first_table = md.lines().find(|l| l.starts_with('|')).unwrap();
         assert_eq!(first_table, PAPER_HEADER);
         let table = table_after(&md, "");
@@ -606,7 +637,12 @@ mod tests {
                 "E_lin, noisy"
             ]
         );
-        let families = ["aDMD", "aDMD", "pEDMD-3", "pEDMD-4"];
+        let families = [
+            PaperMethod::Admd,
+            PaperMethod::Admd,
+            PaperMethod::Pedmd3,
+            PaperMethod::Pedmd4,
+        ];
         // Method i of `all_rows` has mean errors 0.015 (i + 1) single and 0.15 (i + 1) noisy.
         let indices = [0, 3, 4, 5];
         for (line, (reconstruction, metric)) in table[2..].iter().zip(LINES) {
@@ -617,7 +653,7 @@ mod tests {
                 } else {
                     0.15
                 };
-                let paper = paper_value(family, reconstruction, metric).unwrap();
+                let paper = paper_value(*family, reconstruction, metric).unwrap();
                 assert_eq!(
                     line[col + 1],
                     format!("{} [{paper}]", fmt(Some(scale * (i + 1) as f64))),
@@ -646,11 +682,8 @@ mod tests {
     #[test]
     fn then_the_train_unseen_split_then_the_variants_then_the_notes() {
         let rows = all_rows(true);
-        let filters = vec![(
-            "aDMD[decoder, drop, sigma 0.05]".to_string(),
-            "Drop".to_string(),
-        )];
-        let md = table1_markdown(&rows, &filters);
+        let filters = vec![(PAPER_VARIANT, "Drop".to_string())];
+        let md = table1_markdown(&rows, &all_methods(true), &filters);
         let order = [
             "## Table 1 in the paper's layout: mean over all 2 letters",
             "## Train / unseen letters",
@@ -721,7 +754,7 @@ mod tests {
 
     #[test]
     fn a_missing_paper_variant_keeps_the_papers_columns() {
-        let md = table1_markdown(&all_rows(false), &[]);
+        let md = table1_markdown(&all_rows(false), &all_methods(false), &[]);
         assert_eq!(
             md.lines().find(|l| l.starts_with('|')).unwrap(),
             PAPER_HEADER

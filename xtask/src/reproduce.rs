@@ -27,19 +27,19 @@ use std::sync::{Arc, OnceLock};
 use std::time::Instant;
 
 use anyhow::{bail, Context};
-use faer::Mat;
 use indicatif::{ProgressBar, ProgressStyle};
-use koopman_linalg::FilterPolicy;
-use protocol::LetterResult;
 use serde_json::json;
+use training::eval::Horizon;
 
 use crate::config::{ReproduceConfig, QUICK_EPOCHS};
 use crate::runlog::RunLog;
 
+use crate::workspace::git_revision;
+pub use crate::workspace::workspace_root;
 pub use check::{check_results, scored_samples, PAPER_HORIZON_METHOD};
 pub(crate) use load::{checked, load_letters};
-pub(crate) use methods::{admd_run, admd_run_over, dmp_run, pedmd_run, pedmd_run_fit};
-use writers::{git_revision, write_outputs};
+pub(crate) use methods::{admd_run, dmp_run, pedmd_noisy_fit, pedmd_run, MethodRun};
+use writers::write_outputs;
 
 /// Options of `cargo xtask reproduce-table`.
 #[derive(clap::Args, Debug)]
@@ -68,14 +68,6 @@ pub struct ReproduceArgs {
     pub print_config: bool,
 }
 
-/// The workspace root (the parent of xtask's manifest directory).
-pub fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .expect("xtask lives one level below the workspace root")
-        .to_path_buf()
-}
-
 /// The process-wide Ctrl-C flag (the handler is installed once per process).
 fn interrupt_flag() -> anyhow::Result<Arc<AtomicBool>> {
     static FLAG: OnceLock<Arc<AtomicBool>> = OnceLock::new();
@@ -99,38 +91,8 @@ impl Phases {
     }
 }
 
-/// Method name and per-letter reconstructions (scaled units, `n x T` each, column 0 = x_1).
-pub(crate) struct MethodRun {
-    pub(crate) method: String,
-    pub(crate) results: Vec<LetterResult>,
-    single: Vec<Mat<f64>>,
-    noisy: Vec<Vec<Mat<f64>>>,
-    /// Eigenvalues of each letter's K before and after filtering: (re, im) pairs.
-    eigenvalues: Vec<(Vec<faer::c64>, Vec<faer::c64>)>,
-    policy: FilterPolicy,
-    /// Whether E_lin applies (not for the DMP, which has no observable space; its `lin` fields
-    /// are never read).
-    has_lin: bool,
-    /// How each letter's `K` was fitted (Table 1's note; empty for the DMP).
-    k_fit: String,
-    /// Which samples the errors cover (Table 1's note).
-    horizon: String,
-}
-
-/// The horizon note of a run scored over every one of the letters' `t` samples.
-fn all_samples(t: usize) -> String {
-    format!("all T = {t} samples")
-}
-
-/// The K-fit note of a noise-augmented fit.
-fn noisy_fit_note(noisy: &training::EvalConfig) -> String {
-    format!(
-        "clean + {} noisy copies (sigma {}, seed {}, stream per letter)",
-        noisy.noisy_fit_draws, noisy.noisy_fit_sigma, noisy.noisy_fit_seed
-    )
-}
-
-/// Runs the main job.
+/// Runs the main job: configuration, output directory, data and run log checked first, then
+/// the baselines, the training (or the checkpoint), the aDMD rows and the outputs.
 pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
     if args.print_config {
         print!("{}", ReproduceConfig::default().to_toml()?);
@@ -139,106 +101,12 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
     let phases = Phases {
         started: Instant::now(),
     };
-
-    // 1. Configuration: everything is validated before any work.
-    let mut config = match &args.config {
-        Some(path) => ReproduceConfig::from_file(path)?,
-        None => ReproduceConfig::default(),
-    };
-    if args.quick {
-        config.training.epochs = config.training.epochs.min(QUICK_EPOCHS);
-    }
-    if let Some(seed) = args.seed {
-        config.training.seed = seed;
-        config.protocol.seed = seed;
-    }
+    let config = configuration(&args)?;
     let (protocol, training_config) = checked(&config)?;
-
-    // 2. Output directory: writable before any work.
-    let out = args.out.clone().unwrap_or_else(|| {
-        workspace_root().join("target").join(if args.quick {
-            "reproduce-table-quick"
-        } else {
-            "reproduce-table"
-        })
-    });
-    std::fs::create_dir_all(&out)
-        .with_context(|| format!("cannot create the output directory {}", out.display()))?;
-    let probe = out.join(".write-test");
-    std::fs::write(&probe, b"ok")
-        .with_context(|| format!("the output directory {} is not writable", out.display()))?;
-    std::fs::remove_file(&probe).ok();
-    std::fs::write(out.join("config.toml"), config.to_toml()?)?;
-    phases.say(&format!(
-        "configuration checked ({} epochs{}); writing to {}",
-        config.training.epochs,
-        if args.quick { ", --quick" } else { "" },
-        out.display()
-    ));
-
-    // 3. Data.
-    let (lasa, letters) = load_letters(&protocol)?;
-    phases.say(&lasa.fetch_report().to_string());
-    phases.say(&format!(
-        "dataset verified in {}: {} letters ({} training, {} unseen), T = {}",
-        lasa.dir().display(),
-        letters.len(),
-        letters.iter().filter(|l| l.train).count(),
-        letters.iter().filter(|l| !l.train).count(),
-        letters.first().map_or(0, |l| l.traj.ncols())
-    ));
-
-    // The run log, finished on every exit path (Drop) and on Ctrl-C (checked between epochs).
-    let mut log = RunLog::create(&out.join("run.mcap"))?;
-    let interrupted = interrupt_flag()?;
-    interrupted.store(false, Ordering::SeqCst);
-    log.write(
-        "/config",
-        &json!({
-            "git_revision": git_revision(),
-            "seed": config.training.seed,
-            "config": serde_json::to_value(&config)?,
-        }),
-    )?;
-
-    // 4. Polynomial eDMD baselines.
-    let mut runs = Vec::new();
-    for &degree in &config.evaluation.pedmd_degrees {
-        let policy = config.evaluation.policy(config.evaluation.pedmd_filter);
-        let run = pedmd_run(&protocol, &letters, degree, policy, &config)?;
-        phases.say(&format!(
-            "pEDMD n={degree} fitted and evaluated on every letter"
-        ));
-        runs.push(run);
-    }
-    // The same noise-augmented fit as aDMD's (its default sigma): the same-fit rows.
-    let noisy_eval = training::EvalConfig {
-        noisy_fit_sigma: config.evaluation.admd_noisy_fit_sigma,
-        ..config.training.eval
-    };
-    let noisy_fit = training::eval::noisy_fit(&noisy_eval)?;
-    for &degree in &config.evaluation.pedmd_degrees {
-        let policy = config.evaluation.policy(config.evaluation.pedmd_filter);
-        let mut run = pedmd_run_fit(
-            &protocol,
-            &letters,
-            degree,
-            policy,
-            &config,
-            protocol::PedmdFit::Noisy(noisy_fit),
-        )?;
-        run.method = format!("pEDMD-{degree}[noisy fit]");
-        run.k_fit = noisy_fit_note(&noisy_eval);
-        phases.say(&format!(
-            "pEDMD n={degree} with the noise-augmented fit evaluated on every letter"
-        ));
-        runs.push(run);
-    }
-
-    if config.evaluation.dmp {
-        runs.push(dmp_run(&protocol, &letters, &config)?);
-        phases.say("DMP fitted and evaluated on every letter");
-    }
+    let out = output_directory(&args, &config, &phases)?;
+    let (lasa, letters) = load_data(&protocol, &phases)?;
+    let (mut log, interrupted) = open_log(&out, &config)?;
+    let mut runs = baseline_runs(&protocol, &letters, &config, &phases)?;
 
     // 5. aDMD training.
     let set = config
@@ -282,49 +150,184 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
     }
     phases.say(&format!("aDMD trained ({} epochs)", trainer.epoch()));
 
-    // 6. aDMD evaluation: every letter gets its own K from its own codes.
+    let admd = admd_runs(trainer.model(), &protocol, &letters, &config, &phases)?;
+    runs.splice(0..0, admd);
+    finish(&out, &letters, &runs, &config, &mut log, &phases)
+}
+
+/// Step 1: the configuration (`--config` or the defaults, `--quick`, `--seed`), validated by the
+/// caller before any work.
+fn configuration(args: &ReproduceArgs) -> anyhow::Result<ReproduceConfig> {
+    let mut config = match &args.config {
+        Some(path) => ReproduceConfig::from_file(path)?,
+        None => ReproduceConfig::default(),
+    };
+    if args.quick {
+        config.training.epochs = config.training.epochs.min(QUICK_EPOCHS);
+    }
+    if let Some(seed) = args.seed {
+        config.training.seed = seed;
+        config.protocol.seed = seed;
+    }
+    Ok(config)
+}
+
+/// Step 2: the output directory, created and probed writable before any work, with the
+/// configuration that runs written into it.
+fn output_directory(
+    args: &ReproduceArgs,
+    config: &ReproduceConfig,
+    phases: &Phases,
+) -> anyhow::Result<PathBuf> {
+    let out = args.out.clone().unwrap_or_else(|| {
+        workspace_root().join("target").join(if args.quick {
+            "reproduce-table-quick"
+        } else {
+            "reproduce-table"
+        })
+    });
+    std::fs::create_dir_all(&out)
+        .with_context(|| format!("cannot create the output directory {}", out.display()))?;
+    let probe = out.join(".write-test");
+    std::fs::write(&probe, b"ok")
+        .with_context(|| format!("the output directory {} is not writable", out.display()))?;
+    std::fs::remove_file(&probe).ok();
+    std::fs::write(out.join("config.toml"), config.to_toml()?)?;
+    phases.say(&format!(
+        "configuration checked ({} epochs{}); writing to {}",
+        config.training.epochs,
+        if args.quick { ", --quick" } else { "" },
+        out.display()
+    ));
+    Ok(out)
+}
+
+/// Step 3: the dataset (fetched if needed, verified) and the protocol's letters.
+fn load_data(
+    protocol: &protocol::Protocol,
+    phases: &Phases,
+) -> anyhow::Result<(lasa::Lasa, Vec<protocol::Letter>)> {
+    let (lasa, letters) = load_letters(protocol)?;
+    phases.say(&lasa.fetch_report().to_string());
+    phases.say(&format!(
+        "dataset verified in {}: {} letters ({} training, {} unseen), T = {}",
+        lasa.dir().display(),
+        letters.len(),
+        letters.iter().filter(|l| l.train).count(),
+        letters.iter().filter(|l| !l.train).count(),
+        letters.first().map_or(0, |l| l.traj.ncols())
+    ));
+    Ok((lasa, letters))
+}
+
+/// The run log, finished on every exit path (Drop) and on Ctrl-C (checked between epochs), with
+/// the configuration as its first record; and the Ctrl-C flag, cleared.
+fn open_log(out: &Path, config: &ReproduceConfig) -> anyhow::Result<(RunLog, Arc<AtomicBool>)> {
+    let mut log = RunLog::create(&out.join("run.mcap"))?;
+    let interrupted = interrupt_flag()?;
+    interrupted.store(false, Ordering::SeqCst);
+    log.write(
+        "/config",
+        &json!({
+            "git_revision": git_revision(),
+            "seed": config.training.seed,
+            "config": serde_json::to_value(config)?,
+        }),
+    )?;
+    Ok((log, interrupted))
+}
+
+/// Step 4: the baselines: polynomial eDMD of every degree (clean, then the same noise-augmented fit
+/// as aDMD's: the same-fit rows) and the DMP.
+fn baseline_runs(
+    protocol: &protocol::Protocol,
+    letters: &[protocol::Letter],
+    config: &ReproduceConfig,
+    phases: &Phases,
+) -> anyhow::Result<Vec<MethodRun>> {
+    let mut runs = Vec::new();
+    for &degree in &config.evaluation.pedmd_degrees {
+        runs.push(pedmd_run(protocol, letters, degree, None, config)?);
+        phases.say(&format!(
+            "pEDMD n={degree} fitted and evaluated on every letter"
+        ));
+    }
+    let noisy_fit = pedmd_noisy_fit(config)?;
+    for &degree in &config.evaluation.pedmd_degrees {
+        runs.push(pedmd_run(
+            protocol,
+            letters,
+            degree,
+            Some(&noisy_fit),
+            config,
+        )?);
+        phases.say(&format!(
+            "pEDMD n={degree} with the noise-augmented fit evaluated on every letter"
+        ));
+    }
+    if config.evaluation.dmp {
+        runs.push(dmp_run(protocol, letters, config)?);
+        phases.say("DMP fitted and evaluated on every letter");
+    }
+    Ok(runs)
+}
+
+/// Step 6: aDMD's rows, every letter with its own K from its own codes: the default evaluation over
+/// every sample, the same over the paper's `N_d`-step horizon, then each further variant once.
+fn admd_runs(
+    model: &autoencoder::Autoencoder,
+    protocol: &protocol::Protocol,
+    letters: &[protocol::Letter],
+    config: &ReproduceConfig,
+    phases: &Phases,
+) -> anyhow::Result<Vec<MethodRun>> {
     let default = config.evaluation.admd_default();
-    let admd = admd_run_over(
-        trainer.model(),
-        &protocol,
-        &letters,
-        &config,
+    let mut runs = vec![admd_run(
+        model,
+        protocol,
+        letters,
+        config,
         &default,
-        training::eval::Horizon::Demo,
-    )?;
+        Horizon::Demo,
+    )?];
     phases.say("aDMD evaluated on every letter with the frozen encoder");
-    runs.insert(0, admd);
-    // The paper's N_d-step horizon of the same evaluation, labelled.
-    let mut paper = admd_run_over(
-        trainer.model(),
-        &protocol,
-        &letters,
-        &config,
+    runs.push(admd_run(
+        model,
+        protocol,
+        letters,
+        config,
         &default,
-        training::eval::Horizon::Windows,
-    )?;
-    paper.method = "aDMD[paper horizon]".to_string();
-    runs.insert(1, paper);
+        Horizon::Windows,
+    )?);
     let mut compared = vec![default];
     for variant in &config.evaluation.admd_compare {
         if compared.contains(variant) {
             continue;
         }
         compared.push(*variant);
-        let run = admd_run_over(
-            trainer.model(),
-            &protocol,
-            &letters,
-            &config,
+        runs.push(admd_run(
+            model,
+            protocol,
+            letters,
+            config,
             variant,
-            training::eval::Horizon::Demo,
-        )?;
+            Horizon::Demo,
+        )?);
         phases.say(&format!("aDMD re-evaluated as {}", variant.method()));
-        runs.insert(compared.len(), run);
     }
+    Ok(runs)
+}
 
-    // 7. Outputs.
-    let outputs = write_outputs(&out, &letters, &runs, &config, &mut log)?;
+/// Step 7: every output written, the run log finished, Table 1 and the files printed.
+fn finish(
+    out: &Path,
+    letters: &[protocol::Letter],
+    runs: &[MethodRun],
+    config: &ReproduceConfig,
+    log: &mut RunLog,
+    phases: &Phases,
+) -> anyhow::Result<()> {
+    let outputs = write_outputs(out, letters, runs, config, log)?;
     log.finish()?;
     phases.say("done");
     println!("\n{}", std::fs::read_to_string(out.join("table1.md"))?);

@@ -29,11 +29,14 @@ use serde_json::json;
 use self::variants::{eval_variants, train_variants};
 use crate::config::{FilterName, ReproduceConfig};
 use crate::reproduce::{
-    admd_run, checked, dmp_run, load_letters, pedmd_run, pedmd_run_fit, workspace_root,
+    admd_run, checked, dmp_run, load_letters, pedmd_noisy_fit, pedmd_run, workspace_root,
 };
 use training::KFit;
 
 mod variants;
+
+/// The samples every aDMD row of the study is scored over: the paper's `N_d`-step sums.
+const STUDY_HORIZON: training::Horizon = training::Horizon::Windows;
 
 /// Options of `cargo xtask study`.
 #[derive(clap::Args, Debug)]
@@ -198,7 +201,8 @@ fn hankel_method(
             KFit::NoisyCodes => Some(training::eval::noisy_fit(&eval)?),
             KFit::Clean => None,
         },
-        stable_rho_max: (filter == FilterName::StableFit)
+        stable_rho_max: filter
+            .is_stable_fit()
             .then_some(config.evaluation.stable_rho_max),
     })
 }
@@ -227,8 +231,8 @@ fn autoencoder_only(
             Ok(LetterResult {
                 name: letter.name.clone(),
                 train: letter.train,
-                single: protocol::Errors { pred: e, lin: e },
-                noisy: protocol::Errors { pred: e, lin: e },
+                single: metrics::ReconstructionErrors::both(e),
+                noisy: metrics::ReconstructionErrors::both(e),
                 literature: None,
                 rank: 0,
                 observables: model.config().latent_dim,
@@ -340,33 +344,22 @@ fn reference_rows(
     base: &ReproduceConfig,
 ) -> anyhow::Result<Vec<StudyRow>> {
     let mut rows = Vec::new();
-    let policy = base.evaluation.policy(base.evaluation.pedmd_filter);
     for &degree in &base.evaluation.pedmd_degrees {
         let t = Instant::now();
-        let run = pedmd_run(protocol, letters, degree, policy, base)?;
+        let run = pedmd_run(protocol, letters, degree, None, base)?;
         rows.push(row(
             "reference",
-            run.method.clone(),
+            run.method.to_string(),
             false,
             &run.results,
             t.elapsed().as_secs_f64(),
         ));
     }
     // The same noise-augmented fit as aDMD's (its default sigma; one owner, `metrics::NoisyFit`).
-    let noisy_fit = training::eval::noisy_fit(&training::EvalConfig {
-        noisy_fit_sigma: base.evaluation.admd_noisy_fit_sigma,
-        ..base.training.eval
-    })?;
+    let noisy_fit = pedmd_noisy_fit(base)?;
     for &degree in &base.evaluation.pedmd_degrees {
         let t = Instant::now();
-        let run = pedmd_run_fit(
-            protocol,
-            letters,
-            degree,
-            policy,
-            base,
-            protocol::PedmdFit::Noisy(noisy_fit),
-        )?;
+        let run = pedmd_run(protocol, letters, degree, Some(&noisy_fit), base)?;
         rows.push(row(
             "reference",
             format!(
@@ -382,7 +375,7 @@ fn reference_rows(
     let dmp = dmp_run(protocol, letters, base)?;
     rows.push(row(
         "reference",
-        dmp.method.clone(),
+        dmp.method.to_string(),
         false,
         &dmp.results,
         t.elapsed().as_secs_f64(),
@@ -409,16 +402,16 @@ fn hankel_rows(
         (KFit::NoisyCodes, FilterName::StableFit, sigma),
     ] {
         let t = Instant::now();
-        let results = protocol::evaluate_hankel_dmd(
-            protocol,
-            letters,
-            &hankel_method(base, kfit, filter, sigma)?,
-        )?;
-        let mut label = String::from("Hankel DMD (no encoder)");
+        let evaluation = protocol::Evaluation::HankelDmd(hankel_method(base, kfit, filter, sigma)?);
+        let results: Vec<LetterResult> = protocol::evaluate(protocol, letters, &evaluation)?
+            .into_iter()
+            .map(|e| e.result)
+            .collect();
+        let mut label = format!("{} (no encoder)", protocol::Method::HankelDmd);
         if kfit == KFit::NoisyCodes {
             label.push_str(&format!(", noisy-copies fit (sigma {sigma})"));
         }
-        if filter == FilterName::StableFit {
+        if filter.is_stable_fit() {
             label.push_str(", stable fit");
         }
         rows.push(row(
@@ -479,7 +472,14 @@ fn base_rows(
     } = study;
     let mut rows = Vec::new();
     let default = base.evaluation.admd_default();
-    let base_run = admd_run(base_model.model(), protocol, letters, base, &default)?;
+    let base_run = admd_run(
+        base_model.model(),
+        protocol,
+        letters,
+        base,
+        &default,
+        STUDY_HORIZON,
+    )?;
     rows.push(row(
         "base",
         format!(
@@ -509,7 +509,14 @@ fn base_rows(
     // Control: what the learnt observables add over random ones.
     let t = Instant::now();
     let untrained = training::Trainer::new(&study.base_valid, study.base_training_data()?)?;
-    let run = admd_run(untrained.model(), protocol, letters, base, &default)?;
+    let run = admd_run(
+        untrained.model(),
+        protocol,
+        letters,
+        base,
+        &default,
+        STUDY_HORIZON,
+    )?;
     rows.push(row(
         "diagnostic",
         "untrained encoder (the seed's initial weights), default evaluation".to_string(),
@@ -535,6 +542,7 @@ fn eval_option_rows(
             &study.letters,
             &variant.config,
             &variant.variant,
+            STUDY_HORIZON,
         )?;
         rows.push(row(
             variant.option,
@@ -582,6 +590,7 @@ fn train_option_rows(study: &Study, args: &StudyArgs) -> anyhow::Result<Vec<Stud
                     &study.letters,
                     &variant.config,
                     &variant.config.evaluation.admd_default(),
+                    STUDY_HORIZON,
                 )?;
                 let r = row(
                     variant.option,

@@ -132,18 +132,7 @@ pub const PENDING_REDESIGN: &[(&str, &str, &str)] = &[
         "primitive",
         "encoder, error, fit, params, primitive, rhythmic",
     ),
-    ("function", "crates/protocol/src/hankel.rs", "hankel_letter"),
     ("function", "crates/training/src/trainer.rs", "step_native"),
-    ("function", "xtask/src/mocap.rs", "run"),
-    ("function", "xtask/src/mocap.rs", "markdown"),
-    ("function", "xtask/src/primitives.rs", "evaluate"),
-    ("function", "xtask/src/primitives.rs", "run"),
-    ("function", "xtask/src/reproduce.rs", "run"),
-    (
-        "circle",
-        "xtask",
-        "reproduce, reproduce::table1, reproduce::table2, reproduce::writers",
-    ),
 ];
 
 /// What a crate's entry allows.

@@ -122,7 +122,7 @@ fn load_letters(config: &ValidRunConfig) -> anyhow::Result<(Protocol, Vec<Letter
             delays
         );
     }
-    let data = crate::admd::training_data(&letters, delays)?;
+    let data = protocol::training_data(&letters, delays)?;
     Ok((protocol, letters, data))
 }
 
@@ -285,7 +285,7 @@ fn eval_settings(
 }
 
 /// Evaluates every letter under every setting with the trained encoder (each setting's letters
-/// on `crate::admd::evaluate_letters`'s pool of 2 threads).
+/// on `protocol::evaluate_admd`'s pool of 2 threads).
 fn evaluate(
     trainer: &Trainer,
     protocol: &Protocol,
@@ -295,7 +295,7 @@ fn evaluate(
     let started = Instant::now();
     let mut all: Vec<SettingResults> = Vec::new();
     for (label, s) in settings {
-        let r = crate::admd::evaluate_letters(
+        let r = protocol::evaluate_admd(
             trainer.model(),
             protocol,
             letters,

@@ -12,7 +12,6 @@
 
 use std::path::Path;
 
-use koopman_linalg::FilterPolicy;
 use primitive::{GenerateOptions, Kind, Primitive, PrimitiveParams};
 use serde::{Deserialize, Serialize};
 use training::{EvalSettings, KFit};
@@ -28,43 +27,9 @@ pub const KFILE_FORMAT: &str = "kdmp-primitive-1";
 /// primitive around it); such a file is refused with a message to re-run `kdmp fit`.
 pub const OLD_KFILE_FORMAT: &str = "kdmp-koopman-v1";
 
-/// Eigenmode filter applied to a fitted `K` (`--filter`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum FilterName {
-    /// No filtering.
-    None,
-    /// Remove the modes with `|lambda| > 1 + tol` (the paper's filter).
-    Drop,
-    /// Project the eigenvalues with `|lambda| > 1 + tol` onto the unit circle.
-    Stabilize,
-    /// No filter, but `K` from the stable fit (`koopman_linalg::fit_dmd_stable` with radius 1):
-    /// spectral radius at most 1 by construction, an already stable fit unchanged (the
-    /// protocol's aDMD default, `docs/protocol.md`).
-    #[default]
-    StableFit,
-}
-
-impl FilterName {
-    /// Every value with its option name (`kdmp eval --filter`, `kdmp.eval(filter=)`), in the
-    /// order the front ends list them.
-    pub const NAMES: [(&'static str, Self); 4] = [
-        ("none", Self::None),
-        ("drop", Self::Drop),
-        ("stabilize", Self::Stabilize),
-        ("stable-fit", Self::StableFit),
-    ];
-
-    /// As koopman-linalg's policy with tolerance `tol`.
-    #[must_use]
-    pub fn policy(self, tol: f64) -> FilterPolicy {
-        match self {
-            FilterName::None | FilterName::StableFit => FilterPolicy::None,
-            FilterName::Drop => FilterPolicy::Drop { tol },
-            FilterName::Stabilize => FilterPolicy::Stabilize { tol },
-        }
-    }
-}
+/// Eigenmode filter applied to a fitted `K`, or the stable fit (`--filter`): the training
+/// crate's one name of that choice.
+pub use training::FilterName;
 
 /// Which codes `K` is fitted from (`--kfit`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

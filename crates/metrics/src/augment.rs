@@ -21,14 +21,24 @@ use rand_distr::{Distribution, StandardNormal};
 
 use crate::error::{Error, Result};
 
+/// kdmp's default number of noise-augmented copies ([`NoisyFitParams::copies`]): aDMD's
+/// evaluation (`training::EvalConfig::noisy_fit_draws`) and the primitive
+/// (`primitive::PrimitiveParams::noisy_copies`) read it.
+pub const DEFAULT_NOISY_COPIES: usize = 10;
+
+/// kdmp's default seed of the noise-augmented copies ([`NoisyFitParams::seed`]): aDMD's
+/// evaluation (`training::EvalConfig::noisy_fit_seed`) and the primitive
+/// (`primitive::PrimitiveParams::noise_seed`) read it.
+pub const DEFAULT_NOISY_SEED: u64 = 7;
+
 /// Unchecked options of a noise-augmented fit.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NoisyFitParams {
-    /// Number of noise-augmented copies (kdmp's default: 10).
+    /// Number of noise-augmented copies (kdmp's default: [`DEFAULT_NOISY_COPIES`]).
     pub copies: usize,
     /// Standard deviation of the perturbation of every component (scaled units).
     pub sigma: f64,
-    /// Seed of the ChaCha8 generator.
+    /// Seed of the ChaCha8 generator (kdmp's default: [`DEFAULT_NOISY_SEED`]).
     pub seed: u64,
     /// `None`: always `copies` copies. `Some(b)`: a trajectory of `N` states draws
     /// `ceil(b / N)` copies, clamped to `1..=copies`, each of weight `copies / drawn`.

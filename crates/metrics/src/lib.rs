@@ -46,7 +46,9 @@ pub mod noise;
 pub mod observables;
 pub mod trajectory;
 
-pub use augment::{noisy_copies, NoisyFit, NoisyFitParams};
+pub use augment::{
+    noisy_copies, NoisyFit, NoisyFitParams, DEFAULT_NOISY_COPIES, DEFAULT_NOISY_SEED,
+};
 pub use error::{Error, Result};
 pub use literature::{
     dtw_distance, final_point_error, swept_error_area, velocity_rmse, LiteratureMetrics,
@@ -55,5 +57,5 @@ pub use noise::{stream_for_name, NoisyIcParams, NoisyIcSampler};
 pub use observables::{DelayWindows, Observables};
 pub use trajectory::{
     aggregate_mean, e_lin, e_pred, trajectory_error, BatchErrorAccumulator, Divergence,
-    DivergenceKind, ErrorAccumulator, Measured, TrajectoryError,
+    DivergenceKind, ErrorAccumulator, Measured, ReconstructionErrors, TrajectoryError,
 };

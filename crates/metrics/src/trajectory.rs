@@ -86,6 +86,26 @@ impl Measured {
     }
 }
 
+/// The paper's two errors of one (single, or aggregated noisy) reconstruction: what every
+/// method's per-demo evaluation reports.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReconstructionErrors {
+    /// `E_pred`, measurement space (scaled units).
+    pub pred: Measured,
+    /// `E_lin`, the method's own observable space: not comparable across methods. A method
+    /// without an observable space (the DMP) or whose observables are its states (Hankel DMD)
+    /// repeats `pred` here.
+    pub lin: Measured,
+}
+
+impl ReconstructionErrors {
+    /// Both errors equal to `e` (methods whose observable space is the measurement space).
+    #[must_use]
+    pub fn both(e: Measured) -> Self {
+        Self { pred: e, lin: e }
+    }
+}
+
 /// Streams the per-step MSEs of one reconstruction, step by step.
 #[derive(Debug, Clone, Default)]
 pub struct ErrorAccumulator {

@@ -71,6 +71,30 @@ pub enum Error {
         /// The underlying error.
         source: metrics::Error,
     },
+    /// aDMD's per-demo evaluation of a letter (or the training letters' embedding) failed.
+    #[error("letter {name:?}: aDMD evaluation failed: {source}")]
+    Training {
+        /// Letter name (empty for the training letters' embedding).
+        name: String,
+        /// The underlying error.
+        source: training::Error,
+    },
+    /// A letter's DMP fit failed.
+    #[error("letter {name:?}: DMP fit failed: {source}")]
+    Dmp {
+        /// Letter name.
+        name: String,
+        /// The underlying error.
+        source: dmp::Error,
+    },
+    /// The evaluation's thread pool could not be started.
+    #[error("cannot start {threads} evaluation threads: {what}")]
+    Threads {
+        /// Threads asked for.
+        threads: usize,
+        /// The pool builder's message.
+        what: String,
+    },
 }
 
 /// Result alias with this crate's [`Error`].

@@ -9,7 +9,7 @@ use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::params::{Letter, Protocol};
-use crate::result::{literature_metrics, LetterResult};
+use crate::result::{literature_metrics, LetterResult, Reconstructions};
 
 mod errors;
 #[cfg(test)]
@@ -126,26 +126,8 @@ fn per_letter<T: Send>(
         .collect()
 }
 
-/// What [`evaluate_pedmd_with_reconstructions`] returns for one letter besides its
-/// [`LetterResult`] (for plots): the reconstructions in measurement space (scaled units, `n x T`,
-/// first column the starting point) and the eigenvalues of `K`.
-#[derive(Debug, Clone)]
-pub struct PedmdReconstructions {
-    /// The single reconstruction (first column the true `x_1`), as used for the literature
-    /// metrics.
-    pub single: Mat<f64>,
-    /// The noisy reconstructions, one per noisy initial condition (first column that initial
-    /// condition), in the sampler's order.
-    pub noisy: Vec<Mat<f64>>,
-    /// Eigenvalues of the fitted `K` (order of `koopman_linalg::Eigen`).
-    pub eigenvalues_before: Vec<koopman_linalg::c64>,
-    /// Eigenvalues after the filter policy (`koopman_linalg::FilteredRollout::eigenvalues_after`:
-    /// the unchanged list for `FilterPolicy::None`).
-    pub eigenvalues_after: Vec<koopman_linalg::c64>,
-}
-
 /// [`evaluate_pedmd`] that also returns each letter's reconstructions and eigenvalues
-/// ([`PedmdReconstructions`]), so callers need not re-fit for plots. The [`LetterResult`]s are
+/// ([`Reconstructions`]), so callers need not re-fit for plots. The [`LetterResult`]s are
 /// identical to those of [`evaluate_pedmd`] (same code path); the extra cost is one explicit
 /// batched rollout of the `count` noisy initial conditions (stored) and one `k x k`
 /// eigen-decomposition per letter.
@@ -157,7 +139,7 @@ pub fn evaluate_pedmd_with_reconstructions(
     letters: &[Letter],
     degree: usize,
     policy: FilterPolicy,
-) -> Result<Vec<(LetterResult, PedmdReconstructions)>> {
+) -> Result<Vec<(LetterResult, Reconstructions)>> {
     evaluate_pedmd_with_reconstructions_fit(protocol, letters, degree, policy, PedmdFit::Clean)
 }
 
@@ -171,9 +153,9 @@ pub fn evaluate_pedmd_with_reconstructions_fit(
     degree: usize,
     policy: FilterPolicy,
     fit: PedmdFit,
-) -> Result<Vec<(LetterResult, PedmdReconstructions)>> {
+) -> Result<Vec<(LetterResult, Reconstructions)>> {
     per_letter(protocol, letters, degree, fit, |letter, model| {
-        let mut recon = PedmdReconstructions {
+        let mut recon = Reconstructions {
             single: Mat::zeros(0, 0),
             noisy: Vec::new(),
             eigenvalues_before: Vec::new(),
@@ -189,7 +171,7 @@ fn evaluate_pedmd_letter(
     letter: &Letter,
     model: &PolyEdmdModel,
     policy: FilterPolicy,
-    recon: Option<&mut PedmdReconstructions>,
+    recon: Option<&mut Reconstructions>,
 ) -> poly_edmd::Result<LetterResult> {
     let x = letter.traj.as_ref();
     let (n, t) = (x.nrows(), x.ncols());

@@ -1,13 +1,13 @@
 //! The Hankel DMD baseline: DMD on each letter's own delay windows, no encoder.
 
-use faer::Mat;
+use faer::{Mat, MatRef};
 use koopman_linalg::{FitRoute, GramRoute};
-use metrics::{DelayWindows, NoisyFit, Observables};
+use metrics::{DelayWindows, Measured, NoisyFit, Observables, ReconstructionErrors};
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::params::{Letter, Protocol};
-use crate::result::{Errors, LetterResult};
+use crate::result::{Evaluated, LetterResult, Reconstructions};
 
 /// How each letter's Hankel DMD `K` is fitted.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -36,44 +36,110 @@ pub fn evaluate_hankel_dmd(
     letters: &[Letter],
     method: &HankelDmd,
 ) -> Result<Vec<LetterResult>> {
+    Ok(evaluate_hankel_reconstructions(protocol, letters, method)?
+        .into_iter()
+        .map(|e| e.result)
+        .collect())
+}
+
+/// [`evaluate_hankel_dmd`] with each letter's reconstructions (the first `n` rows of each
+/// rollout after the starting window's oldest sample; no eigenvalues).
+///
+/// # Errors
+/// As [`evaluate_hankel_dmd`].
+pub(crate) fn evaluate_hankel_reconstructions(
+    protocol: &Protocol,
+    letters: &[Letter],
+    method: &HankelDmd,
+) -> Result<Vec<Evaluated>> {
     letters
         .par_iter()
         .map(|letter| hankel_letter(protocol, letter, method))
         .collect()
 }
 
-fn hankel_letter(protocol: &Protocol, letter: &Letter, method: &HankelDmd) -> Result<LetterResult> {
-    let name = || letter.name.clone();
+/// One letter: lift, fit, roll out the single and the noisy starts, score.
+fn hankel_letter(protocol: &Protocol, letter: &Letter, method: &HankelDmd) -> Result<Evaluated> {
     let me = |source| Error::Metrics {
-        name: name(),
+        name: letter.name.clone(),
         source,
     };
-    let le = |source| Error::Linalg {
-        name: name(),
-        source,
-    };
-    let delays = protocol.params().delays;
     let x = letter.traj.as_ref();
-    let n = x.nrows();
-    let windows = delay_coordinates::embed(x, delays).map_err(|source| Error::Delay {
-        name: name(),
-        source,
-    })?;
+    let xd = lift(protocol, letter)?;
+    let stream = metrics::stream_for_name(&letter.name);
+    let k = fit(protocol, letter, method, xd.as_ref(), stream)?;
+    let noisy_starts = protocol
+        .sampler()
+        .sample_column(xd.as_ref(), 0, stream)
+        .map_err(me)?;
+    let steps = xd.ncols() - 1;
+    let (single_err, single) = roll_out_and_score(k.as_ref(), xd.as_ref(), 0, x, steps);
+    let (noisy_errors, noisy): (Vec<Measured>, Vec<Mat<f64>>) = (0..noisy_starts.ncols())
+        .map(|j| roll_out_and_score(k.as_ref(), noisy_starts.as_ref(), j, x, steps))
+        .unzip();
+    let result = LetterResult {
+        name: letter.name.clone(),
+        train: letter.train,
+        single: ReconstructionErrors::both(single_err),
+        noisy: ReconstructionErrors::both(metrics::aggregate_mean(&noisy_errors)),
+        literature: None,
+        rank: 0,
+        observables: xd.nrows(),
+        n_filtered: 0,
+        samples: xd.ncols(),
+    };
+    Ok(Evaluated {
+        result,
+        reconstructions: Reconstructions {
+            single,
+            noisy,
+            eigenvalues_before: Vec::new(),
+            eigenvalues_after: Vec::new(),
+        },
+    })
+}
+
+/// The letter's observables: its delay windows through [`DelayWindows`] (the identity).
+fn lift(protocol: &Protocol, letter: &Letter) -> Result<Mat<f64>> {
+    let windows = delay_coordinates::embed(letter.traj.as_ref(), protocol.params().delays)
+        .map_err(|source| Error::Delay {
+            name: letter.name.clone(),
+            source,
+        })?;
     let g = DelayWindows {
         dim: windows.nrows(),
     };
-    let xd = g.lift(windows.as_ref()).map_err(me)?;
-    let steps = xd.ncols() - 1;
-    let stream = metrics::stream_for_name(&letter.name);
+    g.lift(windows.as_ref()).map_err(|source| Error::Metrics {
+        name: letter.name.clone(),
+        source,
+    })
+}
+
+/// `K` of the windows `xd`: the clean (or noise-augmented) pairs by the Gram route, then the
+/// stable fit if asked for.
+fn fit(
+    protocol: &Protocol,
+    letter: &Letter,
+    method: &HankelDmd,
+    xd: MatRef<'_, f64>,
+    stream: u64,
+) -> Result<Mat<f64>> {
+    let le = |source| Error::Linalg {
+        name: letter.name.clone(),
+        source,
+    };
     let (copies, weight) = match &method.noisy {
         Some(f) => (
-            f.copies(xd.as_ref(), stream).map_err(me)?,
+            f.copies(xd, stream).map_err(|source| Error::Metrics {
+                name: letter.name.clone(),
+                source,
+            })?,
             f.weight_for(xd.ncols()),
         ),
         None => (Mat::zeros(xd.nrows(), 0), 1.0),
     };
     let fit = koopman_linalg::fit_dmd_augmented(
-        xd.as_ref(),
+        xd,
         copies.as_ref(),
         weight,
         protocol.params().truncation,
@@ -81,49 +147,45 @@ fn hankel_letter(protocol: &Protocol, letter: &Letter, method: &HankelDmd) -> Re
         GramRoute::default(),
     )
     .map_err(le)?;
-    let k = match method.stable_rho_max {
+    Ok(match method.stable_rho_max {
         Some(rho_max) => {
             koopman_linalg::fit_dmd_stable_from(&fit.fit, fit.y1.as_ref(), fit.y2.as_ref(), rho_max)
                 .map_err(le)?
                 .k
         }
         None => fit.fit.k,
-    };
-    let noisy = protocol
-        .sampler()
-        .sample_column(xd.as_ref(), 0, stream)
-        .map_err(me)?;
-    let error_of = |z0: Vec<f64>| {
-        let r = koopman_linalg::rollout(k.as_ref(), &z0, steps);
-        let mut acc = metrics::ErrorAccumulator::new();
-        for s in 0..steps {
-            let pred: Vec<f64> = (0..n).map(|i| r[(i, s)]).collect();
-            let truth: Vec<f64> = (0..n).map(|i| x[(i, s + 1)]).collect();
-            acc.push(&pred, &truth);
-        }
-        acc.finish()
-    };
-    let col = |m: &Mat<f64>, j: usize| (0..m.nrows()).map(|i| m[(i, j)]).collect();
-    let single = error_of(col(&xd, 0));
-    let noisy_errors: Vec<metrics::Measured> = (0..noisy.ncols())
-        .map(|j| error_of(col(&noisy, j)))
-        .collect();
-    let noisy = metrics::aggregate_mean(&noisy_errors);
-    Ok(LetterResult {
-        name: letter.name.clone(),
-        train: letter.train,
-        single: Errors {
-            pred: single,
-            lin: single,
-        },
-        noisy: Errors {
-            pred: noisy,
-            lin: noisy,
-        },
-        literature: None,
-        rank: 0,
-        observables: g.dim(),
-        n_filtered: 0,
-        samples: xd.ncols(),
     })
+}
+
+/// Rolls `K` out `steps` steps from column `j` of `starts`, reads the first `n` rows (the
+/// windows' oldest sample) and scores them against `x_2 .. x_{steps + 1}`; returns the error and
+/// the reconstruction (`n x (steps + 1)`, first column the start's oldest sample).
+fn roll_out_and_score(
+    k: MatRef<'_, f64>,
+    starts: MatRef<'_, f64>,
+    j: usize,
+    x: MatRef<'_, f64>,
+    steps: usize,
+) -> (Measured, Mat<f64>) {
+    let n = x.nrows();
+    let z0: Vec<f64> = (0..starts.nrows()).map(|i| starts[(i, j)]).collect();
+    let r = koopman_linalg::rollout(k, &z0, steps);
+    let mut acc = metrics::ErrorAccumulator::new();
+    for s in 0..steps {
+        let pred: Vec<f64> = (0..n).map(|i| r[(i, s)]).collect();
+        let truth: Vec<f64> = (0..n).map(|i| x[(i, s + 1)]).collect();
+        acc.push(&pred, &truth);
+    }
+    let reconstruction = Mat::from_fn(
+        n,
+        steps + 1,
+        |i, c| {
+            if c == 0 {
+                z0[i]
+            } else {
+                r[(i, c - 1)]
+            }
+        },
+    );
+    (acc.finish(), reconstruction)
 }

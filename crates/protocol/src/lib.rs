@@ -46,24 +46,30 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod admd;
+pub mod dmp_baseline;
 pub mod error;
 pub mod evaluate;
 pub mod hankel;
+pub mod method;
 pub mod paper;
 pub mod params;
 pub mod result;
 pub mod summary;
 
+pub use admd::{demo_of, evaluate_admd, evaluate_admd_letter, letter_result, training_data};
+pub use dmp_baseline::evaluate_dmp;
 pub use error::{Error, Result};
 pub use evaluate::{
     evaluate_pedmd, evaluate_pedmd_fit, evaluate_pedmd_with_reconstructions,
-    evaluate_pedmd_with_reconstructions_fit, fit_pedmd_letter, PedmdFit, PedmdReconstructions,
+    evaluate_pedmd_with_reconstructions_fit, fit_pedmd_letter, PedmdFit,
 };
 pub use hankel::{evaluate_hankel_dmd, HankelDmd};
+pub use method::{evaluate, AdmdLabel, Evaluation, Method};
 pub use paper::{paper_table1, PaperMethod};
 pub use params::{
     Letter, Protocol, ProtocolParams, CENTRED_MAX_COND, CERTIFIED_MAX_STEP_SUM, DEFAULT_SEED,
     DEFAULT_TRUNCATION,
 };
-pub use result::{literature_metrics, Errors, LetterResult};
+pub use result::{literature_metrics, Evaluated, LetterResult, Reconstructions};
 pub use summary::{diverged_letters, Group, Quantity, Stat, Summary};

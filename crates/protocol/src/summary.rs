@@ -166,7 +166,7 @@ pub fn diverged_letters(results: &[LetterResult], quantity: Quantity) -> Vec<(&s
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::result::Errors;
+    use metrics::ReconstructionErrors;
     use metrics::{DivergenceKind, TrajectoryError};
 
     fn fin(sum: f64) -> Measured {
@@ -178,7 +178,7 @@ mod tests {
     }
 
     fn result(name: &str, train: bool, pred: Measured) -> LetterResult {
-        let e = Errors {
+        let e = ReconstructionErrors {
             pred,
             lin: fin(1.0),
         };

@@ -184,9 +184,9 @@ pub struct EvalConfig {
 impl Default for EvalConfig {
     fn default() -> Self {
         Self {
-            noisy_fit_draws: 10,
+            noisy_fit_draws: metrics::DEFAULT_NOISY_COPIES,
             noisy_fit_sigma: 0.05,
-            noisy_fit_seed: 7,
+            noisy_fit_seed: metrics::DEFAULT_NOISY_SEED,
             filter_tol: 1e-6,
             noisy_fit_column_budget: None,
         }

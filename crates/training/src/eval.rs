@@ -3,7 +3,7 @@
 //! ([`DemoFitParams`] -> [`DemoFitParams::check`] -> [`ValidDemoFitParams::fit`]), then the
 //! paper's single and noisy reconstructions ([`evaluate_demo`]). Nothing here knows LASA: the
 //! letter loops of the tables (a `protocol::Letter` -> [`Demo`], [`DemoResult`] ->
-//! `protocol::LetterResult`) are `xtask::admd`.
+//! `protocol::LetterResult`) are `protocol::admd`.
 //!
 //! For a demo with delay states `x^(d)_1..x^(d)_N`:
 //! 1. codes `Y = Phi(X^(d))` (`m x N`), and `K = Y2 pinv(Y1)` (koopman-linalg, truncated SVD) from
@@ -59,11 +59,11 @@ mod settings;
 mod tests;
 
 pub use self::codes::{observables, EncoderObservables};
-pub use self::demo::{evaluate_demo, Demo, DemoErrors, DemoResult, Reconstruction};
+pub use self::demo::{evaluate_demo, Demo, DemoResult, Reconstruction};
 pub use self::fit::{DemoFit, DemoFitParams, StableDemoFit, ValidDemoFitParams};
 pub use self::settings::{
-    noisy_fit, EvalSettings, Horizon, KFit, Readout, StateRows, DEFAULT_NOISY_COLUMN_BUDGET,
-    FIT_THREADS, STATE_INCLUSIVE_NOISY_SIGMA,
+    noisy_fit, EvalSettings, FilterName, Horizon, KFit, Readout, StateRows,
+    DEFAULT_NOISY_COLUMN_BUDGET, FIT_THREADS, STATE_INCLUSIVE_NOISY_SIGMA,
 };
 pub use koopman_linalg::{FitRoute, GramRoute, GRAM_MIN_RCOND};
 pub use metrics::noisy_copies;

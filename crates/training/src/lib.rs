@@ -32,7 +32,7 @@
 //!   filter; the observables are the codes or, with [`Readout::StateInclusive`], the codes plus the
 //!   current state ([`observables`]), read out through the decoder, a linear map or the state rows;
 //!   [`evaluate_demo`] scores one demo over a [`Horizon`] with no knowledge of LASA (the letter
-//!   loops of the tables live in `xtask::admd`).
+//!   loops of the tables live in `protocol::admd`).
 //! - Engines ([`RunConfig::engine`]): by default the [`NativeEngine`] ([`engine`]) computes the
 //!   loss **and** its exact gradient with respect to the flat parameter vector in one pass on faer
 //!   (encoder on the stacked states of each of two fixed trajectory groups, per-trajectory fit and
@@ -117,7 +117,7 @@ pub use data::{noise_rng, EpochNoise, TrainingData, NOISE_WORDS_PER_TRAJECTORY};
 pub use engine::NativeEngine;
 pub use error::{Error, Result};
 pub use eval::{
-    evaluate_demo, observables, Demo, DemoErrors, DemoFit, DemoFitParams, DemoResult, EvalSettings,
+    evaluate_demo, observables, Demo, DemoFit, DemoFitParams, DemoResult, EvalSettings, FilterName,
     Horizon, KFit, Readout, Reconstruction, StableDemoFit, StateRows, ValidDemoFitParams,
 };
 pub use loss::{batch_loss, LossTerms};

@@ -1,117 +1,136 @@
-//! Each method's run over the letters: pEDMD, aDMD and the DMP baseline, with their reconstructions
-//! and eigenvalues.
+//! Each method's run over the letters (`protocol::evaluate`: pEDMD, aDMD and the DMP baseline)
+//! as a [`MethodRun`]: its rows' name, results, plotted reconstructions, eigenvalues and notes.
 
-use anyhow::Context;
-use faer::{Mat, MatRef};
+use faer::Mat;
 use koopman_linalg::FilterPolicy;
-use protocol::{Letter, LetterResult, Protocol};
+use protocol::{AdmdLabel, Evaluated, Evaluation, Letter, LetterResult, Method, Protocol};
 
-use super::{all_samples, noisy_fit_note, MethodRun};
 use crate::config::{AdmdVariant, ReproduceConfig};
 
-pub(super) fn col(m: MatRef<'_, f64>, j: usize) -> Vec<f64> {
-    (0..m.nrows()).map(|i| m[(i, j)]).collect()
+/// One method's evaluation, per letter: results and reconstructions (scaled units, `n x T` each,
+/// column 0 = x_1).
+pub(crate) struct MethodRun {
+    pub(crate) method: Method,
+    pub(crate) results: Vec<LetterResult>,
+    pub(crate) single: Vec<Mat<f64>>,
+    pub(crate) noisy: Vec<Vec<Mat<f64>>>,
+    /// Eigenvalues of each letter's K before and after filtering: (re, im) pairs.
+    pub(crate) eigenvalues: Vec<(Vec<faer::c64>, Vec<faer::c64>)>,
+    pub(crate) policy: FilterPolicy,
+    /// How each letter's `K` was fitted (Table 1's note; empty for the DMP).
+    pub(crate) k_fit: String,
+    /// Which samples the errors cover (Table 1's note).
+    pub(crate) horizon: String,
 }
 
-/// Prepends `x1` to a `n x steps` prediction.
-pub(super) fn with_start(x1: &[f64], predicted: MatRef<'_, f64>) -> Mat<f64> {
-    Mat::from_fn(predicted.nrows(), predicted.ncols() + 1, |i, j| {
-        if j == 0 {
-            x1[i]
-        } else {
-            predicted[(i, j - 1)]
+impl MethodRun {
+    /// The run of `method` from its per-letter evaluations, keeping `plotted` noisy
+    /// reconstructions per letter.
+    fn of(
+        method: Method,
+        evaluated: Vec<Evaluated>,
+        policy: FilterPolicy,
+        plotted: usize,
+        (k_fit, horizon): (String, String),
+    ) -> Self {
+        let mut run = MethodRun {
+            method,
+            results: Vec::new(),
+            single: Vec::new(),
+            noisy: Vec::new(),
+            eigenvalues: Vec::new(),
+            policy,
+            k_fit,
+            horizon,
+        };
+        for e in evaluated {
+            let rec = e.reconstructions;
+            run.results.push(e.result);
+            run.single.push(rec.single);
+            run.noisy
+                .push(rec.noisy.into_iter().take(plotted).collect());
+            run.eigenvalues
+                .push((rec.eigenvalues_before, rec.eigenvalues_after));
         }
-    })
+        run
+    }
+
+    /// Whether E_lin applies (not for the DMP, which has no observable space; its `lin` fields
+    /// are never read).
+    pub(crate) fn has_lin(&self) -> bool {
+        self.method.has_lin()
+    }
 }
 
-pub(super) fn eigen_pair(
-    k: MatRef<'_, f64>,
-    policy: FilterPolicy,
-) -> anyhow::Result<(Vec<faer::c64>, Vec<faer::c64>)> {
-    let before = koopman_linalg::eigen(k)?.eigenvalues;
-    let after = match policy {
-        FilterPolicy::None => before.clone(),
-        p => {
-            let (kf, _) = koopman_linalg::filtered_operator(k, p)?;
-            koopman_linalg::eigen(kf.as_ref())?.eigenvalues
-        }
+/// The horizon note of a run scored over every one of the letters' `t` samples.
+fn all_samples(letters: &[Letter]) -> String {
+    format!(
+        "all T = {} samples",
+        letters.first().map_or(0, |l| l.traj.ncols())
+    )
+}
+
+/// The K-fit note of a noise-augmented fit.
+pub(crate) fn noisy_fit_note(noisy: &training::EvalConfig) -> String {
+    format!(
+        "clean + {} noisy copies (sigma {}, seed {}, stream per letter)",
+        noisy.noisy_fit_draws, noisy.noisy_fit_sigma, noisy.noisy_fit_seed
+    )
+}
+
+/// The noise-augmented fit the pEDMD same-fit rows share with aDMD (its default sigma), with
+/// its K-fit note.
+pub(crate) fn pedmd_noisy_fit(
+    config: &ReproduceConfig,
+) -> anyhow::Result<(metrics::NoisyFit, String)> {
+    let noisy_eval = training::EvalConfig {
+        noisy_fit_sigma: config.evaluation.admd_noisy_fit_sigma,
+        ..config.training.eval
     };
-    Ok((before, after))
+    Ok((
+        training::eval::noisy_fit(&noisy_eval)?,
+        noisy_fit_note(&noisy_eval),
+    ))
 }
 
+/// Polynomial eDMD of `degree` on every letter: the clean fit (`noisy: None`) or the
+/// noise-augmented one (`Some((fit, note))`, [`pedmd_noisy_fit`]).
 pub(crate) fn pedmd_run(
     protocol: &Protocol,
     letters: &[Letter],
     degree: usize,
-    policy: FilterPolicy,
+    noisy: Option<&(metrics::NoisyFit, String)>,
     config: &ReproduceConfig,
 ) -> anyhow::Result<MethodRun> {
-    pedmd_run_fit(
-        protocol,
-        letters,
+    let policy = config.evaluation.policy(config.evaluation.pedmd_filter);
+    let (fit, k_fit) = match noisy {
+        Some((fit, note)) => (protocol::PedmdFit::Noisy(*fit), note.clone()),
+        None => (
+            protocol::PedmdFit::Clean,
+            "clean trajectory only".to_string(),
+        ),
+    };
+    let evaluation = Evaluation::Pedmd {
         degree,
         policy,
-        config,
-        protocol::PedmdFit::Clean,
-    )
-}
-
-/// [`pedmd_run`] with the given K fit.
-pub(crate) fn pedmd_run_fit(
-    protocol: &Protocol,
-    letters: &[Letter],
-    degree: usize,
-    policy: FilterPolicy,
-    config: &ReproduceConfig,
-    fit: protocol::PedmdFit,
-) -> anyhow::Result<MethodRun> {
-    let evaluated =
-        protocol::evaluate_pedmd_with_reconstructions_fit(protocol, letters, degree, policy, fit)?;
-    let mut run = MethodRun {
-        method: format!("pEDMD-{degree}"),
-        results: Vec::new(),
-        single: Vec::new(),
-        noisy: Vec::new(),
-        eigenvalues: Vec::new(),
-        policy,
-        has_lin: true,
-        k_fit: "clean trajectory only".to_string(),
-        horizon: all_samples(letters.first().map_or(0, |l| l.traj.ncols())),
+        fit,
     };
-    for (result, rec) in evaluated {
-        run.results.push(result);
-        run.single.push(rec.single);
-        run.noisy.push(
-            rec.noisy
-                .into_iter()
-                .take(config.evaluation.plotted_noisy)
-                .collect(),
-        );
-        run.eigenvalues
-            .push((rec.eigenvalues_before, rec.eigenvalues_after));
-    }
-    Ok(run)
+    let method = Method::Pedmd {
+        degree,
+        noisy_fit: noisy.is_some(),
+    };
+    Ok(MethodRun::of(
+        method,
+        protocol::evaluate(protocol, letters, &evaluation)?,
+        policy,
+        config.evaluation.plotted_noisy,
+        (k_fit, all_samples(letters)),
+    ))
 }
 
+/// aDMD's evaluation `variant` over `horizon` (Table 1: `Horizon::Demo`, every sample; the
+/// paper's `Horizon::Windows`, labelled `aDMD[paper horizon]`).
 pub(crate) fn admd_run(
-    model: &autoencoder::Autoencoder,
-    protocol: &Protocol,
-    letters: &[Letter],
-    config: &ReproduceConfig,
-    variant: &AdmdVariant,
-) -> anyhow::Result<MethodRun> {
-    admd_run_over(
-        model,
-        protocol,
-        letters,
-        config,
-        variant,
-        training::eval::Horizon::Windows,
-    )
-}
-
-/// [`admd_run`] over the given horizon (Table 1: `Horizon::Demo`, every sample).
-pub(crate) fn admd_run_over(
     model: &autoencoder::Autoencoder,
     protocol: &Protocol,
     letters: &[Letter],
@@ -123,138 +142,85 @@ pub(crate) fn admd_run_over(
         config
             .evaluation
             .admd_settings(variant, config.truncation(), config.training.eval);
-    let policy = settings.policy;
-    let evaluated = crate::admd::evaluate_letters(model, protocol, letters, &settings, horizon)?;
+    let evaluation = Evaluation::Admd {
+        model,
+        settings,
+        horizon,
+    };
+    let evaluated = protocol::evaluate(protocol, letters, &evaluation)?;
+    Ok(MethodRun::of(
+        admd_method(config, variant, horizon),
+        evaluated,
+        settings.policy,
+        config.evaluation.plotted_noisy,
+        (
+            admd_k_fit(&settings),
+            admd_horizon(protocol, letters, horizon),
+        ),
+    ))
+}
+
+/// The row name of aDMD's `variant` over `horizon`.
+fn admd_method(
+    config: &ReproduceConfig,
+    variant: &AdmdVariant,
+    horizon: training::eval::Horizon,
+) -> Method {
+    let is_default = *variant == config.evaluation.admd_default();
+    Method::Admd(match horizon {
+        training::eval::Horizon::Windows if is_default => AdmdLabel::PaperHorizon,
+        _ if is_default => AdmdLabel::Default,
+        _ => variant.label(),
+    })
+}
+
+/// The K-fit note of aDMD's settings.
+fn admd_k_fit(settings: &training::EvalSettings) -> String {
+    let fit = match settings.kfit {
+        training::KFit::Clean => "clean codes only".to_string(),
+        training::KFit::NoisyCodes => noisy_fit_note(&settings.noisy),
+    };
+    fit + if settings.stable_rho_max.is_some() {
+        ", stable fit"
+    } else {
+        ""
+    }
+}
+
+/// The horizon note of aDMD over `horizon`.
+fn admd_horizon(
+    protocol: &Protocol,
+    letters: &[Letter],
+    horizon: training::eval::Horizon,
+) -> String {
     let t = letters.first().map_or(0, |l| l.traj.ncols());
     let d = protocol.params().delays;
-    let horizon_note = match horizon {
+    match horizon {
         training::eval::Horizon::Demo => format!(
             "{} (state = newest sample of each window; the first window's {} samples are inputs)",
-            all_samples(t),
+            all_samples(letters),
             d + 1
         ),
         training::eval::Horizon::Windows => format!(
             "the first T - d = {} samples (the paper's N_d-step sums; state = oldest sample)",
             t.saturating_sub(d)
         ),
-    };
-    let k_fit = match settings.kfit {
-        training::KFit::Clean => "clean codes only".to_string(),
-        training::KFit::NoisyCodes => noisy_fit_note(&settings.noisy),
-    } + if settings.stable_rho_max.is_some() {
-        ", stable fit"
-    } else {
-        ""
-    };
-    let method = if *variant == config.evaluation.admd_default() {
-        "aDMD".to_string()
-    } else {
-        variant.method()
-    };
-    let mut run = MethodRun {
-        method,
-        results: Vec::new(),
-        single: Vec::new(),
-        noisy: Vec::new(),
-        eigenvalues: Vec::new(),
-        policy,
-        has_lin: true,
-        k_fit,
-        horizon: horizon_note,
-    };
-    for (result, reconstruction) in evaluated {
-        run.results.push(result);
-        run.single.push(reconstruction.single);
-        run.noisy.push(
-            reconstruction
-                .noisy
-                .into_iter()
-                .take(config.evaluation.plotted_noisy)
-                .collect(),
-        );
-        run.eigenvalues.push(match &reconstruction.unconstrained_k {
-            // Stable fit: before = the plain pinv fit, after = the stable operator.
-            Some(plain) => (
-                koopman_linalg::eigen(plain.as_ref())?.eigenvalues,
-                koopman_linalg::eigen(reconstruction.k.as_ref())?.eigenvalues,
-            ),
-            None => eigen_pair(reconstruction.k.as_ref(), policy)?,
-        });
     }
-    Ok(run)
 }
 
-/// The DMP baseline: one DMP per letter fitted on the letter itself (its own goal = the letter's
-/// last point, the origin), reconstructing `x_2 .. x_T` from `x_1` and from the protocol's noisy
-/// initial conditions (the same draws as pEDMD). E_lin does not apply.
+/// The DMP baseline (`protocol::evaluate_dmp`): one DMP per letter fitted on the letter itself.
+/// E_lin does not apply.
 pub(crate) fn dmp_run(
     protocol: &Protocol,
     letters: &[Letter],
     config: &ReproduceConfig,
 ) -> anyhow::Result<MethodRun> {
     let params = config.evaluation.dmp_params().check()?;
-    let mut run = MethodRun {
-        method: "DMP".to_string(),
-        results: Vec::new(),
-        single: Vec::new(),
-        noisy: Vec::new(),
-        eigenvalues: Vec::new(),
-        policy: FilterPolicy::None,
-        has_lin: false,
-        k_fit: String::new(),
-        horizon: all_samples(letters.first().map_or(0, |l| l.traj.ncols())),
-    };
-    for letter in letters {
-        let x = letter.traj.as_ref();
-        let steps = x.ncols() - 1;
-        let truth = x.subcols(1, steps);
-        let dmp = dmp::Dmp::fit(x, letter.dt, &params)
-            .with_context(|| format!("DMP fit of {}", letter.name))?;
-        let x1 = col(x, 0);
-        let single_pred = dmp.reconstruct(&x1, steps);
-        let single_err = metrics::e_pred(single_pred.as_ref(), truth);
-        let ics = protocol
-            .sampler()
-            .sample(&x1, metrics::stream_for_name(&letter.name))?;
-        let mut noisy_errs = Vec::new();
-        let mut draws = Vec::new();
-        for j in 0..ics.ncols() {
-            let ic = col(ics.as_ref(), j);
-            let pred = dmp.reconstruct(&ic, steps);
-            noisy_errs.push(metrics::e_pred(pred.as_ref(), truth));
-            if j < config.evaluation.plotted_noisy {
-                draws.push(with_start(&ic, pred.as_ref()));
-            }
-        }
-        let single = with_start(&x1, single_pred.as_ref());
-        let literature = if single_err.is_diverged() {
-            None
-        } else {
-            let a = letter.scaling.invert(single.as_ref());
-            let b = letter.traj_dataset_units();
-            metrics::LiteratureMetrics::compute(a.as_ref(), b.as_ref(), letter.dt).ok()
-        };
-        let noisy_err = metrics::aggregate_mean(&noisy_errs);
-        run.results.push(LetterResult {
-            name: letter.name.clone(),
-            train: letter.train,
-            single: protocol::Errors {
-                pred: single_err,
-                lin: single_err,
-            },
-            noisy: protocol::Errors {
-                pred: noisy_err,
-                lin: noisy_err,
-            },
-            literature,
-            rank: 0,
-            observables: 0,
-            n_filtered: 0,
-            samples: x.ncols(),
-        });
-        run.single.push(single);
-        run.noisy.push(draws);
-        run.eigenvalues.push((Vec::new(), Vec::new()));
-    }
-    Ok(run)
+    Ok(MethodRun::of(
+        Method::Dmp,
+        protocol::evaluate(protocol, letters, &Evaluation::Dmp(&params))?,
+        FilterPolicy::None,
+        config.evaluation.plotted_noisy,
+        (String::new(), all_samples(letters)),
+    ))
 }

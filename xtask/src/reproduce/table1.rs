@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use protocol::LetterResult;
 use serde_json::json;
 
-use super::MethodRun;
+use super::methods::MethodRun;
 use crate::report::{method_rows, table1_markdown, LetterErrors, Table1Row};
 use crate::runlog::RunLog;
 
@@ -36,10 +36,10 @@ pub(super) fn table1_rows(runs: &[MethodRun]) -> Vec<Table1Row> {
     for run in runs {
         rows.extend(
             method_rows(
-                &run.method,
-                &letter_errors(&run.results, run.has_lin),
+                run.method,
+                &letter_errors(&run.results, run.has_lin()),
                 &["train", "unseen", "all"],
-                run.has_lin,
+                run.has_lin(),
             )
             .into_iter()
             .map(|row| Table1Row {
@@ -56,7 +56,7 @@ pub(super) fn table1_rows(runs: &[MethodRun]) -> Vec<Table1Row> {
 pub(super) fn diverged_letters(runs: &[MethodRun]) -> Vec<String> {
     runs.iter()
         .flat_map(|run| {
-            letter_errors(&run.results, run.has_lin)
+            letter_errors(&run.results, run.has_lin())
                 .into_iter()
                 .filter_map(move |l| {
                     let bad: Vec<&str> = [("single", l.single_pred), ("noisy", l.noisy_pred)]
@@ -80,11 +80,12 @@ pub(super) fn write_table1(
     written: &mut Vec<PathBuf>,
 ) -> anyhow::Result<()> {
     let mut md = String::from("# Table 1: errors per trajectory (kdmp protocol)\n\n");
-    let filters: Vec<(String, String)> = runs
+    let methods: Vec<protocol::Method> = runs.iter().map(|r| r.method).collect();
+    let filters: Vec<(protocol::Method, String)> = runs
         .iter()
-        .map(|r| (r.method.clone(), format!("{:?}", r.policy)))
+        .map(|r| (r.method, format!("{:?}", r.policy)))
         .collect();
-    md.push_str(&table1_markdown(rows, &filters));
+    md.push_str(&table1_markdown(rows, &methods, &filters));
     let diverged = diverged_letters(runs);
     if !diverged.is_empty() {
         md.push_str("\nDiverged (non-finite) letters:\n\n");

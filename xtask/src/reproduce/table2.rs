@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use faer::MatRef;
 
-use super::MethodRun;
+use super::methods::MethodRun;
 use crate::config::ReproduceConfig;
 use crate::plots::{draw_grid, GridLegend, LetterPlot};
 
@@ -36,7 +36,7 @@ pub(super) fn draw_table2(
     noisy_cells: &[LetterPlot],
     written: &mut Vec<PathBuf>,
 ) -> anyhow::Result<()> {
-    let slug = plot_slug(&run.method);
+    let slug = plot_slug(&run.method.to_string());
     let (png, svg) = draw_grid(
         &out.join(format!("table2_{slug}_single")),
         &format!("{}: single reconstructions", run.method),

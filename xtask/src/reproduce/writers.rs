@@ -6,23 +6,13 @@ use faer::{Mat, MatRef};
 use protocol::Letter;
 use serde_json::json;
 
+use super::methods::MethodRun;
 use super::table1::{letter_errors, table1_rows, write_table1};
 use super::table2::{draw_table2, points};
-use super::{workspace_root, MethodRun};
 use crate::config::ReproduceConfig;
 use crate::plots::LetterPlot;
 use crate::runlog::RunLog;
-
-pub(super) fn git_revision() -> String {
-    std::process::Command::new("git")
-        .args(["rev-parse", "HEAD"])
-        .current_dir(workspace_root())
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-        .unwrap_or_else(|| "unknown".to_string())
-}
+use crate::workspace::git_revision;
 
 /// Writes every output of the run (Table 1, the literature metrics, Table 2 and the per-letter
 /// results) and logs them; returns the files written.
@@ -124,7 +114,7 @@ pub(super) fn metrics_row(run: &MethodRun, group: &str) -> (String, serde_json::
         lits.len()
     );
     let row = json!({
-        "method": run.method, "letters": group, "n": lits.len(),
+        "method": run.method.to_string(), "letters": group, "n": lits.len(),
         "dtw": {"mean": dtw.0, "median": dtw.1},
         "swept_error_area": {"mean": swept.0, "median": swept.1},
         "velocity_rmse": {"mean": vel.0, "median": vel.1},
@@ -158,7 +148,7 @@ pub(super) fn write_letters(
         log_eigenvalues(log, run, letter, before, after)?;
         let r = &run.results[i];
         per_letter.push(json!({
-            "method": run.method,
+            "method": run.method.to_string(),
             "letter": letter.name,
             "train": letter.train,
             "scale": letter.scaling.factor,
@@ -166,7 +156,7 @@ pub(super) fn write_letters(
             "observables": r.observables,
             "n_filtered": r.n_filtered,
             "samples": r.samples,
-            "errors": serde_json::to_value(&letter_errors(std::slice::from_ref(r), run.has_lin)[0])?,
+            "errors": serde_json::to_value(&letter_errors(std::slice::from_ref(r), run.has_lin())[0])?,
             "literature": r.literature.as_ref().map(|l| json!({
                 "dtw": l.dtw, "swept_error_area": l.swept_error_area,
                 "velocity_rmse": l.velocity_rmse, "final_point_error": l.final_point_error,
@@ -203,24 +193,11 @@ pub(super) fn log_trajectories(
     single: MatRef<'_, f64>,
     noisy: &[Mat<f64>],
 ) -> anyhow::Result<()> {
-    log.trajectory(
-        &run.method,
-        &letter.name,
-        letter.train,
-        "original",
-        0,
-        original,
-    )?;
-    log.trajectory(&run.method, &letter.name, letter.train, "single", 0, single)?;
+    let method = run.method.to_string();
+    log.trajectory(&method, &letter.name, letter.train, "original", 0, original)?;
+    log.trajectory(&method, &letter.name, letter.train, "single", 0, single)?;
     for (j, m) in noisy.iter().enumerate() {
-        log.trajectory(
-            &run.method,
-            &letter.name,
-            letter.train,
-            "noisy",
-            j,
-            m.as_ref(),
-        )?;
+        log.trajectory(&method, &letter.name, letter.train, "noisy", j, m.as_ref())?;
     }
     Ok(())
 }
@@ -241,7 +218,7 @@ pub(super) fn log_eigenvalues(
         log.write(
             "/koopman/eigenvalues",
             &json!({
-                "method": run.method, "letter": letter.name, "stage": stage,
+                "method": run.method.to_string(), "letter": letter.name, "stage": stage,
                 "policy": format!("{:?}", run.policy),
                 "re": values.iter().map(|z| z.re).collect::<Vec<_>>(),
                 "im": values.iter().map(|z| z.im).collect::<Vec<_>>(),

@@ -6,14 +6,14 @@ use metrics::{BatchErrorAccumulator, Measured};
 use poly_edmd::PolyEdmdModel;
 
 use crate::params::ProtocolParams;
-use crate::result::Errors;
+use metrics::ReconstructionErrors;
 
 /// Errors of one letter: the single reconstruction's, the aggregate (mean) of the noisy ones',
 /// and the single reconstruction in measurement space (`n x T`, first column `x_1`).
 #[derive(Debug, Clone, PartialEq)]
 pub(super) struct LetterErrors {
-    pub(super) single: Errors,
-    pub(super) noisy: Errors,
+    pub(super) single: ReconstructionErrors,
+    pub(super) noisy: ReconstructionErrors,
     pub(super) single_traj: Mat<f64>,
 }
 
@@ -78,11 +78,11 @@ pub(super) fn explicit_errors(
     })?;
     let (lin, pred) = (lin.finish(), pred.finish());
     Ok(LetterErrors {
-        single: Errors {
+        single: ReconstructionErrors {
             pred: pred[0],
             lin: lin[0],
         },
-        noisy: Errors {
+        noisy: ReconstructionErrors {
             pred: metrics::aggregate_mean(&pred[1..]),
             lin: metrics::aggregate_mean(&lin[1..]),
         },
@@ -220,11 +220,11 @@ pub(super) fn centred_errors(
         })
     };
     Ok(Some(LetterErrors {
-        single: Errors {
+        single: ReconstructionErrors {
             pred: single_pred.finish()[0],
             lin: single_lin.finish()[0],
         },
-        noisy: Errors {
+        noisy: ReconstructionErrors {
             pred: noisy(sum_pred),
             lin: noisy(sum_lin),
         },

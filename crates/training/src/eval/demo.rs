@@ -4,7 +4,7 @@ use autoencoder::Autoencoder;
 use candle_core::Tensor;
 use faer::{Mat, MatRef};
 use koopman_linalg::FilterPolicy;
-use metrics::{ErrorAccumulator, LiteratureMetrics, Measured};
+use metrics::{ErrorAccumulator, LiteratureMetrics, Measured, ReconstructionErrors};
 
 use metrics::Observables;
 
@@ -71,22 +71,13 @@ pub struct Demo<'a> {
     pub sampler: &'a metrics::NoisyIcSampler,
 }
 
-/// The paper's two errors of one (single or aggregated noisy) reconstruction.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DemoErrors {
-    /// `E_pred`, measurement space (scaled units).
-    pub pred: Measured,
-    /// `E_lin`, the observable space: not comparable across methods.
-    pub lin: Measured,
-}
-
 /// One demonstration's evaluation ([`evaluate_demo`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct DemoResult {
     /// Errors of the reconstruction from the true initial condition.
-    pub single: DemoErrors,
+    pub single: ReconstructionErrors,
     /// Mean errors over the noisy initial conditions (diverged if any of them diverged).
-    pub noisy: DemoErrors,
+    pub noisy: ReconstructionErrors,
     /// Literature metrics of the single reconstruction against the demonstration over its span,
     /// in the demo's own units; `None` if the single reconstruction diverged.
     pub literature: Option<LiteratureMetrics>,
@@ -383,8 +374,8 @@ impl Reader {
 
 /// The scored reconstructions of one demo.
 struct Scored {
-    single_errors: DemoErrors,
-    noisy_errors: DemoErrors,
+    single_errors: ReconstructionErrors,
+    noisy_errors: ReconstructionErrors,
     single: Mat<f64>,
     noisy: Vec<Mat<f64>>,
 }
@@ -440,11 +431,11 @@ fn score(
     };
     let (lin, pred) = (finish(&lin), finish(&pred));
     Scored {
-        single_errors: DemoErrors {
+        single_errors: ReconstructionErrors {
             pred: pred[0],
             lin: lin[0],
         },
-        noisy_errors: DemoErrors {
+        noisy_errors: ReconstructionErrors {
             pred: metrics::aggregate_mean(&pred[1..]),
             lin: metrics::aggregate_mean(&lin[1..]),
         },

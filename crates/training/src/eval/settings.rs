@@ -8,6 +8,65 @@ use crate::config::EvalConfig;
 use crate::{Error, Result};
 use koopman_linalg::{FilterPolicy, Truncation};
 
+/// The user's choice of eigenmode filter for a fitted `K`, or the stable fit instead: the one
+/// name of the front ends (`kdmp eval --filter`, `kdmp.eval(filter=)`) and of the reproduce
+/// configuration (`admd_filter`, `pedmd_filter`). The stable fit is a fit option, not a filter:
+/// [`FilterName::policy`] gives it no filter and [`FilterName::is_stable_fit`] turns it into
+/// [`EvalSettings::stable_rho_max`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum FilterName {
+    /// No filtering.
+    None,
+    /// Remove the modes with `|lambda| > 1 + tol` (the paper's filter).
+    Drop,
+    /// Project the eigenvalues with `|lambda| > 1 + tol` onto the unit circle.
+    Stabilize,
+    /// No filter, but `K` from the stable fit (`koopman_linalg::fit_dmd_stable`, spectral radius
+    /// at most `rho_max`): an already stable fit unchanged (the protocol's aDMD default,
+    /// `docs/protocol.md`). aDMD and Hankel DMD only.
+    #[default]
+    StableFit,
+}
+
+impl FilterName {
+    /// Every value with its option name (`kdmp eval --filter`, `kdmp.eval(filter=)`), in the
+    /// order the front ends list them.
+    pub const NAMES: [(&'static str, Self); 4] = [
+        ("none", Self::None),
+        ("drop", Self::Drop),
+        ("stabilize", Self::Stabilize),
+        ("stable-fit", Self::StableFit),
+    ];
+
+    /// The name as the configuration (TOML, JSON) and the method names write it.
+    #[must_use]
+    pub fn as_str(self) -> &'static str {
+        match self {
+            FilterName::None => "none",
+            FilterName::Drop => "drop",
+            FilterName::Stabilize => "stabilize",
+            FilterName::StableFit => "stable_fit",
+        }
+    }
+
+    /// As koopman-linalg's policy with tolerance `tol` (the stable fit: no filter).
+    #[must_use]
+    pub fn policy(self, tol: f64) -> FilterPolicy {
+        match self {
+            FilterName::None | FilterName::StableFit => FilterPolicy::None,
+            FilterName::Drop => FilterPolicy::Drop { tol },
+            FilterName::Stabilize => FilterPolicy::Stabilize { tol },
+        }
+    }
+
+    /// Whether `K` comes from the stable fit.
+    #[must_use]
+    pub fn is_stable_fit(self) -> bool {
+        self == FilterName::StableFit
+    }
+}
+
 /// Which codes `K` is fitted from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum KFit {

@@ -1,15 +1,18 @@
-//! aDMD on the protocol's LASA letters: the letter loops of the tables around the training
-//! crate's per-demo evaluation (`training::evaluate_demo`, which knows nothing of LASA).
+//! aDMD on the protocol's letters: the letter loop around the training crate's per-demo
+//! evaluation (`training::evaluate_demo`, which knows nothing of LASA).
 //!
-//! A `protocol::Letter` becomes a `training::Demo` (its scaled trajectory, the protocol's delays,
-//! its scaling and `dt`, the protocol's noisy-initial-condition sampler), and the
-//! `training::DemoResult` becomes the `protocol::LetterResult` every table reads (name and
-//! train/unseen split added, every number moved unchanged).
+//! A [`Letter`] becomes a `training::Demo` (its scaled trajectory, the protocol's delays, its
+//! scaling and `dt`, the protocol's noisy-initial-condition sampler), and the
+//! `training::DemoResult` becomes the [`LetterResult`] every table reads (name and train/unseen
+//! split added, every number moved unchanged).
 
 use autoencoder::Autoencoder;
-use protocol::{Errors, Letter, LetterResult, Protocol};
 use rayon::prelude::*;
 use training::{DemoResult, EvalSettings, Horizon, Reconstruction, TrainingData};
+
+use crate::error::{Error, Result};
+use crate::params::{Letter, Protocol};
+use crate::result::{eigenvalue_pair, Evaluated, LetterResult, Reconstructions};
 
 /// The `training::Demo` of a protocol letter.
 #[must_use]
@@ -30,14 +33,8 @@ pub fn letter_result(letter: &Letter, r: DemoResult) -> LetterResult {
     LetterResult {
         name: letter.name.clone(),
         train: letter.train,
-        single: Errors {
-            pred: r.single.pred,
-            lin: r.single.lin,
-        },
-        noisy: Errors {
-            pred: r.noisy.pred,
-            lin: r.noisy.lin,
-        },
+        single: r.single,
+        noisy: r.noisy,
         literature: r.literature,
         rank: r.rank,
         observables: r.observables,
@@ -50,63 +47,118 @@ pub fn letter_result(letter: &Letter, r: DemoResult) -> LetterResult {
 /// `Horizon::Windows`) with the frozen encoder: `training::evaluate_demo` of [`demo_of`].
 ///
 /// # Errors
-/// `training::Error::Eval` naming the letter.
-pub fn evaluate_letter(
+/// [`Error::Training`] naming the letter.
+pub fn evaluate_admd_letter(
     model: &Autoencoder,
     protocol: &Protocol,
     letter: &Letter,
     settings: &EvalSettings,
     horizon: Horizon,
-) -> training::Result<(LetterResult, Reconstruction)> {
-    let (r, rec) = training::evaluate_demo(model, &demo_of(protocol, letter), settings, horizon)?;
+) -> Result<(LetterResult, Reconstruction)> {
+    let (r, rec) = training::evaluate_demo(model, &demo_of(protocol, letter), settings, horizon)
+        .map_err(|source| Error::Training {
+            name: letter.name.clone(),
+            source,
+        })?;
     Ok((letter_result(letter, r), rec))
 }
 
-/// [`evaluate_letter`] for every letter, in parallel across letters on a pool of
+/// [`evaluate_admd_letter`] for every letter, in parallel across letters on a pool of
 /// `training::eval::FIT_THREADS` (2) threads built for the call (each fit forks its two encoder
-/// calls on it too: `training` owns no threads, and xtask's global pool has one,
-/// `RAYON_NUM_THREADS=1`, which keeps candle's matmul on one thread in this pool too); results
-/// in the letters' order, bit-identical for any thread count.
+/// calls on it too: `training` owns no threads); results in the letters' order, bit-identical
+/// for any thread count.
 ///
 /// # Errors
-/// The first letter's error, as [`evaluate_letter`]; `training::Error::Data` if the pool
-/// cannot be started.
-pub fn evaluate_letters(
+/// The first letter's error in the letters' order, as [`evaluate_admd_letter`];
+/// [`Error::Threads`] if the pool cannot be started.
+pub fn evaluate_admd(
     model: &Autoencoder,
     protocol: &Protocol,
     letters: &[Letter],
     settings: &EvalSettings,
     horizon: Horizon,
-) -> training::Result<Vec<(LetterResult, Reconstruction)>> {
+) -> Result<Vec<(LetterResult, Reconstruction)>> {
     let threads = training::eval::FIT_THREADS;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
-        .thread_name(|i| format!("xtask-eval-{i}"))
+        .thread_name(|i| format!("protocol-eval-{i}"))
         .build()
-        .map_err(|e| training::Error::Data {
-            what: format!("cannot start {threads} evaluation threads: {e}"),
+        .map_err(|e| Error::Threads {
+            threads,
+            what: e.to_string(),
         })?;
     // Every letter's result, then the first error in the letters' order (whatever the threads).
-    let results: Vec<training::Result<(LetterResult, Reconstruction)>> = pool.install(|| {
+    let results: Vec<Result<(LetterResult, Reconstruction)>> = pool.install(|| {
         letters
             .par_iter()
-            .map(|l| evaluate_letter(model, protocol, l, settings, horizon))
+            .map(|l| evaluate_admd_letter(model, protocol, l, settings, horizon))
             .collect()
     });
     results.into_iter().collect()
 }
 
+/// [`evaluate_admd`] with each letter's reconstructions and eigenvalues as every method reports
+/// them ([`Reconstructions`]): a stable fit's before/after pair is the plain pseudo-inverse fit's
+/// eigenvalues and the stable operator's; otherwise those of `K` before and after `policy`.
+///
+/// # Errors
+/// As [`evaluate_admd`]; [`Error::Linalg`] naming the letter if an eigen-decomposition fails.
+pub(crate) fn evaluate_admd_reconstructions(
+    model: &Autoencoder,
+    protocol: &Protocol,
+    letters: &[Letter],
+    settings: &EvalSettings,
+    horizon: Horizon,
+) -> Result<Vec<Evaluated>> {
+    let evaluated = evaluate_admd(model, protocol, letters, settings, horizon)?;
+    letters
+        .iter()
+        .zip(evaluated)
+        .map(|(letter, (result, rec))| {
+            let le = |source| Error::Linalg {
+                name: letter.name.clone(),
+                source,
+            };
+            let (before, after) = match &rec.unconstrained_k {
+                // Stable fit: before = the plain pinv fit, after = the stable operator.
+                Some(plain) => (
+                    koopman_linalg::eigen(plain.as_ref())
+                        .map_err(le)?
+                        .eigenvalues,
+                    koopman_linalg::eigen(rec.k.as_ref())
+                        .map_err(le)?
+                        .eigenvalues,
+                ),
+                None => eigenvalue_pair(rec.k.as_ref(), settings.policy).map_err(le)?,
+            };
+            Ok(Evaluated {
+                result,
+                reconstructions: Reconstructions {
+                    single: rec.single,
+                    noisy: rec.noisy,
+                    eigenvalues_before: before,
+                    eigenvalues_after: after,
+                },
+            })
+        })
+        .collect()
+}
+
 /// The protocol's training letters (`letter.train`), embedded with `delays` delay coordinates.
 ///
 /// # Errors
-/// As `training::TrainingData::from_trajectories` (no training letter, embedding errors).
-pub fn training_data(letters: &[Letter], delays: usize) -> training::Result<TrainingData> {
+/// [`Error::Training`] as `training::TrainingData::from_trajectories` (no training letter,
+/// embedding errors; no letter named).
+pub fn training_data(letters: &[Letter], delays: usize) -> Result<TrainingData> {
     let trajs: Vec<(String, faer::MatRef<'_, f64>)> = letters
         .iter()
         .filter(|l| l.train)
         .map(|l| (l.name.clone(), l.traj.as_ref()))
         .collect();
-    TrainingData::from_trajectories(&trajs, delays)
+    TrainingData::from_trajectories(&trajs, delays).map_err(|source| Error::Training {
+        name: String::new(),
+        source,
+    })
 }
 
 #[cfg(test)]
@@ -116,6 +168,8 @@ mod tests {
     use faer::Mat;
     use koopman_linalg::{FilterPolicy, Truncation};
     use training::{EvalConfig, KFit, Readout};
+
+    use crate::params::ProtocolParams;
 
     /// One synthetic letter through the protocol (T = 100, d = 20): a line in x, a sine in y.
     fn letter() -> (Protocol, Letter) {
@@ -136,7 +190,7 @@ mod tests {
                 dt: 0.01,
             }],
         };
-        let protocol = protocol::ProtocolParams {
+        let protocol = ProtocolParams {
             shapes: vec!["Angle".into()],
             ..Default::default()
         }
@@ -160,15 +214,15 @@ mod tests {
             policy: FilterPolicy::None,
             truncation: Truncation::default_rel(),
             noisy: EvalConfig {
-                noisy_fit_sigma: 0.015,
+                noisy_fit_sigma: training::eval::STATE_INCLUSIVE_NOISY_SIGMA,
                 ..EvalConfig::default()
             },
             stable_rho_max: Some(1.0),
             readout: Readout::StateInclusive,
         };
         for (horizon, samples) in [(Horizon::Demo, t), (Horizon::Windows, t - d)] {
-            let (r, rec) =
-                evaluate_letter(&model, &protocol, &letter, &settings, horizon).expect("evaluates");
+            let (r, rec) = evaluate_admd_letter(&model, &protocol, &letter, &settings, horizon)
+                .expect("evaluates");
             let (want, want_rec) =
                 training::evaluate_demo(&model, &demo_of(&protocol, &letter), &settings, horizon)
                     .expect("evaluates");
@@ -177,7 +231,7 @@ mod tests {
             assert_eq!(r.samples, samples);
             assert_eq!(r.single.pred, want.single.pred);
             assert_eq!(rec.single, want_rec.single);
-            let all = evaluate_letters(
+            let all = evaluate_admd(
                 &model,
                 &protocol,
                 std::slice::from_ref(&letter),
