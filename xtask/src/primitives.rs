@@ -38,7 +38,7 @@ use crate::reproduce::{checked, load_letters, workspace_root};
 
 mod tasks;
 
-use self::tasks::{evaluate, points, LetterOut, Method, Paths};
+use self::tasks::{evaluate, points, Generator, LetterOut, Paths};
 
 /// Options of `cargo xtask primitives`.
 #[derive(clap::Args, Debug)]
@@ -165,18 +165,17 @@ pub fn run(args: PrimitivesArgs) -> anyhow::Result<()> {
     let n_starts = if args.quick { 50 } else { 1000 };
     let frozen = primitive::FrozenEncoder::from_model(&model)?;
     let mut methods_out: Vec<(String, Vec<LetterOut>)> = Vec::new();
-    for which in 0..3 {
+    for (which, &name) in GENERATED.iter().enumerate() {
         let per: Vec<anyhow::Result<LetterOut>> = letters
             .par_iter()
             .map(|l| {
                 let method = fit_method(which, &protocol, l, &frozen, &base)?;
                 let starts = random_starts(args.seed, l, n_starts);
                 evaluate(&method, l.traj.as_ref(), l.dt, &starts, l.scaling.factor)
-                    .with_context(|| format!("{}: {}", l.name, method.name()))
+                    .with_context(|| format!("{}: {}", l.name, method.method()))
             })
             .collect();
         let per = per.into_iter().collect::<anyhow::Result<Vec<_>>>()?;
-        let name = ["aDMD", "DMP", "pEDMD-3"][which];
         println!("{name} done ({:.1} s)", started.elapsed().as_secs_f64());
         methods_out.push((name.to_string(), per));
     }
@@ -227,14 +226,24 @@ fn primitive_params(args: &PrimitivesArgs) -> anyhow::Result<PrimitiveParams> {
     Ok(base)
 }
 
-/// Method `which` (0: the aDMD primitive, 1: the DMP, 2: pEDMD of degree 3) fitted on letter `l`.
+/// The methods of the tasks, in their order: the aDMD primitive, the DMP, pEDMD of degree 3.
+const GENERATED: [protocol::Method; 3] = [
+    protocol::Method::Admd(protocol::AdmdLabel::Default),
+    protocol::Method::Dmp,
+    protocol::Method::Pedmd {
+        degree: 3,
+        noisy_fit: false,
+    },
+];
+
+/// Method `which` of [`GENERATED`] fitted on letter `l`.
 fn fit_method(
     which: usize,
     protocol: &protocol::Protocol,
     l: &protocol::Letter,
     frozen: &primitive::FrozenEncoder,
     base: &PrimitiveParams,
-) -> anyhow::Result<Method> {
+) -> anyhow::Result<Generator> {
     let demo = l.traj.as_ref();
     Ok(match which {
         0 => {
@@ -244,14 +253,14 @@ fn fit_method(
             };
             let p = Primitive::fit_frozen(frozen.clone(), demo, l.dt, &params.check()?)
                 .with_context(|| format!("{}: aDMD primitive fit", l.name))?;
-            Method::Admd(Box::new(p), Box::new(params))
+            Generator::Admd(Box::new(p), Box::new(params))
         }
-        1 => Method::Dmp(Box::new(dmp::Dmp::fit(
+        1 => Generator::Dmp(Box::new(dmp::Dmp::fit(
             demo,
             l.dt,
             &dmp::DmpParams::new().check()?,
         )?)),
-        _ => Method::Pedmd(Box::new(
+        _ => Generator::Pedmd(Box::new(
             poly_edmd::PolyEdmdParams::new(3)
                 .truncation(protocol.params().truncation)
                 .check()?

@@ -92,25 +92,29 @@ type PushOutcome = (f64, f64, Vec<(f64, f64)>);
 pub(super) type Paths = Vec<Vec<(f64, f64)>>;
 
 /// The methods as generators of motions.
-pub(super) enum Method {
+pub(super) enum Generator {
     Admd(Box<Primitive>, Box<PrimitiveParams>),
     Dmp(Box<dmp::Dmp>),
     Pedmd(Box<poly_edmd::PolyEdmdModel>),
 }
 
-impl Method {
-    pub(super) fn name(&self) -> &'static str {
+impl Generator {
+    /// The method it is (its rows' name).
+    pub(super) fn method(&self) -> protocol::Method {
         match self {
-            Method::Admd(..) => "aDMD",
-            Method::Dmp(_) => "DMP",
-            Method::Pedmd(_) => "pEDMD-3",
+            Generator::Admd(..) => protocol::Method::Admd(protocol::AdmdLabel::Default),
+            Generator::Dmp(_) => protocol::Method::Dmp,
+            Generator::Pedmd(_) => protocol::Method::Pedmd {
+                degree: 3,
+                noisy_fit: false,
+            },
         }
     }
 
     /// `samples` samples from `start` to the demo goal at the demo's rate (column 0 = start).
     fn run_from(&self, start: &[f64], goal: &[f64], samples: usize) -> anyhow::Result<Mat<f64>> {
         Ok(match self {
-            Method::Admd(p, _) => {
+            Generator::Admd(p, _) => {
                 // Closed loop, robot following the commands: one re-lift at the start, then the
                 // linear rollout from the lifted resting window.
                 let mut s = p.stepper(&GenerateOptions::new(0))?;
@@ -129,8 +133,8 @@ impl Method {
                 }
                 x
             }
-            Method::Dmp(d) => d.rollout(start, goal, samples),
-            Method::Pedmd(m) => {
+            Generator::Dmp(d) => d.rollout(start, goal, samples),
+            Generator::Pedmd(m) => {
                 let r = m.reconstruct(start, samples - 1, koopman_linalg::FilterPolicy::None)?;
                 Mat::from_fn(start.len(), samples, |i, j| {
                     if j == 0 {
@@ -210,7 +214,7 @@ fn rms_distance(x: MatRef<'_, f64>, y: MatRef<'_, f64>, t: usize) -> f64 {
 }
 
 pub(super) fn evaluate(
-    method: &Method,
+    method: &Generator,
     demo: MatRef<'_, f64>,
     dt: f64,
     starts: &[Vec<f64>],
@@ -261,7 +265,7 @@ fn arrival(task: &Task<'_>, rec: MatRef<'_, f64>, out: &mut LetterOut) -> f64 {
 /// Starts: every one of `starts` rolled out to the demo's goal; failures (final distance above
 /// 1 %) and the largest final distance.
 fn start_task(
-    method: &Method,
+    method: &Generator,
     task: &Task<'_>,
     starts: &[Vec<f64>],
     out: &mut LetterOut,
@@ -285,7 +289,7 @@ fn start_task(
 /// Goals: the goal moved (distance scaled by 0.1 .. 1.5, rotated by -30 / 30 degrees about the
 /// start); final distance and shape error against the demo's similarity transform.
 fn goal_task(
-    method: &Method,
+    method: &Generator,
     task: &Task<'_>,
     rec: MatRef<'_, f64>,
     base_shape: f64,
@@ -305,12 +309,12 @@ fn goal_task(
             ];
             let new_unit = dist(x0, &g2);
             let x = match method {
-                Method::Admd(p, _) => p.generate(&GenerateOptions {
+                Generator::Admd(p, _) => p.generate(&GenerateOptions {
                     goal: Some(g2.clone()),
                     ..GenerateOptions::new(t)
                 })?,
-                Method::Dmp(d) => d.rollout(x0, &g2, t),
-                Method::Pedmd(_) => {
+                Generator::Dmp(d) => d.rollout(x0, &g2, t),
+                Generator::Pedmd(_) => {
                     // No goal mechanism of its own: the same similarity transform of its
                     // reconstruction.
                     similarity_apply(rec.subcols(0, t), x0, g, x0, &g2)
@@ -332,7 +336,7 @@ fn goal_task(
 
 /// Tau and rate: the RMS distance to the demo resampled at the motion's time of each case
 /// `[tau 1, tau 0.5, tau 2, 10x rate]` (NaN where the method has no such option).
-fn tau_task(method: &Method, task: &Task<'_>, out: &mut LetterOut) -> anyhow::Result<()> {
+fn tau_task(method: &Generator, task: &Task<'_>, out: &mut LetterOut) -> anyhow::Result<()> {
     let (demo, dt, unit) = (task.demo, task.dt, task.unit);
     let t = demo.ncols();
     out.tau_err = [f64::NAN; 4];
@@ -341,12 +345,12 @@ fn tau_task(method: &Method, task: &Task<'_>, out: &mut LetterOut) -> anyhow::Re
         let h = rate / tau; // demo samples per output sample
         let samples = ((t - 1) as f64 / h).round() as usize + 1;
         let x = match method {
-            Method::Admd(p, _) => Some(p.generate(&GenerateOptions {
+            Generator::Admd(p, _) => Some(p.generate(&GenerateOptions {
                 tau,
                 dt: Some(rate * dt),
                 ..GenerateOptions::new(samples)
             })?),
-            Method::Dmp(_) if rate == 1.0 => {
+            Generator::Dmp(_) if rate == 1.0 => {
                 // The DMP's own time constant: fitted at period tau dt, rolled out at it.
                 let d = dmp::Dmp::fit(demo, tau * dt, &dmp::DmpParams::new().check()?)?;
                 // Output sample k is at demo sample k: compare with every demo sample.
@@ -354,7 +358,7 @@ fn tau_task(method: &Method, task: &Task<'_>, out: &mut LetterOut) -> anyhow::Re
                 out.tau_err[q] = rms_distance(r.as_ref(), demo, t) / unit;
                 None
             }
-            Method::Dmp(d) => Some(dmp_at_rate(d, task, rate * dt, samples)),
+            Generator::Dmp(d) => Some(dmp_at_rate(d, task, rate * dt, samples)),
             _ => None,
         };
         if let Some(x) = x {
@@ -389,7 +393,7 @@ fn dmp_at_rate(d: &dmp::Dmp, task: &Task<'_>, period: f64, samples: usize) -> Ma
 
 /// Push: a push of 10 % of the demo's extent across its direction at mid-motion, in closed loop
 /// (re-lifting the measured window) and open loop (no re-lift; aDMD only).
-fn push_task(method: &Method, task: &Task<'_>, out: &mut LetterOut) -> anyhow::Result<()> {
+fn push_task(method: &Generator, task: &Task<'_>, out: &mut LetterOut) -> anyhow::Result<()> {
     out.push_closed_steps = f64::NAN;
     out.push_closed_final = f64::NAN;
     out.push_open_steps = f64::NAN;
@@ -452,7 +456,7 @@ fn record(traj: &mut Mat<f64>, j: usize, cur: &[f64]) {
 /// One pushed run (`closed`: closed loop), `None` where the method has no such loop: steps back
 /// within 2 % of the demo's path, final distance, plotted path.
 fn run_push(
-    method: &Method,
+    method: &Generator,
     task: &Task<'_>,
     push: &Push,
     closed: bool,
@@ -462,7 +466,7 @@ fn run_push(
     let mut cur = task.x0.clone();
     let mut traj = Mat::<f64>::zeros(n, horizon);
     match method {
-        Method::Admd(p, params) => {
+        Generator::Admd(p, params) => {
             let p = if closed {
                 (**p).clone()
             } else {
@@ -479,7 +483,7 @@ fn run_push(
                 push.apply(j, &mut cur);
             }
         }
-        Method::Dmp(d) if closed => {
+        Generator::Dmp(d) if closed => {
             // The DMP's own state is pushed; phase and velocity carry on.
             let mut run = d.run(&task.x0, g, task.dt);
             for j in 0..horizon {
@@ -490,7 +494,7 @@ fn run_push(
                 }
             }
         }
-        Method::Pedmd(m) if closed => {
+        Generator::Pedmd(m) if closed => {
             for j in 0..horizon {
                 record(&mut traj, j, &cur);
                 let r = m.reconstruct(&cur, 1, koopman_linalg::FilterPolicy::None);

@@ -4,10 +4,12 @@ use std::path::Path;
 
 use anyhow::{bail, Context};
 
+use protocol::{AdmdLabel, Method};
+
 use crate::report::Table1Row;
 
 /// The labelled variant scored over the paper's `N_d`-step horizon (fewer samples than `T`).
-pub const PAPER_HORIZON_METHOD: &str = "aDMD[paper horizon]";
+pub const PAPER_HORIZON_METHOD: Method = Method::Admd(AdmdLabel::PaperHorizon);
 
 /// Checks that every Table 1 method (but the labelled [`PAPER_HORIZON_METHOD`]) is scored over
 /// the same samples: each letter's `samples` (the demo samples its reconstruction covers, which
@@ -21,6 +23,7 @@ pub fn scored_samples(results: &serde_json::Value) -> anyhow::Result<usize> {
         .as_array()
         .context("results.json has no letters")?;
     let mut count = None;
+    let paper_horizon = PAPER_HORIZON_METHOD.to_string();
     for l in letters {
         let method = l["method"].as_str().unwrap_or("?");
         let name = l["letter"].as_str().unwrap_or("?");
@@ -34,7 +37,7 @@ pub fn scored_samples(results: &serde_json::Value) -> anyhow::Result<usize> {
             single == samples,
             "{method} {name}: the single reconstruction has {single} points but {samples} are scored"
         );
-        if method == PAPER_HORIZON_METHOD {
+        if method == paper_horizon {
             continue;
         }
         anyhow::ensure!(
@@ -88,10 +91,11 @@ pub fn check_results(dir: &Path) -> anyhow::Result<()> {
     let results: serde_json::Value = serde_json::from_str(&text)?;
     let rows: Vec<Table1Row> = serde_json::from_value(results["table1"].clone())
         .context("results.json has no valid table1")?;
-    let find = |method: &str| {
+    let find = |method: Method| {
+        let name = method.to_string();
         rows.iter()
             .find(|r| {
-                r.method == method
+                r.method == name
                     && r.letters == "train"
                     && r.reconstruction == "single"
                     && r.metric == "E_pred"
@@ -101,8 +105,11 @@ pub fn check_results(dir: &Path) -> anyhow::Result<()> {
                 format!("no finite single E_pred mean for {method} on training letters")
             })
     };
-    let admd = find("aDMD")?;
-    let pedmd3 = find("pEDMD-3")?;
+    let admd = find(Method::Admd(AdmdLabel::Default))?;
+    let pedmd3 = find(Method::Pedmd {
+        degree: 3,
+        noisy_fit: false,
+    })?;
     crate::report::check_table1_layout(&std::fs::read_to_string(dir.join("table1.md"))?)?;
     println!("table1.md opens with the paper's layout");
     let samples = scored_samples(&results)?;
@@ -146,7 +153,7 @@ mod tests {
         let ok = json!({ "letters": [
             entry("aDMD", 100, 100), entry("pEDMD-3", 100, 100),
             entry("pEDMD-3[noisy fit]", 100, 100), entry("DMP", 100, 100),
-            entry(PAPER_HORIZON_METHOD, 80, 100),
+            entry(&PAPER_HORIZON_METHOD.to_string(), 80, 100),
         ]});
         assert_eq!(scored_samples(&ok).unwrap(), 100);
         // aDMD over the paper's 80 samples under the headline name is refused.
