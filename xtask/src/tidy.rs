@@ -109,18 +109,7 @@ const FEATURE_ALIGNMENT: &str =
 /// Same entry form as [`ALLOWED`], without a reason. Remove each entry when its violation is
 /// fixed (an entry that matches nothing fails the check); no entry may be added.
 pub const PENDING_REDESIGN: &[(&str, &str, &str)] = &[
-    ("function", "crates/protocol/src/hankel.rs", "hankel_letter"),
     ("function", "crates/training/src/trainer.rs", "step_native"),
-    ("function", "xtask/src/mocap.rs", "run"),
-    ("function", "xtask/src/mocap.rs", "markdown"),
-    ("function", "xtask/src/primitives.rs", "evaluate"),
-    ("function", "xtask/src/primitives.rs", "run"),
-    ("function", "xtask/src/reproduce.rs", "run"),
-    (
-        "circle",
-        "xtask",
-        "reproduce, reproduce::table1, reproduce::table2, reproduce::writers",
-    ),
 ];
 
 /// What a crate's entry allows.
