@@ -21,14 +21,21 @@ use rand_distr::{Distribution, StandardNormal};
 
 use crate::error::{Error, Result};
 
+/// kdmp's default number of noise-augmented copies of a noisy fit (the protocol's: every method
+/// that draws copies takes its default from here).
+pub const NOISY_FIT_COPIES: usize = 10;
+
+/// kdmp's default seed of the noise-augmented copies (the protocol's).
+pub const NOISY_FIT_SEED: u64 = 7;
+
 /// Unchecked options of a noise-augmented fit.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NoisyFitParams {
-    /// Number of noise-augmented copies (kdmp's default: 10).
+    /// Number of noise-augmented copies (kdmp's default: [`NOISY_FIT_COPIES`]).
     pub copies: usize,
     /// Standard deviation of the perturbation of every component (scaled units).
     pub sigma: f64,
-    /// Seed of the ChaCha8 generator.
+    /// Seed of the ChaCha8 generator (kdmp's default: [`NOISY_FIT_SEED`]).
     pub seed: u64,
     /// `None`: always `copies` copies. `Some(b)`: a trajectory of `N` states draws
     /// `ceil(b / N)` copies, clamped to `1..=copies`, each of weight `copies / drawn`.

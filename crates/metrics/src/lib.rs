@@ -46,7 +46,7 @@ pub mod noise;
 pub mod observables;
 pub mod trajectory;
 
-pub use augment::{noisy_copies, NoisyFit, NoisyFitParams};
+pub use augment::{noisy_copies, NoisyFit, NoisyFitParams, NOISY_FIT_COPIES, NOISY_FIT_SEED};
 pub use error::{Error, Result};
 pub use literature::{
     dtw_distance, final_point_error, swept_error_area, velocity_rmse, LiteratureMetrics,

@@ -310,7 +310,7 @@ pub use lifting::{FitReport, FitRoute, Lifting, MIN_SAMPLES};
 pub use modal::Modal;
 pub use params::{
     CycleParams, CyclePeriod, GenerateOptions, Kind, NoiseTargets, PrimitiveParams, StateReadout,
-    ValidPrimitiveParams, MIN_PERIOD_SAMPLES,
+    ValidPrimitiveParams, MIN_PERIOD_SAMPLES, NOISY_COLUMN_BUDGET,
 };
 pub use primitive::Primitive;
 pub use rhythmic::RhythmicPrimitive;

@@ -193,6 +193,11 @@ pub enum StateReadout {
     Rollout,
 }
 
+/// Default column budget of the primitive's noise-augmented fit
+/// ([`PrimitiveParams::noisy_column_budget`]): LASA's padded `T = 100` demo (120 windows) keeps
+/// all [`metrics::NOISY_FIT_COPIES`] copies.
+pub const NOISY_COLUMN_BUDGET: usize = 1200;
+
 /// Every numerical choice of [`crate::Primitive::fit`], with its default (`Default`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -203,8 +208,8 @@ pub struct PrimitiveParams {
     /// Parameters of the rhythmic kind (ignored by the discrete one).
     pub cycle: CycleParams,
     /// Relative truncation of the pseudo-inverse (`koopman_linalg::Truncation::RelTol`):
-    /// singular values of the stacked `Y1` below `rel_tol * sigma_max` are cut. Default `1e-10`
-    /// (the protocol's, `docs/protocol.md`).
+    /// singular values of the stacked `Y1` below `rel_tol * sigma_max` are cut. Default
+    /// `koopman_linalg::Truncation::DEFAULT_REL_TOL` (`1e-10`, the protocol's, `docs/protocol.md`).
     pub rel_tol: f64,
     /// Smallest reciprocal condition number `sigma_min / sigma_max` of the stacked `Y1` for
     /// which `K` is fitted from the Gram matrices (`koopman_linalg::fit_dmd_gram`,
@@ -213,10 +218,11 @@ pub struct PrimitiveParams {
     /// (`1e-4`).
     pub gram_min_rcond: f64,
     /// Noise-augmented copies of the demo's delay windows whose snapshot pairs are stacked with
-    /// the clean pairs (errors-in-variables regularisation of `K`). Default 10 (the protocol's).
+    /// the clean pairs (errors-in-variables regularisation of `K`): `metrics::NoisyFitParams::copies`.
+    /// Default [`metrics::NOISY_FIT_COPIES`] (10, the protocol's).
     pub noisy_copies: usize,
     /// Standard deviation of the augmentation, in the encoder's (scaled) units, on every
-    /// component of every window. Default 0: with the goal-relative observables every sigma
+    /// component of every window (`metrics::NoisyFitParams::sigma`). Default 0: with the goal-relative observables every sigma
     /// measured (0.002 .. 0.05) over-damped `K` and cost demo-time accuracy (LASA, trained
     /// encoder, `docs/primitives.md`); robustness off the demo comes from the contraction and
     /// closed-loop re-lifting instead. The protocol's 0.015 remains a documented setting.
@@ -224,16 +230,16 @@ pub struct PrimitiveParams {
     /// Which side of each noisy snapshot pair carries the noise (see [`NoiseTargets`]).
     /// Default [`NoiseTargets::Both`] (measured, `docs/primitives.md`).
     pub noise_targets: NoiseTargets,
-    /// Seed of the augmentation noise (`ChaCha8Rng::seed_from_u64`). Default 7 (the protocol's
-    /// `noisy_fit_seed`).
+    /// Seed of the augmentation noise (`ChaCha8Rng::seed_from_u64`;
+    /// `metrics::NoisyFitParams::seed`). Default [`metrics::NOISY_FIT_SEED`] (7, the protocol's).
     pub noise_seed: u64,
     /// Stream of the augmentation noise (`ChaCha8Rng::set_stream`); a caller fitting many demos
     /// gives each its own (the LASA runner uses `metrics::stream_for_name`). Default 0.
     pub noise_stream: u64,
     /// Column budget of the augmentation: a demo of `N` windows draws
     /// `clamp(ceil(budget / N), 1, noisy_copies)` copies, each weighted `noisy_copies / copies`,
-    /// so long demos stay cheap. `None`: always `noisy_copies`. Default `Some(1200)` (LASA's
-    /// padded T = 100 demo, 120 windows, keeps all 10 copies).
+    /// so long demos stay cheap (`metrics::NoisyFitParams::column_budget`). `None`: always
+    /// `noisy_copies`. Default `Some(`[`NOISY_COLUMN_BUDGET`]`)`.
     pub noisy_column_budget: Option<usize>,
     /// Samples of the goal appended after the demo (`None`: `d`, so the last window is the
     /// window resting at the goal, `w_g`): pairs that teach `K` the approach to rest.
@@ -293,14 +299,14 @@ impl Default for PrimitiveParams {
         Self {
             kind: Kind::Discrete,
             cycle: CycleParams::default(),
-            rel_tol: 1e-10,
+            rel_tol: koopman_linalg::Truncation::DEFAULT_REL_TOL,
             gram_min_rcond: koopman_linalg::GRAM_MIN_RCOND,
-            noisy_copies: 10,
+            noisy_copies: metrics::NOISY_FIT_COPIES,
             noise_sigma: 0.0,
             noise_targets: NoiseTargets::Both,
-            noise_seed: 7,
+            noise_seed: metrics::NOISY_FIT_SEED,
             noise_stream: 0,
-            noisy_column_budget: Some(1200),
+            noisy_column_budget: Some(NOISY_COLUMN_BUDGET),
             goal_padding: None,
             settle_durations: 5.0,
             settle_residual: 1e-3,
