@@ -484,7 +484,12 @@ fn clip_rows(
         start_rows(name, &method, clip, &starts, rows)?;
         if let Method::Koopman(pr) = &method {
             if let Primitive::Rhythmic(pr) = &**pr {
-                rows.push(name, &clip.name, "harmonics", pr.cycle().harmonics().len() as f64);
+                rows.push(
+                    name,
+                    &clip.name,
+                    "harmonics",
+                    pr.cycle().harmonics().len() as f64,
+                );
             }
         }
         generated.push((name, long));

@@ -108,9 +108,7 @@ const FEATURE_ALIGNMENT: &str =
 /// xtask's evaluation tasks), listed so that `cargo xtask tidy` passes while they are rewritten.
 /// Same entry form as [`ALLOWED`], without a reason. Remove each entry when its violation is
 /// fixed (an entry that matches nothing fails the check); no entry may be added.
-pub const PENDING_REDESIGN: &[(&str, &str, &str)] = &[
-    ("function", "crates/training/src/trainer.rs", "step_native"),
-];
+pub const PENDING_REDESIGN: &[(&str, &str, &str)] = &[];
 
 /// What a crate's entry allows.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]

@@ -10,7 +10,7 @@ use candle_core::Tensor;
 
 use crate::adam::Adam;
 use crate::config::Engine;
-use crate::config::ValidRunConfig;
+use crate::config::{RunConfig, ValidRunConfig};
 use crate::data::{EpochNoise, TrainingData};
 use crate::engine::{read_theta, write_theta, NativeEngine};
 use crate::loss::{batch_loss, LossTerms};
@@ -52,6 +52,84 @@ struct NativeState {
     ranges: Vec<std::ops::Range<usize>>,
     theta: Vec<f64>,
     grad: Vec<f64>,
+}
+
+impl NativeState {
+    /// The engine for `model` on `data`'s trajectories, on `config.threads` threads (at most
+    /// the cores), with empty weights (read from the model by the first step).
+    fn new(model: &Autoencoder, data: &TrainingData, config: &RunConfig) -> Result<Self> {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let wanted = config.threads.min(cores);
+        let engine = NativeEngine::new(model, data.lengths(), config.loss, config.truncation)?;
+        // `new` already runs on min(2, cores) threads; only another count needs a new pool.
+        let engine = if engine.threads() == wanted {
+            engine
+        } else {
+            engine.with_threads(wanted)?
+        };
+        let n = engine.n_params();
+        Ok(Self {
+            ranges: engine
+                .param_ranges()
+                .iter()
+                .map(|(_, r)| r.clone())
+                .collect(),
+            engine,
+            theta: Vec::with_capacity(n),
+            grad: vec![0.0; n],
+        })
+    }
+
+    /// The loss terms of epoch `epoch` (its noise drawn from `config`) and their gradient into
+    /// `grad`; a non-finite term (or a fit that fails on non-finite codes) is an error naming it.
+    fn loss_and_grad(
+        &mut self,
+        data: &TrainingData,
+        config: &RunConfig,
+        epoch: usize,
+    ) -> Result<LossTerms<f64>> {
+        let xm = faer::MatRef::from_row_major_slice(
+            data.clean_rows(),
+            data.total_states(),
+            data.state_dim(),
+        );
+        let noise = EpochNoise {
+            sigma: config.noise.sigma,
+            seed: config.seed,
+            epoch,
+        };
+        let terms = self
+            .engine
+            .loss_and_grad(&self.theta, xm, Some(&noise), &mut self.grad)
+            .map_err(|err| match err {
+                // A non-finite code matrix makes the fit fail inside the loss; name the term.
+                Error::Autodiff(koopman_autodiff::Error::NonFinite { .. }) => {
+                    Error::NonFiniteLoss {
+                        epoch,
+                        term: "L_lin (K fit)",
+                        value: f64::NAN,
+                    }
+                }
+                err => err,
+            })?;
+        match terms.first_non_finite() {
+            Some((term, value)) => Err(Error::NonFiniteLoss { epoch, term, value }),
+            None => Ok(terms),
+        }
+    }
+
+    /// An error naming the first parameter tensor with a non-finite gradient entry.
+    fn check_gradient(&self, epoch: usize) -> Result<()> {
+        for (name, r) in self.engine.param_ranges() {
+            if self.grad[r.clone()].iter().any(|g| !g.is_finite()) {
+                return Err(Error::NonFiniteGradient {
+                    epoch,
+                    param: name.clone(),
+                });
+            }
+        }
+        Ok(())
+    }
 }
 
 impl std::fmt::Debug for Trainer {
@@ -182,31 +260,11 @@ impl Trainer {
     fn step_native(&mut self) -> Result<EpochReport> {
         let epoch = self.epoch + 1;
         if self.native.is_none() {
-            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-            let wanted = self.config.threads.min(cores);
-            let engine = NativeEngine::new(
+            self.native = Some(Box::new(NativeState::new(
                 &self.model,
-                self.data.lengths(),
-                self.config.loss,
-                self.config.truncation,
-            )?;
-            // `new` already runs on min(2, cores) threads; only another count needs a new pool.
-            let engine = if engine.threads() == wanted {
-                engine
-            } else {
-                engine.with_threads(wanted)?
-            };
-            let n = engine.n_params();
-            self.native = Some(Box::new(NativeState {
-                ranges: engine
-                    .param_ranges()
-                    .iter()
-                    .map(|(_, r)| r.clone())
-                    .collect(),
-                engine,
-                theta: Vec::with_capacity(n),
-                grad: vec![0.0; n],
-            }));
+                &self.data,
+                self.config.get(),
+            )?));
         }
         let Self {
             config: cfg,
@@ -222,48 +280,8 @@ impl Trainer {
             // From then on the native state holds the weights (see `model_stale`).
             read_theta(model, &mut st.theta)?;
         }
-        let NativeState {
-            engine,
-            theta,
-            grad,
-            ..
-        } = st;
-        let xm = faer::MatRef::from_row_major_slice(
-            data.clean_rows(),
-            data.total_states(),
-            data.state_dim(),
-        );
-        let noise = EpochNoise {
-            sigma: cfg.noise.sigma,
-            seed: cfg.seed,
-            epoch,
-        };
-        let res = engine
-            .loss_and_grad(theta, xm, Some(&noise), grad)
-            .map_err(|err| match err {
-                // A non-finite code matrix makes the fit fail inside the loss; name the term.
-                Error::Autodiff(koopman_autodiff::Error::NonFinite { .. }) => {
-                    Error::NonFiniteLoss {
-                        epoch,
-                        term: "L_lin (K fit)",
-                        value: f64::NAN,
-                    }
-                }
-                err => err,
-            })
-            .and_then(|terms| match terms.first_non_finite() {
-                Some((term, value)) => Err(Error::NonFiniteLoss { epoch, term, value }),
-                None => Ok(terms),
-            });
-        let terms = res?;
-        for (name, r) in st.engine.param_ranges() {
-            if st.grad[r.clone()].iter().any(|g| !g.is_finite()) {
-                return Err(Error::NonFiniteGradient {
-                    epoch,
-                    param: name.clone(),
-                });
-            }
-        }
+        let terms = st.loss_and_grad(data, cfg.get(), epoch)?;
+        st.check_gradient(epoch)?;
         let lr = cfg.optimizer.lr_at(epoch, cfg.epochs);
         adam.step_flat(&mut st.theta, &st.grad, &st.ranges, lr);
         *model_stale.get_mut() = true;
