@@ -37,7 +37,7 @@
 //!   only by tests, benches or examples is a dev-dependency.
 //!
 //! The exceptions are [`ALLOWED`] (generated tables, SIMD twins and feature-alignment
-//! dependencies only, each with its reason) and the temporary [`PENDING_REDESIGN`], which must become empty.
+//! dependencies only, each with its reason).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -102,13 +102,6 @@ const FEATURE_ALIGNMENT: &str =
     "feature alignment: declared only to switch on the features the other workspace members \
      switch on, so the wheel reuses the `cargo test --workspace` artefacts \
      (crates/kdmp-py/Cargo.toml, ci/check_features.py)";
-
-/// TEMPORARY, MUST BE EMPTY: the violations of the code rules in crates under redesign by issue
-/// work in progress (primitive, training's evaluation and trainer, protocol, kdmp-cli, kdmp-py,
-/// xtask's evaluation tasks), listed so that `cargo xtask tidy` passes while they are rewritten.
-/// Same entry form as [`ALLOWED`], without a reason. Remove each entry when its violation is
-/// fixed (an entry that matches nothing fails the check); no entry may be added.
-pub const PENDING_REDESIGN: &[(&str, &str, &str)] = &[];
 
 /// What a crate's entry allows.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
@@ -468,17 +461,15 @@ pub fn code_violations(root: &Path, packages: &[Package]) -> Result<Vec<Violatio
     Ok(out)
 }
 
-/// `found` without the violations [`ALLOWED`] or [`PENDING_REDESIGN`] lists, plus one
+/// `found` without the violations [`ALLOWED`] lists, plus one
 /// [`Violation::StaleAllowance`] per entry that matches nothing.
 pub fn apply_allowlists(
     found: Vec<Violation>,
     allowed: &[(&str, &str, &str, &str)],
-    pending: &[(&str, &str, &str)],
 ) -> Vec<Violation> {
     let lists: Vec<(&'static str, (&str, &str, &str))> = allowed
         .iter()
         .map(|&(r, p, i, _)| ("ALLOWED", (r, p, i)))
-        .chain(pending.iter().map(|&e| ("PENDING_REDESIGN", e)))
         .collect();
     let mut used = vec![false; lists.len()];
     let mut out: Vec<Violation> = found
@@ -520,7 +511,7 @@ pub fn check(root: &Path) -> Result<Vec<Violation>> {
     let packages = workspace_packages(root)?;
     let mut out = violations(&entries, &packages);
     let code = code_violations(root, &packages)?;
-    out.extend(apply_allowlists(code, ALLOWED, PENDING_REDESIGN));
+    out.extend(apply_allowlists(code, ALLOWED));
     Ok(out)
 }
 
@@ -663,15 +654,17 @@ mod tests {
         };
         let out = apply_allowlists(
             vec![long, dep.clone()],
-            &[("file", "a.rs", "", "a generated table")],
-            &[("function", "b.rs", "f")],
+            &[
+                ("file", "a.rs", "", "a generated table"),
+                ("function", "b.rs", "f", "a SIMD twin"),
+            ],
         );
         assert_eq!(
             out,
             vec![
                 dep,
                 Violation::StaleAllowance {
-                    list: "PENDING_REDESIGN",
+                    list: "ALLOWED",
                     key: ("function".into(), "b.rs".into(), "f".into()),
                 },
             ]

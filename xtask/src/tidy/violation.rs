@@ -76,7 +76,7 @@ pub enum Violation {
     },
     /// An allowlist entry that matches no violation (remove it).
     StaleAllowance {
-        /// `ALLOWED` or `PENDING_REDESIGN`.
+        /// `ALLOWED`.
         list: &'static str,
         /// The entry's rule, place and item.
         key: (String, String, String),
