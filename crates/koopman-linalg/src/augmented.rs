@@ -76,8 +76,14 @@ impl GramRoute {
     }
 }
 
-/// Which algorithm fits `K` from the augmented snapshot pairs.
+/// Which algorithm fits `K` from the augmented snapshot pairs (serialised as `gram` / `stack`
+/// with the `serde` feature).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename_all = "snake_case")
+)]
 pub enum FitRoute {
     /// Requested: the Gram route when [`GramRoute::min_rcond`] certifies it, else [`FitRoute::Stack`];
     /// reported: the Gram route was used.

@@ -189,14 +189,10 @@ fn solve(
             noisy.as_ref(),
             e.weight,
             truncation,
-            koopman_linalg::FitRoute::Gram,
+            FitRoute::Gram,
             gram,
         )?;
-        let route = match a.route {
-            koopman_linalg::FitRoute::Gram => FitRoute::Gram,
-            koopman_linalg::FitRoute::Stack => FitRoute::Stack,
-        };
-        return Ok((a.fit, a.y1, a.y2, route));
+        return Ok((a.fit, a.y1, a.y2, a.route));
     }
     Ok(match gram_fit(y1.as_ref(), y2.as_ref(), truncation, gram) {
         Some((fit, l, w)) => (fit, l, w, FitRoute::Gram),

@@ -17,16 +17,10 @@ use crate::{Error, Result};
 /// Fewest demo samples a fit accepts (two snapshot pairs).
 pub const MIN_SAMPLES: usize = 3;
 
-/// How `K` was solved.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum FitRoute {
-    /// Cholesky of the Gram matrix (certified by `PrimitiveParams::gram_min_rcond`, default
-    /// [`crate::GRAM_MIN_RCOND`]).
-    Gram,
-    /// Truncated SVD of the stacked snapshot pairs.
-    Stack,
-}
+/// How `K` was solved: koopman-linalg's route (the Gram route certified by
+/// `PrimitiveParams::gram_min_rcond`, default [`crate::GRAM_MIN_RCOND`], or the truncated SVD of
+/// the stacked snapshot pairs).
+pub use koopman_linalg::FitRoute;
 
 /// What the fit did.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
