@@ -61,7 +61,7 @@ pub struct Table1Row {
 }
 
 /// The paper's Table 1 (Han & Henshaw), average error per trajectory over all letters
-/// (`protocol::paper_table1`, lines in [`LINES`]' order).
+/// (`protocol::paper_table1`, lines in the order of the private `LINES`).
 pub fn paper_value(paper: PaperMethod, reconstruction: &str, metric: &str) -> Option<f64> {
     let line = LINES.iter().position(|l| *l == (reconstruction, metric))?;
     Some(protocol::paper_table1(paper)[line])

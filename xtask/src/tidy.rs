@@ -415,7 +415,7 @@ fn collect_rs(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
 /// Target kinds read as a library.
 const LIBRARY_KINDS: [&str; 6] = ["lib", "rlib", "dylib", "cdylib", "staticlib", "proc-macro"];
 
-/// The code rules ([`code`]) on every package: file and function length, module circles, unused
+/// The code rules (the `code` module) on every package: file and function length, module circles, unused
 /// dependencies, before the allowlists.
 ///
 /// # Errors
