@@ -35,7 +35,7 @@ fn lasa_letter_train_fit_generate_eval() {
         epochs: 300,
         checkpoint_every: 100,
         eval: training::EvalConfig {
-            noisy_fit_draws: 3,
+            noisy_fit_copies: 3,
             ..defaults.eval
         },
         ..defaults

@@ -35,7 +35,7 @@ fn every_letter_arrives_from_its_start_new_starts_goals_and_pushes() {
         let x = letter(shape);
         let t = x.ncols();
         let params = PrimitiveParams {
-            noise_stream: metrics::stream_for_name(&shape.name),
+            noisy_fit_stream: metrics::stream_for_name(&shape.name),
             ..Default::default()
         }
         .check()

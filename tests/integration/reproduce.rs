@@ -23,7 +23,7 @@ fn small_config() -> ReproduceConfig {
     config.evaluation.plotted_noisy = 3;
     config.training.epochs = 30;
     config.training.checkpoint_every = 10;
-    config.training.eval.noisy_fit_draws = 2;
+    config.training.eval.noisy_fit_copies = 2;
     config
 }
 

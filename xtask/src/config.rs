@@ -99,7 +99,8 @@ impl ProtocolConfig {
     }
 }
 
-/// Eigenmode filtering policy names in the config (`stable_fit`: the stable fit instead).
+/// Eigenmode filtering policy names in the config (the stable fit is a fit option,
+/// `admd_stable_fit` and [`AdmdVariant::stable_fit`]).
 pub use training::FilterName;
 
 /// `[evaluation]`: how every method is evaluated.
@@ -110,6 +111,10 @@ pub struct EvaluationConfig {
     pub pedmd_degrees: Vec<usize>,
     /// Eigenmode filter of the pEDMD rollouts.
     pub pedmd_filter: FilterName,
+    /// Whether the default aDMD evaluation fits each `K` by the stable fit (spectral radius at
+    /// most `stable_rho_max`) instead of the plain least squares. Default false.
+    #[serde(default)]
+    pub admd_stable_fit: bool,
     /// Eigenmode filter of the aDMD rollouts.
     pub admd_filter: FilterName,
     /// Tolerance of the filter: modes with |lambda| > 1 + tol are filtered.
@@ -123,10 +128,10 @@ pub struct EvaluationConfig {
     /// Noise sigma of the noise-augmented copies in each letter's aDMD K fit (scaled units; the
     /// copies' number and seed are `training.eval`'s).
     pub admd_noisy_fit_sigma: f64,
-    /// Radius bound of the `stable_fit` policy (in `(0, 1]`).
+    /// Radius bound of the stable fit (in `(0, 1]`).
     pub stable_rho_max: f64,
     /// Further aDMD rows of Table 1: the same model evaluated with other settings (each becomes a
-    /// method `aDMD[readout, filter, sigma]`, with its own plots).
+    /// method `aDMD[readout, fit, sigma]`, with its own plots).
     pub admd_compare: Vec<AdmdVariant>,
     /// Noisy reconstructions drawn in the Table 2 plots per letter (all are evaluated).
     pub plotted_noisy: usize,
@@ -144,17 +149,21 @@ pub struct EvaluationConfig {
 pub struct AdmdVariant {
     /// Readout (as `admd_readout`).
     pub readout: training::Readout,
-    /// Filter policy or stable fit (as `admd_filter`).
+    /// The stable fit (as `admd_stable_fit`; default false).
+    #[serde(default)]
+    pub stable_fit: bool,
+    /// Filter policy (as `admd_filter`).
     pub filter: FilterName,
     /// Noisy-fit sigma (as `admd_noisy_fit_sigma`).
     pub noisy_fit_sigma: f64,
 }
 
 impl AdmdVariant {
-    /// Its aDMD label, `aDMD[readout, filter, sigma s]` in the tables.
+    /// Its aDMD label, `aDMD[readout, fit, sigma s]` in the tables.
     pub fn label(&self) -> protocol::AdmdLabel {
         protocol::AdmdLabel::Variant {
             readout: self.readout,
+            stable_fit: self.stable_fit,
             filter: self.filter,
             noisy_fit_sigma: self.noisy_fit_sigma,
         }
@@ -181,6 +190,7 @@ impl Default for EvaluationConfig {
         Self {
             pedmd_degrees: vec![3, 4],
             pedmd_filter: FilterName::None,
+            admd_stable_fit: false,
             admd_filter: FilterName::None,
             filter_tol: 1e-6,
             admd_kfit: KFit::NoisyCodes,
@@ -191,19 +201,22 @@ impl Default for EvaluationConfig {
                 // The state-inclusive observables with a spectral radius of at most 1.
                 AdmdVariant {
                     readout: training::Readout::StateInclusive,
-                    filter: FilterName::StableFit,
+                    stable_fit: true,
+                    filter: FilterName::None,
                     noisy_fit_sigma: training::eval::STATE_INCLUSIVE_NOISY_SIGMA,
                 },
                 // The paper's readout through the decoder, at its best settings (the previous
                 // default) ...
                 AdmdVariant {
                     readout: training::Readout::Decoder,
-                    filter: FilterName::StableFit,
+                    stable_fit: true,
+                    filter: FilterName::None,
                     noisy_fit_sigma: 0.05,
                 },
                 // ... and with the paper's filter.
                 AdmdVariant {
                     readout: training::Readout::Decoder,
+                    stable_fit: false,
                     filter: FilterName::Drop,
                     noisy_fit_sigma: 0.05,
                 },
@@ -227,17 +240,19 @@ impl EvaluationConfig {
             })
     }
 
-    /// A filter name as a koopman-linalg policy (`stable_fit` is a fit, not a filter: `None`).
+    /// A filter name as a koopman-linalg policy.
     pub fn policy(&self, name: FilterName) -> FilterPolicy {
         name.policy(self.filter_tol)
     }
 }
 
 impl EvaluationConfig {
-    /// The default aDMD evaluation (`admd_readout`, `admd_filter`, `admd_noisy_fit_sigma`).
+    /// The default aDMD evaluation (`admd_readout`, `admd_stable_fit`, `admd_filter`,
+    /// `admd_noisy_fit_sigma`).
     pub fn admd_default(&self) -> AdmdVariant {
         AdmdVariant {
             readout: self.admd_readout,
+            stable_fit: self.admd_stable_fit,
             filter: self.admd_filter,
             noisy_fit_sigma: self.admd_noisy_fit_sigma,
         }
@@ -258,10 +273,7 @@ impl EvaluationConfig {
                 noisy_fit_sigma: variant.noisy_fit_sigma,
                 ..noisy
             },
-            stable_rho_max: variant
-                .filter
-                .is_stable_fit()
-                .then_some(self.stable_rho_max),
+            stable_rho_max: variant.stable_fit.then_some(self.stable_rho_max),
             readout: variant.readout,
         }
     }
@@ -296,11 +308,6 @@ impl EvaluationConfig {
                 "invalid evaluation.{what} = {sigma}: must be finite and >= 0"
             );
         }
-        anyhow::ensure!(
-            self.pedmd_filter != FilterName::StableFit,
-            "invalid evaluation.pedmd_filter = \"stable_fit\": the stable fit is an aDMD option; \
-             use none, drop or stabilize"
-        );
         Ok(())
     }
 }

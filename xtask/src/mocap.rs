@@ -308,9 +308,9 @@ pub fn run(args: MocapArgs) -> anyhow::Result<()> {
 struct Rows(Vec<Row>);
 
 impl Rows {
-    fn push(&mut self, method: &str, clip: &str, metric: &str, value: f64) {
+    fn push(&mut self, method: MocapMethod, clip: &str, metric: &str, value: f64) {
         self.0.push(Row {
-            method: method.into(),
+            method: method.name().into(),
             clip: clip.into(),
             metric: metric.into(),
             value,
@@ -336,9 +336,14 @@ fn train_timed(
         train_set.len(),
         per_epoch * 1e3
     );
-    rows.push("aDMD", "training", "train_seconds_total", total);
-    rows.push("aDMD", "training", "train_seconds_per_epoch", per_epoch);
-    rows.push("aDMD", "training", "epochs", epochs as f64);
+    rows.push(MocapMethod::Admd, "training", "train_seconds_total", total);
+    rows.push(
+        MocapMethod::Admd,
+        "training",
+        "train_seconds_per_epoch",
+        per_epoch,
+    );
+    rows.push(MocapMethod::Admd, "training", "epochs", epochs as f64);
     Ok((trainer, factor))
 }
 
@@ -364,8 +369,39 @@ fn timing_grid(
     Ok(scaling)
 }
 
-/// The methods of the table, in its order.
-const METHODS: [&str; 4] = ["aDMD", "Hankel DMD", "DMP", "aDMD discrete"];
+/// A method of the table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum MocapMethod {
+    /// The rhythmic primitive on the trained encoder.
+    Admd,
+    /// The rhythmic primitive on the identity encoder of the delay windows.
+    HankelDmd,
+    /// The rhythmic DMP.
+    Dmp,
+    /// The discrete primitive on the trained encoder (no cycle: its starts are not applicable).
+    AdmdDiscrete,
+}
+
+impl MocapMethod {
+    /// The methods of the table, in its order.
+    const ALL: [Self; 4] = [Self::Admd, Self::HankelDmd, Self::Dmp, Self::AdmdDiscrete];
+
+    /// The name in the table and in `mocap.json`'s rows.
+    fn name(self) -> &'static str {
+        match self {
+            Self::Admd => "aDMD",
+            Self::HankelDmd => "Hankel DMD",
+            Self::Dmp => "DMP",
+            Self::AdmdDiscrete => "aDMD discrete",
+        }
+    }
+}
+
+impl std::fmt::Display for MocapMethod {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
 
 /// What every clip's fits share: the trained encoder, the identity encoder of the windows, and
 /// the rhythmic and discrete primitive parameters.
@@ -395,30 +431,30 @@ impl Fits {
         })
     }
 
-    /// Method `name` of [`METHODS`] fitted on `clip`.
-    fn fit(&self, name: &str, clip: &ClipData) -> anyhow::Result<Method> {
+    /// `method` fitted on `clip`.
+    fn fit(&self, method: MocapMethod, clip: &ClipData) -> anyhow::Result<Method> {
         let (x, p) = (clip.x.as_ref(), clip.x.ncols());
-        Ok(match name {
-            "aDMD" => Method::Koopman(Box::new(Primitive::fit_frozen(
+        Ok(match method {
+            MocapMethod::Admd => Method::Koopman(Box::new(Primitive::fit_frozen(
                 self.encoder.clone(),
                 x,
                 clip.dt,
                 &self.rhythmic,
             )?)),
-            "Hankel DMD" => Method::Koopman(Box::new(Primitive::fit_frozen(
+            MocapMethod::HankelDmd => Method::Koopman(Box::new(Primitive::fit_frozen(
                 self.identity.clone(),
                 x,
                 clip.dt,
                 &self.rhythmic,
             )?)),
-            "DMP" => {
+            MocapMethod::Dmp => {
                 let dm = Rhythmic::fit(x, clip.dt, Period::Samples(p), &RhythmicParams::default())?;
                 let mut o = dm.rollout_options(Length::Cycles(1.0));
                 o.tau = 16.0 * dm.tau();
                 let cycle = dm.rollout_with(&o)?;
                 Method::Dmp(Box::new(dm), cycle)
             }
-            _ => Method::Koopman(Box::new(Primitive::fit_frozen(
+            MocapMethod::AdmdDiscrete => Method::Koopman(Box::new(Primitive::fit_frozen(
                 self.encoder.clone(),
                 x,
                 clip.dt,
@@ -476,7 +512,7 @@ fn clip_rows(
 ) -> anyhow::Result<()> {
     let starts = ClipStarts::draw(clip, args.quick, rng);
     let mut generated = Vec::new();
-    for name in METHODS {
+    for name in MocapMethod::ALL {
         let t = Instant::now();
         let method = fits.fit(name, clip)?;
         rows.push(name, &clip.name, "fit_seconds", t.elapsed().as_secs_f64());
@@ -492,7 +528,7 @@ fn clip_rows(
                 );
             }
         }
-        generated.push((name, long));
+        generated.push((name.name(), long));
     }
     plot_clip(out, clip, &generated)
 }
@@ -500,7 +536,7 @@ fn clip_rows(
 /// The generated cycles from the demo's first frame (single and noisy E_pred, DTW, per-cycle
 /// amplitude drift and error); returns the long generation for the plot.
 fn cycle_rows(
-    name: &str,
+    name: MocapMethod,
     method: &Method,
     clip: &ClipData,
     starts: &ClipStarts,
@@ -536,7 +572,7 @@ fn cycle_rows(
 /// The random starts after one period: how many are on the method's cycle, and the worst
 /// distance (NaN for the discrete kind, which has no cycle).
 fn start_rows(
-    name: &str,
+    name: MocapMethod,
     method: &Method,
     clip: &ClipData,
     starts: &ClipStarts,
@@ -586,11 +622,11 @@ fn e_pred(pred: MatRef<'_, f64>, demo: MatRef<'_, f64>) -> f64 {
         .unwrap_or(f64::INFINITY)
 }
 
-fn value(report: &Report, method: &str, clip: &str, metric: &str) -> f64 {
+fn value(report: &Report, method: MocapMethod, clip: &str, metric: &str) -> f64 {
     report
         .rows
         .iter()
-        .find(|r| r.method == method && r.clip == clip && r.metric == metric)
+        .find(|r| r.method == method.name() && r.clip == clip && r.metric == metric)
         .map_or(f64::NAN, |r| r.value)
 }
 
@@ -635,7 +671,7 @@ fn clip_table(s: &mut String, report: &Report) {
         } else {
             "unseen"
         };
-        for m in METHODS {
+        for m in MocapMethod::ALL {
             let v = |k: &str| value(report, m, clip, k);
             let on = v("starts_on_cycle");
             let _ = writeln!(
@@ -671,7 +707,7 @@ fn amplitude_table(s: &mut String, report: &Report) {
     );
     let _ = writeln!(s, "|---|---|{}", "---|".repeat(CYCLES));
     for clip in WALKING_CLIPS {
-        for m in METHODS {
+        for m in MocapMethod::ALL {
             let cells: Vec<String> = (1..=CYCLES)
                 .map(|c| {
                     format!(
@@ -691,9 +727,14 @@ fn training_table(s: &mut String, report: &Report) {
     let _ = writeln!(
         s,
         "{} epochs: {:.2} s in total, {:.2} ms per epoch (median step).\n",
-        value(report, "aDMD", "training", "epochs"),
-        value(report, "aDMD", "training", "train_seconds_total"),
-        1e3 * value(report, "aDMD", "training", "train_seconds_per_epoch")
+        value(report, MocapMethod::Admd, "training", "epochs"),
+        value(report, MocapMethod::Admd, "training", "train_seconds_total"),
+        1e3 * value(
+            report,
+            MocapMethod::Admd,
+            "training",
+            "train_seconds_per_epoch"
+        )
     );
     let _ = writeln!(s, "| n | d | input n (d + 1) | ms per epoch |");
     let _ = writeln!(s, "|---|---|---|---|");

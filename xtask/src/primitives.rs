@@ -59,9 +59,9 @@ pub struct PrimitivesArgs {
     /// Settling horizon of the aDMD primitive in demo durations (`PrimitiveParams::settle_durations`).
     #[arg(long)]
     pub settle_durations: Option<f64>,
-    /// Noise sigma of the aDMD primitive's K fit (`PrimitiveParams::noise_sigma`).
+    /// Noise sigma of the aDMD primitive's K fit (`PrimitiveParams::noisy_fit_sigma`).
     #[arg(long)]
-    pub noise_sigma: Option<f64>,
+    pub noisy_fit_sigma: Option<f64>,
     /// Arrival window of the aDMD primitive, a fraction of the demo's duration
     /// (`PrimitiveParams::arrival_window`; 0 = no blend).
     #[arg(long)]
@@ -220,8 +220,8 @@ fn primitive_params(args: &PrimitivesArgs) -> anyhow::Result<PrimitiveParams> {
             other => bail!("--readout {other}: expected `rollout` or `state-rows`"),
         };
     }
-    if let Some(s) = args.noise_sigma {
-        base.noise_sigma = s;
+    if let Some(s) = args.noisy_fit_sigma {
+        base.noisy_fit_sigma = s;
     }
     Ok(base)
 }
@@ -248,7 +248,7 @@ fn fit_method(
     Ok(match which {
         0 => {
             let params = PrimitiveParams {
-                noise_stream: metrics::stream_for_name(&l.name),
+                noisy_fit_stream: metrics::stream_for_name(&l.name),
                 ..base.clone()
             };
             let p = Primitive::fit_frozen(frozen.clone(), demo, l.dt, &params.check()?)

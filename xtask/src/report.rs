@@ -525,6 +525,7 @@ mod tests {
     /// The paper's aDMD variant, `aDMD[decoder, drop, sigma 0.05]`.
     const PAPER_VARIANT: Method = Method::Admd(AdmdLabel::Variant {
         readout: training::Readout::Decoder,
+        stable_fit: false,
         filter: training::FilterName::Drop,
         noisy_fit_sigma: 0.05,
     });
@@ -537,7 +538,8 @@ mod tests {
             Method::Admd(AdmdLabel::PaperHorizon),
             Method::Admd(AdmdLabel::Variant {
                 readout: training::Readout::Decoder,
-                filter: training::FilterName::StableFit,
+                stable_fit: true,
+                filter: training::FilterName::None,
                 noisy_fit_sigma: 0.05,
             }),
         ];

@@ -5,7 +5,7 @@
 //! unseen letters (mean and median single and noisy `E_pred`, diverged letters counted apart) and
 //! on the training letters (mean single `E_pred`). Two kinds of option:
 //! - **evaluation options** (no retraining; the base model is trained once, or loaded with
-//!   `--from-checkpoint`): the filter policy (`none`, `drop`, `stabilize`, `stable_fit`), the K fit
+//!   `--from-checkpoint`): the filter policy (`none`, `drop`, `stabilize`) or the stable fit, the K fit
 //!   (clean or noise-augmented codes), the number and sigma of the noise-augmented copies, and the
 //!   pseudo-inverse truncation of the evaluation fit;
 //! - **training options** (one retraining each, `--jobs` at a time, each single-threaded): the
@@ -27,7 +27,7 @@ use serde::Serialize;
 use serde_json::json;
 
 use self::variants::{eval_variants, train_variants};
-use crate::config::{FilterName, ReproduceConfig};
+use crate::config::ReproduceConfig;
 use crate::reproduce::{
     admd_run, checked, dmp_run, load_letters, pedmd_noisy_fit, pedmd_run, workspace_root,
 };
@@ -185,11 +185,11 @@ fn training_fingerprint(config: &ReproduceConfig) -> anyhow::Result<String> {
 
 /// The Hankel DMD baseline's fit ([`protocol::HankelDmd`]): with [`KFit::NoisyCodes`] the
 /// noise-augmented copies of sigma `sigma` (their number and seed from `training.eval`), with
-/// the stable-fit filter the stable fit at the evaluation's `stable_rho_max`.
+/// `stable_fit` the stable fit at the evaluation's `stable_rho_max`.
 fn hankel_method(
     config: &ReproduceConfig,
     kfit: KFit,
-    filter: FilterName,
+    stable_fit: bool,
     sigma: f64,
 ) -> anyhow::Result<protocol::HankelDmd> {
     let eval = training::EvalConfig {
@@ -201,9 +201,7 @@ fn hankel_method(
             KFit::NoisyCodes => Some(training::eval::noisy_fit(&eval)?),
             KFit::Clean => None,
         },
-        stable_rho_max: filter
-            .is_stable_fit()
-            .then_some(config.evaluation.stable_rho_max),
+        stable_rho_max: stable_fit.then_some(config.evaluation.stable_rho_max),
     })
 }
 
@@ -393,16 +391,17 @@ fn hankel_rows(
 ) -> anyhow::Result<Vec<StudyRow>> {
     let mut rows = Vec::new();
     let sigma = base.evaluation.admd_noisy_fit_sigma;
-    for (kfit, filter, sigma) in [
-        (KFit::Clean, FilterName::None, 0.0),
-        (KFit::Clean, FilterName::StableFit, 0.0),
-        (KFit::NoisyCodes, FilterName::None, 0.05),
-        (KFit::NoisyCodes, FilterName::StableFit, 0.05),
-        (KFit::NoisyCodes, FilterName::None, sigma),
-        (KFit::NoisyCodes, FilterName::StableFit, sigma),
+    for (kfit, stable_fit, sigma) in [
+        (KFit::Clean, false, 0.0),
+        (KFit::Clean, true, 0.0),
+        (KFit::NoisyCodes, false, 0.05),
+        (KFit::NoisyCodes, true, 0.05),
+        (KFit::NoisyCodes, false, sigma),
+        (KFit::NoisyCodes, true, sigma),
     ] {
         let t = Instant::now();
-        let evaluation = protocol::Evaluation::HankelDmd(hankel_method(base, kfit, filter, sigma)?);
+        let evaluation =
+            protocol::Evaluation::HankelDmd(hankel_method(base, kfit, stable_fit, sigma)?);
         let results: Vec<LetterResult> = protocol::evaluate(protocol, letters, &evaluation)?
             .into_iter()
             .map(|e| e.result)
@@ -411,7 +410,7 @@ fn hankel_rows(
         if kfit == KFit::NoisyCodes {
             label.push_str(&format!(", noisy-copies fit (sigma {sigma})"));
         }
-        if filter.is_stable_fit() {
+        if stable_fit {
             label.push_str(", stable fit");
         }
         rows.push(row(
@@ -490,7 +489,7 @@ fn base_rows(
             base_model.epoch(),
             base.evaluation.admd_kfit,
             default.readout.as_str(),
-            default.filter.as_str(),
+            training::fit_label(default.stable_fit, default.filter),
             default.noisy_fit_sigma
         ),
         retrained,

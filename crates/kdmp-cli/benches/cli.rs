@@ -3,7 +3,7 @@
 //! Setup: a 1000-sample planar spiral, a model trained for 50 epochs through `kdmp train`
 //! (defaults: d = 20, 42-[20, 20]-20). `kdmp_fit/t1000`: `fit_demo` (the movement primitive,
 //! `primitive::Primitive::fit`) with the default parameters (no noisy copies);
-//! `kdmp_fit/t1000_noisy`: with `noise_sigma = 0.015` and the default column budget (1200: two
+//! `kdmp_fit/t1000_noisy`: with `noisy_fit_sigma = 0.015` and the default column budget (1200: two
 //! copies of weight 5 for the 1020 padded windows); `kdmp_generate/steps1000`: `generate` of
 //! 1000 samples from the demo's start; `kdmp_generate/steps1000_goal_tau`: the same with a new
 //! start and goal, `tau = 2` and a 10x output rate; `kdmp_eval/t1000`: `evaluate_demos` of the
@@ -53,7 +53,7 @@ fn bench(c: &mut Criterion) {
     assert_eq!(demo.len(), 1000);
     let params = primitive::PrimitiveParams::default();
     let noisy = primitive::PrimitiveParams {
-        noise_sigma: 0.015,
+        noisy_fit_sigma: 0.015,
         ..primitive::PrimitiveParams::default()
     };
     let mut g = c.benchmark_group("kdmp_fit");

@@ -54,14 +54,14 @@ pub enum Command {
     /// crate's, as the LASA runner and Python: goal-relative observables, a contracting K).
     #[command(
         after_help = "Example:\n  kdmp fit --model model/ --demo c.csv --out c.k.json\n  \
-        kdmp fit --model model/ --demo c.csv --out c.k.json --params primitive.json --noisy-sigma 0.015\n\n\
+        kdmp fit --model model/ --demo c.csv --out c.k.json --params primitive.json --noisy-fit-sigma 0.015\n\n\
         The K file holds the self-contained primitive (goal, dt, scale factor, parameters, K, the \
         frozen encoder): observables [Phi(w) - Phi(w_g); x - g] on the demo padded to start at rest \
         and end at its goal, K capped at a spectral radius below 1, so every motion generated from it \
         converges to its goal. --params FILE.json: fields of primitive::PrimitiveParams (defaults \
-        otherwise; scale_factor and noise_stream are set from the model and the demo's name); \
-        --noisy-sigma sets its noise_sigma. --readout, --kfit, --filter, --filter-tol and \
-        --noisy-columns are `kdmp eval`'s (the paper's plain per-demo fit).\n\n\
+        otherwise; scale_factor and noisy_fit_stream are set from the model and the demo's name); \
+        --noisy-fit-sigma sets its noisy_fit_sigma. --readout, --kfit, --filter, --filter-tol and \
+        --noisy-fit-column-budget are `kdmp eval`'s (the paper's plain per-demo fit).\n\n\
         --kind rhythmic: the demo is one cycle (or --period samples of it); writes a rhythmic K file \
         for `kdmp generate --cycles N [--tau T --amplitude A --phase P --start ...]`."
     )]
@@ -103,7 +103,7 @@ pub struct FitArgs {
     #[arg(long)]
     pub subsample: Option<usize>,
     /// The primitive's parameters (discrete kind): a JSON object of `primitive::PrimitiveParams`
-    /// fields, the others at their defaults; `scale_factor` and `noise_stream` are set from the
+    /// fields, the others at their defaults; `scale_factor` and `noisy_fit_stream` are set from the
     /// model and the demo's name.
     #[arg(long)]
     pub params: Option<PathBuf>,
@@ -116,14 +116,15 @@ pub struct FitArgs {
 }
 
 /// The K-fitting flags shared by `kdmp fit` and `kdmp eval` (`--readout`, `--kfit`,
-/// `--filter`, `--filter-tol`, `--noisy-columns`: `eval`'s only).
+/// `--stable-fit`, `--filter`, `--filter-tol`, `--noisy-fit-column-budget`: `eval`'s only).
 #[derive(Debug, Args)]
 pub struct FitFlags {
     /// Observables and readout. state-inclusive: K is fitted on the codes with the current state
     /// appended, z = [Phi(x^(d)); x] (m + n observables), and the state is read from the last n
     /// rows of K^s z (no decoder); it generalises to demos unlike the training ones. decoder: K on
-    /// the m codes, the state decoded by Psi (the paper's readout). Recorded in the K file.
-    /// [default: state-inclusive]
+    /// the m codes, the state decoded by Psi (the paper's readout). linear: a per-demo
+    /// least-squares readout of the demo's own codes; decoder-plus-linear: the decoder plus a
+    /// linear correction of its residual. [default: state-inclusive]
     #[arg(long, value_enum)]
     pub readout: Option<ReadoutArg>,
     /// Standard deviation of the noise-augmented copies of --kfit noisy (scaled units, on every
@@ -131,26 +132,30 @@ pub struct FitFlags {
     /// eval.noisy_fit_sigma (0.05 = the training sigma unless the config says otherwise) for
     /// decoder: the values each readout measured best at on LASA's unseen letters at T = 100.
     /// On full-rate LASA (T = 1000) state-inclusive did better at 0.005. `kdmp fit`: the
-    /// primitive's noise_sigma (default 0).
-    #[arg(long)]
-    pub noisy_sigma: Option<f64>,
+    /// primitive's noisy_fit_sigma (default 0).
+    #[arg(long, alias = "noisy-sigma")]
+    pub noisy_fit_sigma: Option<f64>,
     /// Codes each demo's K is fitted from. [default: noisy]
     #[arg(long, value_enum)]
     pub kfit: Option<KFitArg>,
-    /// Eigenmode filter applied to K (modes with |lambda| > 1 + tol), or the stable fit.
-    /// [default: stable-fit]
+    /// Whether K is the stable fit (spectral radius at most 1; an already stable fit
+    /// unchanged) rather than the plain least squares. [default: true]
+    #[arg(long, value_name = "BOOL")]
+    pub stable_fit: Option<bool>,
+    /// Eigenmode filter applied to K after the fit (modes with |lambda| > 1 + tol).
+    /// [default: none]
     #[arg(long, value_enum)]
     pub filter: Option<FilterArg>,
     /// Filter tolerance (default: the model's eval.filter_tol).
     #[arg(long)]
     pub filter_tol: Option<f64>,
     /// Noisy-codes column budget: a demo of N delay states draws k = ceil(BUDGET / N) noisy
-    /// copies (clamped to 1..=D, D = the model's eval.noisy_fit_draws, default 10), each weighted
+    /// copies (clamped to 1..=D, D = the model's eval.noisy_fit_copies, default 10), each weighted
     /// D / k so the noisy pairs keep the weight of D copies. Default 800 = the protocol's 10
     /// copies x 80 states: exactly D copies at T = 100, one copy of weight 10 at T = 1000 (d = 20).
     /// 0: always D copies. [default: 800]
-    #[arg(long)]
-    pub noisy_columns: Option<usize>,
+    #[arg(long, alias = "noisy-columns")]
+    pub noisy_fit_column_budget: Option<usize>,
     /// Which primitive: discrete (the demo's K, the K file) or rhythmic (the demo is one cycle:
     /// periodic Koopman modes on the unit circle at the harmonics of its base frequency, every
     /// other mode decaying onto the cycle; a rhythmic K file for `kdmp generate --cycles`).
@@ -169,15 +174,16 @@ impl FitFlags {
     pub fn options(&self) -> FitOptions {
         let d = FitOptions::default();
         let columns = self
-            .noisy_columns
+            .noisy_fit_column_budget
             .unwrap_or(training::eval::DEFAULT_NOISY_COLUMN_BUDGET);
         FitOptions {
             readout: self.readout.map_or(d.readout, Into::into),
-            noisy_sigma: self.noisy_sigma,
+            noisy_fit_sigma: self.noisy_fit_sigma,
             kfit: self.kfit.map_or(d.kfit, Into::into),
+            stable_fit: self.stable_fit.unwrap_or(d.stable_fit),
             filter: self.filter.map_or(d.filter, Into::into),
             filter_tol: self.filter_tol,
-            noisy_columns: (columns > 0).then_some(columns),
+            noisy_fit_column_budget: (columns > 0).then_some(columns),
         }
     }
 
@@ -187,9 +193,13 @@ impl FitFlags {
         [
             ("--readout", self.readout.is_some()),
             ("--kfit", self.kfit.is_some()),
+            ("--stable-fit", self.stable_fit.is_some()),
             ("--filter", self.filter.is_some()),
             ("--filter-tol", self.filter_tol.is_some()),
-            ("--noisy-columns", self.noisy_columns.is_some()),
+            (
+                "--noisy-fit-column-budget",
+                self.noisy_fit_column_budget.is_some(),
+            ),
         ]
         .into_iter()
         .find_map(|(name, given)| given.then_some(name))
@@ -299,13 +309,13 @@ fn fit(a: &FitArgs) -> Result<()> {
                 file: path.clone(),
                 source,
             })?;
-            serde_json::from_str::<primitive::PrimitiveParams>(&text)
+            kdmp_model::primitive_params_from_json(&text)
                 .map_err(|e| Error::input(path, format!("invalid primitive parameters: {e}")))?
         }
         None => primitive::PrimitiveParams::default(),
     };
-    if let Some(sigma) = a.k.noisy_sigma {
-        params.noise_sigma = sigma;
+    if let Some(sigma) = a.k.noisy_fit_sigma {
+        params.noisy_fit_sigma = sigma;
     }
     let started = Instant::now();
     let k = fit_demo(&model, &demo, &a.demo, subsample, &params)?;
@@ -327,7 +337,7 @@ fn print_fit(k: &KFile, subsample: usize, seconds: f64, out_path: &Path) {
             "{c} noisy cop{} of weight {}, sigma {}",
             if c == 1 { "y" } else { "ies" },
             r.copy_weight,
-            p.params().noise_sigma
+            p.params().noisy_fit_sigma
         ),
     };
     let _ = writeln!(
@@ -603,20 +613,11 @@ fn eval(a: &EvalArgs) -> Result<()> {
          readout {}, noisy-fit sigma {}",
         model.meta.scale_factor,
         protocol::ProtocolParams::default().noisy_ics,
-        options.readout.as_str(),
-        options.noisy_sigma(&model)
+        options.readout.option_name(),
+        options.noisy_fit_sigma(&model)
     );
     if let Some(path) = &a.json {
-        let v = serde_json::json!({
-            "model": model.dir.display().to_string(),
-            "subsample": subsample,
-            "readout": options.readout,
-            "noisy_sigma": options.noisy_sigma(&model),
-            "kfit": format!("{:?}", options.kfit).to_lowercase(),
-            "filter": options.filter,
-            "noisy_columns": options.noisy_columns,
-            "demos": results,
-        });
+        let v = kdmp_model::eval_report(&model, subsample, &options, &results);
         write_atomic(
             path,
             serde_json::to_string_pretty(&v)

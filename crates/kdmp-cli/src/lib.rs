@@ -4,9 +4,9 @@
 //!
 //! ```text
 //! kdmp train    --demos PATH... [--config FILE.toml] [--delays 20] [--subsample 1] --out MODEL_DIR
-//! kdmp fit      --model MODEL_DIR --demo PATH --out K_FILE [--params PRIMITIVE.json] [--noisy-sigma S]
+//! kdmp fit      --model MODEL_DIR --demo PATH --out K_FILE [--params PRIMITIVE.json] [--noisy-fit-sigma S]
 //! kdmp generate --model MODEL_DIR --koopman K_FILE [--start X,Y,...] [--goal X,Y,...] [--tau T] [--dt S] [--steps N] --out PATH
-//! kdmp eval     --model MODEL_DIR --demos PATH... [--readout state-inclusive|decoder] [--kfit noisy|clean] [--noisy-sigma S] [--filter stable-fit|none|drop|stabilize] [--noisy-columns 800] [--json FILE]
+//! kdmp eval     --model MODEL_DIR --demos PATH... [--readout state-inclusive|decoder] [--kfit noisy|clean] [--noisy-fit-sigma S] [--stable-fit true|false] [--filter none|drop|stabilize] [--noisy-fit-column-budget 800] [--json FILE]
 //! kdmp fit      --model MODEL_DIR --demo PATH --out K_FILE --kind rhythmic [--period P]
 //! kdmp generate --model MODEL_DIR --koopman K_FILE --cycles N [--tau T] [--amplitude A] [--phase RAD] [--start X,Y,...] --out PATH
 //! kdmp eval     --model MODEL_DIR --demos PATH... --kind rhythmic [--period P] [--json FILE]
@@ -17,8 +17,8 @@
 //! # One pipeline: `fit` and `generate` run the `primitive` crate
 //! `fit` (the discrete kind, the default) is `primitive::Primitive::fit` with the model's frozen
 //! encoder ([`kdmp_model::fit_demo`]): the parameters are `primitive::PrimitiveParams` (defaults, or the
-//! fields given in `--params FILE.json`; `--noisy-sigma` sets `noise_sigma`), with
-//! `scale_factor` = the model's and `noise_stream` = `metrics::stream_for_name` of the demo's
+//! fields given in `--params FILE.json`; `--noisy-fit-sigma` sets `noisy_fit_sigma`), with
+//! `scale_factor` = the model's and `noisy_fit_stream` = `metrics::stream_for_name` of the demo's
 //! name ([`kdmp_model::primitive_params`]), exactly as the LASA runner (`cargo xtask primitives`) and
 //! Python's `Model.fit` fit it. The observables are goal-relative,
 //! `z(w) = [Phi(w) - Phi(w_g); x_newest(w) - g]`, on the demo padded to start at rest and end at
@@ -43,8 +43,9 @@
 //! (`state-inclusive`, the default: `z = [Phi(x^(d)); x]`, the state read from the last `n`
 //! rows; `decoder`: the paper's `Psi`), the codes (`noisy`: the clean codes plus those of
 //! noise-augmented copies, [`kdmp_model::STATE_INCLUSIVE_NOISY_SIGMA`] or the model's `eval.noisy_fit_sigma`
-//! by readout; `clean`), the filter (`stable-fit`, spectral radius <= 1, the protocol's default;
-//! `none`, `drop`, `stabilize`) and the noisy-copy column budget (`--noisy-columns`, default 800:
+//! by readout; `clean`), the fit (`--stable-fit true`, the default: spectral radius <= 1;
+//! `false`: the plain least squares), the filter after it (`none`, the default; `drop`,
+//! `stabilize`) and the noisy-copy column budget (`--noisy-fit-column-budget`, default 800:
 //! a demo of `N` delay states draws `ceil(800 / N)` copies clamped to `1..=D`, each weighted
 //! `D / k`, `training::eval::noisy_copies`; 0: always `D`). These flags are `eval`'s only:
 //! `fit` refuses them.

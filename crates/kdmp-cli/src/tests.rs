@@ -46,7 +46,7 @@ fn small_config_latent(epochs: usize, latent_dim: usize) -> String {
     c.model.latent_dim = latent_dim;
     c.epochs = epochs;
     c.checkpoint_every = 5;
-    c.eval.noisy_fit_draws = 2;
+    c.eval.noisy_fit_copies = 2;
     c.to_toml()
 }
 
@@ -491,6 +491,7 @@ fn k_files_only_work_with_their_model() {
     // `kdmp eval`'s flags on `kdmp fit`.
     for flag in [
         ["--readout", "decoder"],
+        ["--stable-fit", "false"],
         ["--filter", "none"],
         ["--kfit", "clean"],
     ] {
@@ -511,7 +512,7 @@ fn k_files_only_work_with_their_model() {
     }
 }
 
-/// `kdmp eval`'s noisy-fit sigma defaults per readout and `--noisy-sigma` overrides it;
+/// `kdmp eval`'s noisy-fit sigma defaults per readout and `--noisy-fit-sigma` overrides it;
 /// `kdmp fit` / `generate` are the primitive crate's fit and generation.
 #[test]
 fn eval_options_per_readout_and_fit_is_the_primitives() {
@@ -519,27 +520,30 @@ fn eval_options_per_readout_and_fit_is_the_primitives() {
     let model = Model::load(&f.model()).unwrap();
     let demo = crate::read_trajectory(&f.path("a.csv"), &crate::InputOptions::default()).unwrap();
     let opts = kdmp_model::FitOptions::default();
-    assert_eq!(opts.readout, kdmp_model::ReadoutName::StateInclusive);
+    assert_eq!(opts.readout, kdmp_model::Readout::StateInclusive);
     assert_eq!(
-        opts.noisy_sigma(&model),
+        opts.noisy_fit_sigma(&model),
         kdmp_model::STATE_INCLUSIVE_NOISY_SIGMA
     );
     let dec = kdmp_model::FitOptions {
-        readout: kdmp_model::ReadoutName::Decoder,
+        readout: kdmp_model::Readout::Decoder,
         ..opts
     };
-    assert_eq!(dec.noisy_sigma(&model), model.config.eval.noisy_fit_sigma);
+    assert_eq!(
+        dec.noisy_fit_sigma(&model),
+        model.config.eval.noisy_fit_sigma
+    );
     let given = kdmp_model::FitOptions {
-        noisy_sigma: Some(0.2),
+        noisy_fit_sigma: Some(0.2),
         ..dec
     };
     assert_eq!(given.settings(&model).unwrap().noisy.noisy_fit_sigma, 0.2);
     let bad = kdmp_model::FitOptions {
-        noisy_sigma: Some(-1.0),
+        noisy_fit_sigma: Some(-1.0),
         ..opts
     };
     let e = bad.settings(&model).unwrap_err();
-    assert!(e.to_string().contains("--noisy-sigma -1"), "{e}");
+    assert!(e.to_string().contains("--noisy-fit-sigma -1"), "{e}");
     assert!(e.is_caller_error(), "{e}");
     // `kdmp fit` is the primitive crate's fit with the model's scale factor and the demo's
     // noise stream, and `generate` its generation: the library and the CLI run one pipeline.
@@ -549,7 +553,7 @@ fn eval_options_per_readout_and_fit_is_the_primitives() {
     let valid = kdmp_model::primitive_params(&model, &demo.name, &params).unwrap();
     assert_eq!(valid.get().scale_factor, model.meta.scale_factor);
     assert_eq!(
-        valid.get().noise_stream,
+        valid.get().noisy_fit_stream,
         metrics::stream_for_name(&demo.name)
     );
     let direct =

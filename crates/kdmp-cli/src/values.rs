@@ -1,9 +1,9 @@
 //! The command line's names of the library's choices (`--readout`, `--kfit`, `--filter`,
 //! `--kind`), each mapped onto the library's type.
 
-use kdmp_model::{FilterName, KFitName, ReadoutName};
+use kdmp_model::{FilterName, KFit, Readout};
 
-/// `--readout`: how a rolled-out `K` is read back as a state ([`ReadoutName`]).
+/// `--readout`: how a rolled-out `K` is read back as a state ([`Readout`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum ReadoutArg {
     /// State-inclusive observables `z = [Phi(x^(d)); x]`: the state is read from the last `n`
@@ -11,18 +11,24 @@ pub enum ReadoutArg {
     StateInclusive,
     /// The paper's readout: `K` rolls out the codes and the decoder maps them back.
     Decoder,
+    /// A per-demo linear readout `x ~= C [z; 1]` of the demo's own codes (no decoder).
+    Linear,
+    /// The decoder plus a per-demo linear correction of its residual.
+    DecoderPlusLinear,
 }
 
-impl From<ReadoutArg> for ReadoutName {
+impl From<ReadoutArg> for Readout {
     fn from(a: ReadoutArg) -> Self {
         match a {
-            ReadoutArg::StateInclusive => ReadoutName::StateInclusive,
-            ReadoutArg::Decoder => ReadoutName::Decoder,
+            ReadoutArg::StateInclusive => Readout::StateInclusive,
+            ReadoutArg::Decoder => Readout::Decoder,
+            ReadoutArg::Linear => Readout::Linear,
+            ReadoutArg::DecoderPlusLinear => Readout::DecoderPlusLinear,
         }
     }
 }
 
-/// `--kfit`: which codes `K` is fitted from ([`KFitName`]).
+/// `--kfit`: which codes `K` is fitted from ([`KFit`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum KFitArg {
     /// The demo's clean codes only.
@@ -31,16 +37,16 @@ pub enum KFitArg {
     Noisy,
 }
 
-impl From<KFitArg> for KFitName {
+impl From<KFitArg> for KFit {
     fn from(a: KFitArg) -> Self {
         match a {
-            KFitArg::Clean => KFitName::Clean,
-            KFitArg::Noisy => KFitName::Noisy,
+            KFitArg::Clean => KFit::Clean,
+            KFitArg::Noisy => KFit::NoisyCodes,
         }
     }
 }
 
-/// `--filter`: the eigenmode filter applied to a fitted `K`, or the stable fit ([`FilterName`]).
+/// `--filter`: the eigenmode filter applied to a fitted `K` ([`FilterName`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum FilterArg {
     /// No filtering.
@@ -49,8 +55,6 @@ pub enum FilterArg {
     Drop,
     /// Project the eigenvalues with `|lambda| > 1 + tol` onto the unit circle.
     Stabilize,
-    /// No filter, but `K` from the stable fit (spectral radius at most 1 by construction).
-    StableFit,
 }
 
 impl From<FilterArg> for FilterName {
@@ -59,7 +63,6 @@ impl From<FilterArg> for FilterName {
             FilterArg::None => FilterName::None,
             FilterArg::Drop => FilterName::Drop,
             FilterArg::Stabilize => FilterName::Stabilize,
-            FilterArg::StableFit => FilterName::StableFit,
         }
     }
 }

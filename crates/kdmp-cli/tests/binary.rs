@@ -44,7 +44,7 @@ fn config_toml(epochs: usize, checkpoint_every: usize) -> String {
     c.model.latent_dim = 16;
     c.epochs = epochs;
     c.checkpoint_every = checkpoint_every;
-    c.eval.noisy_fit_draws = 3;
+    c.eval.noisy_fit_copies = 3;
     c.to_toml()
 }
 
@@ -353,7 +353,7 @@ fn both_readouts_round_trip() {
             serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
         assert_eq!(v["readout"], readout.replace('-', "_"));
         let sigma = if readout == "decoder" { 0.05 } else { 0.015 };
-        assert_eq!(v["noisy_sigma"].as_f64(), Some(sigma));
+        assert_eq!(v["noisy_fit_sigma"].as_f64(), Some(sigma));
         for d in v["demos"].as_array().unwrap() {
             let e = d["single_pred"].as_f64().expect("finite E_pred");
             assert!(e.is_finite() && e < 5.0, "{readout}: E_pred {e}");

@@ -81,8 +81,9 @@ impl KFile {
             file: file.to_path_buf(),
             what,
         };
-        let raw: serde_json::Value =
+        let mut raw: serde_json::Value =
             serde_json::from_str(text).map_err(|e| bad(format!("invalid JSON: {e}")))?;
+        crate::legacy::upgrade_primitive_params(&mut raw);
         let format = raw.get("format").and_then(|f| f.as_str()).unwrap_or("");
         if format == OLD_KFILE_FORMAT {
             return Err(bad(format!(

@@ -67,6 +67,7 @@ mod atomic;
 mod dir;
 mod error;
 mod kfile;
+mod legacy;
 pub mod motion;
 pub mod rhythmic;
 mod train;
@@ -78,9 +79,11 @@ pub use error::{Error, Result};
 pub use kfile::{
     check_primitive_model, format_of, KFile, KFILE_FORMAT, OLD_KFILE_FORMAT, RHYTHMIC_FORMAT,
 };
+pub use legacy::{primitive_params_from_json, upgrade_primitive_params};
 pub use motion::{
-    default_samples, evaluate_demo, evaluate_demos, fit_demo, generate, primitive_params, DemoEval,
-    FilterName, FitOptions, GenerateRequest, KFitName, ReadoutName, STATE_INCLUSIVE_NOISY_SIGMA,
+    default_samples, eval_report, evaluate_demo, evaluate_demos, fit_demo, generate,
+    primitive_params, DemoEval, FilterName, FitOptions, GenerateRequest, KFit, Readout,
+    STABLE_FIT_RHO_MAX, STATE_INCLUSIVE_NOISY_SIGMA,
 };
 pub use rhythmic::{
     evaluate_rhythmic, fit_rhythmic, generate_rhythmic, RhythmicEval, RhythmicGenerate, EVAL_CYCLES,

@@ -13,145 +13,72 @@
 use std::path::Path;
 
 use primitive::{DiscretePrimitive, GenerateOptions, Kind, Primitive, PrimitiveParams};
-use serde::{Deserialize, Serialize};
-use training::{EvalSettings, KFit};
+use serde::Serialize;
+use training::EvalSettings;
 
 use crate::dir::Model;
 use crate::kfile::KFile;
 use crate::trajectory::Trajectory;
 use crate::{Error, Result};
 
-/// Eigenmode filter applied to a fitted `K`, or the stable fit (`--filter`): the training
-/// crate's one name of that choice.
+/// Eigenmode filter applied to a fitted `K` (`--filter`): the training crate's one name of
+/// that choice. The stable fit is a fit option ([`FitOptions::stable_fit`]).
 pub use training::FilterName;
 
-/// Which codes `K` is fitted from (`--kfit`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum KFitName {
-    /// The demo's clean codes only.
-    Clean,
-    /// Clean codes plus `eval.noisy_fit_draws` noise-augmented copies (the training crate's
-    /// evaluation default).
-    #[default]
-    Noisy,
-}
+/// Which codes `K` is fitted from (`--kfit`: `clean`, `noisy`) and how a rolled-out `K` is read
+/// back as a state (`--readout`): the training crate's one name of each choice.
+pub use training::{KFit, Readout};
 
-impl KFitName {
-    /// Every value with its option name (`--kfit`, `kfit=`), in the order the front ends list
-    /// them.
-    pub const NAMES: [(&'static str, Self); 2] = [("clean", Self::Clean), ("noisy", Self::Noisy)];
+/// Noisy-fit sigma of [`Readout::StateInclusive`] when `--noisy-fit-sigma` is not given: the
+/// training crate's decision (measured there).
+pub use training::eval::STATE_INCLUSIVE_NOISY_SIGMA;
 
-    /// As the training crate's type.
-    #[must_use]
-    pub fn kfit(self) -> KFit {
-        match self {
-            KFitName::Clean => KFit::Clean,
-            KFitName::Noisy => KFit::NoisyCodes,
-        }
-    }
-}
-
-/// Noisy-fit sigma of [`ReadoutName::StateInclusive`] when `--noisy-sigma` is not given
-/// (scaled units, every delay-state component). Measured by the lead on LASA's 19 unseen letters
-/// (protocol T = 100): the state-inclusive observables are best at this smaller sigma, while the
-/// decoder readout is best at the training sigma 0.05.
-pub const STATE_INCLUSIVE_NOISY_SIGMA: f64 = 0.015;
-
-/// How a rolled-out `K` is read back as a state (`--readout`; recorded in the [`KFile`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum ReadoutName {
-    /// State-inclusive observables `z = [Phi(x^(d)); x]` (the codes with the current state `x`,
-    /// the delay state's first `n` rows, appended): `K` is `(m + n)` square and the state is read
-    /// from the last `n` rows of `K^s z_0`, no decoder (`training::Readout::StateInclusive`).
-    /// Generalises to demos unlike the training ones (LASA, 19 unseen letters: mean single
-    /// `E_pred` 0.0246 against 0.124 with the decoder, stable fit).
-    #[default]
-    StateInclusive,
-    /// The paper's readout: `K` (`m` square) rolls out the codes and the decoder maps them back,
-    /// the first `n` rows of `Psi(z_s)`.
-    Decoder,
-}
-
-impl ReadoutName {
-    /// Every value with its option name (`--readout`, `readout=`), in the order the front ends
-    /// list them.
-    pub const NAMES: [(&'static str, Self); 2] = [
-        ("state-inclusive", Self::StateInclusive),
-        ("decoder", Self::Decoder),
-    ];
-
-    /// As the training crate's type.
-    #[must_use]
-    pub fn readout(self) -> training::Readout {
-        match self {
-            ReadoutName::StateInclusive => training::Readout::StateInclusive,
-            ReadoutName::Decoder => training::Readout::Decoder,
-        }
-    }
-
-    /// The name on the command line (`state-inclusive`, `decoder`).
-    #[must_use]
-    pub fn as_str(self) -> &'static str {
-        match self {
-            ReadoutName::StateInclusive => "state-inclusive",
-            ReadoutName::Decoder => "decoder",
-        }
-    }
-
-    /// Observables besides the `m` codes: the state dimension `n` for state-inclusive, else 0.
-    #[must_use]
-    pub fn state_rows(self, n: usize) -> usize {
-        self.readout().state_rows(n)
-    }
-
-    /// The noisy-fit sigma when none is given: [`STATE_INCLUSIVE_NOISY_SIGMA`] for
-    /// state-inclusive, the model's `eval.noisy_fit_sigma` (default 0.05, the training sigma) for
-    /// the decoder.
-    #[must_use]
-    pub fn default_noisy_sigma(self, model: &Model) -> f64 {
-        match self {
-            ReadoutName::StateInclusive => STATE_INCLUSIVE_NOISY_SIGMA,
-            ReadoutName::Decoder => model.config.eval.noisy_fit_sigma,
-        }
-    }
-}
+/// Spectral-radius bound of [`FitOptions::stable_fit`]: 1, a `K` that does not grow (the
+/// protocol's `stable_rho_max`, `docs/protocol.md`).
+pub const STABLE_FIT_RHO_MAX: f64 = 1.0;
 
 /// How a demonstration's `K` is fitted and filtered.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FitOptions {
-    /// Observables and readout.
-    pub readout: ReadoutName,
-    /// Standard deviation of the noise-augmented copies (`--noisy-sigma`, scaled units; `None`:
-    /// [`ReadoutName::default_noisy_sigma`]).
-    pub noisy_sigma: Option<f64>,
+    /// Observables and readout. Default [`Readout::StateInclusive`]: `z = [Phi(x^(d)); x]`, the
+    /// state read from its last `n` rows, no decoder (LASA, 19 unseen letters: mean single
+    /// `E_pred` 0.0246 against 0.124 with the decoder, stable fit).
+    pub readout: Readout,
+    /// Standard deviation of the noise-augmented copies (`--noisy-fit-sigma`, scaled units; `None`:
+    /// [`FitOptions::noisy_fit_sigma`]).
+    pub noisy_fit_sigma: Option<f64>,
     /// Codes used for the fit.
-    pub kfit: KFitName,
-    /// Eigenmode filter.
+    pub kfit: KFit,
+    /// Whether `K` is the stable fit (`--stable-fit`; spectral radius at most 1,
+    /// `koopman_linalg::fit_dmd_stable`: an already stable fit unchanged) rather than the plain
+    /// least squares. Default true.
+    pub stable_fit: bool,
+    /// Eigenmode filter applied after the fit. Default none.
     pub filter: FilterName,
     /// Filter tolerance (`None`: the model's `eval.filter_tol`).
     pub filter_tol: Option<f64>,
-    /// Noisy-codes column budget (`--noisy-columns`, `EvalConfig::noisy_fit_column_budget`): a
-    /// demo of `N` delay states draws `k = training::eval::noisy_copies(N, D, noisy_columns)` =
-    /// `ceil(budget / N)` noisy copies (clamped to `1..=D`, `D = eval.noisy_fit_draws`), each
+    /// Noisy-codes column budget (`--noisy-fit-column-budget`, `EvalConfig::noisy_fit_column_budget`): a
+    /// demo of `N` delay states draws `k = training::eval::noisy_copies(N, D, noisy_fit_column_budget)` =
+    /// `ceil(budget / N)` noisy copies (clamped to `1..=D`, `D = eval.noisy_fit_copies`), each
     /// weighted `D / k`; `None`: always `D` copies of weight 1 (the model's own
     /// `eval.noisy_fit_column_budget` is ignored). Default
     /// [`training::eval::DEFAULT_NOISY_COLUMN_BUDGET`] (800, the protocol's 10 copies x 80
     /// states: exactly the protocol's fit at LASA's T = 100, one copy of weight 10 at T = 1000).
-    pub noisy_columns: Option<usize>,
+    pub noisy_fit_column_budget: Option<usize>,
 }
 
 impl Default for FitOptions {
     /// State-inclusive observables, noisy codes with the readout's sigma and the default column
-    /// budget, the stable fit, the model's tolerance.
+    /// budget, the stable fit, no filter, the model's tolerance.
     fn default() -> Self {
         Self {
-            readout: ReadoutName::StateInclusive,
-            noisy_sigma: None,
-            kfit: KFitName::Noisy,
-            filter: FilterName::StableFit,
+            readout: Readout::StateInclusive,
+            noisy_fit_sigma: None,
+            kfit: KFit::NoisyCodes,
+            stable_fit: true,
+            filter: FilterName::None,
             filter_tol: None,
-            noisy_columns: Some(training::eval::DEFAULT_NOISY_COLUMN_BUDGET),
+            noisy_fit_column_budget: Some(training::eval::DEFAULT_NOISY_COLUMN_BUDGET),
         }
     }
 }
@@ -167,37 +94,41 @@ impl FitOptions {
             self.filter.policy(tol).check().map_err(|_| {
                 Error::usage(format!("--filter-tol {tol}: must be finite and >= 0"))
             })?;
-        if self.noisy_columns == Some(0) {
+        if self.noisy_fit_column_budget == Some(0) {
             return Err(Error::usage(
-                "noisy-columns budget 0: must be >= 1 (`--noisy-columns 0` means no budget)",
+                "noisy-columns budget 0: must be >= 1 (`--noisy-fit-column-budget 0` means no budget)",
             ));
         }
-        let sigma = self.noisy_sigma(model);
+        let sigma = self.noisy_fit_sigma(model);
         if !(sigma.is_finite() && sigma >= 0.0) {
             return Err(Error::usage(format!(
-                "--noisy-sigma {sigma}: must be finite and >= 0"
+                "--noisy-fit-sigma {sigma}: must be finite and >= 0"
             )));
         }
         let noisy = training::EvalConfig {
-            noisy_fit_column_budget: self.noisy_columns,
+            noisy_fit_column_budget: self.noisy_fit_column_budget,
             noisy_fit_sigma: sigma,
             ..model.config.eval
         };
         Ok(EvalSettings {
-            kfit: self.kfit.kfit(),
+            kfit: self.kfit,
             policy,
             truncation: model.config.truncation.linalg(),
             noisy,
-            stable_rho_max: (self.filter == FilterName::StableFit).then_some(1.0),
-            readout: self.readout.readout(),
+            stable_rho_max: self.stable_fit.then_some(STABLE_FIT_RHO_MAX),
+            readout: self.readout,
         })
     }
 
-    /// The noisy-fit sigma used: `--noisy-sigma`, else the readout's default.
+    /// The noisy-fit sigma used: `--noisy-fit-sigma`, else the readout's default.
     #[must_use]
-    pub fn noisy_sigma(&self, model: &Model) -> f64 {
-        self.noisy_sigma
-            .unwrap_or_else(|| self.readout.default_noisy_sigma(model))
+    /// When none is given: [`STATE_INCLUSIVE_NOISY_SIGMA`] for the state-inclusive readout, the
+    /// model's `eval.noisy_fit_sigma` (default 0.05, the training sigma) for the others.
+    pub fn noisy_fit_sigma(&self, model: &Model) -> f64 {
+        self.noisy_fit_sigma.unwrap_or(match self.readout {
+            Readout::StateInclusive => STATE_INCLUSIVE_NOISY_SIGMA,
+            _ => model.config.eval.noisy_fit_sigma,
+        })
     }
 }
 
@@ -211,7 +142,7 @@ pub(crate) fn prim(file: &Path, e: primitive::Error) -> Error {
 }
 
 /// The primitive's parameters for `model` and one demo: `params` with `scale_factor` = the
-/// model's and `noise_stream` = `metrics::stream_for_name(name)` (as the LASA runner and Python
+/// model's and `noisy_fit_stream` = `metrics::stream_for_name(name)` (as the LASA runner and Python
 /// seed each demo).
 ///
 /// # Errors
@@ -223,7 +154,7 @@ pub fn primitive_params(
 ) -> Result<primitive::ValidPrimitiveParams> {
     PrimitiveParams {
         scale_factor: model.meta.scale_factor,
-        noise_stream: metrics::stream_for_name(name),
+        noisy_fit_stream: metrics::stream_for_name(name),
         ..params.clone()
     }
     .check()
@@ -499,6 +430,28 @@ pub fn evaluate_demos(
             .iter()
             .map(|(file, demo)| evaluate_demo(model, demo, file, subsample, options))
             .collect()
+    })
+}
+
+/// The JSON report of an evaluation (`kdmp eval --json`, Python's `kdmp.eval`): the model, the
+/// subsampling, every fit option as used (the sigma after its default) and the per-demo results.
+#[must_use]
+pub fn eval_report(
+    model: &Model,
+    subsample: usize,
+    options: &FitOptions,
+    demos: &[DemoEval],
+) -> serde_json::Value {
+    serde_json::json!({
+        "model": model.dir.display().to_string(),
+        "subsample": subsample,
+        "readout": options.readout,
+        "noisy_fit_sigma": options.noisy_fit_sigma(model),
+        "kfit": options.kfit.option_name(),
+        "stable_fit": options.stable_fit,
+        "filter": options.filter,
+        "noisy_fit_column_budget": options.noisy_fit_column_budget,
+        "demos": demos,
     })
 }
 

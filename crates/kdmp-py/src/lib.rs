@@ -148,17 +148,7 @@ fn eval<'py>(
                 let pairs: Vec<(&Path, &kdmp_model::Trajectory)> =
                     files.iter().map(PathBuf::as_path).zip(&demos).collect();
                 let results = kdmp_model::evaluate_demos(m, &pairs, subsample, &req.options)?;
-                let o = &req.options;
-                let v = serde_json::json!({
-                    "model": m.dir.display().to_string(),
-                    "subsample": subsample,
-                    "readout": o.readout,
-                    "noisy_sigma": o.noisy_sigma(m),
-                    "kfit": format!("{:?}", o.kfit).to_lowercase(),
-                    "filter": o.filter,
-                    "noisy_columns": o.noisy_columns,
-                    "demos": results,
-                });
+                let v = kdmp_model::eval_report(m, subsample, &req.options, &results);
                 Ok(v.to_string())
             };
             run().map_err(|e| to_py(&e))

@@ -1,21 +1,22 @@
 //! The keyword options of `kdmp.eval`: the flags of `kdmp eval`
 //! (`kdmp_model::FitOptions`), with the same names (`_` for `-`) and defaults.
 
-use kdmp_model::{FilterName, FitOptions, KFitName, ReadoutName};
+use kdmp_model::{FilterName, FitOptions, KFit, Readout};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::errors::{type_err, value};
 
 /// The K-fit options of `kdmp.eval` (`kdmp eval`'s flags: the paper's plain per-demo fit).
-pub(crate) const FIT_KEYS: [&str; 7] = [
+pub(crate) const FIT_KEYS: [&str; 8] = [
     "subsample",
     "readout",
     "kfit",
+    "stable_fit",
     "filter",
     "filter_tol",
-    "noisy_sigma",
-    "noisy_columns",
+    "noisy_fit_sigma",
+    "noisy_fit_column_budget",
 ];
 
 /// A parsed set of `kdmp eval` options plus the demo-reading ones (`names`, `dt`).
@@ -50,6 +51,16 @@ fn parse_enum<T: Copy>(key: &str, v: &Bound<'_, PyAny>, names: &[(&str, T)]) -> 
         })
 }
 
+/// The option's name in the one vocabulary: `noisy_sigma` and `noisy_columns` (the names before
+/// it) are accepted for `noisy_fit_sigma` and `noisy_fit_column_budget`.
+fn legacy_fit_key(key: String) -> String {
+    match key.as_str() {
+        "noisy_sigma" => "noisy_fit_sigma".into(),
+        "noisy_columns" => "noisy_fit_column_budget".into(),
+        _ => key,
+    }
+}
+
 fn extract<'py, T: FromPyObjectOwned<'py>>(
     key: &str,
     v: &Bound<'py, PyAny>,
@@ -76,7 +87,7 @@ impl FitRequest {
             return Ok(r);
         };
         for (k, v) in kwargs.iter() {
-            let key: String = k.extract()?;
+            let key = legacy_fit_key(k.extract()?);
             if !(FIT_KEYS.contains(&key.as_str()) || extra.contains(&key.as_str())) {
                 let mut known: Vec<&str> = extra.to_vec();
                 known.extend(FIT_KEYS);
@@ -99,14 +110,15 @@ impl FitRequest {
                     }
                     r.subsample = Some(s);
                 }
-                "readout" => o.readout = parse_enum(&key, &v, &ReadoutName::NAMES)?,
-                "kfit" => o.kfit = parse_enum(&key, &v, &KFitName::NAMES)?,
+                "readout" => o.readout = parse_enum(&key, &v, &Readout::NAMES)?,
+                "kfit" => o.kfit = parse_enum(&key, &v, &KFit::NAMES)?,
+                "stable_fit" => o.stable_fit = extract(&key, &v, "True or False")?,
                 "filter" => o.filter = parse_enum(&key, &v, &FilterName::NAMES)?,
                 "filter_tol" => o.filter_tol = Some(extract(&key, &v, "a number")?),
-                "noisy_sigma" => o.noisy_sigma = Some(extract(&key, &v, "a number")?),
-                "noisy_columns" => {
+                "noisy_fit_sigma" => o.noisy_fit_sigma = Some(extract(&key, &v, "a number")?),
+                "noisy_fit_column_budget" => {
                     let c: usize = extract(&key, &v, "an integer >= 0")?;
-                    o.noisy_columns = (c > 0).then_some(c);
+                    o.noisy_fit_column_budget = (c > 0).then_some(c);
                 }
                 _ => return Err(type_err(format!("option `{key}` is not accepted here"))),
             }

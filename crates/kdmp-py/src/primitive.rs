@@ -4,7 +4,7 @@
 //!
 //! This is the one layer that knows how a primitive is fitted and run. `Model.fit`'s options are
 //! the fields of `primitive::PrimitiveParams` (read through serde, so a new field is an option
-//! with no change here), except `scale_factor` (the model's) and `noise_stream` (by default
+//! with no change here), except `scale_factor` (the model's) and `noisy_fit_stream` (by default
 //! `metrics::stream_for_name(name)`, as the LASA runner seeds each demo).
 
 use std::sync::{Arc, Mutex};
@@ -42,16 +42,16 @@ pub(crate) struct FitArgs {
     pub(crate) subsample: Option<usize>,
     /// The checked parameters, `scale_factor` still to be set from the model.
     pub(crate) params: PrimitiveParams,
-    /// Whether `noise_stream` was given (else it comes from the name).
+    /// Whether `noisy_fit_stream` was given (else it comes from the name).
     pub(crate) stream_given: bool,
 }
 
 /// The fit options whose value is a word (a string), not a number.
-const STRING_OPTIONS: [&str; 3] = ["kind", "readout", "noise_targets"];
+const STRING_OPTIONS: [&str; 4] = ["kind", "readout", "noisy_fit_targets", "noise_targets"];
 
 /// One keyword value as TOML (which, unlike JSON, has infinities: `relift_tolerance=math.inf`).
 fn toml_value(key: &str, v: &Bound<'_, PyAny>) -> PyResult<toml::Value> {
-    // `kind="rhythmic"`, `readout="state_rows"`, `noise_targets="input"` (the cycle's own
+    // `kind="rhythmic"`, `readout="state_rows"`, `noisy_fit_targets="input"` (the cycle's own
     // parameters keep their defaults here). Only
     // the options that take a word accept a string, and they accept nothing else.
     let type_name = || {
@@ -110,14 +110,19 @@ impl FitArgs {
             match key.as_str() {
                 // `None`: the field's default.
                 _ if v.is_none() => {}
-                // 0: no budget, always `noisy_copies` copies (the CLI's `--noisy-columns 0`).
-                "noisy_column_budget" if v.extract::<i64>().ok() == Some(0) => no_budget = true,
+                // 0: no budget, always `noisy_copies` copies (the CLI's `--noisy-fit-column-budget 0`).
+                "noisy_fit_column_budget" | "noisy_column_budget"
+                    if v.extract::<i64>().ok() == Some(0) =>
+                {
+                    no_budget = true
+                }
                 // u64 fields (TOML integers are i64).
-                "noise_seed" | "noise_stream" => {
+                // (and their names before the one vocabulary, which serde also accepts)
+                "noisy_fit_seed" | "noisy_fit_stream" | "noise_seed" | "noise_stream" => {
                     let u: u64 = v
                         .extract()
                         .map_err(|_| type_err(format!("{key}: expected an integer in 0..2**64")))?;
-                    if key == "noise_seed" {
+                    if key.ends_with("_seed") {
                         seed = Some(u);
                     } else {
                         r.stream_given = true;
@@ -131,13 +136,13 @@ impl FitArgs {
             .try_into()
             .map_err(|e| value(e.to_string()))?;
         if no_budget {
-            params.noisy_column_budget = None;
+            params.noisy_fit_column_budget = None;
         }
         if let Some(s) = seed {
-            params.noise_seed = s;
+            params.noisy_fit_seed = s;
         }
         if let Some(s) = stream {
-            params.noise_stream = s;
+            params.noisy_fit_stream = s;
         }
         r.params = params;
         Ok(r)
@@ -226,7 +231,7 @@ impl Primitive {
         let mut params = args.params.clone();
         params.scale_factor = meta.scale_factor;
         if !args.stream_given {
-            params.noise_stream = metrics::stream_for_name(&args.name);
+            params.noisy_fit_stream = metrics::stream_for_name(&args.name);
         }
         let params = params.check().map_err(|e| prim_to_py(&e))?;
         let p =

@@ -67,13 +67,13 @@ def test_model_mismatch_and_too_short(model2):
 def test_bad_fit_options(model2):
     with pytest.raises(TypeError) as e:
         model2.fit(GOOD, noise_sigmaa=0.1)
-    assert "unexpected option `noise_sigmaa`" in one_line(e) and "noise_sigma" in str(e.value)
+    assert "unexpected option `noise_sigmaa`" in one_line(e) and "noisy_fit_sigma" in str(e.value)
     with pytest.raises(ValueError) as e:
-        model2.fit(GOOD, noise_sigma=-1.0)
-    assert "noise_sigma" in one_line(e) and "must be finite and >= 0" in str(e.value)
+        model2.fit(GOOD, noisy_fit_sigma=-1.0)
+    assert "noisy_fit_sigma" in one_line(e) and "must be finite and >= 0" in str(e.value)
     with pytest.raises(ValueError) as e:
-        model2.fit(GOOD, noisy_copies=1.5)
-    assert one_line(e).startswith("noisy_copies = 1.5")
+        model2.fit(GOOD, noisy_fit_copies=1.5)
+    assert one_line(e).startswith("noisy_fit_copies = 1.5")
     with pytest.raises(ValueError) as e:
         model2.fit(GOOD, settle_residual=1.0)
     assert "settle_residual" in one_line(e)
@@ -90,8 +90,8 @@ def test_bad_fit_options(model2):
     with pytest.raises(ValueError):
         model2.fit(GOOD, dt=-1.0)
     # Accepted: infinities where the parameter allows them, None for a default, 0 for no budget.
-    p = model2.fit(GOOD, relift_tolerance=math.inf, goal_padding=None, noisy_column_budget=0)
-    assert p.params["noisy_column_budget"] is None and p.params["goal_padding"] is None
+    p = model2.fit(GOOD, relift_tolerance=math.inf, goal_padding=None, noisy_fit_column_budget=0)
+    assert p.params["noisy_fit_column_budget"] is None and p.params["goal_padding"] is None
 
 
 def test_bad_eval_options(model2):
@@ -107,8 +107,15 @@ def test_bad_eval_options(model2):
     with pytest.raises(ValueError) as e:
         kdmp.eval(model2, [GOOD[: DELAYS + 1]])
     assert f"demos[0]: {DELAYS + 1} samples" in one_line(e)
-    res = kdmp.eval(model2, [GOOD], readout="state_inclusive", filter="stable_fit")
-    assert res["readout"] == "state_inclusive"
+    res = kdmp.eval(model2, [GOOD], readout="state_inclusive", stable_fit=True)
+    assert res["readout"] == "state_inclusive" and res["stable_fit"] is True
+    # The stable fit is a fit option, not a filter.
+    with pytest.raises(ValueError) as e:
+        kdmp.eval(model2, [GOOD], filter="stable-fit")
+    assert "'none', 'drop', 'stabilize'" in one_line(e)
+    with pytest.raises(TypeError) as e:
+        kdmp.eval(model2, [GOOD], stable_fit="yes")
+    assert "stable_fit: expected True or False" in one_line(e)
 
 
 def test_bad_generate_and_step_arguments(model2):

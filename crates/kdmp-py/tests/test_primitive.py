@@ -99,14 +99,14 @@ def test_pickle_and_json_round_trip(prim):
 
 
 def test_fit_is_deterministic_and_named_noise(model2, demos2):
-    noisy = dict(dt=0.01, noise_sigma=0.015, noisy_copies=4)
+    noisy = dict(dt=0.01, noisy_fit_sigma=0.015, noisy_fit_copies=4)
     a = model2.fit(demos2[1], name="reach", **noisy)
     b = model2.fit(demos2[1], name="reach", **noisy)
     c = model2.fit(demos2[1], name="other", **noisy)
-    assert a.report["copies"] == 4 and a.params["noise_sigma"] == 0.015
+    assert a.report["copies"] == 4 and a.params["noisy_fit_sigma"] == 0.015
     np.testing.assert_array_equal(a.K, b.K)
     assert not np.array_equal(a.K, c.K)  # the name seeds the noisy copies
-    d = model2.fit(demos2[1], name="other", noise_stream=a.params["noise_stream"], **noisy)
+    d = model2.fit(demos2[1], name="other", noisy_fit_stream=a.params["noisy_fit_stream"], **noisy)
     np.testing.assert_array_equal(a.K, d.K)
 
 

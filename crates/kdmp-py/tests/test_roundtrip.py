@@ -120,7 +120,7 @@ def test_eval_matches_the_cli(cli_model, csv_demos, run_kdmp, tmp_path):
     want = json.loads(out.read_text())
     assert [d["name"] for d in res["demos"]] == ["reach1", "reach2"]
     assert all(d["train"] for d in res["demos"])
-    for key in ["readout", "noisy_sigma", "kfit", "filter", "noisy_columns", "subsample"]:
+    for key in ["readout", "noisy_fit_sigma", "kfit", "filter", "noisy_fit_column_budget", "subsample"]:
         assert res[key] == want[key], key
     for got, exp in zip(res["demos"], want["demos"]):
         for key in ["single_pred", "single_lin", "noisy_pred", "dtw", "final_point_error", "rank"]:

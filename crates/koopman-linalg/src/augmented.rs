@@ -7,7 +7,7 @@
 //! copy's pairs weighted by `w` (its columns scaled by `sqrt(w)`). It is computed
 //! ([`FitRoute::Gram`]) from `G = Y1_0 Y1_0^T + w sum_c Y1_c Y1_c^T` and
 //! `C = Y2_0 Y1_0^T + w sum_c Y2_c Y1_c^T`, accumulated block by block (never forming the stack),
-//! whenever their conditioning certifies it ([`GRAM_MIN_RCOND`]); otherwise by the truncated SVD
+//! whenever their conditioning certifies it ([`GRAM_MAX_COND`]); otherwise by the truncated SVD
 //! of the stack ([`fit_dmd`], [`FitRoute::Stack`], the reference algorithm).
 
 use cpu_dispatch::clear_upper_avx_state;
@@ -21,9 +21,9 @@ use crate::dmd::{fit_dmd, DmdFit};
 use crate::error::{Error, Result};
 use crate::truncation::Truncation;
 
-/// Smallest reciprocal condition number `sigma_min / sigma_max` of the stacked `Y1` (computed
-/// as the singular values of its Gram factor `L`) for which [`fit_dmd_augmented`] keeps the Gram
-/// route: the default of [`GramRoute::min_rcond`].
+/// Largest condition number `sigma_max / sigma_min` of the stacked `Y1` (computed from the
+/// singular values of its Gram factor `L`) for which [`fit_dmd_augmented`] keeps the Gram
+/// route: the default of [`GramRoute::max_cond`].
 ///
 /// The Gram route factors `G = L L^T` (Cholesky) and uses the *equivalent* `m x m` pair
 /// `Y1~ = L`, `Y2~ = C L^{-T}` (`Y1~ Y1~^T = G`, `Y2~ Y1~^T = C`): `K = C G^{-1}`, the singular
@@ -31,30 +31,32 @@ use crate::truncation::Truncation;
 /// data only through `G` and `C`; its residual comparison drops the constant
 /// `||Y2 (I - P_Y1)||^2`, so its ordering is unchanged) are the stack's in exact arithmetic.
 /// Squaring the data costs accuracy: `K` differs from the stack's SVD fit by about
-/// `eps / rcond^2` relative, `<= ~1e-8` at this threshold. Measured (aDMD): trained LASA codes
-/// (10 copies at T = 100, 1 copy at T = 1000) have `rcond` 5e-4 .. 2e-3 and `K` agrees to
+/// `eps cond^2` relative, `<= ~1e-8` at this threshold. Measured (aDMD): trained LASA codes
+/// (10 copies at T = 100, 1 copy at T = 1000) have `cond` 5e2 .. 2e3 and `K` agrees to
 /// 1e-11 .. 1e-10; E_pred of the protocol evaluation to <= 1e-11 relative. Below the threshold,
 /// if the Cholesky factorisation fails, or if the truncation would cut a singular value (rank
 /// `< m`), the fit is the truncated SVD of the stacked pairs.
-pub const GRAM_MIN_RCOND: f64 = 1e-4;
+pub const GRAM_MAX_COND: f64 = 1e4;
 
 /// The parameter of the Gram route of [`fit_dmd_augmented`] and [`fit_dmd_gram`]: when the
 /// Gram matrices are trusted instead of the stacked pairs' SVD.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GramRoute {
-    /// Smallest reciprocal condition number `sigma_min / sigma_max` of `Y1` (the singular values
-    /// of the Gram factor `L`) for which the Gram route is kept; finite, in `[0, 1]`. Default
-    /// [`GRAM_MIN_RCOND`] (`1e-4`: `K` then within about `1e-8` relative of the stack's SVD fit;
-    /// see there). `0` keeps the Gram route whenever the Cholesky factorisation succeeds and
-    /// nothing is truncated; `1` keeps it only for a perfectly conditioned `Y1` (in practice: always
-    /// the stack's SVD).
-    pub min_rcond: f64,
+    /// Largest condition number `sigma_max / sigma_min` of `Y1` (the singular values of the Gram
+    /// factor `L`) for which the Gram route is kept; `>= 1` (infinity allowed). Default
+    /// [`GRAM_MAX_COND`] (`1e4`: `K` then within about `1e-8` relative of the stack's SVD fit;
+    /// see there). Infinity keeps the Gram route whenever the Cholesky factorisation succeeds and
+    /// nothing is truncated; `1` keeps it only for a perfectly conditioned `Y1` (in practice:
+    /// always the stack's SVD). The same convention as every threshold of kdmp that picks a
+    /// factorisation (`koopman_autodiff::KoopmanFitParams::gram_max_cond`,
+    /// `poly_edmd::PedmdParams::qr_fit_max_cond`): a largest condition number.
+    pub max_cond: f64,
 }
 
 impl Default for GramRoute {
     fn default() -> Self {
         Self {
-            min_rcond: GRAM_MIN_RCOND,
+            max_cond: GRAM_MAX_COND,
         }
     }
 }
@@ -63,13 +65,13 @@ impl GramRoute {
     /// The parameter, validated.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`] naming `min_rcond` when it is not finite or not in `[0, 1]`.
+    /// [`Error::InvalidParameter`] naming `max_cond` when it is NaN or below 1.
     pub fn check(self) -> Result<Self> {
-        if !(self.min_rcond.is_finite() && (0.0..=1.0).contains(&self.min_rcond)) {
+        if !(self.max_cond >= 1.0) {
             return Err(Error::InvalidParameter {
-                what: "min_rcond",
-                value: self.min_rcond,
-                why: "must be finite and in [0, 1]",
+                what: "max_cond",
+                value: self.max_cond,
+                why: "must be >= 1 (infinity allowed)",
             });
         }
         Ok(self)
@@ -85,7 +87,7 @@ impl GramRoute {
     serde(rename_all = "snake_case")
 )]
 pub enum FitRoute {
-    /// Requested: the Gram route when [`GramRoute::min_rcond`] certifies it, else [`FitRoute::Stack`];
+    /// Requested: the Gram route when [`GramRoute::max_cond`] certifies it, else [`FitRoute::Stack`];
     /// reported: the Gram route was used.
     Gram,
     /// The truncated SVD of the stacked snapshot pairs (the reference algorithm).
@@ -170,7 +172,7 @@ pub fn stacked_pairs(
 /// copy's pairs (finite, `> 0`). `route = FitRoute::Stack` forces the reference algorithm; with
 /// no copies the stack route is always used (one block has no stack to avoid, and keeps the
 /// SVD's `eps * cond` accuracy). `gram` is when the Gram route is trusted
-/// ([`GramRoute::default`]: `min_rcond` = [`GRAM_MIN_RCOND`]).
+/// ([`GramRoute::default`]: `max_cond` = [`GRAM_MAX_COND`]).
 ///
 /// # Errors
 /// [`Error::EmptyInput`] for `N < 2`; [`Error::ShapeMismatch`] if `copies` has other rows or a
@@ -248,14 +250,14 @@ fn gram_fit(
 }
 
 /// `K = Y2 pinv(Y1)` from the Gram matrices `g = Y1 Y1^T` and `c = Y2 Y1^T` (both m x m) of
-/// any set of snapshot pairs, when `gram` ([`GramRoute::min_rcond`], default [`GRAM_MIN_RCOND`])
+/// any set of snapshot pairs, when `gram` ([`GramRoute::max_cond`], default [`GRAM_MAX_COND`])
 /// certifies it: the fit and the equivalent
 /// pair `(L, C L^{-T})` (same Gram matrices as the pairs, what `fit_dmd_stable_from` needs), or
 /// `None` when it does not apply (then fit the pairs themselves, e.g. with [`fit_dmd`]; also
 /// for an invalid `truncation` or `gram`, which the caller checks for its error).
 ///
 /// `G = L L^T` (Cholesky), `W = L^{-1} C^T` (so `Y2~ = W^T`), the singular values of `L` (those
-/// of `Y1`), and with every one kept by `truncation` and `rcond >= gram.min_rcond`,
+/// of `Y1`), and with every one kept by `truncation` and `cond <= gram.max_cond`,
 /// `K = C G^{-1}`, i.e. `K^T = L^{-T} W` (the full-rank truncated fit `Y2 pinv(Y1)`).
 ///
 /// # Panics
@@ -286,9 +288,10 @@ pub fn fit_dmd_gram(
     let mut w = c.transpose().to_owned();
     solve_lower_triangular_in_place(l.as_ref(), w.as_mut(), Par::Seq);
     let s = l.singular_values().ok()?;
-    let rcond = s.last().copied().unwrap_or(0.0) / s.first().copied().unwrap_or(0.0);
-    // A NaN ratio (non-finite data) falls back too.
-    let certified = rcond.is_finite() && rcond >= gram.min_rcond;
+    let cond = s.first().copied().unwrap_or(0.0) / s.last().copied().unwrap_or(0.0);
+    // A NaN ratio (non-finite data) falls back too; a zero singular value (infinite cond) only
+    // passes an infinite `max_cond`, and the truncation test below still cuts it.
+    let certified = cond <= gram.max_cond;
     if truncation.kept_rank(&s) < m || !certified {
         clear_upper_avx_state();
         return None;
@@ -399,27 +402,27 @@ mod tests {
     }
 
     #[test]
-    fn min_rcond_chooses_the_route_and_is_checked() {
+    fn max_cond_chooses_the_route_and_is_checked() {
         let (clean, copies) = data(60, 3);
-        let fit = |min_rcond: f64| {
+        let fit = |max_cond: f64| {
             fit_dmd_augmented(
                 clean.as_ref(),
                 copies.as_ref(),
                 1.0,
                 Truncation::default_rel(),
                 FitRoute::Gram,
-                GramRoute { min_rcond },
+                GramRoute { max_cond },
             )
         };
-        assert_eq!(fit(GRAM_MIN_RCOND).unwrap().route, FitRoute::Gram);
-        assert_eq!(fit(0.0).unwrap().route, FitRoute::Gram);
-        // A min_rcond of 1 forces the stack's SVD.
+        assert_eq!(fit(GRAM_MAX_COND).unwrap().route, FitRoute::Gram);
+        assert_eq!(fit(f64::INFINITY).unwrap().route, FitRoute::Gram);
+        // A max_cond of 1 forces the stack's SVD.
         assert_eq!(fit(1.0).unwrap().route, FitRoute::Stack);
-        for bad in [-1e-3, 1.5, f64::NAN, f64::INFINITY] {
+        for bad in [-1e-3, 0.0, 0.5, f64::NAN, f64::NEG_INFINITY] {
             assert!(matches!(
                 fit(bad),
                 Err(Error::InvalidParameter {
-                    what: "min_rcond",
+                    what: "max_cond",
                     ..
                 })
             ));
@@ -430,6 +433,6 @@ mod tests {
         let c = y2.as_ref() * y1.transpose();
         let t = Truncation::default_rel();
         assert!(fit_dmd_gram(g.as_ref(), c.as_ref(), t, GramRoute::default()).is_some());
-        assert!(fit_dmd_gram(g.as_ref(), c.as_ref(), t, GramRoute { min_rcond: 1.0 }).is_none());
+        assert!(fit_dmd_gram(g.as_ref(), c.as_ref(), t, GramRoute { max_cond: 1.0 }).is_none());
     }
 }

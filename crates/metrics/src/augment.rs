@@ -22,13 +22,13 @@ use rand_distr::{Distribution, StandardNormal};
 use crate::error::{Error, Result};
 
 /// kdmp's default number of noise-augmented copies ([`NoisyFitParams::copies`]): aDMD's
-/// evaluation (`training::EvalConfig::noisy_fit_draws`) and the primitive
-/// (`primitive::PrimitiveParams::noisy_copies`) read it.
+/// evaluation (`training::EvalConfig::noisy_fit_copies`) and the primitive
+/// (`primitive::PrimitiveParams::noisy_fit_copies`) read it.
 pub const DEFAULT_NOISY_COPIES: usize = 10;
 
 /// kdmp's default seed of the noise-augmented copies ([`NoisyFitParams::seed`]): aDMD's
 /// evaluation (`training::EvalConfig::noisy_fit_seed`) and the primitive
-/// (`primitive::PrimitiveParams::noise_seed`) read it.
+/// (`primitive::PrimitiveParams::noisy_fit_seed`) read it.
 pub const DEFAULT_NOISY_SEED: u64 = 7;
 
 /// Unchecked options of a noise-augmented fit.

@@ -19,8 +19,8 @@ use crate::{Error, Result};
 /// Smallest reciprocal condition number `sigma_min / sigma_max` of the stacked `Y1` for which
 /// `K` is solved through the Gram matrices: koopman-linalg's (the one owner of the Gram route,
 /// `koopman_linalg::fit_dmd_gram`), re-exported here for the crate's docs: the default of
-/// `PrimitiveParams::gram_min_rcond`.
-pub use koopman_linalg::GRAM_MIN_RCOND;
+/// `PrimitiveParams::gram_max_cond`.
+pub use koopman_linalg::GRAM_MAX_COND;
 
 /// Windows of the padded demo as rows, `N x n (d + 1)` row-major: window `j` holds padded
 /// samples `j..=j + d`, oldest first; the padded demo is `d` copies of `x_0`, the demo, then
@@ -92,7 +92,7 @@ impl Encoded {
         if copies > 0 {
             rows.extend(
                 p.noisy_fit()?
-                    .perturb_column_major(&clean, copies, p.noise_stream),
+                    .perturb_column_major(&clean, copies, p.noisy_fit_stream),
             );
         }
         for _ in 0..=d {
@@ -171,16 +171,16 @@ fn solve(
     r: usize,
     p: &PrimitiveParams,
 ) -> Result<Solved> {
-    let (y1, y2) = stacked_pairs(e, z, r, p.noise_targets);
+    let (y1, y2) = stacked_pairs(e, z, r, p.noisy_fit_targets);
     check_finite(
         "observables",
         &(0..r).map(|i| y1[(i, 0)]).collect::<Vec<_>>(),
     )?;
     let truncation = Truncation::RelTol(p.rel_tol);
     let gram = GramRoute {
-        min_rcond: p.gram_min_rcond,
+        max_cond: p.gram_max_cond,
     };
-    if e.copies > 0 && p.noise_targets == NoiseTargets::Both {
+    if e.copies > 0 && p.noisy_fit_targets == NoiseTargets::Both {
         let windows = e.windows;
         let clean = Mat::from_fn(r, windows, |i, j| z(j, i));
         let noisy = Mat::from_fn(r, e.copies * windows, |i, j| z(windows + j, i));
@@ -365,7 +365,7 @@ fn fit_readout(
 
 /// The Gram route of the stacked pairs: `(fit, L, C L^{-T})` from their Gram matrices through
 /// `koopman_linalg::fit_dmd_gram`, or `None` when not certified by `gram`
-/// (`PrimitiveParams::gram_min_rcond`, default [`GRAM_MIN_RCOND`]).
+/// (`PrimitiveParams::gram_max_cond`, default [`GRAM_MAX_COND`]).
 fn gram_fit(
     y1: MatRef<'_, f64>,
     y2: MatRef<'_, f64>,

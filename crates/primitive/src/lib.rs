@@ -34,10 +34,10 @@
 //! ```
 //!
 //! so `z(w_g) = 0` exactly. `K` is the least-squares solution of `K z(w_j) ~= z(w_{j+1})` over
-//! the clean pairs and those of `noisy_copies` copies of the windows with `N(0, noise_sigma^2)`
+//! the clean pairs and those of `noisy_fit_copies` copies of the windows with `N(0, noisy_fit_sigma^2)`
 //! on every component (the noise-augmented fit of `docs/protocol.md`, which makes `K` robust to
 //! states off the demo), solved through the Gram matrices when certified
-//! (`PrimitiveParams::gram_min_rcond`, default [`GRAM_MIN_RCOND`]) or the truncated SVD of the stacked pairs. Then, if its spectral
+//! (`PrimitiveParams::gram_max_cond`, default [`GRAM_MAX_COND`]) or the truncated SVD of the stacked pairs. Then, if its spectral
 //! radius exceeds
 //!
 //! ```text
@@ -305,7 +305,7 @@ pub use cycle::{mean_amplitude, per_cycle_stats, Cycle, CycleStats, Rhythm};
 pub use discrete::{DiscretePrimitive, INTEGER_STEP_REL_TOL};
 pub use encoder::FrozenEncoder;
 pub use error::{Error, Result};
-pub use fit::GRAM_MIN_RCOND;
+pub use fit::GRAM_MAX_COND;
 pub use lifting::{FitReport, FitRoute, Lifting, MIN_SAMPLES};
 pub use modal::Modal;
 pub use params::{

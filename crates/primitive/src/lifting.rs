@@ -18,7 +18,7 @@ use crate::{Error, Result};
 pub const MIN_SAMPLES: usize = 3;
 
 /// How `K` was solved: koopman-linalg's route (the Gram route certified by
-/// `PrimitiveParams::gram_min_rcond`, default [`crate::GRAM_MIN_RCOND`], or the truncated SVD of
+/// `PrimitiveParams::gram_max_cond`, default [`crate::GRAM_MAX_COND`], or the truncated SVD of
 /// the stacked snapshot pairs).
 pub use koopman_linalg::FitRoute;
 

@@ -194,7 +194,7 @@ pub enum StateReadout {
 }
 
 /// Default column budget of the primitive's noise-augmented fit
-/// ([`PrimitiveParams::noisy_column_budget`]): LASA's padded `T = 100` demo (120 windows) keeps
+/// ([`PrimitiveParams::noisy_fit_column_budget`]): LASA's padded `T = 100` demo (120 windows) keeps
 /// all [`metrics::DEFAULT_NOISY_COPIES`] copies.
 pub const NOISY_COLUMN_BUDGET: usize = 1200;
 
@@ -211,36 +211,43 @@ pub struct PrimitiveParams {
     /// singular values of the stacked `Y1` below `rel_tol * sigma_max` are cut. Default
     /// `koopman_linalg::Truncation::DEFAULT_REL_TOL` (`1e-10`, the protocol's, `docs/protocol.md`).
     pub rel_tol: f64,
-    /// Smallest reciprocal condition number `sigma_min / sigma_max` of the stacked `Y1` for
-    /// which `K` is fitted from the Gram matrices (`koopman_linalg::fit_dmd_gram`,
-    /// `koopman_linalg::GramRoute::min_rcond`) rather than the truncated SVD of the stacked pairs.
-    /// In `[0, 1]`; 1 forces the SVD in practice. Default [`koopman_linalg::GRAM_MIN_RCOND`]
-    /// (`1e-4`).
-    pub gram_min_rcond: f64,
+    /// Largest condition number `sigma_max / sigma_min` of the stacked `Y1` for which `K` is
+    /// fitted from the Gram matrices (`koopman_linalg::fit_dmd_gram`,
+    /// `koopman_linalg::GramRoute::max_cond`) rather than the truncated SVD of the stacked pairs.
+    /// Finite, `>= 1`; 1 forces the SVD in practice. Default [`koopman_linalg::GRAM_MAX_COND`]
+    /// (`1e4`). (Files written before this name held `gram_min_rcond = 1 / gram_max_cond`;
+    /// `kdmp_model` reads them.)
+    pub gram_max_cond: f64,
     /// Noise-augmented copies of the demo's delay windows whose snapshot pairs are stacked with
     /// the clean pairs (errors-in-variables regularisation of `K`): `metrics::NoisyFitParams::copies`.
     /// Default [`metrics::DEFAULT_NOISY_COPIES`] (10, the protocol's).
-    pub noisy_copies: usize,
+    #[serde(alias = "noisy_copies")]
+    pub noisy_fit_copies: usize,
     /// Standard deviation of the augmentation, in the encoder's (scaled) units, on every
     /// component of every window (`metrics::NoisyFitParams::sigma`). Default 0: with the goal-relative observables every sigma
     /// measured (0.002 .. 0.05) over-damped `K` and cost demo-time accuracy (LASA, trained
     /// encoder, `docs/primitives.md`); robustness off the demo comes from the contraction and
     /// closed-loop re-lifting instead. The protocol's 0.015 remains a documented setting.
-    pub noise_sigma: f64,
+    #[serde(alias = "noise_sigma")]
+    pub noisy_fit_sigma: f64,
     /// Which side of each noisy snapshot pair carries the noise (see [`NoiseTargets`]).
     /// Default [`NoiseTargets::Both`] (measured, `docs/primitives.md`).
-    pub noise_targets: NoiseTargets,
+    #[serde(alias = "noise_targets")]
+    pub noisy_fit_targets: NoiseTargets,
     /// Seed of the augmentation noise (`ChaCha8Rng::seed_from_u64`;
     /// `metrics::NoisyFitParams::seed`). Default [`metrics::DEFAULT_NOISY_SEED`] (7, the protocol's).
-    pub noise_seed: u64,
+    #[serde(alias = "noise_seed")]
+    pub noisy_fit_seed: u64,
     /// Stream of the augmentation noise (`ChaCha8Rng::set_stream`); a caller fitting many demos
     /// gives each its own (the LASA runner uses `metrics::stream_for_name`). Default 0.
-    pub noise_stream: u64,
+    #[serde(alias = "noise_stream")]
+    pub noisy_fit_stream: u64,
     /// Column budget of the augmentation: a demo of `N` windows draws
-    /// `clamp(ceil(budget / N), 1, noisy_copies)` copies, each weighted `noisy_copies / copies`,
+    /// `clamp(ceil(budget / N), 1, noisy_fit_copies)` copies, each weighted `noisy_copies / copies`,
     /// so long demos stay cheap (`metrics::NoisyFitParams::column_budget`). `None`: always
     /// `noisy_copies`. Default `Some(`[`NOISY_COLUMN_BUDGET`]`)`.
-    pub noisy_column_budget: Option<usize>,
+    #[serde(alias = "noisy_column_budget")]
+    pub noisy_fit_column_budget: Option<usize>,
     /// Samples of the goal appended after the demo (`None`: `d`, so the last window is the
     /// window resting at the goal, `w_g`): pairs that teach `K` the approach to rest.
     pub goal_padding: Option<usize>,
@@ -300,13 +307,13 @@ impl Default for PrimitiveParams {
             kind: Kind::Discrete,
             cycle: CycleParams::default(),
             rel_tol: koopman_linalg::Truncation::DEFAULT_REL_TOL,
-            gram_min_rcond: koopman_linalg::GRAM_MIN_RCOND,
-            noisy_copies: metrics::DEFAULT_NOISY_COPIES,
-            noise_sigma: 0.0,
-            noise_targets: NoiseTargets::Both,
-            noise_seed: metrics::DEFAULT_NOISY_SEED,
-            noise_stream: 0,
-            noisy_column_budget: Some(NOISY_COLUMN_BUDGET),
+            gram_max_cond: koopman_linalg::GRAM_MAX_COND,
+            noisy_fit_copies: metrics::DEFAULT_NOISY_COPIES,
+            noisy_fit_sigma: 0.0,
+            noisy_fit_targets: NoiseTargets::Both,
+            noisy_fit_seed: metrics::DEFAULT_NOISY_SEED,
+            noisy_fit_stream: 0,
+            noisy_fit_column_budget: Some(NOISY_COLUMN_BUDGET),
             goal_padding: None,
             settle_durations: 5.0,
             settle_residual: 1e-3,
@@ -363,18 +370,22 @@ impl PrimitiveParams {
         if !(p.rel_tol.is_finite() && p.rel_tol >= 0.0 && p.rel_tol < 1.0) {
             return Err(bad("rel_tol", p.rel_tol, "must be finite and in [0, 1)"));
         }
-        if !(p.gram_min_rcond.is_finite() && (0.0..=1.0).contains(&p.gram_min_rcond)) {
+        if !(p.gram_max_cond.is_finite() && p.gram_max_cond >= 1.0) {
             return Err(bad(
-                "gram_min_rcond",
-                p.gram_min_rcond,
-                "must be finite and in [0, 1]",
+                "gram_max_cond",
+                p.gram_max_cond,
+                "must be finite and >= 1",
             ));
         }
-        if !(p.noise_sigma.is_finite() && p.noise_sigma >= 0.0) {
-            return Err(bad("noise_sigma", p.noise_sigma, "must be finite and >= 0"));
+        if !(p.noisy_fit_sigma.is_finite() && p.noisy_fit_sigma >= 0.0) {
+            return Err(bad(
+                "noisy_fit_sigma",
+                p.noisy_fit_sigma,
+                "must be finite and >= 0",
+            ));
         }
-        if p.noisy_column_budget == Some(0) {
-            return Err(bad("noisy_column_budget", 0, "must be >= 1 (or none)"));
+        if p.noisy_fit_column_budget == Some(0) {
+            return Err(bad("noisy_fit_column_budget", 0, "must be >= 1 (or none)"));
         }
         Ok(())
     }
@@ -468,37 +479,41 @@ impl PrimitiveParams {
     }
 
     /// The noise-augmented fit's shared draw ([`metrics::NoisyFit`]) of these parameters:
-    /// `copies = noisy_copies`, `sigma = noise_sigma`, `seed = noise_seed`, `column_budget =
-    /// noisy_column_budget`.
+    /// `copies = noisy_fit_copies`, `sigma = noisy_fit_sigma`, `seed = noisy_fit_seed`, `column_budget =
+    /// noisy_fit_column_budget`.
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] for a bad sigma or budget (as [`PrimitiveParams::check`]).
     pub fn noisy_fit(&self) -> Result<metrics::NoisyFit> {
         metrics::NoisyFitParams {
-            copies: self.noisy_copies,
-            sigma: self.noise_sigma,
-            seed: self.noise_seed,
-            column_budget: self.noisy_column_budget,
+            copies: self.noisy_fit_copies,
+            sigma: self.noisy_fit_sigma,
+            seed: self.noisy_fit_seed,
+            column_budget: self.noisy_fit_column_budget,
         }
         .check()
         .map_err(|e| match e {
             metrics::Error::InvalidParameter {
                 name: "column_budget",
                 ..
-            } => bad("noisy_column_budget", 0, "must be >= 1 (or none)"),
-            _ => bad("noise_sigma", self.noise_sigma, "must be finite and >= 0"),
+            } => bad("noisy_fit_column_budget", 0, "must be >= 1 (or none)"),
+            _ => bad(
+                "noisy_fit_sigma",
+                self.noisy_fit_sigma,
+                "must be finite and >= 0",
+            ),
         })
     }
 
     /// The number of noisy copies and their weight for `windows` windows (see
-    /// [`PrimitiveParams::noisy_column_budget`]).
+    /// [`PrimitiveParams::noisy_fit_column_budget`]).
     #[must_use]
     pub fn copies(&self, windows: usize) -> (usize, f64) {
-        let draws = self.noisy_copies;
-        if draws == 0 || self.noise_sigma == 0.0 {
+        let draws = self.noisy_fit_copies;
+        if draws == 0 || self.noisy_fit_sigma == 0.0 {
             return (0, 1.0);
         }
-        let copies = metrics::noisy_copies(windows, draws, self.noisy_column_budget);
+        let copies = metrics::noisy_copies(windows, draws, self.noisy_fit_column_budget);
         let w = if copies == draws {
             1.0
         } else {
@@ -518,10 +533,10 @@ mod tests {
         let cases: Vec<(PrimitiveParams, &str)> = vec![
             (
                 PrimitiveParams {
-                    noise_sigma: -1.0,
+                    noisy_fit_sigma: -1.0,
                     ..Default::default()
                 },
-                "noise_sigma",
+                "noisy_fit_sigma",
             ),
             (
                 PrimitiveParams {
@@ -546,24 +561,24 @@ mod tests {
             ),
             (
                 PrimitiveParams {
-                    noisy_column_budget: Some(0),
+                    noisy_fit_column_budget: Some(0),
                     ..Default::default()
                 },
-                "noisy_column_budget",
+                "noisy_fit_column_budget",
             ),
             (
                 PrimitiveParams {
-                    gram_min_rcond: 1.5,
+                    gram_max_cond: 0.5,
                     ..Default::default()
                 },
-                "gram_min_rcond",
+                "gram_max_cond",
             ),
             (
                 PrimitiveParams {
-                    gram_min_rcond: f64::NAN,
+                    gram_max_cond: f64::NAN,
                     ..Default::default()
                 },
-                "gram_min_rcond",
+                "gram_max_cond",
             ),
         ];
         for (p, field) in cases {
@@ -586,7 +601,7 @@ mod tests {
     #[test]
     fn copies_follow_the_budget() {
         let p = PrimitiveParams {
-            noise_sigma: 0.015,
+            noisy_fit_sigma: 0.015,
             ..Default::default()
         };
         assert_eq!(p.copies(120), (10, 1.0));

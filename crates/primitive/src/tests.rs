@@ -64,7 +64,7 @@ fn reconstruction_covers_the_demo_and_arrives() {
     // the goal from the demo's end on whatever K does).
     let demo = spiral(80);
     let params = PrimitiveParams {
-        noise_sigma: 0.0,
+        noisy_fit_sigma: 0.0,
         arrival_window: 0.0,
         ..Default::default()
     }
@@ -538,13 +538,13 @@ fn deviation_decay_shortens_push_recovery_and_keeps_arrival() {
 }
 
 #[test]
-fn gram_min_rcond_chooses_the_route() {
-    // A min_rcond of 0 keeps the Gram route whenever the Cholesky factorisation succeeds; 1
+fn gram_max_cond_chooses_the_route() {
+    // A huge max_cond keeps the Gram route whenever the Cholesky factorisation succeeds; 1
     // forces the truncated SVD of the stacked pairs.
     let demo = spiral(80);
-    let route = |gram_min_rcond: f64| {
+    let route = |gram_max_cond: f64| {
         let params = PrimitiveParams {
-            gram_min_rcond,
+            gram_max_cond,
             ..Default::default()
         }
         .check()
@@ -554,7 +554,7 @@ fn gram_min_rcond_chooses_the_route() {
             .report()
             .route
     };
-    assert_eq!(route(0.0), crate::FitRoute::Gram);
+    assert_eq!(route(1e300), crate::FitRoute::Gram);
     assert_eq!(route(1.0), crate::FitRoute::Stack);
 }
 
@@ -636,13 +636,13 @@ fn a_stored_primitive_is_validated_and_a_tampered_one_is_an_error() {
 fn the_noisy_fit_is_the_stacked_least_squares_on_either_route() {
     // With noisy copies (drawn by metrics::NoisyFit, fitted by
     // koopman_linalg::fit_dmd_augmented), the Gram route and the stacked pairs' SVD (forced by
-    // gram_min_rcond = 1) give the same K to the Gram route's accuracy.
+    // gram_max_cond = 1) give the same K to the Gram route's accuracy.
     let demo = spiral(80);
-    let fit_k = |gram_min_rcond: f64| {
+    let fit_k = |gram_max_cond: f64| {
         let params = PrimitiveParams {
-            noise_sigma: 0.015,
+            noisy_fit_sigma: 0.015,
             arrival_window: 0.0,
-            gram_min_rcond,
+            gram_max_cond,
             ..Default::default()
         }
         .check()
@@ -655,7 +655,7 @@ fn the_noisy_fit_is_the_stacked_least_squares_on_either_route() {
             p.k(),
         )
     };
-    let (gram_route, rho_gram, _) = fit_k(0.0);
+    let (gram_route, rho_gram, _) = fit_k(1e300);
     let (stack_route, rho_stack, _) = fit_k(1.0);
     assert_eq!(gram_route, crate::FitRoute::Gram);
     assert_eq!(stack_route, crate::FitRoute::Stack);

@@ -107,11 +107,14 @@ pub enum AdmdLabel {
     Default,
     /// The default evaluation over the paper's `N_d`-step horizon (`aDMD[paper horizon]`).
     PaperHorizon,
-    /// Another evaluation of the same model (`aDMD[readout, filter, sigma s]`).
+    /// Another evaluation of the same model (`aDMD[readout, fit, sigma s]`, the fit named by
+    /// `training::fit_label`).
     Variant {
         /// Readout.
         readout: Readout,
-        /// Filter, or the stable fit.
+        /// Whether `K` comes from the stable fit.
+        stable_fit: bool,
+        /// Eigenmode filter.
         filter: FilterName,
         /// Sigma of the noise-augmented fit.
         noisy_fit_sigma: f64,
@@ -138,6 +141,7 @@ impl Method {
             self,
             Method::Admd(AdmdLabel::Variant {
                 readout: Readout::Decoder,
+                stable_fit: false,
                 filter: FilterName::Drop,
                 ..
             })
@@ -158,13 +162,14 @@ impl fmt::Display for Method {
             Method::Admd(AdmdLabel::PaperHorizon) => f.write_str("aDMD[paper horizon]"),
             Method::Admd(AdmdLabel::Variant {
                 readout,
+                stable_fit,
                 filter,
                 noisy_fit_sigma,
             }) => write!(
                 f,
                 "aDMD[{}, {}, sigma {noisy_fit_sigma}]",
                 readout.as_str(),
-                filter.as_str()
+                training::fit_label(*stable_fit, *filter)
             ),
             Method::Pedmd {
                 degree,
@@ -187,9 +192,10 @@ mod tests {
     #[test]
     fn method_names_are_the_table_rows() {
         // The row names of table1.json / results.json (the baseline run's strings).
-        let variant = |readout, filter, noisy_fit_sigma| {
+        let variant = |readout, stable_fit, filter, noisy_fit_sigma| {
             Method::Admd(AdmdLabel::Variant {
                 readout,
+                stable_fit,
                 filter,
                 noisy_fit_sigma,
             })
@@ -198,11 +204,11 @@ mod tests {
             (Method::Admd(AdmdLabel::Default), "aDMD"),
             (Method::Admd(AdmdLabel::PaperHorizon), "aDMD[paper horizon]"),
             (
-                variant(Readout::StateInclusive, FilterName::StableFit, 0.015),
+                variant(Readout::StateInclusive, true, FilterName::None, 0.015),
                 "aDMD[state_inclusive, stable_fit, sigma 0.015]",
             ),
             (
-                variant(Readout::Decoder, FilterName::Drop, 0.05),
+                variant(Readout::Decoder, false, FilterName::Drop, 0.05),
                 "aDMD[decoder, drop, sigma 0.05]",
             ),
             (
@@ -241,6 +247,7 @@ mod tests {
         assert_eq!(Method::Dmp.paper(), None);
         let paper_variant = Method::Admd(AdmdLabel::Variant {
             readout: Readout::Decoder,
+            stable_fit: false,
             filter: FilterName::Drop,
             noisy_fit_sigma: 0.05,
         });

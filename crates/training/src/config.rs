@@ -163,7 +163,8 @@ impl TruncationConfig {
 pub struct EvalConfig {
     /// Noisy-codes setting: number of noise-augmented copies of the letter whose codes are stacked
     /// beside the clean ones as extra snapshot pairs (the clean-codes setting uses none).
-    pub noisy_fit_draws: usize,
+    #[serde(alias = "noisy_fit_draws")]
+    pub noisy_fit_copies: usize,
     /// Standard deviation of that augmentation (default: the training sigma, 0.05).
     pub noisy_fit_sigma: f64,
     /// Seed of that augmentation (per letter, stream = `metrics::stream_for_name(name)`).
@@ -171,11 +172,11 @@ pub struct EvalConfig {
     /// Tolerance of the eigenmode filters: modes with `|lambda| > 1 + tol` are dropped/stabilised.
     pub filter_tol: f64,
     /// Noisy-codes column budget for long letters (`None`, the default: always
-    /// `noisy_fit_draws` copies). With `Some(b)`, a letter of `N` delay states draws
-    /// `k = crate::eval::noisy_copies(N, noisy_fit_draws, Some(b))` = `ceil(b / N)` copies
-    /// (clamped to `1..=noisy_fit_draws`) and weights each copy's pairs by `noisy_fit_draws / k`,
-    /// so the noisy pairs keep the total weight of `noisy_fit_draws` copies (same expected Gram
-    /// matrices, fewer Monte-Carlo samples). `k = noisy_fit_draws` (e.g. 80 states with
+    /// `noisy_fit_copies` copies). With `Some(b)`, a letter of `N` delay states draws
+    /// `k = crate::eval::noisy_copies(N, noisy_fit_copies, Some(b))` = `ceil(b / N)` copies
+    /// (clamped to `1..=noisy_fit_copies`) and weights each copy's pairs by `noisy_fit_copies / k`,
+    /// so the noisy pairs keep the total weight of `noisy_fit_copies` copies (same expected Gram
+    /// matrices, fewer Monte-Carlo samples). `k = noisy_fit_copies` (e.g. 80 states with
     /// `b = 800`) is exactly the unbudgeted fit. The `kdmp` tool sets 800.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub noisy_fit_column_budget: Option<usize>,
@@ -184,7 +185,7 @@ pub struct EvalConfig {
 impl Default for EvalConfig {
     fn default() -> Self {
         Self {
-            noisy_fit_draws: metrics::DEFAULT_NOISY_COPIES,
+            noisy_fit_copies: metrics::DEFAULT_NOISY_COPIES,
             noisy_fit_sigma: 0.05,
             noisy_fit_seed: metrics::DEFAULT_NOISY_SEED,
             filter_tol: 1e-6,
@@ -219,7 +220,7 @@ impl Default for EvalConfig {
 /// [noise]
 /// sigma = 0.05
 /// [eval]
-/// noisy_fit_draws = 10
+/// noisy_fit_copies = 10
 /// noisy_fit_sigma = 0.05
 /// noisy_fit_seed = 7
 /// filter_tol = 1e-6
@@ -319,8 +320,8 @@ impl RunConfig {
                 "must be 1 or 2: the native engine splits the trajectories into two fixed groups",
             ));
         }
-        if self.eval.noisy_fit_draws == 0 {
-            return Err(invalid("eval.noisy_fit_draws", 0, "must be >= 1"));
+        if self.eval.noisy_fit_copies == 0 {
+            return Err(invalid("eval.noisy_fit_copies", 0, "must be >= 1"));
         }
         if self.eval.noisy_fit_column_budget == Some(0) {
             return Err(invalid(
@@ -466,7 +467,7 @@ lr_final = 1e-3
 [noise]
 sigma = 0.05
 [eval]
-noisy_fit_draws = 10
+noisy_fit_copies = 10
 noisy_fit_sigma = 0.05
 noisy_fit_seed = 7
 filter_tol = 1e-6

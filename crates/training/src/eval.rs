@@ -20,7 +20,7 @@
 //!    never formed when they need not be: `G = sum_c w_c Y1_c Y1_c^T` and
 //!    `C = sum_c w_c Y2_c Y1_c^T` are accumulated block by block and the fit runs on the
 //!    equivalent `m x m` pair `(L, C L^{-T})`, `G = L L^T`, whenever the computed conditioning
-//!    certifies it (`DemoFitParams::gram_min_rcond`, default [`GRAM_MIN_RCOND`]; E_pred of the protocol evaluation agrees with the stack's
+//!    certifies it (`DemoFitParams::gram_max_cond`, default [`GRAM_MAX_COND`]; E_pred of the protocol evaluation agrees with the stack's
 //!    to <= 1e-11 relative, up to 1e-7 where the stable fit clips, its iterative solver
 //!    amplifying the difference within its tolerance); otherwise the truncated SVD of the stack
 //!    (the reference algorithm, [`FitRoute::Stack`]). The clean states and all copies are
@@ -62,8 +62,8 @@ pub use self::codes::{observables, EncoderObservables};
 pub use self::demo::{evaluate_demo, Demo, DemoResult, Reconstruction};
 pub use self::fit::{DemoFit, DemoFitParams, StableDemoFit, ValidDemoFitParams};
 pub use self::settings::{
-    noisy_fit, EvalSettings, FilterName, Horizon, KFit, Readout, StateRows,
+    fit_label, noisy_fit, EvalSettings, FilterName, Horizon, KFit, Readout, StateRows,
     DEFAULT_NOISY_COLUMN_BUDGET, FIT_THREADS, STATE_INCLUSIVE_NOISY_SIGMA,
 };
-pub use koopman_linalg::{FitRoute, GramRoute, GRAM_MIN_RCOND};
+pub use koopman_linalg::{FitRoute, GramRoute, GRAM_MAX_COND};
 pub use metrics::noisy_copies;

@@ -116,8 +116,9 @@ pub use data::{noise_rng, EpochNoise, TrainingData, NOISE_WORDS_PER_TRAJECTORY};
 pub use engine::NativeEngine;
 pub use error::{Error, Result};
 pub use eval::{
-    evaluate_demo, observables, Demo, DemoFit, DemoFitParams, DemoResult, EvalSettings, FilterName,
-    Horizon, KFit, Readout, Reconstruction, StableDemoFit, StateRows, ValidDemoFitParams,
+    evaluate_demo, fit_label, observables, Demo, DemoFit, DemoFitParams, DemoResult, EvalSettings,
+    FilterName, Horizon, KFit, Readout, Reconstruction, StableDemoFit, StateRows,
+    ValidDemoFitParams,
 };
 pub use global_pool::{init_global_pool, GlobalPool, DEFAULT_GLOBAL_THREADS, RAYON_THREADS_VAR};
 pub use loss::{batch_loss, LossTerms};

@@ -287,7 +287,7 @@ fn fit_new_demo_recovers_an_exactly_linear_latent_system() -> Result<()> {
     }
     // Noisy-codes setting: more columns, still close (noise 1e-3).
     let ev = EvalConfig {
-        noisy_fit_draws: 4,
+        noisy_fit_copies: 4,
         noisy_fit_sigma: 1e-3,
         ..EvalConfig::default()
     };

@@ -74,7 +74,7 @@ fn all_samples(letters: &[Letter]) -> String {
 pub(crate) fn noisy_fit_note(noisy: &training::EvalConfig) -> String {
     format!(
         "clean + {} noisy copies (sigma {}, seed {}, stream per letter)",
-        noisy.noisy_fit_draws, noisy.noisy_fit_sigma, noisy.noisy_fit_seed
+        noisy.noisy_fit_copies, noisy.noisy_fit_sigma, noisy.noisy_fit_seed
     )
 }
 

@@ -25,22 +25,26 @@ pub(super) fn eval_variants(base: &ReproduceConfig) -> Vec<EvalVariant> {
     v
 }
 
-/// Every other filter policy, the rest of the default aDMD variant unchanged.
+/// Every other filter policy and the stable fit, the rest of the default aDMD variant unchanged.
 fn policy_variants(base: &ReproduceConfig, v: &mut Vec<EvalVariant>) {
     let default = base.evaluation.admd_default();
-    let filters = [
-        FilterName::None,
-        FilterName::Drop,
-        FilterName::Stabilize,
-        FilterName::StableFit,
+    let fits = [
+        (false, FilterName::None),
+        (false, FilterName::Drop),
+        (false, FilterName::Stabilize),
+        (true, FilterName::None),
     ];
-    for filter in filters {
-        if filter != default.filter {
+    for (stable_fit, filter) in fits {
+        if (stable_fit, filter) != (default.stable_fit, default.filter) {
             v.push(EvalVariant {
                 option: "policy",
-                value: filter.as_str().to_string(),
+                value: training::fit_label(stable_fit, filter),
                 config: base.clone(),
-                variant: AdmdVariant { filter, ..default },
+                variant: AdmdVariant {
+                    stable_fit,
+                    filter,
+                    ..default
+                },
             });
         }
     }
@@ -49,22 +53,30 @@ fn policy_variants(base: &ReproduceConfig, v: &mut Vec<EvalVariant>) {
 /// The clean and noisy K fits, plain and stable.
 fn kfit_variants(base: &ReproduceConfig, v: &mut Vec<EvalVariant>) {
     let default = base.evaluation.admd_default();
-    for (kfit, filter) in [
-        (KFit::Clean, FilterName::None),
-        (KFit::Clean, FilterName::StableFit),
-        (KFit::NoisyCodes, FilterName::None),
-        (KFit::NoisyCodes, FilterName::StableFit),
+    for (kfit, stable_fit) in [
+        (KFit::Clean, false),
+        (KFit::Clean, true),
+        (KFit::NoisyCodes, false),
+        (KFit::NoisyCodes, true),
     ] {
-        if kfit == base.evaluation.admd_kfit && filter == default.filter {
+        let variant = AdmdVariant {
+            stable_fit,
+            filter: FilterName::None,
+            ..default
+        };
+        if kfit == base.evaluation.admd_kfit && variant == default {
             continue;
         }
         let mut c = base.clone();
         c.evaluation.admd_kfit = kfit;
         v.push(EvalVariant {
             option: "K fit + policy",
-            value: format!("{kfit:?} + {}", filter.as_str()),
+            value: format!(
+                "{kfit:?} + {}",
+                training::fit_label(stable_fit, FilterName::None)
+            ),
             config: c,
-            variant: AdmdVariant { filter, ..default },
+            variant,
         });
     }
 }
@@ -78,13 +90,14 @@ fn readout_variants(base: &ReproduceConfig, v: &mut Vec<EvalVariant>) {
         training::Readout::Linear,
         training::Readout::DecoderPlusLinear,
     ] {
-        for filter in [FilterName::None, FilterName::StableFit] {
+        for stable_fit in [false, true] {
             // The state-inclusive readout's sigma and the training's (the decoder's best).
             let training_sigma = training::NoiseConfig::default().sigma;
             for noisy_fit_sigma in [STATE_INCLUSIVE_NOISY_SIGMA, training_sigma] {
                 let variant = AdmdVariant {
                     readout,
-                    filter,
+                    stable_fit,
+                    filter: FilterName::None,
                     noisy_fit_sigma,
                 };
                 if variant == default {
@@ -95,7 +108,7 @@ fn readout_variants(base: &ReproduceConfig, v: &mut Vec<EvalVariant>) {
                     value: format!(
                         "{} + {} + {noisy_fit_sigma}",
                         readout.as_str(),
-                        filter.as_str()
+                        training::fit_label(stable_fit, FilterName::None)
                     ),
                     config: base.clone(),
                     variant,
@@ -110,7 +123,7 @@ fn noisy_fit_variants(base: &ReproduceConfig, v: &mut Vec<EvalVariant>) {
     let default = base.evaluation.admd_default();
     for draws in [3, 30, 100] {
         let mut c = base.clone();
-        c.training.eval.noisy_fit_draws = draws;
+        c.training.eval.noisy_fit_copies = draws;
         v.push(EvalVariant {
             option: "noisy-fit copies",
             value: draws.to_string(),

@@ -25,9 +25,9 @@ __all__ = [
 _PathLike = Union[str, os.PathLike[str]]
 _Array = npt.NDArray[np.float64]
 _Demo = Union[_Array, Tuple[_Array, _Array]]
-_Readout = Literal["state-inclusive", "decoder"]
+_Readout = Literal["state-inclusive", "decoder", "linear", "decoder-plus-linear"]
 _KFit = Literal["noisy", "clean"]
-_Filter = Literal["stable-fit", "none", "drop", "stabilize"]
+_Filter = Literal["none", "drop", "stabilize"]
 
 class KdmpError(RuntimeError):
     """A failure inside kdmp that is not the caller's input (a numerical failure, a corrupt
@@ -83,11 +83,12 @@ class Model:
         subsample: Optional[int] = None,
         kind: str = "discrete",
         rel_tol: float = ...,
-        noisy_copies: int = ...,
-        noise_sigma: float = ...,
-        noise_seed: int = ...,
-        noise_stream: Optional[int] = None,
-        noisy_column_budget: Optional[int] = ...,
+        gram_max_cond: float = ...,
+        noisy_fit_copies: int = ...,
+        noisy_fit_sigma: float = ...,
+        noisy_fit_seed: int = ...,
+        noisy_fit_stream: Optional[int] = None,
+        noisy_fit_column_budget: Optional[int] = ...,
         goal_padding: Optional[int] = None,
         settle_durations: float = ...,
         settle_residual: float = ...,
@@ -101,14 +102,14 @@ class Model:
         converges to the goal. Options:
 
         - ``name``: the demo's name; it seeds the noise of the augmented copies
-          (``noise_stream = metrics.stream_for_name(name)`` unless ``noise_stream`` is given);
+          (``noisy_fit_stream = metrics.stream_for_name(name)`` unless ``noisy_fit_stream`` is given);
         - ``dt``: sampling step of a plain array (not allowed with a ``(t, x)`` pair);
         - ``subsample``: keep every k-th sample (default: the model's training subsampling);
         - the fields of ``primitive::PrimitiveParams`` with its defaults (the crate's docs;
-          ``Primitive.params`` shows the values used; ``None`` means the default, ``noisy_column_budget=0`` no budget, ``math.inf`` is accepted where
-          the field allows it): truncation ``rel_tol``, the noisy copies (``noisy_copies``,
-          ``noise_sigma`` in scaled units, ``noise_seed``, ``noise_stream``,
-          ``noisy_column_budget``), ``goal_padding`` (default ``delays``), the settling cap
+          ``Primitive.params`` shows the values used; ``None`` means the default, ``noisy_fit_column_budget=0`` no budget, ``math.inf`` is accepted where
+          the field allows it): truncation ``rel_tol``, the Gram route's ``gram_max_cond``, the noisy copies (``noisy_fit_copies``,
+          ``noisy_fit_sigma`` in scaled units, ``noisy_fit_seed``, ``noisy_fit_stream``,
+          ``noisy_fit_column_budget``), ``goal_padding`` (default ``delays``), the settling cap
           ``rho_max = settle_residual ** (1 / (settle_durations (T - 1)))``,
           ``max_mode_condition`` (fractional powers through the eigenvectors below it),
           ``relift_tolerance`` (closed-loop re-lifting threshold, relative to the demo's
@@ -116,13 +117,16 @@ class Model:
           ``"state_rows"``) with ``readout_tail_durations`` and ``readout_ridge``,
           ``arrival_window`` (the fraction of the duration over which the motion is blended
           onto its goal; 0 = none), ``deviation_decay`` (extra decay per demo sample of a
-          closed-loop deviation; 1 = by K alone), ``noise_targets`` (``"both"`` or ``"input"``)
+          closed-loop deviation; 1 = by K alone), ``noisy_fit_targets`` (``"both"`` or ``"input"``)
           and ``min_span``. ``scale_factor`` is the model's. ``kind="rhythmic"``:
           the demo is one cycle; ``generate`` then repeats it (``steps`` samples)
           and draws a ``start`` onto it; ``step`` is for the discrete kind only.
 
         The demo needs the model's state dimension and at least 3 samples (``ValueError``
-        otherwise); an unknown option is a ``TypeError`` listing the known ones."""
+        otherwise); an unknown option is a ``TypeError`` listing the known ones. The noisy-fit
+        options' names before the one vocabulary (``noisy_copies``, ``noise_sigma``,
+        ``noise_seed``, ``noise_stream``, ``noise_targets``, ``noisy_column_budget``) are still
+        accepted."""
     def __repr__(self) -> str: ...
 
 @final
@@ -252,24 +256,28 @@ def eval(
     subsample: Optional[int] = None,
     readout: _Readout = "state-inclusive",
     kfit: _KFit = "noisy",
-    filter: _Filter = "stable-fit",
+    stable_fit: bool = True,
+    filter: _Filter = "none",
     filter_tol: Optional[float] = None,
-    noisy_sigma: Optional[float] = None,
-    noisy_columns: int = 800,
+    noisy_fit_sigma: Optional[float] = None,
+    noisy_fit_column_budget: int = 800,
 ) -> Dict[str, Any]:
     """The protocol's error metrics of each demo (its own K, the single reconstruction from its
     first delay state and the protocol's noisy starts), the JSON of ``kdmp eval --json``:
-    ``{"model", "subsample", "readout", "noisy_sigma", "kfit", "filter", "noisy_columns",
+    ``{"model", "subsample", "readout", "noisy_fit_sigma", "kfit", "stable_fit", "filter",
+    "noisy_fit_column_budget",
     "demos": [{"name", "file", "samples", "train", "rank", "spectral_radius", "n_filtered",
     "single_pred", "single_lin", "noisy_pred", "noisy_lin", "dtw", "swept_error_area",
     "velocity_rmse", "final_point_error"}, ...]}``. ``E_pred`` / ``E_lin`` are in scaled units,
     ``None`` when diverged; ``names`` default to ``demo1, demo2, ...`` (``train`` is true for a
     name among the model's training demos). The options are those of ``kdmp eval``, which fits
     each demo's K its own way (not the Primitive's): ``readout`` ``"state-inclusive"`` (K on
-    the codes plus the state) or ``"decoder"``; ``kfit`` ``"noisy"`` or ``"clean"``;
-    ``filter`` ``"stable-fit"`` (spectral radius at most 1), ``"none"``, ``"drop"`` or
-    ``"stabilize"`` (with ``filter_tol``); ``noisy_sigma`` (default 0.015 state-inclusive, the
-    model's ``eval.noisy_fit_sigma`` for the decoder); ``noisy_columns`` (0: no budget)."""
+    the codes plus the state), ``"decoder"``, ``"linear"`` or ``"decoder-plus-linear"``; ``kfit`` ``"noisy"`` or ``"clean"``;
+    ``stable_fit`` (spectral radius at most 1; ``False``: the plain least squares); ``filter``
+    after the fit, ``"none"``, ``"drop"`` or ``"stabilize"`` (with ``filter_tol``);
+    ``noisy_fit_sigma`` (default 0.015 state-inclusive, the model's ``eval.noisy_fit_sigma``
+    for the decoder); ``noisy_fit_column_budget`` (0: no budget). ``noisy_sigma`` and
+    ``noisy_columns``, the names before, are still accepted."""
 
 def default_config() -> str:
     """The default run configuration as TOML."""

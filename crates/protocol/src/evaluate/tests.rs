@@ -95,14 +95,14 @@ fn noisy_pedmd_fit_is_the_explicit_stacked_least_squares() {
             koopman_linalg::fit_dmd(y1.as_ref(), y2.as_ref(), protocol.params().truncation)
                 .unwrap();
         let s = &reference.singular_values;
-        let rcond = s[s.len() - 1] / s[0];
-        // The Gram route's first-order error bound, eps / rcond^2 (or exact: the stack route).
-        let tol = (100.0 * f64::EPSILON / (rcond * rcond)).max(1e-12);
+        let cond = s[0] / s[s.len() - 1];
+        // The Gram route's first-order error bound, eps cond^2 (or exact: the stack route).
+        let tol = (100.0 * f64::EPSILON * cond * cond).max(1e-12);
         let d = (&model.fit.k - &reference.k).norm_max() / reference.k.norm_max();
         assert!(d <= tol, "degree {degree}: K differs by {d:e} > {tol:e}");
         // Below the certification threshold the fit is the stack itself, bit for bit
-        // (measured: the synthetic letter's degree 4, rcond 4.7e-5; elsewhere <= 1.6e-11).
-        if rcond < koopman_linalg::GRAM_MIN_RCOND {
+        // (measured: the synthetic letter's degree 4, cond 2.1e4; elsewhere <= 1.6e-11).
+        if cond > koopman_linalg::GRAM_MAX_COND {
             assert_eq!(d, 0.0);
         }
         assert_eq!(model.fit.rank, reference.rank);

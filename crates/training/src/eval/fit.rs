@@ -3,7 +3,7 @@
 
 use autoencoder::Autoencoder;
 use faer::{Mat, MatRef};
-use koopman_linalg::{DmdFit, FitRoute, GramRoute, StableFit, Truncation, GRAM_MIN_RCOND};
+use koopman_linalg::{DmdFit, FitRoute, GramRoute, StableFit, Truncation, GRAM_MAX_COND};
 
 use super::codes::encode_blocks;
 use super::settings::{noisy_fit, KFit, StateRows};
@@ -36,18 +36,18 @@ pub struct DemoFitParams {
     /// radius at most `rho_max`, in `(0, 1]`) of the same snapshot pairs; `None`: the plain fit
     /// only.
     pub stable_rho_max: Option<f64>,
-    /// [`FitRoute::Gram`] (the Gram route when `gram_min_rcond` certifies it, else the stack)
+    /// [`FitRoute::Gram`] (the Gram route when `gram_max_cond` certifies it, else the stack)
     /// or [`FitRoute::Stack`] (always the truncated SVD of the stacked pairs, the reference).
     pub route: FitRoute,
-    /// Smallest reciprocal condition number of the stacked `Y1` for which [`FitRoute::Gram`]
-    /// keeps the Gram route (`koopman_linalg::GramRoute::min_rcond`; finite, in `[0, 1]`;
-    /// default [`GRAM_MIN_RCOND`] = `1e-4`; `1` forces the stack's SVD in practice).
-    pub gram_min_rcond: f64,
+    /// Largest condition number of the stacked `Y1` for which [`FitRoute::Gram`] keeps the Gram
+    /// route (`koopman_linalg::GramRoute::max_cond`; `>= 1`, infinity allowed; default
+    /// [`GRAM_MAX_COND`] = `1e4`; `1` forces the stack's SVD in practice).
+    pub gram_max_cond: f64,
 }
 
 impl Default for DemoFitParams {
     /// Clean codes, the protocol's truncation, the default noise options, stream 0, the codes
-    /// alone, no stable fit, the Gram route certified by [`GRAM_MIN_RCOND`].
+    /// alone, no stable fit, the Gram route certified by [`GRAM_MAX_COND`].
     fn default() -> Self {
         Self {
             kfit: KFit::Clean,
@@ -57,7 +57,7 @@ impl Default for DemoFitParams {
             state: StateRows::none(),
             stable_rho_max: None,
             route: FitRoute::Gram,
-            gram_min_rcond: GRAM_MIN_RCOND,
+            gram_max_cond: GRAM_MAX_COND,
         }
     }
 }
@@ -71,8 +71,8 @@ impl DemoFitParams {
     ///
     /// # Errors
     /// [`Error::Linalg`](crate::Error::Linalg) (`InvalidParameter`, koopman-linalg's own error for the same parameter)
-    /// for `stable_rho_max` outside `(0, 1]` or `gram_min_rcond` outside `[0, 1]` (named
-    /// `min_rcond`); [`Error::InvalidConfig`](crate::Error::InvalidConfig) for a non-finite or
+    /// for `stable_rho_max` outside `(0, 1]` or `gram_max_cond` below 1 or NaN (named
+    /// `max_cond`); [`Error::InvalidConfig`](crate::Error::InvalidConfig) for a non-finite or
     /// negative `noisy.noisy_fit_sigma` with [`KFit::NoisyCodes`](crate::KFit::NoisyCodes).
     pub fn check(&self) -> Result<ValidDemoFitParams> {
         if let Some(rho_max) = self.stable_rho_max {
@@ -86,7 +86,7 @@ impl DemoFitParams {
             }
         }
         GramRoute {
-            min_rcond: self.gram_min_rcond,
+            max_cond: self.gram_max_cond,
         }
         .check()?;
         if self.kfit == KFit::NoisyCodes {
@@ -108,7 +108,7 @@ impl ValidDemoFitParams {
     /// codes plus the `state` rows) over the clean and, for [`KFit::NoisyCodes`](crate::KFit::NoisyCodes), the
     /// noise-augmented snapshot pairs (drawn from `ChaCha8(noisy.noisy_fit_seed)` on `stream`,
     /// copy by copy, state by state), by `koopman_linalg::fit_dmd_augmented`: the Gram matrices
-    /// accumulated copy by copy when their conditioning certifies it (`gram_min_rcond`),
+    /// accumulated copy by copy when their conditioning certifies it (`gram_max_cond`),
     /// otherwise the truncated SVD of the stack. [`DmdFit::singular_values`] are those of the
     /// stacked `Y1` either way.
     ///
@@ -140,7 +140,7 @@ impl ValidDemoFitParams {
             p.stream,
             p.route,
             GramRoute {
-                min_rcond: p.gram_min_rcond,
+                max_cond: p.gram_max_cond,
             },
             p.state,
         )?;

@@ -8,35 +8,30 @@ use crate::config::EvalConfig;
 use crate::{Error, Result};
 use koopman_linalg::{FilterPolicy, Truncation};
 
-/// The user's choice of eigenmode filter for a fitted `K`, or the stable fit instead: the one
-/// name of the front ends (`kdmp eval --filter`, `kdmp.eval(filter=)`) and of the reproduce
-/// configuration (`admd_filter`, `pedmd_filter`). The stable fit is a fit option, not a filter:
-/// [`FilterName::policy`] gives it no filter and [`FilterName::is_stable_fit`] turns it into
-/// [`EvalSettings::stable_rho_max`].
+/// The user's choice of eigenmode filter for a fitted `K`: the one name of the front ends
+/// (`kdmp eval --filter`, `kdmp.eval(filter=)`) and of the reproduce configuration
+/// (`admd_filter`, `pedmd_filter`). The stable fit is not a filter but a fit option
+/// (`stable_fit` in the front ends and configurations, [`EvalSettings::stable_rho_max`] here);
+/// [`fit_label`] names the two together.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum FilterName {
     /// No filtering.
+    #[default]
     None,
     /// Remove the modes with `|lambda| > 1 + tol` (the paper's filter).
     Drop,
     /// Project the eigenvalues with `|lambda| > 1 + tol` onto the unit circle.
     Stabilize,
-    /// No filter, but `K` from the stable fit (`koopman_linalg::fit_dmd_stable`, spectral radius
-    /// at most `rho_max`): an already stable fit unchanged (the protocol's aDMD default,
-    /// `docs/protocol.md`). aDMD and Hankel DMD only.
-    #[default]
-    StableFit,
 }
 
 impl FilterName {
     /// Every value with its option name (`kdmp eval --filter`, `kdmp.eval(filter=)`), in the
     /// order the front ends list them.
-    pub const NAMES: [(&'static str, Self); 4] = [
+    pub const NAMES: [(&'static str, Self); 3] = [
         ("none", Self::None),
         ("drop", Self::Drop),
         ("stabilize", Self::Stabilize),
-        ("stable-fit", Self::StableFit),
     ];
 
     /// The name as the configuration (TOML, JSON) and the method names write it.
@@ -46,24 +41,29 @@ impl FilterName {
             FilterName::None => "none",
             FilterName::Drop => "drop",
             FilterName::Stabilize => "stabilize",
-            FilterName::StableFit => "stable_fit",
         }
     }
 
-    /// As koopman-linalg's policy with tolerance `tol` (the stable fit: no filter).
+    /// As koopman-linalg's policy with tolerance `tol`.
     #[must_use]
     pub fn policy(self, tol: f64) -> FilterPolicy {
         match self {
-            FilterName::None | FilterName::StableFit => FilterPolicy::None,
+            FilterName::None => FilterPolicy::None,
             FilterName::Drop => FilterPolicy::Drop { tol },
             FilterName::Stabilize => FilterPolicy::Stabilize { tol },
         }
     }
+}
 
-    /// Whether `K` comes from the stable fit.
-    #[must_use]
-    pub fn is_stable_fit(self) -> bool {
-        self == FilterName::StableFit
+/// The name of how `K` is fitted and filtered, as the method names of the tables and
+/// `kdmp eval`'s report write it: `stable_fit` for the stable fit with no filter, the filter's
+/// name ([`FilterName::as_str`]) for the plain least-squares fit, `stable_fit+<filter>` for both.
+#[must_use]
+pub fn fit_label(stable_fit: bool, filter: FilterName) -> String {
+    match (stable_fit, filter) {
+        (true, FilterName::None) => "stable_fit".into(),
+        (true, f) => format!("stable_fit+{}", f.as_str()),
+        (false, f) => f.as_str().into(),
     }
 }
 
@@ -98,7 +98,44 @@ pub enum Readout {
     StateInclusive,
 }
 
+impl KFit {
+    /// Every value with its option name (`kdmp eval --kfit`, `kdmp.eval(kfit=)`), in the order
+    /// the front ends list them.
+    pub const NAMES: [(&'static str, Self); 2] =
+        [("clean", Self::Clean), ("noisy", Self::NoisyCodes)];
+
+    /// The option name (`clean`, `noisy`).
+    #[must_use]
+    pub fn option_name(self) -> &'static str {
+        match self {
+            KFit::Clean => "clean",
+            KFit::NoisyCodes => "noisy",
+        }
+    }
+}
+
 impl Readout {
+    /// Every value with its option name (`kdmp eval --readout`, `kdmp.eval(readout=)`: the
+    /// configuration's name, [`Readout::as_str`], with `-` for `_`), in the order the front ends
+    /// list them.
+    pub const NAMES: [(&'static str, Self); 4] = [
+        ("state-inclusive", Self::StateInclusive),
+        ("decoder", Self::Decoder),
+        ("linear", Self::Linear),
+        ("decoder-plus-linear", Self::DecoderPlusLinear),
+    ];
+
+    /// The option name on the command line (`state-inclusive`, `decoder`, ...).
+    #[must_use]
+    pub fn option_name(self) -> &'static str {
+        match self {
+            Readout::StateInclusive => "state-inclusive",
+            Readout::Decoder => "decoder",
+            Readout::Linear => "linear",
+            Readout::DecoderPlusLinear => "decoder-plus-linear",
+        }
+    }
+
     /// The name as written in configurations (`snake_case`).
     #[must_use]
     pub fn as_str(self) -> &'static str {
@@ -223,13 +260,13 @@ impl StateRows {
     }
 }
 
-/// Default column budget of [`noisy_copies`](metrics::noisy_copies) used by the `kdmp` tool (`--noisy-columns`;
+/// Default column budget of [`noisy_copies`](metrics::noisy_copies) used by the `kdmp` tool (`--noisy-fit-column-budget`;
 /// `EvalConfig::noisy_fit_column_budget`): the protocol's 10 noisy copies of 80 delay states
 /// (LASA at T = 100, d = 20).
 pub const DEFAULT_NOISY_COLUMN_BUDGET: usize = 800;
 
 /// The noisy-fit options of an evaluation configuration as the shared [`metrics::NoisyFit`]
-/// (`noisy_fit_draws` copies of sigma `noisy_fit_sigma`, seed `noisy_fit_seed`, budget
+/// (`noisy_fit_copies` copies of sigma `noisy_fit_sigma`, seed `noisy_fit_seed`, budget
 /// `noisy_fit_column_budget`): the one owner of the noise-augmented copies, which pEDMD's and
 /// the Hankel DMD baseline's noisy fits draw from the same options.
 ///
@@ -237,7 +274,7 @@ pub const DEFAULT_NOISY_COLUMN_BUDGET: usize = 800;
 /// [`Error::InvalidConfig`] for a non-finite or negative `noisy_fit_sigma`.
 pub fn noisy_fit(noisy: &EvalConfig) -> Result<metrics::NoisyFit> {
     metrics::NoisyFitParams {
-        copies: noisy.noisy_fit_draws,
+        copies: noisy.noisy_fit_copies,
         sigma: noisy.noisy_fit_sigma,
         seed: noisy.noisy_fit_seed,
         column_budget: noisy.noisy_fit_column_budget,

@@ -129,7 +129,7 @@ fn gram_route_agrees_with_the_stacked_svd() {
     // The protocol's shape (80 delay states, 10 copies), a long demo with a budget (3 copies of
     // weight 10/3), and a clean fit: whenever the Gram route is certified, K, the stable K and
     // the singular values match the stack's truncated SVD to the bound of the squared
-    // conditioning, eps / rcond^2 (the normal equations' first-order error).
+    // conditioning, eps cond^2 (the normal equations' first-order error).
     let cases = [
         (100, KFit::NoisyCodes, None),
         (300, KFit::NoisyCodes, Some(800)),
@@ -146,17 +146,17 @@ fn gram_route_agrees_with_the_stacked_svd() {
         let (fb, sb, stack) = run(xd.as_ref(), kfit, &noisy, FitRoute::Stack);
         assert_eq!(stack, FitRoute::Stack);
         let s = &fb.fit.singular_values;
-        let rcond = s[s.len() - 1] / s[0];
+        let cond = s[0] / s[s.len() - 1];
         assert_eq!(
             route == FitRoute::Gram,
-            rcond >= GRAM_MIN_RCOND * (1.0 + 1e-6)
+            cond <= GRAM_MAX_COND / (1.0 + 1e-6)
         );
         if route == FitRoute::Stack {
             assert_eq!(fa.fit.k, fb.fit.k, "the fallback is the stack route");
             continue;
         }
         gram_used += 1;
-        let tol = 100.0 * f64::EPSILON / (rcond * rcond);
+        let tol = 100.0 * f64::EPSILON * cond * cond;
         let dk = rel_diff(fa.fit.k.as_ref(), fb.fit.k.as_ref());
         assert!(dk <= tol, "T = {t} {kfit:?}: K differs by {dk:e} > {tol:e}");
         let ds = rel_diff(sa.k.as_ref(), sb.k.as_ref());
@@ -172,15 +172,15 @@ fn gram_route_agrees_with_the_stacked_svd() {
 }
 
 #[test]
-fn gram_min_rcond_chooses_the_route_and_is_checked() {
-    // The protocol's shape takes the Gram route at the default; a min_rcond of 1 forces the
-    // stack's SVD (the same K as FitRoute::Stack); values outside [0, 1] are rejected.
+fn gram_max_cond_chooses_the_route_and_is_checked() {
+    // The protocol's shape takes the Gram route at the default; a max_cond of 1 forces the
+    // stack's SVD (the same K as FitRoute::Stack); values below 1 and NaN are rejected.
     let model = model();
     let xd = spiral(100);
-    let params = |gram_min_rcond: f64| DemoFitParams {
+    let params = |gram_max_cond: f64| DemoFitParams {
         kfit: KFit::NoisyCodes,
         stream: 11,
-        gram_min_rcond,
+        gram_max_cond,
         ..DemoFitParams::default()
     };
     let fit = |p: DemoFitParams| {
@@ -189,19 +189,19 @@ fn gram_min_rcond_chooses_the_route_and_is_checked() {
             .fit(&model, xd.as_ref())
             .expect("fits")
     };
-    assert_eq!(fit(params(GRAM_MIN_RCOND)).route, FitRoute::Gram);
+    assert_eq!(fit(params(GRAM_MAX_COND)).route, FitRoute::Gram);
     let forced = fit(params(1.0));
     assert_eq!(forced.route, FitRoute::Stack);
     let stack = fit(DemoFitParams {
         route: FitRoute::Stack,
-        ..params(GRAM_MIN_RCOND)
+        ..params(GRAM_MAX_COND)
     });
     assert_eq!(forced.fit.k, stack.fit.k);
-    for bad in [-0.1, 1.5, f64::NAN] {
+    for bad in [-0.1, 0.5, f64::NAN] {
         assert!(matches!(
             params(bad).check(),
             Err(Error::Linalg(koopman_linalg::Error::InvalidParameter {
-                what: "min_rcond",
+                what: "max_cond",
                 ..
             }))
         ));
@@ -231,7 +231,7 @@ fn blocks_are_the_codes_of_the_clean_states_and_of_each_noisy_copy() {
     let xd = spiral(40);
     let (nd, n) = (xd.nrows(), xd.ncols());
     let noisy = EvalConfig {
-        noisy_fit_draws: 3,
+        noisy_fit_copies: 3,
         ..EvalConfig::default()
     };
     let mut rng = noise_rng(noisy.noisy_fit_seed, 5);
@@ -500,4 +500,17 @@ fn the_codes_fit_and_errors_do_not_depend_on_the_threads() {
     assert_eq!(one.4, two.4);
     assert_eq!(one.5, two.5);
     assert_eq!(one.6, two.6);
+}
+
+#[test]
+fn the_fit_label_names_the_stable_fit_and_the_filter() {
+    // The method names of Table 1 (`aDMD[state_inclusive, stable_fit, sigma 0.015]`,
+    // `aDMD[decoder, drop, sigma 0.05]`) and the combination neither row uses.
+    assert_eq!(fit_label(true, FilterName::None), "stable_fit");
+    assert_eq!(fit_label(false, FilterName::Drop), "drop");
+    assert_eq!(fit_label(false, FilterName::None), "none");
+    assert_eq!(
+        fit_label(true, FilterName::Stabilize),
+        "stable_fit+stabilize"
+    );
 }
