@@ -16,7 +16,7 @@ pub enum Error {
         reason: &'static str,
     },
     /// The weights file was built by a different configuration than the one the caller expected.
-    #[error("config mismatch in {path}: file was built with {found}, expected {expected}")]
+    #[error("{path}: the weights were built with {found}, expected {expected}")]
     ConfigMismatch {
         /// The file.
         path: PathBuf,
@@ -26,7 +26,7 @@ pub enum Error {
         found: String,
     },
     /// A tensor in the file does not have the shape the configuration implies.
-    #[error("tensor `{name}` in {path} has shape {found:?}, the config implies {expected:?}")]
+    #[error("{path}: tensor `{name}` has shape {found:?}, the config implies {expected:?}")]
     ShapeMismatch {
         /// The file.
         path: PathBuf,
@@ -38,7 +38,7 @@ pub enum Error {
         found: Vec<usize>,
     },
     /// A tensor the configuration needs is absent from the file.
-    #[error("tensor `{name}` missing from {path}")]
+    #[error("{path}: tensor `{name}` is missing")]
     MissingTensor {
         /// The file.
         path: PathBuf,
@@ -46,7 +46,7 @@ pub enum Error {
         name: String,
     },
     /// The file holds a tensor the configuration does not know.
-    #[error("unexpected tensor `{name}` in {path} (not part of this architecture)")]
+    #[error("{path}: unexpected tensor `{name}` (not part of this architecture)")]
     UnexpectedTensor {
         /// The file.
         path: PathBuf,
@@ -54,7 +54,7 @@ pub enum Error {
         name: String,
     },
     /// A stored tensor is not f64.
-    #[error("tensor `{name}` in {path} has dtype {found}, expected F64")]
+    #[error("{path}: tensor `{name}` has dtype {found}, expected F64")]
     WrongDtype {
         /// The file.
         path: PathBuf,
@@ -64,7 +64,7 @@ pub enum Error {
         found: String,
     },
     /// The file has no (or an unreadable) embedded configuration.
-    #[error("{path} carries no readable autoencoder config in its metadata key `{key}`: {reason}")]
+    #[error("{path}: no usable autoencoder config in the metadata key `{key}`: {reason}")]
     MissingConfig {
         /// The file.
         path: PathBuf,
@@ -81,7 +81,28 @@ pub enum Error {
         /// The underlying error.
         source: std::io::Error,
     },
-    /// The safetensors container could not be parsed or written.
+    /// A file is not a complete, well-formed safetensors file (truncated, garbled header, offsets
+    /// that do not cover the data).
+    #[error("{path}: not a readable safetensors file (truncated or garbled?): {source}")]
+    NotSafetensors {
+        /// The file.
+        path: PathBuf,
+        /// What the safetensors parser found.
+        source: safetensors::SafeTensorError,
+    },
+    /// A stored tensor holds a NaN or an infinity (the first one, in row-major order).
+    #[error("{path}: tensor `{name}` has {value} at {index:?}")]
+    NonFiniteTensor {
+        /// The file.
+        path: PathBuf,
+        /// Tensor name.
+        name: String,
+        /// Multi-index of the first non-finite entry.
+        index: Vec<usize>,
+        /// The entry (NaN, inf or -inf).
+        value: f64,
+    },
+    /// The safetensors container could not be written.
     #[error("safetensors error on {path}: {source}")]
     Safetensors {
         /// The file.

@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use autoencoder::Autoencoder;
+use autoencoder::{Autoencoder, AutoencoderConfig};
 use delay_coordinates::Scaling;
 use serde::{Deserialize, Serialize};
 use training::{RunConfig, ValidRunConfig};
@@ -148,6 +148,55 @@ pub(crate) fn rel_close(a: f64, b: f64) -> bool {
     (a - b).abs() <= 1e-12 * b.abs()
 }
 
+/// `config.toml`'s architecture equals the one the weights were built with (embedded in
+/// `model.safetensors`); otherwise [`Error::ModelDir`] naming the first differing field.
+fn check_architecture(
+    dir: &Path,
+    toml: &AutoencoderConfig,
+    weights: &AutoencoderConfig,
+) -> Result<()> {
+    let differ = |field: &str, a: String, b: String| {
+        Err(dir_err(
+            dir,
+            CONFIG_FILE,
+            format!(
+                "`model.{field}` = {a}, but {} was trained with {b}: the files come from \
+                 different runs",
+                training::MODEL_FILE
+            ),
+        ))
+    };
+    if toml.input_dim != weights.input_dim {
+        return differ(
+            "input_dim",
+            toml.input_dim.to_string(),
+            weights.input_dim.to_string(),
+        );
+    }
+    if toml.latent_dim != weights.latent_dim {
+        return differ(
+            "latent_dim",
+            toml.latent_dim.to_string(),
+            weights.latent_dim.to_string(),
+        );
+    }
+    if toml.hidden != weights.hidden {
+        return differ(
+            "hidden",
+            format!("{:?}", toml.hidden),
+            format!("{:?}", weights.hidden),
+        );
+    }
+    if toml.activation != weights.activation {
+        return differ(
+            "activation",
+            format!("{:?}", toml.activation),
+            format!("{:?}", weights.activation),
+        );
+    }
+    Ok(())
+}
+
 /// Reads `dir/config.toml` and checks it.
 pub(crate) fn read_config(dir: &Path) -> Result<ValidRunConfig> {
     let path = dir.join(CONFIG_FILE);
@@ -155,20 +204,43 @@ pub(crate) fn read_config(dir: &Path) -> Result<ValidRunConfig> {
         .map_err(|e| dir_err(dir, CONFIG_FILE, format!("cannot read it ({e})")))?;
     RunConfig::from_toml(&text)
         .and_then(|c| c.check())
-        .map_err(|e| dir_err(dir, CONFIG_FILE, e.to_string()))
+        .map_err(|e| dir_err(dir, CONFIG_FILE, config_error_line(&text, &e)))
+}
+
+/// A run-configuration error of `text` as one line: a TOML parse error (several lines, with an
+/// excerpt of the file) becomes `cannot parse run config: line L, column C: <message>`.
+pub(crate) fn config_error_line(text: &str, e: &training::Error) -> String {
+    match e {
+        training::Error::ConfigParse(te) => {
+            let at = te.span().map_or(0, |s| s.start);
+            let before = text.get(..at).unwrap_or("");
+            let line = before.matches('\n').count() + 1;
+            let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+            let message = te
+                .message()
+                .split_whitespace()
+                .collect::<Vec<_>>()
+                .join(" ");
+            format!("cannot parse run config: line {line}, column {column}: {message}")
+        }
+        other => other.to_string(),
+    }
 }
 
 impl Model {
     /// Loads `dir`: `kdmp.json`, `config.toml`, `model.safetensors`, and checks that they agree
     /// (`model.input_dim = state_dim (delays + 1)`, the weights' embedded architecture equals
-    /// `config.toml`'s).
+    /// `config.toml`'s). The weights are validated by `autoencoder::store` (a complete file;
+    /// exactly the architecture's tensors, each F64, of its shape and finite), the one check of
+    /// them: code holding a [`Model`] may trust its weights.
     ///
     /// # Errors
-    /// [`Error::ModelDir`] naming the file and field.
+    /// [`Error::ModelDir`] naming the file and field; [`Error::Weights`] naming the weights file
+    /// and the tensor.
     pub fn load(dir: &Path) -> Result<Self> {
         let meta = ModelMeta::read(dir)?;
         let config = read_config(dir)?;
-        let nd = meta.state_dim * (meta.delays + 1);
+        let nd = meta.state_dim.saturating_mul(meta.delays.saturating_add(1));
         if config.model.input_dim != nd {
             return Err(dir_err(
                 dir,
@@ -192,8 +264,8 @@ impl Model {
                 ),
             ));
         }
-        let autoencoder = Autoencoder::load_expecting(&weights, &config.model)
-            .map_err(|e| dir_err(dir, training::MODEL_FILE, e.to_string()))?;
+        let autoencoder = Autoencoder::load(&weights).map_err(Error::Weights)?;
+        check_architecture(dir, &config.model, autoencoder.config().get())?;
         Ok(Self {
             dir: dir.to_path_buf(),
             meta,
@@ -221,13 +293,14 @@ impl Model {
 
 /// `demo` has at least `delays + 2` samples (two delay states, one snapshot pair).
 pub fn check_length(file: &Path, demo: &Trajectory, delays: usize, subsample: usize) -> Result<()> {
-    if demo.len() < delays + 2 {
+    let need = delays.saturating_add(2);
+    if demo.len() < need {
         return Err(Error::TooShort {
             file: file.to_path_buf(),
             samples: demo.len(),
             subsample,
             delays,
-            need: delays + 2,
+            need,
         });
     }
     Ok(())

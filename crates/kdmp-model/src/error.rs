@@ -64,6 +64,12 @@ pub enum Error {
         /// What is wrong (the field and both values where it applies).
         what: String,
     },
+    /// A weights file of the model directory (`model.safetensors`; `checkpoint.safetensors` when
+    /// resuming) cannot be read, is not a complete safetensors file, or holds a tensor that is
+    /// missing, extra, of the wrong dtype or shape, or not finite: the message names the file and
+    /// the tensor (for example ``M/model.safetensors: tensor `enc1.weight` has NaN at [3, 7]``).
+    #[error(transparent)]
+    Weights(autoencoder::Error),
     /// A K file is unreadable or does not belong to the model.
     #[error("{}: {what}", file.display())]
     KFile {
@@ -147,6 +153,7 @@ impl Error {
                 | Error::DimMismatch { .. }
                 | Error::TooShort { .. }
                 | Error::ModelDir { .. }
+                | Error::Weights(_)
                 | Error::ModelExists { .. }
                 | Error::ResumeDiffers { .. }
                 | Error::KFile { .. }

@@ -17,7 +17,10 @@
 //! ```
 //! [`Model::load`] reads the three files and checks that they agree (format version,
 //! `model.input_dim = n (d + 1)`, the weights' architecture = `config.toml`'s); a mismatch is a
-//! one-line [`Error::ModelDir`] naming the file and field. Every file is written to a temporary
+//! one-line [`Error::ModelDir`] naming the file and field. The weights are validated once, there
+//! (`autoencoder::store`: a complete file, exactly the architecture's tensors, each F64, of its
+//! shape and finite); a corrupt file is a one-line [`Error::Weights`] naming the file and the
+//! tensor, and code holding a [`Model`] trusts its weights. Every file is written to a temporary
 //! name and renamed ([`write_atomic`]).
 //!
 //! # Training into a model directory

@@ -19,7 +19,9 @@ use std::path::{Path, PathBuf};
 use training::{EpochReport, RunConfig, RunSummary, Trainer, TrainingData, ValidRunConfig};
 
 use crate::atomic::write_atomic;
-use crate::dir::{check_length, DemoRecord, ModelMeta, CONFIG_FILE, META_FILE, MODEL_FORMAT};
+use crate::dir::{
+    check_length, config_error_line, DemoRecord, ModelMeta, CONFIG_FILE, META_FILE, MODEL_FORMAT,
+};
 use crate::trajectory::Trajectory;
 use crate::{Error, Result};
 
@@ -174,7 +176,8 @@ impl TrainSpec {
         if let Some(s) = self.seed {
             config.seed = s;
         }
-        let nd = n * (self.delays + 1);
+        // Saturating: an absurd `delays` gives an `input_dim` that `check` refuses, naming it.
+        let nd = n.saturating_mul(self.delays.saturating_add(1));
         let replaced = (self.config.is_some() && config.model.input_dim != nd)
             .then_some(config.model.input_dim);
         config.model.input_dim = nd;
@@ -243,7 +246,14 @@ impl TrainSpec {
                     dir: self.dir.clone(),
                 });
             }
-            Ok(Trainer::resume(config, data, &ck_path)?)
+            if !ck_path.exists() {
+                return Err(Error::ModelDir {
+                    dir: self.dir.clone(),
+                    file: training::CHECKPOINT_FILE.into(),
+                    what: "missing: there is no run to resume (train without --resume)".into(),
+                });
+            }
+            Trainer::resume(config, data, &ck_path).map_err(resume_error)
         } else {
             if self.dir.join(META_FILE).exists() || ck_path.exists() {
                 return Err(Error::ModelExists {
@@ -252,6 +262,17 @@ impl TrainSpec {
             }
             Ok(Trainer::new(config, data)?)
         }
+    }
+}
+
+/// An error of reading the checkpoint to resume as this crate's: a corrupt weights file
+/// ([`Error::Weights`], naming the file and the tensor) or an unreadable one ([`Error::Read`]) is
+/// the caller's to fix, like a malformed or mismatching checkpoint (`training::Error`'s own).
+fn resume_error(e: training::Error) -> Error {
+    match e {
+        training::Error::Autoencoder(a) => Error::Weights(a),
+        training::Error::Io { path, source } => Error::Read { file: path, source },
+        other => Error::Training(other),
     }
 }
 
@@ -265,7 +286,7 @@ pub fn read_run_config(path: &Path) -> Result<RunConfig> {
         file: path.to_path_buf(),
         source,
     })?;
-    RunConfig::from_toml(&text).map_err(|e| Error::input(path, e.to_string()))
+    RunConfig::from_toml(&text).map_err(|e| Error::input(path, config_error_line(&text, &e)))
 }
 
 /// The model directory with its configuration and metadata files.

@@ -100,10 +100,14 @@ fn bad(path: &Path, what: impl Into<String>) -> Error {
     }
 }
 
-/// Reads a checkpoint written by [`write()`].
+/// Reads a checkpoint written by [`write()`]. Its tensors are validated like a model's
+/// (`autoencoder::store`: a complete file, every tensor F64 and finite, the weights exactly the
+/// architecture's), and the Adam moments are exactly one `m` and one `v` per parameter, each of
+/// its shape.
 ///
 /// # Errors
-/// I/O, format, missing or malformed fields, tensors not matching the stored architecture.
+/// I/O, format, missing or malformed fields, tensors not matching the stored architecture
+/// (each naming the file, and the tensor where there is one).
 pub fn read(path: &Path) -> Result<Checkpoint> {
     let bytes = std::fs::read(path).map_err(|source| Error::Io {
         path: path.to_path_buf(),
@@ -153,6 +157,39 @@ pub fn read(path: &Path) -> Result<Checkpoint> {
             "the weights' config differs from the run config's model",
         ));
     }
+    let adam = read_moments(path, &config, &model, step, &rest)?;
+    Ok(Checkpoint {
+        config,
+        model,
+        adam,
+        epoch,
+        last,
+    })
+}
+
+/// The Adam state of a checkpoint: exactly one `adam.m.<name>` and one `adam.v.<name>` per
+/// parameter of `model` (`rest` holds the file's tensors other than the weights), each of the
+/// parameter's shape.
+fn read_moments(
+    path: &Path,
+    config: &RunConfig,
+    model: &Autoencoder,
+    step: u64,
+    rest: &HashMap<String, Tensor>,
+) -> Result<Adam> {
+    let moment_names: Vec<String> = model
+        .params()
+        .iter()
+        .flat_map(|p| [format!("adam.m.{}", p.name), format!("adam.v.{}", p.name)])
+        .collect();
+    let mut unknown: Vec<&String> = rest.keys().filter(|k| !moment_names.contains(k)).collect();
+    unknown.sort();
+    if let Some(name) = unknown.first() {
+        return Err(bad(
+            path,
+            format!("unexpected tensor `{name}` (not a moment of this architecture)"),
+        ));
+    }
     let mut adam = Adam::new(config.optimizer, model.params());
     adam.step = step;
     for (i, p) in model.params().iter().enumerate() {
@@ -170,13 +207,7 @@ pub fn read(path: &Path) -> Result<Checkpoint> {
             *slot = t.flatten_all()?.to_vec1()?;
         }
     }
-    Ok(Checkpoint {
-        config,
-        model,
-        adam,
-        epoch,
-        last,
-    })
+    Ok(adam)
 }
 
 /// Checks that a run saved with `saved` can be continued under `now`: everything that shapes the
