@@ -305,3 +305,48 @@ pub fn check_length(file: &Path, demo: &Trajectory, delays: usize, subsample: us
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A TOML parse error (several lines with an excerpt of the file) is one line naming the
+    /// line and column of the key.
+    #[test]
+    fn a_config_parse_error_is_one_line_with_its_position() {
+        let text = format!("{}\ngamma = 1\n", RunConfig::default().to_toml());
+        let e = RunConfig::from_toml(&text).unwrap_err();
+        assert!(
+            e.to_string().contains('\n'),
+            "the parser's own message: {e}"
+        );
+        let line = config_error_line(&text, &e);
+        let at = text.lines().count();
+        assert!(!line.contains('\n'), "{line}");
+        assert!(
+            line.starts_with(&format!(
+                "cannot parse run config: line {at}, column 1: unknown field `gamma`"
+            )),
+            "{line}"
+        );
+    }
+
+    /// `config.toml` against the weights' architecture: the first differing field, both values.
+    #[test]
+    fn an_architecture_mismatch_names_the_field() {
+        let weights = AutoencoderConfig::default();
+        let dir = Path::new("m");
+        assert!(check_architecture(dir, &weights, &weights).is_ok());
+        let toml = AutoencoderConfig {
+            hidden: vec![20, 21],
+            ..weights.clone()
+        };
+        let e = check_architecture(dir, &toml, &weights).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "model directory m: config.toml: `model.hidden` = [20, 21], but model.safetensors \
+             was trained with [20, 20]: the files come from different runs"
+        );
+        assert!(e.is_caller_error());
+    }
+}
