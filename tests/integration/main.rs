@@ -8,8 +8,10 @@
 //! - `cli`: the `kdmp` command line on a LASA letter, train -> fit -> generate -> eval.
 //! - `mocap`: every DeepMimic clip parses, joint space is continuous and round-trips, the
 //!   archive routes fill a cache, and the rhythmic DMP keeps walking on the walking cycles.
+//! - `fuzz_replay`: every fuzz seed (`fuzz/seeds/`) through its reader: no panic, within a bound.
 
 mod cli;
+mod fuzz_replay;
 mod lasa;
 mod mocap;
 mod pedmd;

@@ -75,49 +75,102 @@ impl Default for InputOptions {
     }
 }
 
-/// Reads a demonstration from `path`, choosing the reader by extension (`.csv`, `.mat`, `.mcap`).
+/// Most samples a CSV or MCAP demonstration may have (1 000 000: 1000 s at 1 kHz; a LASA demo
+/// has 1000). A longer file is refused with an error naming the file, before its samples are
+/// stored; it bounds the memory and the time of everything downstream (delay embedding,
+/// training, fitting), which grow with the demo's length.
+pub const MAX_DEMO_SAMPLES: usize = 1_000_000;
+
+/// Reads a demonstration from `path`, choosing the reader by extension (`.csv`, `.mat`, `.mcap`):
+/// the file's bytes, then [`parse_trajectory`]. The extension and the flags are checked before
+/// the file is read.
 ///
 /// # Errors
-/// [`kdmp_model::Error::Read`], [`kdmp_model::Error::Input`] (unknown extension, malformed content),
-/// [`Error::UnknownChannel`].
+/// [`kdmp_model::Error::Read`], then as [`parse_trajectory`].
 pub fn read_trajectory(path: &Path, options: &InputOptions) -> Result<Trajectory> {
-    let ext = extension(path);
-    let read = || {
-        std::fs::read(path).map_err(|source| ModelError::Read {
-            file: path.to_path_buf(),
-            source,
-        })
-    };
-    match ext.as_str() {
-        "csv" => {
-            let bytes = read()?;
-            let text = std::str::from_utf8(&bytes)
-                .map_err(|e| Error::input(path, format!("not UTF-8 text: {e}")))?;
-            parse_csv(text, path, options.dt)
-        }
-        "mat" => {
-            if options.dt.is_some() {
-                return Err(Error::usage(format!(
-                    "{}: --dt applies to CSV files without a `t` column; a .mat file has its own dt",
-                    path.display()
-                )));
+    let format = InputFormat::of(path, options)?;
+    let bytes = std::fs::read(path).map_err(|source| ModelError::Read {
+        file: path.to_path_buf(),
+        source,
+    })?;
+    format.parse(&bytes, path, options)
+}
+
+/// Parses the bytes of a demonstration file, choosing the reader by the extension of `path`
+/// (`.csv`: [`parse_csv`] on UTF-8 text; `.mat`: `lasa::parse_mat`, demo `demo_index`;
+/// `.mcap`: [`parse_mcap`]). `path` only names the file (format and errors); nothing is read
+/// from disk.
+///
+/// # Errors
+/// [`kdmp_model::Error::Input`] (unknown extension, malformed content, more than
+/// [`MAX_DEMO_SAMPLES`] samples), [`kdmp_model::Error::Usage`] (a flag that does not fit the
+/// format), [`Error::UnknownChannel`].
+pub fn parse_trajectory(bytes: &[u8], path: &Path, options: &InputOptions) -> Result<Trajectory> {
+    InputFormat::of(path, options)?.parse(bytes, path, options)
+}
+
+/// The reader of a file, chosen by its extension, with the flags checked against it.
+enum InputFormat<'a> {
+    Csv,
+    Mat,
+    Mcap { channel: &'a str },
+}
+
+impl<'a> InputFormat<'a> {
+    /// The reader of `path` (by extension); refuses flags that do not fit it.
+    fn of(path: &Path, options: &'a InputOptions) -> Result<Self> {
+        match extension(path).as_str() {
+            "csv" => Ok(Self::Csv),
+            "mat" => {
+                if options.dt.is_some() {
+                    return Err(Error::usage(format!(
+                        "{}: --dt applies to CSV files without a `t` column; a .mat file has its own dt",
+                        path.display()
+                    )));
+                }
+                Ok(Self::Mat)
             }
-            read_mat(&read()?, path, options.demo_index)
+            "mcap" => {
+                let channel = options.channel.as_deref().ok_or_else(|| {
+                    Error::usage(format!(
+                        "{}: an MCAP input needs --channel NAME (and --field, --time-field)",
+                        path.display()
+                    ))
+                })?;
+                Ok(Self::Mcap { channel })
+            }
+            other => Err(Error::input(
+                path,
+                format!("unknown input format `.{other}`: expected .csv, .mat or .mcap"),
+            )),
         }
-        "mcap" => {
-            let channel = options.channel.as_deref().ok_or_else(|| {
-                Error::usage(format!(
-                    "{}: an MCAP input needs --channel NAME (and --field, --time-field)",
-                    path.display()
-                ))
-            })?;
-            read_mcap(&read()?, path, channel, &options.field, &options.time_field)
-        }
-        other => Err(Error::input(
-            path,
-            format!("unknown input format `.{other}`: expected .csv, .mat or .mcap"),
-        )),
     }
+
+    /// Parses `bytes` (the content of `path`) with this reader.
+    fn parse(&self, bytes: &[u8], path: &Path, options: &InputOptions) -> Result<Trajectory> {
+        match self {
+            Self::Csv => {
+                let text = std::str::from_utf8(bytes)
+                    .map_err(|e| Error::input(path, format!("not UTF-8 text: {e}")))?;
+                parse_csv(text, path, options.dt)
+            }
+            Self::Mat => read_mat(bytes, path, options.demo_index),
+            Self::Mcap { channel } => {
+                parse_mcap(bytes, path, channel, &options.field, &options.time_field)
+            }
+        }
+    }
+}
+
+/// The error of a demo longer than [`MAX_DEMO_SAMPLES`] (`at` says where the limit was passed).
+fn too_long(source: &Path, at: &str) -> Error {
+    Error::input(
+        source,
+        format!(
+            "{at}: more than {MAX_DEMO_SAMPLES} samples (limit MAX_DEMO_SAMPLES); \
+             subsample or split the demonstration"
+        ),
+    )
 }
 
 pub(crate) fn extension(path: &Path) -> String {
@@ -228,6 +281,9 @@ impl CsvRows {
             lines: Vec::new(),
         };
         for (line, row) in rows {
+            if out.lines.len() == MAX_DEMO_SAMPLES {
+                return Err(too_long(source, &format!("line {line}")));
+            }
             let cells: Vec<&str> = row.split(',').map(str::trim).collect();
             if cells.len() != names.len() {
                 return Err(Error::input(
@@ -406,8 +462,16 @@ struct McapSource<'a> {
     time_field: &'a str,
 }
 
-/// Channel `channel` of an MCAP file, JSON messages with a numeric-array field and a time field.
-fn read_mcap(
+/// Parses the bytes of an MCAP file: channel `channel`, JSON messages with a numeric-array
+/// `field` and a `time_field` (both dotted paths; a number or `{sec, nsec}`, or `log_time` for
+/// the MCAP log time), one sample per message, at most [`MAX_DEMO_SAMPLES`]. `path` names the
+/// file in errors (its stem becomes the trajectory's name); nothing is read from disk.
+///
+/// # Errors
+/// [`kdmp_model::Error::Input`] naming the file and the message (not MCAP, not JSON, a missing
+/// or non-numeric field, samples of different lengths, times not uniform, too many messages),
+/// [`Error::UnknownChannel`] listing the topics present.
+pub fn parse_mcap(
     bytes: &[u8],
     path: &Path,
     channel: &str,
@@ -434,6 +498,9 @@ fn read_mcap(
             continue;
         }
         let at = format!("channel `{channel}`, message {}", t.len() + 1);
+        if t.len() == MAX_DEMO_SAMPLES {
+            return Err(too_long(path, &at));
+        }
         let (time, sample) = src.message(&message, &at, &mut n)?;
         values.extend(sample);
         t.push(time);
@@ -666,18 +733,18 @@ mod tests {
             .map(|i| serde_json::json!({"t": i as f64 * 0.01, "q": {"pos": [i, 2 * i, 3]}}))
             .collect();
         let bytes = mcap_bytes("/joints", &msgs);
-        let t = read_mcap(&bytes, Path::new("r.mcap"), "/joints", "q.pos", "t").unwrap();
+        let t = parse_mcap(&bytes, Path::new("r.mcap"), "/joints", "q.pos", "t").unwrap();
         assert_eq!((t.dim(), t.len()), (3, 5));
         assert!((t.dt - 0.01).abs() < 1e-15);
         assert_eq!(t.x[(1, 4)], 8.0);
-        let lt = read_mcap(&bytes, Path::new("r.mcap"), "/joints", "q.pos", "log_time").unwrap();
+        let lt = parse_mcap(&bytes, Path::new("r.mcap"), "/joints", "q.pos", "log_time").unwrap();
         assert!((lt.dt - 1e-3).abs() < 1e-15);
     }
 
     #[test]
     fn mcap_unknown_channel_lists_the_topics() {
         let bytes = mcap_bytes("/joints", &[serde_json::json!({"t": 0.0, "x": [1.0]})]);
-        let e = read_mcap(&bytes, Path::new("r.mcap"), "/arm", "x", "t").unwrap_err();
+        let e = parse_mcap(&bytes, Path::new("r.mcap"), "/arm", "x", "t").unwrap_err();
         let s = e.to_string();
         assert!(
             s.contains("r.mcap") && s.contains("/arm") && s.contains("/joints"),
@@ -693,11 +760,11 @@ mod tests {
             serde_json::json!({"t": 0.1, "x": [1.0, "a"]}),
         ];
         let bytes = mcap_bytes("/j", &msgs);
-        let s = read_mcap(&bytes, Path::new("r.mcap"), "/j", "x", "t")
+        let s = parse_mcap(&bytes, Path::new("r.mcap"), "/j", "x", "t")
             .unwrap_err()
             .to_string();
         assert!(s.contains("message 2") && s.contains("x[1]"), "{s}");
-        let s = read_mcap(&bytes, Path::new("r.mcap"), "/j", "y", "t")
+        let s = parse_mcap(&bytes, Path::new("r.mcap"), "/j", "y", "t")
             .unwrap_err()
             .to_string();
         assert!(s.contains("message 1") && s.contains("no field `y`"), "{s}");
@@ -706,10 +773,59 @@ mod tests {
             serde_json::json!({"t": 0.1, "x": [1.0]}),
         ];
         let bytes = mcap_bytes("/j", &msgs);
-        let s = read_mcap(&bytes, Path::new("r.mcap"), "/j", "x", "t")
+        let s = parse_mcap(&bytes, Path::new("r.mcap"), "/j", "x", "t")
             .unwrap_err()
             .to_string();
         assert!(s.contains("message 2") && s.contains("1 numbers"), "{s}");
+    }
+
+    #[test]
+    fn a_csv_demo_longer_than_the_limit_is_refused_naming_the_file() {
+        use std::fmt::Write as _;
+        let mut text = String::from("t,a\n");
+        for j in 0..MAX_DEMO_SAMPLES {
+            writeln!(text, "{j},0").unwrap();
+        }
+        assert_eq!(parse_csv(&text, p(), None).unwrap().len(), MAX_DEMO_SAMPLES);
+        writeln!(text, "{MAX_DEMO_SAMPLES},0").unwrap();
+        let e = parse_csv(&text, p(), None).unwrap_err();
+        let s = e.to_string();
+        let line = format!("line {}", MAX_DEMO_SAMPLES + 2);
+        assert!(
+            s.contains("demo.csv") && s.contains(&line) && s.contains("MAX_DEMO_SAMPLES"),
+            "{s}"
+        );
+        assert_eq!(e.exit_code(), 2);
+    }
+
+    #[test]
+    fn an_mcap_demo_longer_than_the_limit_is_refused_naming_the_file() {
+        let mut w = mcap::WriteOptions::new()
+            .compression(None)
+            .create(Cursor::new(Vec::new()))
+            .unwrap();
+        let schema = w.add_schema("s", "jsonschema", b"{}").unwrap();
+        let ch = w
+            .add_channel(schema, "/j", "json", &BTreeMap::new())
+            .unwrap();
+        for i in 0..=MAX_DEMO_SAMPLES {
+            let header = mcap::records::MessageHeader {
+                channel_id: ch,
+                sequence: 0,
+                log_time: i as u64,
+                publish_time: 0,
+            };
+            w.write_to_known_channel(&header, br#"{"x": [0]}"#).unwrap();
+        }
+        w.finish().unwrap();
+        let bytes = w.into_inner().into_inner();
+        let e = parse_mcap(&bytes, Path::new("long.mcap"), "/j", "x", "log_time").unwrap_err();
+        let s = e.to_string();
+        let at = format!("message {}", MAX_DEMO_SAMPLES + 1);
+        assert!(
+            s.contains("long.mcap") && s.contains(&at) && s.contains("MAX_DEMO_SAMPLES"),
+            "{s}"
+        );
     }
 
     #[test]

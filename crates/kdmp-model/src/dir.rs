@@ -99,7 +99,16 @@ impl ModelMeta {
                 format!("cannot read it ({e}); is this a directory written by `kdmp train`?"),
             )
         })?;
-        let raw: serde_json::Value = serde_json::from_str(&text)
+        Self::from_json(&text, dir)
+    }
+
+    /// Parses and checks the text of `kdmp.json` (no I/O); `dir` names the model directory in
+    /// errors.
+    ///
+    /// # Errors
+    /// [`Error::ModelDir`] for invalid JSON, another format version, or a field out of range.
+    pub fn from_json(text: &str, dir: &Path) -> Result<Self> {
+        let raw: serde_json::Value = serde_json::from_str(text)
             .map_err(|e| dir_err(dir, META_FILE, format!("invalid JSON: {e}")))?;
         let format = raw.get("format").and_then(|f| f.as_str()).unwrap_or("");
         if format != MODEL_FORMAT {

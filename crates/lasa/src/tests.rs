@@ -725,3 +725,92 @@ fn deep_nesting_is_a_format_error() {
     let e = expect_err(&f);
     assert!(e.to_string().contains("nested deeper than"), "{e}");
 }
+
+// ---------------------------------------------------------------------------------------------
+// Declared sizes: refused without allocating them.
+
+/// This test binary's allocator: the system's, recording the largest single request of each
+/// thread, so a test can show that a parse allocated no more than a bound.
+struct LargestRequest;
+
+thread_local! {
+    static LARGEST: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+}
+
+fn note_request(bytes: usize) {
+    let _ = LARGEST.try_with(|c| c.set(c.get().max(bytes)));
+}
+
+// SAFETY: every call is forwarded unchanged to `System`; only the requested size is recorded.
+unsafe impl std::alloc::GlobalAlloc for LargestRequest {
+    unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
+        note_request(layout.size());
+        // SAFETY: the caller's contract is `System`'s.
+        unsafe { std::alloc::System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: std::alloc::Layout) -> *mut u8 {
+        note_request(layout.size());
+        // SAFETY: as above.
+        unsafe { std::alloc::System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: std::alloc::Layout, new: usize) -> *mut u8 {
+        note_request(new);
+        // SAFETY: as above.
+        unsafe { std::alloc::System.realloc(ptr, layout, new) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: std::alloc::Layout) {
+        // SAFETY: as above.
+        unsafe { std::alloc::System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static ALLOCATOR: LargestRequest = LargestRequest;
+
+/// The largest single allocation `f` makes on this thread, and its result.
+fn largest_allocation<T>(f: impl FnOnce() -> T) -> (usize, T) {
+    LARGEST.with(|c| c.set(0));
+    let out = f();
+    (LARGEST.with(std::cell::Cell::get), out)
+}
+
+#[test]
+fn a_header_declaring_a_1e12_element_matrix_is_refused_without_allocating_it() {
+    // 1e6 x 1e6 = 1e12 doubles (8 TB) declared, one value stored: as the `pos` of a demo, as
+    // the `demos` cell itself, and as a 65535 x 65535 cell (4.3e9 entries, the largest product
+    // matrw's u32 count holds), each uncompressed and compressed.
+    let huge_pos = double_matrix("", &[1_000_000, 1_000_000], &[1.0]);
+    let fields = [
+        ("pos", huge_pos),
+        ("t", double_matrix("", &[1, 1], &[0.0])),
+        ("vel", double_matrix("", &[2, 1], &[0.0, 0.0])),
+        ("acc", double_matrix("", &[2, 1], &[0.0, 0.0])),
+        ("dt", double_matrix("", &[1, 1], &[0.25])),
+    ];
+    let demos_with_huge_pos = cell_row("demos", &[struct_1x1("", &fields)]);
+    let mut huge_cell = matrix_prefix(MX_CELL, &[1_000_000, 1_000_000], "demos");
+    huge_cell.extend(demo(3, 0, 2, None));
+    let mut u32_cell = matrix_prefix(MX_CELL, &[65_535, 65_535], "demos");
+    u32_cell.extend(demo(3, 0, 2, None));
+    let matrices = [
+        demos_with_huge_pos,
+        element(MI_MATRIX, &huge_cell),
+        element(MI_MATRIX, &u32_cell),
+    ];
+    for (i, m) in matrices.iter().enumerate() {
+        for packed in [m.clone(), compressed(m)] {
+            let mut f = header();
+            f.extend(packed);
+            let (largest, result) = largest_allocation(|| parse_mat(&f, "test.mat"));
+            let e = result.expect_err("a 1e12-element matrix must be refused");
+            assert!(e.to_string().contains("test.mat"), "case {i}: {e}");
+            // 64 MiB against the 8 TB declared: room for the panic hook's backtrace (about
+            // 6 MB with RUST_BACKTRACE set; matrw's contained panic in case 0 prints one).
+            assert!(
+                largest < 1 << 26,
+                "case {i}: parse_mat allocated {largest} bytes at once for a {}-byte file ({e})",
+                f.len()
+            );
+        }
+    }
+}

@@ -1,0 +1,13 @@
+//! Fuzz target: the K file reader (`kdmp_model::KFile::from_json`, discrete and rhythmic) must
+//! return `Ok` or a typed error.
+#![no_main]
+
+use std::path::Path;
+
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(|data: &[u8]| {
+    if let Ok(text) = std::str::from_utf8(data) {
+        let _ = kdmp_model::KFile::from_json(text, Path::new("fuzz.json"));
+    }
+});
