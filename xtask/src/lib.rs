@@ -6,6 +6,7 @@
 //! line.
 #![deny(missing_docs)]
 
+pub mod atomic;
 pub mod augment;
 pub mod config;
 pub mod mocap;

@@ -291,9 +291,9 @@ pub fn run(args: MocapArgs) -> anyhow::Result<()> {
         seconds,
     };
     let json = serde_json::to_string_pretty(&report)?;
-    std::fs::write(out.join("mocap.json"), json)?;
+    crate::atomic::write(out.join("mocap.json"), json)?;
     let md = markdown(&report, n, d);
-    std::fs::write(out.join("mocap.md"), &md)?;
+    crate::atomic::write(out.join("mocap.md"), &md)?;
     println!("{md}");
     println!(
         "wrote {} and {} in {seconds:.1} s",

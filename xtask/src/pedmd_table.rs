@@ -165,9 +165,9 @@ pub fn run(out_dir: Option<PathBuf>) -> anyhow::Result<()> {
     if let Some(dir) = out_dir {
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         let md = dir.join("pedmd_table.md");
-        std::fs::write(&md, &report).with_context(|| format!("writing {}", md.display()))?;
+        crate::atomic::write(&md, &report).with_context(|| format!("writing {}", md.display()))?;
         let js = dir.join("pedmd_letters.json");
-        std::fs::write(&js, serde_json::to_string_pretty(&letters_json(&results))?)
+        crate::atomic::write(&js, serde_json::to_string_pretty(&letters_json(&results))?)
             .with_context(|| format!("writing {}", js.display()))?;
     }
     Ok(())

@@ -268,20 +268,20 @@ pub fn draw_grid(
     let svg = stem.with_extension("svg");
     let rows = letters.len().div_ceil(GRID_COLUMNS).max(1);
     let size = (GRID_COLUMNS as u32 * CELL, rows as u32 * CELL + GRID_HEADER);
-    {
-        let root = BitMapBackend::new(&png, size).into_drawing_area();
+    crate::atomic::render(&png, |tmp| {
+        let root = BitMapBackend::new(tmp, size).into_drawing_area();
         draw(&root, title, legend, letters, rows)
             .with_context(|| format!("cannot draw {}", png.display()))?;
         root.present()
-            .with_context(|| format!("cannot write {}", png.display()))?;
-    }
-    {
-        let root = SVGBackend::new(&svg, size).into_drawing_area();
+            .with_context(|| format!("cannot write {}", png.display()))
+    })?;
+    crate::atomic::render(&svg, |tmp| {
+        let root = SVGBackend::new(tmp, size).into_drawing_area();
         draw(&root, title, legend, letters, rows)
             .with_context(|| format!("cannot draw {}", svg.display()))?;
         root.present()
-            .with_context(|| format!("cannot write {}", svg.display()))?;
-    }
+            .with_context(|| format!("cannot write {}", svg.display()))
+    })?;
     Ok((png, svg))
 }
 
@@ -437,14 +437,16 @@ where
 /// Draws `panels` one above the other to `file` (PNG); returns the path.
 pub fn draw_panels(file: &Path, panels: &[Panel]) -> anyhow::Result<PathBuf> {
     register_fonts();
-    let root = BitMapBackend::new(file, PANELS_SIZE).into_drawing_area();
-    root.fill(&WHITE).map_err(err)?;
-    let areas = root.split_evenly((panels.len().max(1), 1));
-    for (area, panel) in areas.iter().zip(panels) {
-        draw_panel(area, panel)?;
-    }
-    root.present()
-        .with_context(|| format!("cannot write {}", file.display()))?;
+    crate::atomic::render(file, |tmp| {
+        let root = BitMapBackend::new(tmp, PANELS_SIZE).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let areas = root.split_evenly((panels.len().max(1), 1));
+        for (area, panel) in areas.iter().zip(panels) {
+            draw_panel(area, panel)?;
+        }
+        root.present()
+            .with_context(|| format!("cannot write {}", file.display()))
+    })?;
     Ok(file.to_path_buf())
 }
 

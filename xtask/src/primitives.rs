@@ -188,9 +188,9 @@ pub fn run(args: PrimitivesArgs) -> anyhow::Result<()> {
         "primitive_params": base,
         "rows": rows,
     }))?;
-    std::fs::write(out_dir.join("primitives.json"), json)?;
+    crate::atomic::write(out_dir.join("primitives.json"), json)?;
     let md = markdown(&rows, n_starts, &model_path, &base);
-    std::fs::write(out_dir.join("primitives.md"), &md)?;
+    crate::atomic::write(out_dir.join("primitives.md"), &md)?;
     draw_plots(&out_dir, &letters, &methods_out[0].1)?;
     println!("{md}");
     println!(

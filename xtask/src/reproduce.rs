@@ -189,7 +189,7 @@ fn output_directory(
     std::fs::write(&probe, b"ok")
         .with_context(|| format!("the output directory {} is not writable", out.display()))?;
     std::fs::remove_file(&probe).ok();
-    std::fs::write(out.join("config.toml"), config.to_toml()?)?;
+    crate::atomic::write(out.join("config.toml"), config.to_toml()?)?;
     phases.say(&format!(
         "configuration checked ({} epochs{}); writing to {}",
         config.training.epochs,

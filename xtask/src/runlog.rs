@@ -9,8 +9,10 @@
 //! - `/koopman/eigenvalues`: eigenvalues of every fitted K, before and after eigenmode filtering.
 //! - `/tables/table1` and `/tables/metrics`: the final tables.
 //!
-//! The file is written in zstd-compressed chunks, so a run that is killed keeps every chunk that
-//! was closed; a Ctrl-C is caught by the runner and the log is finished properly.
+//! The file is written in zstd-compressed chunks under a temporary name beside it
+//! (`autoencoder::store::temp_path`) and renamed to its final name when finished, so the final
+//! name only ever holds a complete log; a run that is killed keeps every closed chunk in the
+//! temporary file, and a Ctrl-C is caught by the runner and the log is finished properly.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -99,13 +101,17 @@ pub struct RunLog {
     sequence: u32,
     started: Instant,
     path: PathBuf,
+    /// The file being written (`autoencoder::store::temp_path`), renamed to `path` by
+    /// [`RunLog::finish`].
+    tmp: PathBuf,
 }
 
 impl RunLog {
     /// Creates the MCAP file at `path` and registers every channel.
     pub fn create(path: &Path) -> anyhow::Result<Self> {
-        let file = File::create(path)
-            .with_context(|| format!("cannot create the run log {}", path.display()))?;
+        let tmp = autoencoder::store::temp_path(path);
+        let file = File::create(&tmp)
+            .with_context(|| format!("cannot create the run log {}", tmp.display()))?;
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .chunk_size(Some(256 * 1024))
@@ -129,6 +135,7 @@ impl RunLog {
             sequence: 0,
             started: Instant::now(),
             path: path.to_path_buf(),
+            tmp,
         })
     }
 
@@ -184,12 +191,19 @@ impl RunLog {
         )
     }
 
-    /// Closes the log: writes the summary and index records.
+    /// Closes the log: writes the summary and index records, syncs the file and renames it to
+    /// its final name (atomic: a reader never sees a log without its summary).
     pub fn finish(&mut self) -> anyhow::Result<()> {
         if let Some(mut writer) = self.writer.take() {
-            writer
-                .finish()
-                .with_context(|| format!("cannot finish the run log {}", self.path.display()))?;
+            let context = || format!("cannot finish the run log {}", self.path.display());
+            writer.finish().with_context(context)?;
+            let file = writer
+                .into_inner()
+                .into_inner()
+                .map_err(std::io::IntoInnerError::into_error)
+                .with_context(context)?;
+            file.sync_all().with_context(context)?;
+            std::fs::rename(&self.tmp, &self.path).with_context(context)?;
         }
         Ok(())
     }

@@ -164,7 +164,7 @@ fn train_model(
         training::Trainer::new(&valid, data)?
     };
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    std::fs::write(&stamp, &trained_by)
+    crate::atomic::write(&stamp, &trained_by)
         .with_context(|| format!("cannot write {}", stamp.display()))?;
     trainer.run(Some(dir), &mut |_| std::ops::ControlFlow::Continue(()))?;
     Ok(trainer)
@@ -640,8 +640,8 @@ fn write_outputs(out: &Path, base: &ReproduceConfig, rows: &[StudyRow]) -> anyho
             r.seconds
         ));
     }
-    std::fs::write(out.join("study.md"), &md)?;
-    std::fs::write(
+    crate::atomic::write(out.join("study.md"), &md)?;
+    crate::atomic::write(
         out.join("study.json"),
         serde_json::to_string_pretty(&json!({
             "config": serde_json::to_value(base)?,

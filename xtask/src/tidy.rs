@@ -23,7 +23,10 @@
 //!   only if its `I/O` includes `files`, and processes (`std::process`, `Command::new`) only if it
 //!   includes `processes`. Non-test sources are the `.rs` files under the package's `src/` other
 //!   than `tests.rs` and `*_tests.rs`, each read up to its first `#[cfg(test)]` line (test
-//!   modules sit at the end of a file, the workspace's convention).
+//!   modules sit at the end of a file, the workspace's convention);
+//! - no package's non-test sources change the process environment (`set_var(`, `remove_var(`:
+//!   unsound while other threads may read it, and a library never owns the process), whatever
+//!   its entry says.
 //!
 //! # The code rules
 //! On every library and binary target, its non-test code as `code` reads it (test modules, in
@@ -244,7 +247,12 @@ pub fn violations(entries: &BTreeMap<String, Entry>, packages: &[Package]) -> Ve
             out.push(Violation::AnyhowInLibrary(p.name.clone()));
         }
         for (kind, at) in &p.io_used {
-            if !e.io.contains(kind) {
+            if kind == ENVIRONMENT {
+                out.push(Violation::EnvMutation {
+                    package: p.name.clone(),
+                    at: at.clone(),
+                });
+            } else if !e.io.contains(kind) {
                 out.push(Violation::UndeclaredIo {
                     package: p.name.clone(),
                     kind: kind.clone(),
@@ -256,22 +264,35 @@ pub fn violations(entries: &BTreeMap<String, Entry>, packages: &[Package]) -> Ve
     out
 }
 
-/// The I/O kinds `source` (one file's text, up to its first `#[cfg(test)]`) uses: kind and line.
+/// The pseudo I/O kind of a change of the process environment, which no package may do
+/// ([`Violation::EnvMutation`], whatever its entry allows).
+pub const ENVIRONMENT: &str = "environment";
+
+/// The I/O kinds `source` (one file's text, up to its first `#[cfg(test)]`) uses: kind and line
+/// (with [`ENVIRONMENT`] for `set_var` / `remove_var`).
 pub fn io_in_source(source: &str) -> Vec<(&'static str, usize)> {
-    const PATTERNS: [(&str, &str); 6] = [
+    const PATTERNS: [(&str, &str); 8] = [
         ("files", "std::fs"),
         ("files", "fs::"),
         ("files", "File::"),
         ("files", "OpenOptions"),
         ("processes", "std::process"),
         ("processes", "Command::new"),
+        // Split so that this table does not match itself.
+        (ENVIRONMENT, concat!("set", "_var(")),
+        (ENVIRONMENT, concat!("remove", "_var(")),
     ];
     let mut out: Vec<(&'static str, usize)> = Vec::new();
     for (i, line) in source.lines().enumerate() {
         if line.trim_start().starts_with("#[cfg(test)]") {
             break;
         }
-        let code = line.split("//").next().unwrap_or("");
+        // The process's own id (a unique temporary name) is no process I/O.
+        let code = line
+            .split("//")
+            .next()
+            .unwrap_or("")
+            .replace("std::process::id()", "");
         for (kind, pat) in PATTERNS {
             if code.contains(pat) && !out.iter().any(|(k, _)| *k == kind) {
                 out.push((kind, i + 1));
@@ -639,6 +660,47 @@ mod tests {
             io_in_source("let c = Command::new(\"pip\");"),
             vec![("processes", 1)]
         );
+        assert_eq!(io_in_source("let pid = std::process::id();"), vec![]);
+        assert_eq!(
+            io_in_source("let id = std::process::id(); std::process::exit(1);"),
+            vec![("processes", 1)]
+        );
+    }
+
+    #[test]
+    fn an_environment_change_fires_in_any_package() {
+        let src = "// set_var( in a comment\nfn f() {\n    std::env::set_var(\"RAYON_NUM_THREADS\", \"1\");\n}\n";
+        assert_eq!(io_in_source(src), vec![(ENVIRONMENT, 3)]);
+        assert_eq!(
+            io_in_source("unsafe { env::remove_var(\"X\") }"),
+            vec![(ENVIRONMENT, 1)]
+        );
+        let in_test =
+            "fn f() {}\n#[cfg(test)]\nmod t { fn g() { std::env::set_var(\"A\", \"1\"); } }\n";
+        assert_eq!(io_in_source(in_test), vec![]);
+        // A library and an edge package alike (no entry can allow it).
+        let e = parse_entries(DOC).unwrap();
+        let library = pkg("alpha", &[], &[], &[]);
+        let edge = pkg(
+            "xtask",
+            &["alpha", "beta"],
+            &["anyhow"],
+            &["files", "processes"],
+        );
+        for mut p in [library, edge] {
+            p.io_used.insert(ENVIRONMENT.into(), "src/lib.rs:3".into());
+            let want = Violation::EnvMutation {
+                package: p.name.clone(),
+                at: "src/lib.rs:3".into(),
+            };
+            let v = violations(&e, std::slice::from_ref(&p));
+            assert!(v.contains(&want), "{}: {v:?}", p.name);
+            assert!(
+                !v.iter()
+                    .any(|x| matches!(x, Violation::UndeclaredIo { .. })),
+                "{v:?}"
+            );
+        }
     }
 
     #[test]

@@ -142,7 +142,7 @@ fn open_trainer(
     } else {
         Trainer::new(config, data)?
     };
-    std::fs::write(args.out.join("config.toml"), config.to_toml())
+    crate::atomic::write(args.out.join("config.toml"), config.to_toml())
         .with_context(|| format!("cannot write {}/config.toml", args.out.display()))?;
     Ok(trainer)
 }
@@ -427,7 +427,7 @@ fn write_eval_json(
         "settings": json_settings,
     });
     let eval_path = out.join("eval.json");
-    std::fs::write(&eval_path, serde_json::to_string_pretty(&json)?)
+    crate::atomic::write(&eval_path, serde_json::to_string_pretty(&json)?)
         .with_context(|| format!("cannot write {}", eval_path.display()))?;
     println!("wrote {}", eval_path.display());
     Ok(())

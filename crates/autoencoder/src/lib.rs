@@ -253,7 +253,12 @@ mod tests {
             let b: Vec<f64> = q.var.as_tensor().flatten_all()?.to_vec1()?;
             assert_eq!(a, b, "{}", p.name);
         }
-        assert!(!dir.path().join("m.safetensors.tmp").exists());
+        // The atomic write leaves only the file itself (no temporary beside it).
+        let names: Vec<_> = std::fs::read_dir(dir.path())
+            .expect("read_dir")
+            .map(|e| e.expect("entry").file_name())
+            .collect();
+        assert_eq!(names, ["m.safetensors"]);
         Ok(())
     }
 

@@ -85,8 +85,10 @@
 //! is applied to every later demo; every output is in the user's units. `fit` and `eval` default
 //! to the training subsampling. Loading checks that the three files agree (format version,
 //! `model.input_dim = n (d + 1)`, the weights' architecture = `config.toml`'s); a mismatch is a
-//! one-line error naming the file and field. Ctrl-C during `train` writes a complete checkpoint
-//! and exits with code 130; `--resume` continues it (bit-identical to an uninterrupted run).
+//! one-line error naming the file and field. Ctrl-C (SIGINT) or SIGTERM during `train` writes a
+//! complete checkpoint after the epoch it arrives in and exits with code 130; `--resume`
+//! continues it (bit-identical to an uninterrupted run). A `kill -9` leaves the last complete
+//! checkpoint (or none): every file is renamed into place whole.
 //!
 //! # Input formats (by extension)
 //! - `.csv`: a header line, then one sample per line. `t,x1,...,xn` (first column `t` or `time`,
@@ -106,7 +108,10 @@
 //! (channel `/kdmp/trajectory`, JSON schema, one message `{t, x: [..]}` per sample, log time = t;
 //! plot `/kdmp/trajectory.x[0]` in Foxglove). The K file is JSON ([`kdmp_model::KFile`]: the demo's name,
 //! columns, `t0`, subsampling and the primitive). Every file is written to a temporary name and
-//! renamed ([`kdmp_model::write_atomic`]).
+//! renamed ([`kdmp_model::write_atomic`]; trajectories streamed, [`kdmp_model::write_atomic_with`]).
+//! `generate` refuses, before allocating, a motion above `primitive::MAX_GENERATE_VALUES`
+//! values (samples x state dimension) or an output step above `primitive::MAX_STEP_RATIO` demo
+//! samples.
 //!
 //! # Exit codes
 //! 0 success; 2 input the user can fix (file, row, field, flag, model directory, config; also

@@ -1,11 +1,14 @@
-//! Writing results: a trajectory as CSV, JSON or MCAP (by extension), written atomically
-//! ([`kdmp_model::write_atomic`]: a temporary file in the same directory, then a rename).
+//! Writing results: a trajectory as CSV, JSON or MCAP (by extension), streamed to a temporary
+//! file and renamed ([`kdmp_model::write_atomic_with`]): memory does not grow with the file
+//! beyond the trajectory itself, and a crash leaves the old file or none.
 
 use std::collections::BTreeMap;
-use std::io::Cursor;
+use std::fs::File;
+use std::io::{BufWriter, Write};
 use std::path::Path;
 
-use kdmp_model::{write_atomic, Error as ModelError, Trajectory};
+use kdmp_model::{write_atomic_with, Trajectory};
+use serde::ser::{Serialize, SerializeStruct, Serializer};
 
 use crate::input::extension;
 use crate::{Error, Result};
@@ -43,55 +46,88 @@ impl Format {
     }
 }
 
-/// The bytes of `traj` in `format`.
+/// Writes `traj` in `format` to `w`, sample by sample (nothing but the output buffer is held).
 ///
 /// # Errors
-/// [`kdmp_model::Error::Write`] if the MCAP writer fails (in memory, so only on a library bug).
-pub fn trajectory_bytes(traj: &Trajectory, format: Format, path: &Path) -> Result<Vec<u8>> {
-    let n = traj.dim();
-    let sample = |j: usize| -> Vec<f64> { (0..n).map(|i| traj.x[(i, j)]).collect() };
+/// I/O errors of `w`; the MCAP writer's as [`std::io::Error::other`].
+pub fn write_trajectory_to<W: Write + std::io::Seek>(
+    w: &mut W,
+    traj: &Trajectory,
+    format: Format,
+) -> std::io::Result<()> {
     match format {
-        Format::Csv => {
-            let mut s = String::from("t");
-            for c in &traj.columns {
-                s.push(',');
-                s.push_str(c);
-            }
-            s.push('\n');
-            for j in 0..traj.len() {
-                s.push_str(&traj.t[j].to_string());
-                for v in sample(j) {
-                    s.push(',');
-                    s.push_str(&v.to_string());
-                }
-                s.push('\n');
-            }
-            Ok(s.into_bytes())
-        }
-        Format::Json => {
-            let x: Vec<Vec<f64>> = (0..traj.len()).map(sample).collect();
-            let v = serde_json::json!({
-                "name": traj.name, "dt": traj.dt, "columns": traj.columns, "t": traj.t, "x": x
-            });
-            Ok(serde_json::to_vec_pretty(&v).expect("JSON serialises"))
-        }
-        Format::Mcap => mcap_bytes(traj, path).map_err(|e| {
-            ModelError::Write {
-                file: path.to_path_buf(),
-                source: std::io::Error::other(e.to_string()),
-            }
-            .into()
+        Format::Csv => write_csv(w, traj),
+        Format::Json => serde_json::to_writer_pretty(&mut *w, &JsonTrajectory(traj))
+            .map_err(std::io::Error::from),
+        Format::Mcap => write_mcap(w, traj).map_err(|e| match e {
+            mcap::McapError::Io(e) => e,
+            e => std::io::Error::other(e.to_string()),
         }),
     }
 }
 
-fn mcap_bytes(traj: &Trajectory, path: &Path) -> std::result::Result<Vec<u8>, mcap::McapError> {
-    let _ = path;
+/// `t,<columns>`, then one line per sample (`f64` `Display`: the shortest text that reads back
+/// the same value).
+fn write_csv<W: Write>(w: &mut W, traj: &Trajectory) -> std::io::Result<()> {
+    w.write_all(b"t")?;
+    for c in &traj.columns {
+        write!(w, ",{c}")?;
+    }
+    w.write_all(b"\n")?;
+    for j in 0..traj.len() {
+        write!(w, "{}", traj.t[j])?;
+        for i in 0..traj.dim() {
+            write!(w, ",{}", traj.x[(i, j)])?;
+        }
+        w.write_all(b"\n")?;
+    }
+    Ok(())
+}
+
+/// The JSON document `{"columns", "dt", "name", "t", "x": [[..], ..]}` (keys in sorted order, as
+/// `serde_json::Value` writes them), serialised sample by sample.
+struct JsonTrajectory<'a>(&'a Trajectory);
+
+/// Sample `j` of a trajectory as a JSON array.
+struct JsonSample<'a>(&'a Trajectory, usize);
+
+/// Every sample of a trajectory as a JSON array of arrays.
+struct JsonSamples<'a>(&'a Trajectory);
+
+impl Serialize for JsonSample<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.collect_seq((0..self.0.dim()).map(|i| self.0.x[(i, self.1)]))
+    }
+}
+
+impl Serialize for JsonSamples<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.collect_seq((0..self.0.len()).map(|j| JsonSample(self.0, j)))
+    }
+}
+
+impl Serialize for JsonTrajectory<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        let t = self.0;
+        let mut st = s.serialize_struct("Trajectory", 5)?;
+        st.serialize_field("columns", &t.columns)?;
+        st.serialize_field("dt", &t.dt)?;
+        st.serialize_field("name", &t.name)?;
+        st.serialize_field("t", &t.t)?;
+        st.serialize_field("x", &JsonSamples(t))?;
+        st.end()
+    }
+}
+
+fn write_mcap<W: Write + std::io::Seek>(
+    out: &mut W,
+    traj: &Trajectory,
+) -> std::result::Result<(), mcap::McapError> {
     let mut w = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
         .profile("")
         .library("kdmp")
-        .create(Cursor::new(Vec::new()))?;
+        .create(out)?;
     let schema = serde_json::json!({
         "type": "object",
         "title": "kdmp.TrajectorySample",
@@ -113,10 +149,10 @@ fn mcap_bytes(traj: &Trajectory, path: &Path) -> std::result::Result<Vec<u8>, mc
     metadata.insert("columns".to_string(), traj.columns.join(","));
     let channel = w.add_channel(schema_id, TRAJECTORY_TOPIC, "json", &metadata)?;
     let t0 = traj.t.first().copied().unwrap_or(0.0).min(0.0);
+    let mut data = Vec::new();
     for j in 0..traj.len() {
-        let x: Vec<f64> = (0..traj.dim()).map(|i| traj.x[(i, j)]).collect();
-        let data = serde_json::to_vec(&serde_json::json!({"t": traj.t[j], "x": x}))
-            .expect("message serialises");
+        data.clear();
+        serde_json::to_writer(&mut data, &McapSample(traj, j)).expect("message serialises");
         let ns = ((traj.t[j] - t0) * 1e9).round() as u64;
         w.write_to_known_channel(
             &mcap::records::MessageHeader {
@@ -129,16 +165,31 @@ fn mcap_bytes(traj: &Trajectory, path: &Path) -> std::result::Result<Vec<u8>, mc
         )?;
     }
     w.finish()?;
-    Ok(w.into_inner().into_inner())
+    Ok(())
 }
 
-/// Writes `traj` to `path` atomically in the format of its extension.
+/// One MCAP message, `{"t": .., "x": [..]}`.
+struct McapSample<'a>(&'a Trajectory, usize);
+
+impl Serialize for McapSample<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        let mut st = s.serialize_struct("Sample", 2)?;
+        st.serialize_field("t", &self.0.t[self.1])?;
+        st.serialize_field("x", &JsonSample(self.0, self.1))?;
+        st.end()
+    }
+}
+
+/// Writes `traj` to `path` atomically in the format of its extension, streamed
+/// ([`write_trajectory_to`] into [`kdmp_model::write_atomic_with`]'s temporary file).
 ///
 /// # Errors
 /// [`kdmp_model::Error::Usage`] for an unknown extension, [`kdmp_model::Error::Write`].
 pub fn write_trajectory(path: &Path, traj: &Trajectory) -> Result<()> {
     let format = Format::of(path)?;
-    Ok(write_atomic(path, &trajectory_bytes(traj, format, path)?)?)
+    Ok(write_atomic_with(path, |w: &mut BufWriter<File>| {
+        write_trajectory_to(w, traj, format)
+    })?)
 }
 
 #[cfg(test)]
@@ -180,6 +231,26 @@ mod tests {
         let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&js).unwrap()).unwrap();
         assert_eq!(v["x"].as_array().unwrap().len(), 4);
         assert_eq!(v["x"][3][2], 23.25); // sample 3, dimension 2: 2 * 10 + 3 + 0.25
+    }
+
+    /// The streamed JSON and MCAP messages are byte for byte what `serde_json::Value` wrote
+    /// before streaming (the same file for the same trajectory).
+    #[test]
+    fn streamed_json_equals_the_value_document() {
+        let t = traj();
+        let sample = |j: usize| -> Vec<f64> { (0..t.dim()).map(|i| t.x[(i, j)]).collect() };
+        let x: Vec<Vec<f64>> = (0..t.len()).map(sample).collect();
+        let v = serde_json::json!({
+            "name": t.name, "dt": t.dt, "columns": t.columns, "t": t.t, "x": x
+        });
+        let mut streamed = std::io::Cursor::new(Vec::new());
+        write_trajectory_to(&mut streamed, &t, Format::Json).unwrap();
+        assert_eq!(
+            streamed.into_inner(),
+            serde_json::to_vec_pretty(&v).unwrap()
+        );
+        let msg = serde_json::to_vec(&serde_json::json!({"t": t.t[2], "x": sample(2)})).unwrap();
+        assert_eq!(serde_json::to_vec(&McapSample(&t, 2)).unwrap(), msg);
     }
 
     #[test]

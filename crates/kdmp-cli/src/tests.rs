@@ -617,7 +617,10 @@ fn generate_with_a_new_start_goal_tau_and_rate_arrives() {
     gen(&out, None).unwrap();
     let g = read(&out);
     assert_eq!((g.dim(), g.len()), (2, 117));
-    assert_eq!(kdmp_model::default_samples(&kf.primitive, 2.0, 0.025), 117);
+    assert_eq!(
+        kdmp_model::default_samples(&kf.primitive, 2.0, 0.025).unwrap(),
+        117
+    );
     assert_eq!((g.x[(0, 0)], g.x[(1, 0)]), (start[0], start[1]));
     assert!((g.t[1] - g.t[0] - 0.025).abs() < 1e-12);
     // Ten durations: arrived.

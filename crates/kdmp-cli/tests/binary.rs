@@ -610,55 +610,90 @@ fn bad_input_exits_2_with_one_line_and_writes_nothing() {
     assert!(!dir.exists());
 }
 
+/// An absurd size (`--steps 1e9`, a `tau` or `dt` near 0 or huge, so the default length or the
+/// step ratio explodes) is refused at once with one line and exit code 2, before anything is
+/// allocated: under a 2 GiB address-space cap (`ulimit -v`) it is the same refusal, never an
+/// allocation failure or a panic, and no output file appears (CSV, MCAP and JSON alike).
 #[test]
-fn ctrl_c_during_training_leaves_a_checkpoint_and_resume_finishes() {
+fn absurd_generate_sizes_are_refused_at_once_even_under_a_memory_cap() {
     let st = setup();
-    let dir = st.path("interrupted");
-    let cfg = st.path("long.toml");
-    std::fs::write(&cfg, config_toml(1_000_000, 20)).unwrap();
+    let k = st.path("sizes.k.json");
+    ok(&kdmp(&[
+        "fit",
+        "--model",
+        s(&st.model()),
+        "--demo",
+        s(&st.demo(3)),
+        "--out",
+        s(&k),
+    ]));
+    let cases: [(&[&str], &str); 5] = [
+        (&["--steps", "1000000000"], "MAX_GENERATE_VALUES"),
+        (&["--steps", "18446744073709551615"], "MAX_GENERATE_VALUES"),
+        (&["--tau", "1e-300"], "MAX_STEP_RATIO"),
+        (&["--tau", "1e300"], "--steps"),
+        (&["--dt", "1e-300"], "--steps"),
+    ];
+    let model = st.model();
+    for ext in ["csv", "mcap", "json"] {
+        let out = st.path(&format!("huge.{ext}"));
+        for (extra, names) in cases {
+            let mut args = vec!["generate", "--model", s(&model), "--koopman", s(&k)];
+            args.extend_from_slice(extra);
+            args.extend_from_slice(&["--out", s(&out)]);
+            let started = std::time::Instant::now();
+            let capped = Command::new("sh")
+                .arg("-c")
+                .arg("ulimit -v 2097152 && exec \"$0\" \"$@\"")
+                .arg(BIN)
+                .args(&args)
+                .output()
+                .unwrap();
+            let err = fails_with_2(&capped);
+            assert!(err.contains(names), "{extra:?}: {err}");
+            assert!(!err.contains("panicked"), "{err}");
+            assert!(
+                started.elapsed().as_secs() < 10,
+                "{extra:?} not refused at once"
+            );
+            assert!(!out.exists(), "{extra:?} wrote {}", out.display());
+            let free = fails_with_2(&kdmp(&args));
+            assert_eq!(free, err, "the cap changes nothing");
+        }
+    }
+}
+
+/// `kdmp train` of demo 0 into `dir` (a budget of a million epochs, a checkpoint every
+/// `every`), spawned; returns once `dir` holds its first checkpoint.
+fn spawn_long_training(st: &Setup, dir: &Path, every: usize) -> std::process::Child {
+    let cfg = st.path(&format!("long-{every}.toml"));
+    std::fs::write(&cfg, config_toml(1_000_000, every)).unwrap();
     let delays = DELAYS.to_string();
-    let child = Command::new(BIN)
-        .args([
-            "train",
-            "--demos",
-            s(&st.demo(0)),
-            "--config",
-            s(&cfg),
-            "--delays",
-            &delays,
-            "--quiet",
-            "--out",
-            s(&dir),
-        ])
+    let mut child = Command::new(BIN)
+        .args(["train", "--demos", s(&st.demo(0)), "--config", s(&cfg)])
+        .args(["--delays", &delays, "--quiet", "--out", s(dir)])
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    let ck = dir.join("checkpoint.safetensors");
+    let ck = dir.join(training::CHECKPOINT_FILE);
     let started = std::time::Instant::now();
     while !ck.exists() {
+        if let Some(status) = child.try_wait().unwrap() {
+            panic!("training exited before its first checkpoint: {status}");
+        }
         assert!(
             started.elapsed().as_secs() < 120,
             "no checkpoint after 120 s"
         );
-        std::thread::sleep(std::time::Duration::from_millis(50));
+        std::thread::sleep(std::time::Duration::from_millis(20));
     }
-    let status = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(status.success());
-    let out = child.wait_with_output().unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(130), "{err}");
-    assert!(err.contains("interrupted at epoch"), "{err}");
-    assert!(ck.exists() && !dir.join("model.safetensors").exists());
-    let epoch: usize = err
-        .split("interrupted at epoch ")
-        .nth(1)
-        .and_then(|r| r.split(':').next())
-        .and_then(|e| e.trim().parse().ok())
-        .expect("epoch in the message");
-    let target = (epoch + 5).to_string();
+    child
+}
+
+/// `kdmp train --resume` of `dir` up to `epochs`, which must finish with the final model.
+fn resume_finishes(st: &Setup, dir: &Path, every: usize, epochs: usize) {
+    let cfg = st.path(&format!("long-{every}.toml"));
+    let (delays, target) = (DELAYS.to_string(), epochs.to_string());
     ok(&kdmp(&[
         "train",
         "--demos",
@@ -669,12 +704,99 @@ fn ctrl_c_during_training_leaves_a_checkpoint_and_resume_finishes() {
         &delays,
         "--quiet",
         "--out",
-        s(&dir),
+        s(dir),
         "--resume",
         "--epochs",
         &target,
     ]));
-    assert!(dir.join("model.safetensors").exists());
+    assert!(kdmp_model::Model::load(dir).is_ok());
+}
+
+/// Sends `signal` (`INT`, `TERM`) to the training child once it has a checkpoint: exit code 130,
+/// the message names the epoch, the checkpoint of that epoch loads, `--resume` finishes.
+fn signal_leaves_a_resumable_checkpoint(signal: &str) {
+    let st = setup();
+    let dir = st.path(&format!("interrupted-{signal}"));
+    let child = spawn_long_training(st, &dir, 20);
+    let status = Command::new("kill")
+        .args([&format!("-{signal}"), &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "SIG{signal}: {err}");
+    assert!(err.contains("interrupted at epoch"), "{err}");
+    let ck = dir.join(training::CHECKPOINT_FILE);
+    assert!(ck.exists() && !dir.join(training::MODEL_FILE).exists());
+    let epoch: usize = err
+        .split("interrupted at epoch ")
+        .nth(1)
+        .and_then(|r| r.split(':').next())
+        .and_then(|e| e.trim().parse().ok())
+        .expect("epoch in the message");
+    // The checkpoint is the one of the epoch the signal stopped (written after it, whole).
+    assert_eq!(training::checkpoint::read(&ck).unwrap().epoch, epoch);
+    resume_finishes(st, &dir, 20, epoch + 5);
+}
+
+#[test]
+fn ctrl_c_during_training_leaves_a_checkpoint_and_resume_finishes() {
+    signal_leaves_a_resumable_checkpoint("INT");
+}
+
+#[test]
+fn sigterm_during_training_leaves_a_checkpoint_and_resume_finishes() {
+    signal_leaves_a_resumable_checkpoint("TERM");
+}
+
+/// `kill -9` at several moments of a run that writes a checkpoint after every epoch (so most
+/// kills land during a write): every file of the model directory is absent or complete (it
+/// loads), the only other files are the hidden temporary names no reader opens, and `--resume`
+/// continues from the last complete checkpoint and finishes.
+#[test]
+fn kill_9_during_training_leaves_the_last_complete_checkpoint_or_none() {
+    let st = setup();
+    for (round, wait_ms) in [0u64, 7, 31, 120, 350].into_iter().enumerate() {
+        let dir = st.path(&format!("killed-{round}"));
+        let mut child = spawn_long_training(st, &dir, 1);
+        std::thread::sleep(std::time::Duration::from_millis(wait_ms));
+        child.kill().unwrap(); // SIGKILL: no handler runs
+        child.wait().unwrap();
+        let mut names: Vec<String> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        for name in &names {
+            let path = dir.join(name);
+            match name.as_str() {
+                "checkpoint.safetensors" => {
+                    let ck = training::checkpoint::read(&path);
+                    assert!(ck.is_ok(), "round {round}: torn checkpoint: {ck:?}");
+                }
+                "kdmp.json" => {
+                    let text = std::fs::read_to_string(&path).unwrap();
+                    serde_json::from_str::<serde_json::Value>(&text).expect("complete kdmp.json");
+                }
+                "config.toml" => {
+                    kdmp_model::read_run_config(&path).expect("complete config.toml");
+                }
+                other => assert!(
+                    other.starts_with('.') && other.contains(".tmp-"),
+                    "round {round}: unexpected file {other} in {names:?}"
+                ),
+            }
+        }
+        assert!(
+            names.iter().any(|n| n == "checkpoint.safetensors"),
+            "{names:?}"
+        );
+        let epoch = training::checkpoint::read(&dir.join(training::CHECKPOINT_FILE))
+            .unwrap()
+            .epoch;
+        resume_finishes(st, &dir, 1, epoch + 3);
+    }
 }
 
 /// The real binary on a LASA letter, end to end: train on GShape demo 1 (T = 100, d = 20), fit

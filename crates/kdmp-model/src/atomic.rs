@@ -1,39 +1,36 @@
-//! Atomic file writes: a temporary file in the same directory, then a rename.
+//! Atomic file writes in this crate's error type: `autoencoder::store::write_atomic_with` (the
+//! workspace's one implementation: a temporary file in the same directory, synced, then a
+//! rename) with its I/O errors as [`Error::Write`] naming the file.
 
-use std::io::Write as _;
-use std::path::{Path, PathBuf};
+use std::fs::File;
+use std::io::{BufWriter, Write as _};
+use std::path::Path;
 
 use crate::{Error, Result};
 
-/// Writes `bytes` to `path` atomically: to `.<name>.tmp-<pid>` in the same directory, flushed
-/// and synced, then renamed over `path`. On failure the temporary file is removed and `path`
-/// keeps its previous content (or stays absent).
+/// Writes `bytes` to `path` atomically ([`write_atomic_with`]).
 ///
 /// # Errors
 /// [`Error::Write`] naming `path`.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = temp_path(path);
-    let result = (|| -> std::io::Result<()> {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    result.map_err(|source| {
-        let _ = std::fs::remove_file(&tmp);
-        Error::Write {
-            file: path.to_path_buf(),
-            source,
-        }
-    })
+    write_atomic_with(path, |w| w.write_all(bytes))
 }
 
-fn temp_path(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "out".into());
-    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
+/// Writes `path` atomically through `write`, which may stream (constant memory): a temporary
+/// file `.<name>.tmp-<pid>-<n>` in the same directory, flushed and synced, then renamed over
+/// `path`. On failure the temporary file is removed and `path` keeps its previous content (or
+/// stays absent); a crash leaves `path` either as it was or complete.
+///
+/// # Errors
+/// [`Error::Write`] naming `path` (an I/O error, or `write`'s own).
+pub fn write_atomic_with<F>(path: &Path, write: F) -> Result<()>
+where
+    F: FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
+{
+    autoencoder::store::write_atomic_with(path, write).map_err(|source| Error::Write {
+        file: path.to_path_buf(),
+        source,
+    })
 }
 
 #[cfg(test)]

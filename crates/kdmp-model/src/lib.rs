@@ -72,7 +72,7 @@ pub mod rhythmic;
 mod train;
 mod trajectory;
 
-pub use atomic::write_atomic;
+pub use atomic::{write_atomic, write_atomic_with};
 pub use dir::{check_length, DemoRecord, Model, ModelMeta, CONFIG_FILE, META_FILE, MODEL_FORMAT};
 pub use error::{Error, Result};
 pub use kfile::{

@@ -275,10 +275,18 @@ pub struct GenerateRequest {
 /// The samples `generate` writes by default: the demo's duration `(T - 1) dt` played `tau` times
 /// slower at period `dt_out`, `round((T - 1) tau dt / dt_out) + 1` samples, so the last one is at
 /// the motion's end (the demo's own `T` at `tau = 1` and the demo's rate).
-#[must_use]
-pub fn default_samples(p: &Primitive, tau: f64, dt_out: f64) -> usize {
+///
+/// # Errors
+/// [`Error::Usage`] when that is not finite or above `primitive::MAX_GENERATE_VALUES`
+/// (`primitive::samples_for_span`).
+pub fn default_samples(p: &Primitive, tau: f64, dt_out: f64) -> Result<usize> {
     let duration = (p.samples().saturating_sub(1)) as f64 * tau * p.dt();
-    (duration / dt_out).round() as usize + 1
+    primitive::samples_for_span(duration / dt_out, p.state_dim()).map_err(|e| {
+        Error::usage(format!(
+            "--tau {tau}, --dt {dt_out}: the default length (the motion's duration) is {e}; \
+             pass --steps"
+        ))
+    })
 }
 
 fn check_point(what: &str, v: &[f64], n: usize) -> Result<()> {
@@ -335,12 +343,16 @@ pub fn generate(
     if !(dt.is_finite() && dt > 0.0) {
         return Err(Error::usage(format!("--dt {dt}: must be finite and > 0")));
     }
-    let samples = req
-        .samples
-        .unwrap_or_else(|| default_samples(&kfile.primitive, tau, dt));
-    if samples == 0 {
-        return Err(Error::usage("--steps must be >= 1"));
-    }
+    let samples = match req.samples {
+        Some(0) => return Err(Error::usage("--steps must be >= 1")),
+        Some(s) => {
+            // Refused before anything is allocated (one line, exit code 2).
+            primitive::check_samples(s, n)
+                .map_err(|e| Error::usage(format!("--steps {s}: {e}")))?;
+            s
+        }
+        None => default_samples(&kfile.primitive, tau, dt)?,
+    };
     let mut x = p
         .generate(&GenerateOptions {
             start: req.start.clone(),
@@ -521,9 +533,15 @@ mod tests {
         let enc = primitive::FrozenEncoder::identity(8).expect("encoder");
         let params = PrimitiveParams::default().check().expect("params");
         let p = Primitive::fit_frozen(enc, demo.as_ref(), 0.05, &params).expect("fits");
-        assert_eq!(default_samples(&p, 1.0, 0.05), 31);
-        assert_eq!(default_samples(&p, 2.0, 0.05), 61);
-        assert_eq!(default_samples(&p, 2.0, 0.005), 601);
-        assert_eq!(default_samples(&p, 0.5, 0.05), 16);
+        assert_eq!(default_samples(&p, 1.0, 0.05).unwrap(), 31);
+        assert_eq!(default_samples(&p, 2.0, 0.05).unwrap(), 61);
+        assert_eq!(default_samples(&p, 2.0, 0.005).unwrap(), 601);
+        assert_eq!(default_samples(&p, 0.5, 0.05).unwrap(), 16);
+        // A duration of 10^12 output periods is refused, not allocated.
+        let e = default_samples(&p, 1.0, 1.5e-12).unwrap_err();
+        assert!(
+            e.is_caller_error() && e.to_string().contains("--steps"),
+            "{e}"
+        );
     }
 }

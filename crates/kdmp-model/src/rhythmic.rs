@@ -100,7 +100,12 @@ pub fn generate_rhythmic(f: &KFile, file: &Path, g: &RhythmicGenerate) -> Result
         )));
     };
     let samples = match g.steps {
-        Some(s) => s,
+        Some(s) => {
+            // Refused before anything is allocated (one line, exit code 2).
+            primitive::check_samples(s, p.state_dim())
+                .map_err(|e| Error::usage(format!("--steps {s}: {e}")))?;
+            s
+        }
         None => p
             .cycle_samples(g.cycles.unwrap_or(1.0), g.tau, None)
             .map_err(|e| prim(file, e))?,

@@ -91,8 +91,8 @@ impl Model {
     /// `checkpoint.safetensors`. Refuses a directory that already holds a model unless
     /// `overwrite=True`.
     #[pyo3(signature = (dir, *, overwrite = false))]
-    fn save(&self, dir: PathBuf, overwrite: bool) -> PyResult<()> {
-        guard(|| self.inner.save(&dir, overwrite))
+    fn save(&self, py: Python<'_>, dir: PathBuf, overwrite: bool) -> PyResult<()> {
+        py.detach(|| guard(|| self.inner.save(&dir, overwrite)))
     }
 
     /// Fits a demonstration's movement primitive with the frozen encoder (its own `K`, one

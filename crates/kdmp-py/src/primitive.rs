@@ -202,9 +202,16 @@ fn param_field(key: &str, v: &Bound<'_, PyAny>) -> PyResult<toml::Table> {
 /// any start, can be sent to a new start and goal, played faster or slower at any output rate,
 /// and stepped in closed loop.
 #[pyclass(module = "kdmp", frozen)]
+///
+/// Thread safety: the fitted primitive is immutable, so `generate` runs in any number of threads
+/// at once (without the GIL) and gives the single-threaded result bit for bit; the closed loop's
+/// state (`step`, `reset`) is one stepper behind a mutex, so concurrent `step` calls on one
+/// primitive run one at a time (one loop per primitive: give each thread its own primitive, for
+/// example `Primitive.from_json(p.to_json())`, to run separate loops).
 pub struct Primitive {
     p: primitive::Primitive,
-    /// The closed-loop stepper of `step` (created by `reset`, or at the first `step`).
+    /// The closed-loop stepper of `step` (created by `reset`, or at the first `step`); locked
+    /// only without the GIL.
     stepper: Mutex<Option<Stepper>>,
 }
 
@@ -285,22 +292,28 @@ impl Primitive {
         dt: Option<f64>,
         steps: Option<usize>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let n = self.p.state_dim();
         let samples = match steps {
             Some(0) => return Err(value("steps = 0: must be >= 1")),
-            Some(s) => s,
+            Some(s) => {
+                // Refused before anything is allocated (ValueError, never a MemoryError).
+                primitive::check_samples(s, n).map_err(|e| value(format!("steps = {s}: {e}")))?;
+                s
+            }
             None => {
                 let rate = dt.unwrap_or(self.p.dt());
                 let span = (self.p.samples() - 1) as f64 * tau * self.p.dt() / rate;
-                if !(0.0..1e9).contains(&span) {
-                    return Err(value(format!(
-                        "tau = {tau}, dt = {rate}: no finite default length; pass steps"
-                    )));
-                }
-                span.round() as usize + 1
+                primitive::samples_for_span(span, n).map_err(|e| {
+                    value(format!(
+                        "tau = {tau}, dt = {rate}: the default length is {e}; pass steps"
+                    ))
+                })?
             }
         };
         let opts = self.options(start, goal, tau, dt, samples)?;
-        let x = guard(|| self.p.generate(&opts).map_err(|e| prim_to_py(&e)))?;
+        // Without the GIL: other Python threads run while the motion is generated (the
+        // primitive is immutable, so any number of threads generate from it at once).
+        let x = py.detach(|| guard(|| self.p.generate(&opts).map_err(|e| prim_to_py(&e))))?;
         Ok(to_numpy(py, &x))
     }
 
@@ -315,18 +328,24 @@ impl Primitive {
         observed: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let x = state(observed, self.p.state_dim(), "observed")?;
-        let mut guard_ = self.lock();
-        if guard_.is_none() {
-            let s = self
-                .p
-                .stepper(&GenerateOptions::new(0))
-                .map_err(|e| prim_to_py(&e))?;
-            *guard_ = Some(s);
-        }
-        let out = match guard_.as_mut() {
-            Some(s) => guard(|| s.step(&x).map_err(|e| prim_to_py(&e)))?,
-            None => return Err(KdmpError::new_err("no stepper")),
-        };
+        // The stepper's lock is taken without the GIL (a thread holding the GIL never waits
+        // for it), so threads sharing one primitive take their steps one at a time.
+        let out = py.detach(|| {
+            guard(|| {
+                let mut stepper = self.lock();
+                if stepper.is_none() {
+                    let s = self
+                        .p
+                        .stepper(&GenerateOptions::new(0))
+                        .map_err(|e| prim_to_py(&e))?;
+                    *stepper = Some(s);
+                }
+                match stepper.as_mut() {
+                    Some(s) => s.step(&x).map_err(|e| prim_to_py(&e)),
+                    None => Err(KdmpError::new_err("no stepper")),
+                }
+            })
+        })?;
         Ok(PyArray1::from_vec(py, out))
     }
 
@@ -335,15 +354,18 @@ impl Primitive {
     #[pyo3(signature = (start = None, goal = None, tau = 1.0, dt = None))]
     fn reset(
         &self,
+        py: Python<'_>,
         start: Option<&Bound<'_, PyAny>>,
         goal: Option<&Bound<'_, PyAny>>,
         tau: f64,
         dt: Option<f64>,
     ) -> PyResult<()> {
         let opts = self.options(start, goal, tau, dt, 0)?;
-        let s = guard(|| self.p.stepper(&opts).map_err(|e| prim_to_py(&e)))?;
-        *self.lock() = Some(s);
-        Ok(())
+        py.detach(|| -> PyResult<()> {
+            let s = guard(|| self.p.stepper(&opts).map_err(|e| prim_to_py(&e)))?;
+            *self.lock() = Some(s);
+            Ok(())
+        })
     }
 
     /// Eigenvalues of `K` (complex, by descending modulus).

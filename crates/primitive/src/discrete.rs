@@ -9,6 +9,7 @@ use crate::encoder::FrozenEncoder;
 use crate::error::check_finite;
 use crate::fit::{blend, fit_discrete, readout_matrix};
 use crate::lifting::{lifting_accessors, Lifting, Stored};
+use crate::limits::{check_samples, samples_for_span};
 use crate::modal::{cmul, cpow};
 use crate::params::{GenerateOptions, Kind, ValidPrimitiveParams};
 use crate::similarity::{norm, Similarity};
@@ -189,23 +190,18 @@ impl DiscretePrimitive {
     ///
     /// # Errors
     /// [`Error::WrongLength`] / [`Error::NonFinite`] for a bad start or goal;
-    /// [`Error::InvalidParameter`] for `samples == 0`, `tau` or `dt` not finite and positive;
+    /// [`Error::InvalidParameter`] for `samples == 0` or above [`crate::MAX_GENERATE_VALUES`],
+    /// `tau` or `dt` not finite and positive, a step ratio above [`crate::MAX_STEP_RATIO`];
     /// [`Error::DegenerateDemo`] / [`Error::DegenerateStartGoal`] (see [`Error`]);
     /// [`Error::Diverged`] if a value is not finite.
     pub fn generate(&self, opts: &GenerateOptions) -> Result<Mat<f64>> {
-        if opts.samples == 0 {
-            return Err(Error::InvalidParameter {
-                field: "samples",
-                value: "0".into(),
-                reason: "must be >= 1",
-            });
-        }
+        check_samples(opts.samples, self.lifting.state_dim())?;
         let h = self.lifting.step_ratio(opts.tau, opts.dt)?;
         let sim = self.similarity(opts.start.as_deref(), opts.goal.as_deref())?;
         let demo_frame = if self.lifting.modal().usable {
             self.modal_rollout(h, opts.samples)
         } else {
-            self.interpolated_rollout(h, opts.samples)
+            self.interpolated_rollout(h, opts.samples)?
         };
         self.arrive_and_map(&demo_frame, h, &sim, opts.start.as_deref())
     }
@@ -239,15 +235,17 @@ impl DiscretePrimitive {
     }
 
     /// The demo-frame rollout by integer steps `C K^j z_0`, linearly interpolated in demo time
-    /// (a nearly defective `K`, see the crate docs); column 0 is the demo's start.
-    fn interpolated_rollout(&self, h: f64, samples: usize) -> Mat<f64> {
+    /// (a nearly defective `K`, see the crate docs); column 0 is the demo's start. The integer
+    /// steps it holds (`(samples - 1) h` of them) are within [`crate::MAX_GENERATE_VALUES`].
+    fn interpolated_rollout(&self, h: f64, samples: usize) -> Result<Mat<f64>> {
         let l = &self.lifting;
         let (n, c) = (l.state_dim(), l.params().scale_factor);
         let mut demo_frame = Mat::<f64>::zeros(n, samples);
         for i in 0..n {
             demo_frame[(i, 0)] = l.start()[i];
         }
-        let last = ((samples - 1) as f64 * h).ceil() as usize + 1;
+        let span = ((samples - 1) as f64 * h).ceil();
+        let last = samples_for_span(span, n)?;
         let k = l.k();
         let r = l.observables();
         let mut states = Mat::<f64>::zeros(n, last + 1);
@@ -272,7 +270,7 @@ impl DiscretePrimitive {
                 demo_frame[(i, kk)] = l.goal()[i] + c * v;
             }
         }
-        demo_frame
+        Ok(demo_frame)
     }
 
     /// The arrival blend `g + (1 - beta) (x - g)` and the similarity transform of every sample of

@@ -293,6 +293,7 @@ mod encoder;
 mod error;
 mod fit;
 mod lifting;
+mod limits;
 mod modal;
 mod params;
 mod primitive;
@@ -307,6 +308,7 @@ pub use encoder::FrozenEncoder;
 pub use error::{Error, Result};
 pub use fit::GRAM_MIN_RCOND;
 pub use lifting::{FitReport, FitRoute, Lifting, MIN_SAMPLES};
+pub use limits::{check_samples, samples_for_span, MAX_GENERATE_VALUES, MAX_STEP_RATIO};
 pub use modal::Modal;
 pub use params::{
     CycleParams, CyclePeriod, GenerateOptions, Kind, NoiseTargets, PrimitiveParams, StateReadout,

@@ -395,7 +395,7 @@ impl Lifting {
                 reason: "must be finite and > 0",
             });
         }
-        Ok(h)
+        crate::limits::check_step_ratio(h)
     }
 
     /// The checks of a stored lifting (the kinds add theirs): the parameters pass

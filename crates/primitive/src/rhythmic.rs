@@ -396,7 +396,8 @@ impl RhythmicPrimitive {
     /// `h = dt / (tau dt_demo)`.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`] for `cycles` not finite and `>= 0` or a bad `tau`/`dt`.
+    /// [`Error::InvalidParameter`] for `cycles` not finite and `>= 0`, a bad `tau`/`dt`, or more
+    /// samples than [`crate::MAX_GENERATE_VALUES`] allows.
     pub fn cycle_samples(&self, cycles: f64, tau: f64, dt: Option<f64>) -> Result<usize> {
         if !(cycles.is_finite() && cycles >= 0.0) {
             return Err(Error::InvalidParameter {
@@ -406,7 +407,10 @@ impl RhythmicPrimitive {
             });
         }
         let h = self.lifting.step_ratio(tau, dt)?;
-        Ok((cycles * self.cycle.period() as f64 / h).round() as usize + 1)
+        crate::limits::samples_for_span(
+            cycles * self.cycle.period() as f64 / h,
+            self.lifting.state_dim(),
+        )
     }
 
     /// The point of the (amplitude-scaled) cycle at phase `theta` demo samples, user units,
@@ -499,17 +503,12 @@ impl RhythmicPrimitive {
     /// cycle); its deviation from the cycle decays at rate `rho` per demo sample.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`] for `samples == 0`, `tau` or `dt` not finite and positive, an
+    /// [`Error::InvalidParameter`] for `samples == 0` or above [`crate::MAX_GENERATE_VALUES`],
+    /// `tau` or `dt` not finite and positive, a step ratio above [`crate::MAX_STEP_RATIO`], an
     /// amplitude not finite and `> 0`; [`Error::WrongLength`] / [`Error::NonFinite`] for a bad
     /// start or centre; [`Error::Diverged`] if a value is not finite.
     pub fn generate_with(&self, opts: &GenerateOptions, rhythm: &Rhythm) -> Result<Mat<f64>> {
-        if opts.samples == 0 {
-            return Err(Error::InvalidParameter {
-                field: "samples",
-                value: "0".into(),
-                reason: "must be >= 1",
-            });
-        }
+        crate::limits::check_samples(opts.samples, self.lifting.state_dim())?;
         check_rhythm(rhythm)?;
         let h = self.lifting.step_ratio(opts.tau, opts.dt)?;
         let g = self.checked_centre(opts.goal.as_deref())?;

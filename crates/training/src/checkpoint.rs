@@ -8,8 +8,9 @@
 //!
 //! There is no random-generator state to store: the noise of epoch e is drawn from
 //! `ChaCha8(seed)` on stream `1 + e`, a function of `(seed, e)` only, so resuming at epoch e
-//! redraws exactly what the uninterrupted run would have drawn. Files are written to `<path>.tmp`
-//! and renamed over `path`, so a crash leaves the previous checkpoint intact.
+//! redraws exactly what the uninterrupted run would have drawn. Files are written atomically
+//! (`autoencoder::store::write_atomic`: a temporary name, synced, then renamed over `path`), so
+//! a crash or `kill -9` leaves the previous checkpoint intact (or none), never a torn one.
 
 use std::collections::HashMap;
 use std::path::Path;

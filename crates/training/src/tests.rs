@@ -100,7 +100,12 @@ fn resume_equals_uninterrupted_run_bit_for_bit() -> Result<()> {
     let path = dir.path().join(CHECKPOINT_FILE);
     first.save_checkpoint(&path)?;
     assert!(path.exists());
-    assert!(!dir.path().join("checkpoint.safetensors.tmp").exists());
+    // The atomic write leaves only the checkpoint (no temporary beside it).
+    let names: Vec<_> = std::fs::read_dir(dir.path())
+        .expect("read_dir")
+        .map(|e| e.expect("entry").file_name())
+        .collect();
+    assert_eq!(names, [CHECKPOINT_FILE]);
 
     let mut resumed = Trainer::resume(&full_cfg, tiny_data(3), &path)?;
     assert_eq!(resumed.epoch(), 6);

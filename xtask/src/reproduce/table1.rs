@@ -94,10 +94,10 @@ pub(super) fn write_table1(
         }
     }
     let table1_md = out.join("table1.md");
-    std::fs::write(&table1_md, &md)?;
+    crate::atomic::write(&table1_md, &md)?;
     written.push(table1_md);
     let table1_json = out.join("table1.json");
-    std::fs::write(&table1_json, serde_json::to_string_pretty(rows)?)?;
+    crate::atomic::write(&table1_json, serde_json::to_string_pretty(rows)?)?;
     written.push(table1_json);
     log.write("/tables/table1", &json!({ "rows": rows }))?;
     Ok(())

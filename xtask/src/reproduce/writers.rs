@@ -32,7 +32,7 @@ pub(super) fn write_outputs(
         per_letter.extend(write_letters(out, letters, run, config, log, &mut written)?);
     }
     let results = out.join("results.json");
-    std::fs::write(
+    crate::atomic::write(
         &results,
         serde_json::to_string_pretty(&json!({
             "git_revision": git_revision(),
@@ -73,7 +73,7 @@ pub(super) fn write_metrics(
         mmd.push_str(&format!("- {}: {}\n", run.method, run.horizon));
     }
     let metrics_md = out.join("metrics.md");
-    std::fs::write(&metrics_md, mmd)?;
+    crate::atomic::write(&metrics_md, mmd)?;
     written.push(metrics_md);
     log.write("/tables/metrics", &json!({ "rows": metrics_rows }))?;
     Ok(metrics_rows)

@@ -34,6 +34,14 @@ pub enum Violation {
         /// Where (`path:line`).
         at: String,
     },
+    /// A change of the process environment (`std::env::set_var`, `remove_var`) in non-test code:
+    /// unsound while other threads may read it, and a library never owns the process.
+    EnvMutation {
+        /// The package.
+        package: String,
+        /// Where (`path:line`).
+        at: String,
+    },
     /// A file with more non-test lines than allowed.
     LongFile {
         /// The file.
@@ -124,6 +132,11 @@ impl fmt::Display for Violation {
             Violation::UndeclaredIo { package, kind, at } => write!(
                 f,
                 "{package} does {kind} I/O at {at}, which its architecture entry does not allow"
+            ),
+            Violation::EnvMutation { package, at } => write!(
+                f,
+                "{package} changes the process environment at {at} (set_var/remove_var: unsound \
+                 with other threads running; pass the value as a parameter instead)"
             ),
             Violation::LongFile { file, lines, limit } => write!(
                 f,
