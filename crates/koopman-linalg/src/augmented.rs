@@ -67,7 +67,7 @@ impl GramRoute {
     /// # Errors
     /// [`Error::InvalidParameter`] naming `max_cond` when it is NaN or below 1.
     pub fn check(self) -> Result<Self> {
-        if !(self.max_cond >= 1.0) {
+        if self.max_cond.is_nan() || self.max_cond < 1.0 {
             return Err(Error::InvalidParameter {
                 what: "max_cond",
                 value: self.max_cond,
