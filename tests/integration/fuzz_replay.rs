@@ -24,6 +24,9 @@ const REPLAY_BOUND: Duration = Duration::from_secs(1);
 /// A fuzz target's body: the reader calls of `fuzz/fuzz_targets/<name>.rs`.
 type Target = fn(&[u8]);
 
+/// Named seed files of one target: `seed-<name>` and its bytes.
+type Seeds = Vec<(&'static str, Vec<u8>)>;
+
 fn parse_mat(data: &[u8]) {
     let _ = lasa::parse_mat(data, "fuzz.mat");
 }
@@ -141,7 +144,7 @@ fn the_replay_covers_every_fuzz_target() {
         .skip(1)
         .filter_map(|bin| {
             let line = bin.lines().find(|l| l.trim_start().starts_with("name"))?;
-            Some(line.split('"').nth(1)?)
+            line.split('"').nth(1)
         })
         .collect();
     let replayed: Vec<&str> = TARGETS.iter().map(|t| t.0).collect();
@@ -172,7 +175,7 @@ fn mcap_file(options: mcap::WriteOptions, topic: &str, messages: &[serde_json::V
     w.into_inner().into_inner()
 }
 
-fn mcap_seeds() -> Vec<(&'static str, Vec<u8>)> {
+fn mcap_seeds() -> Seeds {
     let msgs = |n: usize| -> Vec<serde_json::Value> {
         (0..n)
             .map(|i| serde_json::json!({"t": i as f64 * 0.01, "x": [i as f64, 1.0 - i as f64]}))
@@ -235,7 +238,7 @@ fn tiny_model() -> autoencoder::AutoencoderConfig {
     }
 }
 
-fn model_seeds() -> (Vec<(&'static str, Vec<u8>)>, Vec<(&'static str, Vec<u8>)>) {
+fn model_seeds() -> (Seeds, Seeds) {
     let config = training::RunConfig {
         model: tiny_model(),
         epochs: 10,
@@ -270,7 +273,7 @@ fn model_seeds() -> (Vec<(&'static str, Vec<u8>)>, Vec<(&'static str, Vec<u8>)>)
     (configs, weights)
 }
 
-fn meta_seeds() -> Vec<(&'static str, Vec<u8>)> {
+fn meta_seeds() -> Seeds {
     let meta = kdmp_model::ModelMeta {
         format: kdmp_model::MODEL_FORMAT.into(),
         state_dim: 2,
@@ -317,7 +320,7 @@ fn clip_frame(duration: f64, a: f64) -> Vec<f64> {
     f
 }
 
-fn clip_seeds() -> Vec<(&'static str, Vec<u8>)> {
+fn clip_seeds() -> Seeds {
     let clip = |lp: &str, frames: &[Vec<f64>]| {
         serde_json::to_vec(&serde_json::json!({"Loop": lp, "Frames": frames})).unwrap()
     };
@@ -423,7 +426,7 @@ mod mat {
     }
 }
 
-fn mat_seeds() -> Vec<(&'static str, Vec<u8>)> {
+fn mat_seeds() -> Seeds {
     vec![
         ("compressed-2x3", mat::file(2, 3, true)),
         ("uncompressed-1x4", mat::file(1, 4, false)),
@@ -431,7 +434,7 @@ fn mat_seeds() -> Vec<(&'static str, Vec<u8>)> {
     ]
 }
 
-fn csv_seeds() -> Vec<(&'static str, Vec<u8>)> {
+fn csv_seeds() -> Seeds {
     let texts = [
         ("time-column", "t,x,y\n0,1,2\n0.5,3,4\n1.0,5,6\n"),
         ("no-time-column", "q1,q2,q3\n1,2,3\n4,5,6\n"),

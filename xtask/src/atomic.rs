@@ -1,17 +1,16 @@
 //! The task runner's outputs written atomically: `std::fs::write`'s signature over
-//! `autoencoder::store::write_atomic_with` (the workspace's one implementation: a temporary
-//! name in the same directory, synced, then renamed), so an interrupted or killed task leaves
+//! `atomic_file` (the workspace's one implementation: a temporary name in the same directory,
+//! synced, then renamed), so an interrupted or killed task leaves
 //! each table, JSON and Markdown file either as it was or complete.
 
-use std::io::Write as _;
 use std::path::Path;
 
 /// Writes `contents` to `path` atomically (`std::fs::write`, but never a torn file).
 ///
 /// # Errors
-/// The first I/O error (the file keeps its old content or stays absent).
-pub fn write(path: impl AsRef<Path>, contents: impl AsRef<[u8]>) -> std::io::Result<()> {
-    autoencoder::store::write_atomic_with(path.as_ref(), |w| w.write_all(contents.as_ref()))
+/// The first I/O error, naming the file (which keeps its old content or stays absent).
+pub fn write(path: impl AsRef<Path>, contents: impl AsRef<[u8]>) -> atomic_file::Result<()> {
+    atomic_file::write(path.as_ref(), contents.as_ref())
 }
 
 /// Renders `path` atomically: `render` draws to a temporary path in the same directory with the

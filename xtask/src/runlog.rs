@@ -10,7 +10,7 @@
 //! - `/tables/table1` and `/tables/metrics`: the final tables.
 //!
 //! The file is written in zstd-compressed chunks under a temporary name beside it
-//! (`autoencoder::store::temp_path`) and renamed to its final name when finished, so the final
+//! (`atomic_file::temp_path`) and renamed to its final name when finished, so the final
 //! name only ever holds a complete log; a run that is killed keeps every closed chunk in the
 //! temporary file, and a Ctrl-C is caught by the runner and the log is finished properly.
 
@@ -101,7 +101,7 @@ pub struct RunLog {
     sequence: u32,
     started: Instant,
     path: PathBuf,
-    /// The file being written (`autoencoder::store::temp_path`), renamed to `path` by
+    /// The file being written (`atomic_file::temp_path`), renamed to `path` by
     /// [`RunLog::finish`].
     tmp: PathBuf,
 }
@@ -109,7 +109,7 @@ pub struct RunLog {
 impl RunLog {
     /// Creates the MCAP file at `path` and registers every channel.
     pub fn create(path: &Path) -> anyhow::Result<Self> {
-        let tmp = autoencoder::store::temp_path(path);
+        let tmp = atomic_file::temp_path(path);
         let file = File::create(&tmp)
             .with_context(|| format!("cannot create the run log {}", tmp.display()))?;
         let mut writer = mcap::WriteOptions::new()

@@ -2,7 +2,7 @@
 //!
 //! Layout: one tensor per parameter (`enc0.weight`, `enc0.bias`, ..., `dec0.weight`, ...), F64,
 //! little-endian; metadata key [`CONFIG_KEY`] holds the [`AutoencoderConfig`] as JSON and
-//! [`FORMAT_KEY`] = [`FORMAT`]. The file is written atomically ([`write_atomic_with`]: a
+//! [`FORMAT_KEY`] = [`FORMAT`]. The file is written atomically (`atomic_file::write`: a
 //! temporary name, synced, then renamed), so a crash never leaves a half-written file under the
 //! final name.
 //!
@@ -15,10 +15,7 @@
 //! there is one, the tensor; code holding an [`Autoencoder`] may trust its weights.
 
 use std::collections::HashMap;
-use std::fs::File;
-use std::io::{BufWriter, Write as _};
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::path::Path;
 
 use candle_core::{Device, Tensor};
 
@@ -167,66 +164,15 @@ pub fn check_tensors(
     Ok(())
 }
 
-/// Counter making each temporary name of [`write_atomic_with`] unique within the process (two
-/// threads writing the same file never share a temporary file).
-static TMP_COUNTER: AtomicU64 = AtomicU64::new(0);
-
-/// A fresh temporary name for a write of `path`: `.<name>.tmp-<pid>-<n>` in the same directory
-/// (a hidden name no reader of the workspace ever opens: every file is read under its final
-/// name); [`write_atomic_with`] writes there before its rename.
-pub fn temp_path(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned());
-    let n = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
-    path.with_file_name(format!(".{name}.tmp-{}-{n}", std::process::id()))
-}
-
-/// Writes `path` atomically through `write`, the workspace's one implementation of atomic
-/// writes (`kdmp_model::write_atomic` and the `kdmp` tool's streamed outputs call it): `write`
-/// fills a buffered temporary file in the same directory ([`temp_path`]), which is flushed,
-/// synced to disk and renamed over `path` (a rename within a directory is atomic), then the
-/// directory is synced. A crash or `kill -9` at any point leaves `path` either as it was (or
-/// absent) or complete, never torn; on an error the temporary file is removed. `write` may
-/// stream: memory does not grow with the file.
-///
-/// # Errors
-/// The first I/O error (or `write`'s own).
-pub fn write_atomic_with<F>(path: &Path, write: F) -> std::io::Result<()>
-where
-    F: FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
-{
-    let tmp = temp_path(path);
-    let result = (|| {
-        let mut w = BufWriter::new(File::create(&tmp)?);
-        write(&mut w)?;
-        let f = w
-            .into_inner()
-            .map_err(std::io::IntoInnerError::into_error)?;
-        f.sync_all()?;
-        drop(f);
-        std::fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-        return result;
-    }
-    // The rename itself on disk (best effort: not every platform opens directories).
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty());
-    if let Ok(d) = File::open(dir.unwrap_or_else(|| Path::new("."))) {
-        let _ = d.sync_all();
-    }
-    Ok(())
-}
-
-/// Writes `bytes` to `path` atomically ([`write_atomic_with`]).
+/// Writes `bytes` to `path` atomically (`atomic_file::write`: a temporary name, synced, then
+/// renamed).
 ///
 /// # Errors
 /// [`Error::Io`] naming `path`.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    write_atomic_with(path, |w| w.write_all(bytes)).map_err(|source| Error::Io {
+    atomic_file::write(path, bytes).map_err(|e| Error::Io {
         path: path.to_path_buf(),
-        source,
+        source: e.into_source(),
     })
 }
 

@@ -2,9 +2,7 @@
 
 use std::fmt;
 use std::fs;
-use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Mutex, MutexGuard};
 
 use crate::{CacheError, Manifest};
@@ -139,11 +137,9 @@ pub fn first_route<R: fmt::Display, T, E: fmt::Display>(
     Err(failed)
 }
 
-static TMP_COUNTER: AtomicU64 = AtomicU64::new(0);
-
-/// Writes `dir/rel` atomically, creating its parent folder: a unique temporary file beside it
-/// (`.<name>.<pid>.<n>.tmp`), flushed, then renamed over `dir/rel`; the temporary file is
-/// removed if any step fails ([`CacheError::Io`] naming the path concerned).
+/// Writes `dir/rel` atomically, creating its parent folder (`atomic_file::write`: a unique
+/// hidden temporary file beside it, synced, then renamed over `dir/rel`; the temporary file is
+/// removed if any step fails). [`CacheError::Io`] names the path concerned.
 pub fn write_atomic(dir: &Path, rel: &str, bytes: &[u8]) -> Result<(), CacheError> {
     let dest = dir.join(rel);
     let parent = dest.parent().unwrap_or(dir).to_path_buf();
@@ -151,27 +147,10 @@ pub fn write_atomic(dir: &Path, rel: &str, bytes: &[u8]) -> Result<(), CacheErro
         path: parent.clone(),
         source,
     })?;
-    let base = dest
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let n = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
-    let tmp = parent.join(format!(".{base}.{}.{n}.tmp", std::process::id()));
-    let io = |path: &Path| {
-        let path = path.to_path_buf();
-        move |source| CacheError::Io { path, source }
-    };
-    let result = (|| {
-        let mut f = fs::File::create(&tmp).map_err(io(&tmp))?;
-        f.write_all(bytes).map_err(io(&tmp))?;
-        f.sync_all().map_err(io(&tmp))?;
-        drop(f);
-        fs::rename(&tmp, &dest).map_err(io(&dest))
-    })();
-    if result.is_err() {
-        let _ = fs::remove_file(&tmp);
-    }
-    result
+    atomic_file::write(&dest, bytes).map_err(|e| CacheError::Io {
+        path: dest.clone(),
+        source: e.into_source(),
+    })
 }
 
 #[cfg(test)]

@@ -760,6 +760,25 @@ fn rhythmic_fit_generates_cycles_and_evaluates() {
     let traj = crate::input::read_trajectory(&out, &crate::input::InputOptions::default()).unwrap();
     assert_eq!(traj.len(), 65);
     assert_eq!((traj.x[(0, 0)], traj.x[(1, 0)]), (1.5, 0.1));
+    // Absurd lengths are refused before anything is allocated (exit code 2, no output).
+    let huge = tmp.path().join("huge.csv");
+    for (flag, value) in [("--cycles", "1e12"), ("--steps", "1000000000")] {
+        let e = run(&[
+            "generate",
+            "--model",
+            s(&f.model()),
+            "--koopman",
+            s(&kf),
+            flag,
+            value,
+            "--out",
+            s(&huge),
+        ])
+        .unwrap_err();
+        assert_eq!(e.exit_code(), 2, "{flag} {value}: {e}");
+        assert!(e.to_string().contains("MAX_GENERATE_VALUES"), "{e}");
+        assert!(!huge.exists());
+    }
     // Eval: per-cycle error and drift in the JSON.
     let json = tmp.path().join("eval.json");
     run(&[

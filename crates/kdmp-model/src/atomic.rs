@@ -1,6 +1,6 @@
-//! Atomic file writes in this crate's error type: `autoencoder::store::write_atomic_with` (the
-//! workspace's one implementation: a temporary file in the same directory, synced, then a
-//! rename) with its I/O errors as [`Error::Write`] naming the file.
+//! Atomic file writes in this crate's error type: `atomic_file` (the workspace's one
+//! implementation: a temporary file in the same directory, synced, then a rename) with its I/O
+//! errors as [`Error::Write`] naming the file.
 
 use std::fs::File;
 use std::io::{BufWriter, Write as _};
@@ -27,9 +27,9 @@ pub fn write_atomic_with<F>(path: &Path, write: F) -> Result<()>
 where
     F: FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
 {
-    autoencoder::store::write_atomic_with(path, write).map_err(|source| Error::Write {
+    atomic_file::write_with(path, write).map_err(|e| Error::Write {
         file: path.to_path_buf(),
-        source,
+        source: e.into_source(),
     })
 }
 

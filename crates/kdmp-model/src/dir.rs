@@ -300,7 +300,38 @@ impl Model {
     }
 }
 
-/// `demo` has at least `delays + 2` samples (two delay states, one snapshot pair).
+/// Most values the delay embedding of the demonstrations may hold, `n (d + 1) (T - d)` summed
+/// over the demos of a run (2^27 values, 1 GiB of f64): the windows every fit, evaluation and
+/// training epoch works on, several times over. A LASA letter at 20 delays holds 4.1e4, a
+/// 1 kHz, 7-D demo of 1000 s at 10 delays 7.7e7. Larger requests (a long demo with thousands
+/// of delays) are refused before anything is allocated; subsample the demo or use fewer delays.
+pub const MAX_EMBEDDED_VALUES: usize = 1 << 27;
+
+/// The values of the delay embedding of `demo` with `delays` delays, `n (d + 1) (T - d)`
+/// (saturating; 0 for a demo of at most `d` samples).
+#[must_use]
+pub fn embedded_values(demo: &Trajectory, delays: usize) -> usize {
+    demo.dim()
+        .saturating_mul(delays.saturating_add(1))
+        .saturating_mul(demo.len().saturating_sub(delays))
+}
+
+/// The error of an embedding above [`MAX_EMBEDDED_VALUES`] (`what` names the demos).
+pub(crate) fn too_large(file: &Path, what: &str, values: usize, delays: usize) -> Error {
+    Error::input(
+        file,
+        format!(
+            "with {delays} delays {what} {values} values, above the limit of 2^27 \
+             (kdmp_model::MAX_EMBEDDED_VALUES): subsample the demo or use fewer delays"
+        ),
+    )
+}
+
+/// `demo` has at least `delays + 2` samples (two delay states, one snapshot pair), and its delay
+/// embedding at most [`MAX_EMBEDDED_VALUES`] values.
+///
+/// # Errors
+/// [`Error::TooShort`]; [`Error::Input`] for an embedding above the limit.
 pub fn check_length(file: &Path, demo: &Trajectory, delays: usize, subsample: usize) -> Result<()> {
     let need = delays.saturating_add(2);
     if demo.len() < need {
@@ -312,12 +343,43 @@ pub fn check_length(file: &Path, demo: &Trajectory, delays: usize, subsample: us
             need,
         });
     }
+    let values = embedded_values(demo, delays);
+    if values > MAX_EMBEDDED_VALUES {
+        return Err(too_large(file, "the delay embedding holds", values, delays));
+    }
     Ok(())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A demo whose delay embedding passes the limit is refused naming the file and the limit;
+    /// one just below it passes.
+    #[test]
+    fn an_embedding_above_the_limit_is_refused() {
+        let demo = |n: usize, t: usize| Trajectory {
+            name: "d".into(),
+            dt: 0.01,
+            columns: (0..n).map(|i| format!("x{i}")).collect(),
+            t: (0..t).map(|j| j as f64 * 0.01).collect(),
+            x: faer::Mat::zeros(n, t),
+        };
+        let f = Path::new("long.csv");
+        // n = 1, d = 127: 128 (T - 127) values; T - 127 = 2^20 is exactly the limit.
+        let at_limit = demo(1, (1 << 20) + 127);
+        assert_eq!(embedded_values(&at_limit, 127), MAX_EMBEDDED_VALUES);
+        assert!(check_length(f, &at_limit, 127, 1).is_ok());
+        let above = demo(1, (1 << 20) + 128);
+        let e = check_length(f, &above, 127, 1).unwrap_err();
+        let s = e.to_string();
+        assert!(
+            s.starts_with("long.csv: ") && s.contains("MAX_EMBEDDED_VALUES"),
+            "{s}"
+        );
+        assert!(e.is_caller_error());
+        assert_eq!(embedded_values(&demo(2, 10), usize::MAX), 0);
+    }
 
     /// A TOML parse error (several lines with an excerpt of the file) is one line naming the
     /// line and column of the key.

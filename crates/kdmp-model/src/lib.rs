@@ -77,7 +77,10 @@ mod train;
 mod trajectory;
 
 pub use atomic::{write_atomic, write_atomic_with};
-pub use dir::{check_length, DemoRecord, Model, ModelMeta, CONFIG_FILE, META_FILE, MODEL_FORMAT};
+pub use dir::{
+    check_length, embedded_values, DemoRecord, Model, ModelMeta, CONFIG_FILE, MAX_EMBEDDED_VALUES,
+    META_FILE, MODEL_FORMAT,
+};
 pub use error::{Error, Result};
 pub use kfile::{
     check_primitive_model, format_of, KFile, KFILE_FORMAT, OLD_KFILE_FORMAT, RHYTHMIC_FORMAT,

@@ -20,7 +20,8 @@ use training::{EpochReport, RunConfig, RunSummary, Trainer, TrainingData, ValidR
 
 use crate::atomic::write_atomic;
 use crate::dir::{
-    check_length, config_error_line, DemoRecord, ModelMeta, CONFIG_FILE, META_FILE, MODEL_FORMAT,
+    check_length, config_error_line, embedded_values, too_large, DemoRecord, ModelMeta,
+    CONFIG_FILE, MAX_EMBEDDED_VALUES, META_FILE, MODEL_FORMAT,
 };
 use crate::trajectory::Trajectory;
 use crate::{Error, Result};
@@ -149,6 +150,7 @@ impl TrainSpec {
             .first()
             .ok_or_else(|| Error::usage("training needs at least one demonstration"))?;
         let n = first.demo.dim();
+        let mut total = 0usize;
         for d in &self.demos {
             if d.demo.dim() != n {
                 return Err(Error::DimMismatch {
@@ -159,6 +161,11 @@ impl TrainSpec {
                 });
             }
             check_length(&d.file, &d.demo, self.delays, self.subsample)?;
+            total = total.saturating_add(embedded_values(&d.demo, self.delays));
+            if total > MAX_EMBEDDED_VALUES {
+                let what = "the delay embeddings of the demos up to this one hold";
+                return Err(too_large(&d.file, what, total, self.delays));
+            }
         }
         Ok(n)
     }

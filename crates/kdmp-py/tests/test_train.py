@@ -93,14 +93,32 @@ def test_progress_goes_to_stderr(demos2, capsys):
     assert "training on 2 demos" in err and "epoch 20/20" in err and "trained epochs 0 -> 20" in err
 
 
+# Python's own SIGINT handler, installed explicitly: a process started in the background by a
+# non-interactive shell (`cmd &`, as CI runners may) inherits SIGINT ignored, and Python then
+# leaves it ignored, so Ctrl-C would never reach the training loop.
 SCRIPT = """
-import numpy as np, sys, kdmp
+import numpy as np, signal, sys, kdmp
+signal.signal(signal.SIGINT, signal.default_int_handler)
 sys.path.insert(0, {tests!r})
 from conftest import reach
 demos = [reach(2, 80, 0.0), reach(2, 80, 0.4)]
 print("ready", flush=True)
 kdmp.train(demos, delays=5, epochs=10_000_000, seed=5, progress=False, out={out!r})
 """
+
+
+def interrupt(p, after):
+    """Sends SIGINT to the training child `p` once `after()` returns, then waits for it (120 s);
+    the child is killed if it is still running then, so that a failing test leaves no process
+    training behind it."""
+    after()
+    p.send_signal(signal.SIGINT)
+    try:
+        return p.communicate(timeout=120)[1]
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
 
 
 def test_ctrl_c_writes_a_checkpoint_and_resume_continues_it(tmp_path, demos2):
@@ -111,12 +129,14 @@ def test_ctrl_c_writes_a_checkpoint_and_resume_continues_it(tmp_path, demos2):
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
     assert p.stdout.readline().strip() == "ready"
-    deadline = time.time() + 120
-    while not (out / "kdmp.json").exists() and time.time() < deadline:
-        time.sleep(0.05)
-    time.sleep(1.0)
-    p.send_signal(signal.SIGINT)
-    _, err = p.communicate(timeout=120)
+
+    def model_directory_written():
+        deadline = time.time() + 120
+        while not (out / "kdmp.json").exists() and time.time() < deadline:
+            time.sleep(0.05)
+        time.sleep(1.0)
+
+    err = interrupt(p, model_directory_written)
     assert p.returncode != 0
     m = re.search(r"KeyboardInterrupt: interrupted at epoch (\d+): checkpoint (\S+) is complete", err)
     assert m, err
@@ -146,9 +166,7 @@ def test_interrupt_without_out_keeps_a_temporary_checkpoint(tmp_path):
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
     )
     assert p.stdout.readline().strip() == "ready"
-    time.sleep(2.0)
-    p.send_signal(signal.SIGINT)
-    _, err = p.communicate(timeout=120)
+    err = interrupt(p, lambda: time.sleep(2.0))
     m = re.search(r"checkpoint (\S+) is complete; continue with kdmp.train\(.*out='([^']+)', resume=True\)", err)
     assert m, err
     assert pathlib.Path(m.group(1)).is_file()

@@ -6,12 +6,15 @@
 
 use crate::{Error, Result};
 
-/// Most values (samples x state dimension) one `generate` call returns: `2^25` (33.5 million
-/// values, 256 MiB of f64 per matrix; the rollout holds two, so a call at the limit peaks near
-/// 0.6 GiB and fits under a 2 GiB address-space cap). At 1 kHz that is 4.6 hours of a 2-D motion
-/// or 80 minutes of a 7-D one; a longer motion is generated in pieces (each with its own start)
-/// or run through the closed-loop stepper, which holds no trajectory.
-pub const MAX_GENERATE_VALUES: usize = 1 << 25;
+/// Most values (samples x state dimension) one `generate` call returns: `2^23` (8.4 million
+/// values, 64 MiB of f64 for the motion itself). A call holds several matrices of the motion's
+/// length (the lifted rollout, the blended and moved motion, the caller's copy): measured, a 2-D
+/// primitive of 20 codes peaks at about 125 bytes per sample (0.51 GB of peak RSS for 4e6
+/// samples through `kdmp generate`), so a call at the limit stays well under a 2 GiB memory cap.
+/// At 1 kHz the limit is 70 minutes of a 2-D motion or 20 minutes of a 7-D one; a longer motion
+/// is generated in pieces (each with its own start) or run through the closed-loop stepper,
+/// which holds no trajectory.
+pub const MAX_GENERATE_VALUES: usize = 1 << 23;
 
 /// Largest step ratio `h = dt_out / (tau dt_demo)`: demo samples spanned by one output sample
 /// (generation) or one control step (the steppers, which build `K^h` from `h` products for an
@@ -35,7 +38,7 @@ pub fn check_samples(samples: usize, n: usize) -> Result<()> {
         return Err(Error::InvalidParameter {
             field: "samples",
             value: format!("{samples} (x {n} dimensions)"),
-            reason: "above the limit of 2^25 values per call (primitive::MAX_GENERATE_VALUES): \
+            reason: "above the limit of 2^23 values per call (primitive::MAX_GENERATE_VALUES): \
                      generate in pieces or use the closed-loop stepper",
         });
     }
@@ -54,7 +57,7 @@ pub fn samples_for_span(span: f64, n: usize) -> Result<usize> {
         return Err(Error::InvalidParameter {
             field: "samples",
             value: format!("{span} output periods (x {n} dimensions)"),
-            reason: "must be finite, >= 0 and within the limit of 2^25 values per call \
+            reason: "must be finite, >= 0 and within the limit of 2^23 values per call \
                      (primitive::MAX_GENERATE_VALUES)",
         });
     }
