@@ -470,8 +470,34 @@ struct McapSource<'a> {
 /// # Errors
 /// [`kdmp_model::Error::Input`] naming the file and the message (not MCAP, not JSON, a missing
 /// or non-numeric field, samples of different lengths, times not uniform, too many messages),
-/// [`Error::UnknownChannel`] listing the topics present.
+/// [`Error::UnknownChannel`] listing the topics present. A panic inside the `mcap` crate (0.26
+/// underflows a chunk's remaining size on some malformed chunks, found by the fuzzer) is
+/// contained here and is the same input error.
 pub fn parse_mcap(
+    bytes: &[u8],
+    path: &Path,
+    channel: &str,
+    field: &str,
+    time_field: &str,
+) -> Result<Trajectory> {
+    let read = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        read_mcap(bytes, path, channel, field, time_field)
+    }));
+    read.unwrap_or_else(|payload| {
+        let what = payload
+            .downcast_ref::<&str>()
+            .map(|s| (*s).to_string())
+            .or_else(|| payload.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "a panic".into());
+        Err(Error::input(
+            path,
+            format!("not a readable MCAP file: the MCAP reader failed ({what})"),
+        ))
+    })
+}
+
+/// [`parse_mcap`] without the containment of the `mcap` crate's panics.
+fn read_mcap(
     bytes: &[u8],
     path: &Path,
     channel: &str,
@@ -777,6 +803,26 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(s.contains("message 2") && s.contains("1 numbers"), "{s}");
+    }
+
+    /// The fuzzer's `crash-4d59289d...` (`fuzz/seeds/mcap/crash-chunk-size-underflow`): the
+    /// `mcap` crate panics on it (a chunk's remaining size underflows); it is one input error
+    /// naming the file.
+    #[test]
+    fn an_mcap_file_that_panics_the_mcap_reader_is_an_input_error() {
+        let seed = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../fuzz/seeds/mcap/crash-chunk-size-underflow");
+        let bytes = std::fs::read(&seed).expect("the crash seed");
+        for time_field in ["t", "log_time"] {
+            let e =
+                parse_mcap(&bytes, Path::new("crash.mcap"), "/demo", "x", time_field).unwrap_err();
+            let s = e.to_string();
+            assert!(
+                s.contains("crash.mcap") && s.contains("not a readable MCAP file"),
+                "{s}"
+            );
+            assert_eq!(e.exit_code(), 2);
+        }
     }
 
     #[test]

@@ -11,7 +11,8 @@
 //!    be one complete `miMATRIX`.
 //!    Inside each `miMATRIX`, every nested tagged sub-element is walked here too: declared
 //!    sizes must fit in the parent, nesting must stay within [`MAX_NESTING`], no nested
-//!    `miCOMPRESSED` ([`Error::Format`] otherwise).
+//!    `miCOMPRESSED`, and the elements of a cell or struct must be matrices ([`Error::Format`]
+//!    otherwise).
 //! 3. Each top-level `miMATRIX` is handed, alone, to `matrw` (wrapped as a one-variable,
 //!    uncompressed MAT file) inside [`std::panic::catch_unwind`], because `matrw` 0.1.4 can
 //!    `unwrap`/`unimplemented!` on malformed input. Handing it inflated, bounds-checked
@@ -44,6 +45,9 @@ pub const MAX_NESTING: usize = 32;
 const MAGIC: &[u8] = b"MATLAB 5.0 MAT-file, ";
 const MI_MATRIX: u32 = 14;
 const MI_COMPRESSED: u32 = 15;
+/// Array classes (the low byte of a matrix's first flags word) whose elements are matrices.
+const MX_CELL: u8 = 1;
+const MX_STRUCT: u8 = 2;
 
 /// One demonstration: positions, velocities and accelerations (2 x N, state x time), the time
 /// stamps `t` (N values) and the sampling step `dt`, all in dataset units as stored.
@@ -309,7 +313,10 @@ fn check_tree(body: &[u8], depth: usize) -> Result<(), String> {
             "matrices nested deeper than {MAX_NESTING} levels (limit MAX_NESTING)"
         ));
     }
-    let mut off = 0;
+    // The sub-elements seen so far and the array class (from the flags, the first one): the
+    // elements of a cell or struct, after its header, must be matrices (`matrw` reads them as
+    // matrices whatever their tag, so a mistagged one would escape this walk).
+    let (mut off, mut index, mut class) = (0, 0, None);
     while off < body.len() {
         let remaining = body.len() - off;
         if remaining < 8 {
@@ -324,6 +331,7 @@ fn check_tree(body: &[u8], depth: usize) -> Result<(), String> {
                     "small sub-element (tag 0x{tag:08x}) declares {n} bytes, at most 4 fit"
                 ));
             }
+            index += 1;
             off += 8;
             continue;
         }
@@ -335,6 +343,16 @@ fn check_tree(body: &[u8], depth: usize) -> Result<(), String> {
             ));
         }
         let data = &body[off + 8..off + 8 + n];
+        if index == 0 {
+            class = data.first().copied();
+        }
+        if index >= elements_from(class) && tag != MI_MATRIX {
+            return Err(format!(
+                "element {} of a cell or struct has data type {tag}, expected 14 (miMATRIX)",
+                index + 1 - elements_from(class)
+            ));
+        }
+        index += 1;
         match tag {
             MI_MATRIX => check_tree(data, depth + 1)?,
             MI_COMPRESSED => return Err("compressed element nested inside a matrix".into()),
@@ -344,6 +362,17 @@ fn check_tree(body: &[u8], depth: usize) -> Result<(), String> {
         off = (off + 8 + n).div_ceil(8) * 8;
     }
     Ok(())
+}
+
+/// The index of the first sub-element of a matrix of `class` that is one of its elements: 3 for
+/// a cell (after flags, dimensions, name), 5 for a struct (and its field-name length and field
+/// names); none for the other classes.
+fn elements_from(class: Option<u8>) -> usize {
+    match class {
+        Some(MX_CELL) => 3,
+        Some(MX_STRUCT) => 5,
+        _ => usize::MAX,
+    }
 }
 
 /// Inflates one zlib stream, requiring it to end properly and to stay below

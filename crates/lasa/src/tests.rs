@@ -814,3 +814,44 @@ fn a_header_declaring_a_1e12_element_matrix_is_refused_without_allocating_it() {
         }
     }
 }
+
+/// The fuzzer's `oom-eb4433d9...` (`fuzz/seeds/parse_mat/crash-oom-mistagged-cell-element`,
+/// 864 bytes): the element of a cell tagged `miUINT32` instead of `miMATRIX` hid, from the
+/// size walk, a nested name declaring 3.6 GB, which `matrw` (reading a cell's elements as
+/// matrices whatever their tag) then reserved. Rebuilt here: refused, naming the element, and
+/// no allocation near the declared size.
+#[test]
+fn a_mistagged_cell_element_is_a_format_error_not_a_huge_allocation() {
+    let mut inner = matrix_prefix(MX_DOUBLE, &[1, 1], "");
+    // A name element declaring 0xd801_0000 bytes (the crash's), then one double.
+    let at = inner.len() - 8;
+    inner.truncate(at);
+    inner.extend(MI_INT8.to_le_bytes());
+    inner.extend(0xd801_0000u32.to_le_bytes());
+    inner.extend(element(MI_DOUBLE, &1.0f64.to_le_bytes()));
+    let mut cell = matrix_prefix(MX_CELL, &[1, 1], "demos");
+    cell.extend(element(MI_UINT32, &inner));
+    let mut f = header();
+    f.extend(element(MI_MATRIX, &cell));
+    for bytes in [f.clone(), {
+        let mut c = header();
+        c.extend(compressed(&element(MI_MATRIX, &cell)));
+        c
+    }] {
+        let (largest, result) = largest_allocation(|| parse_mat(&bytes, "test.mat"));
+        let e = result.expect_err("a mistagged cell element must be refused");
+        let s = e.to_string();
+        assert!(
+            s.contains("test.mat") && s.contains("expected 14 (miMATRIX)"),
+            "{s}"
+        );
+        assert!(largest < 1 << 26, "allocated {largest} bytes at once");
+    }
+    // The fuzzer's own input, committed as a seed, is refused the same way.
+    let seed = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../fuzz/seeds/parse_mat/crash-oom-mistagged-cell-element");
+    let bytes = std::fs::read(&seed).expect("the crash seed");
+    let (largest, result) = largest_allocation(|| parse_mat(&bytes, "crash.mat"));
+    assert!(result.is_err());
+    assert!(largest < 1 << 26, "allocated {largest} bytes at once");
+}
