@@ -203,16 +203,14 @@ pub struct GenerateRequest {
     pub samples: Option<usize>,
 }
 
-/// The samples `generate` writes by default: the demo's duration `(T - 1) dt` played `tau` times
-/// slower at period `dt_out`, `round((T - 1) tau dt / dt_out) + 1` samples, so the last one is at
-/// the motion's end (the demo's own `T` at `tau = 1` and the demo's rate).
+/// The samples `generate` writes by default (`primitive::Primitive::duration_samples`: the
+/// demo's duration played `tau` times slower at period `dt_out`), its error in the command
+/// line's words.
 ///
 /// # Errors
-/// [`Error::Usage`] when that is not finite or above `primitive::MAX_GENERATE_VALUES`
-/// (`primitive::samples_for_span`).
+/// [`Error::Usage`] when that is not finite or above `primitive::MAX_GENERATE_VALUES`.
 pub fn default_samples(p: &Primitive, tau: f64, dt_out: f64) -> Result<usize> {
-    let duration = (p.samples().saturating_sub(1)) as f64 * tau * p.dt();
-    primitive::samples_for_span(duration / dt_out, p.state_dim()).map_err(|e| {
+    p.duration_samples(tau, dt_out).map_err(|e| {
         Error::usage(format!(
             "--tau {tau}, --dt {dt_out}: the default length (the motion's duration) is {e}; \
              pass --steps"

@@ -307,8 +307,7 @@ impl Primitive {
             }
             None => {
                 let rate = dt.unwrap_or(self.p.dt());
-                let span = (self.p.samples() - 1) as f64 * tau * self.p.dt() / rate;
-                primitive::samples_for_span(span, n).map_err(|e| {
+                self.p.duration_samples(tau, rate).map_err(|e| {
                     value(format!(
                         "tau = {tau}, dt = {rate}: the default length is {e}; pass steps"
                     ))

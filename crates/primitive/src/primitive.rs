@@ -112,6 +112,19 @@ impl Primitive {
 
     lifting_accessors!();
 
+    /// The samples a motion has by default: the demo's duration `(T - 1) dt_demo` played `tau`
+    /// times slower at output period `dt_out`, `round((T - 1) tau dt_demo / dt_out) + 1`, so
+    /// the last sample is at the motion's end (the demo's own `T` at `tau = 1` and the demo's
+    /// rate).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] when that is not finite or above
+    /// [`crate::MAX_GENERATE_VALUES`] ([`crate::samples_for_span`]).
+    pub fn duration_samples(&self, tau: f64, dt_out: f64) -> Result<usize> {
+        let duration = self.samples().saturating_sub(1) as f64 * tau * self.dt();
+        crate::samples_for_span(duration / dt_out, self.state_dim())
+    }
+
     /// The kind's generation with its defaults: [`DiscretePrimitive::generate`], or
     /// [`RhythmicPrimitive::generate`] (the cycle at amplitude 1, `opts.goal` its centre).
     ///
